@@ -1,0 +1,23 @@
+//! flexspace_rs: the numerical core of optimal motion planning for a flexible
+//! space robot by stable inversion (the paper in `shared/paper/`, pinned down
+//! by `shared/design/MODEL.md`).
+//!
+//! The data flow one way: [`params`] -> [`modes`] -> [`dynamics`] ->
+//! [`zero_dynamics`] -> [`inversion`], with [`integrate`], [`control`] and
+//! [`simulate`] on the side to verify by simulation. [`python`] is the pyo3
+//! boundary and nothing here depends on it.
+
+pub mod control;
+pub mod dynamics;
+pub mod error;
+pub mod integrate;
+pub mod modes;
+pub mod params;
+pub mod simulate;
+
+#[cfg(feature = "python")]
+mod python;
+
+pub use dynamics::Robot;
+pub use error::{Error, Result};
+pub use params::{RobotParams, RootConvention};

@@ -1,0 +1,130 @@
+//! The robot driven by a torque law, integrated in time: the verification side
+//! of the method (does the robot do what the inverse promised?).
+#![allow(non_snake_case)]
+
+use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
+
+use crate::control::Controller;
+use crate::dynamics::{col, Robot, TH1, TH2};
+use crate::error::{check_finite, check_len, Error, Result};
+use crate::integrate::{dopri5, rk4, OdeRhs, Rk45Options, Stats};
+
+/// Which equations of motion to integrate.
+#[derive(Debug, Clone)]
+pub enum Model {
+    /// The full nonlinear equations (1).
+    Nonlinear,
+    /// `M(psi_ref) psi'' + C psi' + K psi = B u`, linearized at rest at `psi_ref`.
+    Linear { psi_ref: Vec<f64> },
+}
+
+/// The integration method.
+#[derive(Debug, Clone, Copy)]
+pub enum Method {
+    /// Classical RK4 with at most this step [s].
+    Rk4 { step: f64 },
+    /// Dormand-Prince 5(4).
+    Rk45(Rk45Options),
+}
+
+/// A sampled simulation, row-major arrays of `t.len()` rows.
+#[derive(Debug, Clone)]
+pub struct Trajectory {
+    pub t: Vec<f64>,
+    pub psi: Vec<f64>,
+    pub dpsi: Vec<f64>,
+    pub u: Vec<f64>,
+    pub y: Vec<f64>,
+    pub stats: Stats,
+}
+
+struct Rhs<'a> {
+    robot: &'a Robot,
+    controller: &'a Controller,
+    linear: Option<Cholesky<f64, Dyn>>,
+}
+
+impl Rhs<'_> {
+    fn torque(&self, t: f64, psi: &[f64], dpsi: &[f64]) -> [f64; 2] {
+        self.controller
+            .torque(t, [psi[TH1], psi[TH2]], [dpsi[TH1], dpsi[TH2]])
+    }
+}
+
+impl OdeRhs for Rhs<'_> {
+    fn dim(&self) -> usize {
+        2 * self.robot.n_dof()
+    }
+
+    fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> Result<()> {
+        let nd = self.robot.n_dof();
+        let (psi, dpsi) = y.split_at(nd);
+        if psi.iter().chain(dpsi).any(|v| !v.is_finite()) {
+            return Err(Error::Integration { t, detail: "the state became non-finite".into() });
+        }
+        let u = self.torque(t, psi, dpsi);
+        let dd = match &self.linear {
+            None => self.robot.accelerations(psi, dpsi, &u).map_err(|e| match e {
+                Error::Singular { what } => Error::Integration { t, detail: format!("{what} became singular") },
+                other => other,
+            })?,
+            Some(chol) => {
+                let r = self.robot.input_matrix() * DVector::from_column_slice(&u)
+                    - self.robot.damping_matrix() * col(dpsi)
+                    - self.robot.stiffness_matrix() * col(psi);
+                chol.solve(&r)
+            }
+        };
+        dy[..nd].copy_from_slice(dpsi);
+        dy[nd..].copy_from_slice(dd.as_slice());
+        Ok(())
+    }
+}
+
+/// Simulate from `(psi0, dpsi0)` at `t[0]`, sampled at the times `t`.
+pub fn simulate(
+    robot: &Robot,
+    t: &[f64],
+    psi0: &[f64],
+    dpsi0: &[f64],
+    controller: &Controller,
+    model: &Model,
+    method: &Method,
+) -> Result<Trajectory> {
+    let nd = robot.n_dof();
+    check_len("psi0", psi0, nd)?;
+    check_finite("psi0", psi0)?;
+    check_len("dpsi0", dpsi0, nd)?;
+    check_finite("dpsi0", dpsi0)?;
+    let linear = match model {
+        Model::Nonlinear => None,
+        Model::Linear { psi_ref } => {
+            let M: DMatrix<f64> = robot.mass_matrix(psi_ref)?;
+            Some(M.cholesky().ok_or_else(|| Error::Singular { what: "M(psi_ref)".into() })?)
+        }
+    };
+    let mut rhs = Rhs { robot, controller, linear };
+    let mut y0 = psi0.to_vec();
+    y0.extend_from_slice(dpsi0);
+    let sol = match method {
+        Method::Rk4 { step } => rk4(&mut rhs, t, &y0, *step)?,
+        Method::Rk45(opt) => dopri5(&mut rhs, t, &y0, opt)?,
+    };
+    let m = t.len();
+    let mut out = Trajectory {
+        t: t.to_vec(),
+        psi: Vec::with_capacity(m * nd),
+        dpsi: Vec::with_capacity(m * nd),
+        u: Vec::with_capacity(2 * m),
+        y: Vec::with_capacity(2 * m),
+        stats: sol.stats,
+    };
+    for (i, row) in sol.y.chunks_exact(2 * nd).enumerate() {
+        let (psi, dpsi) = row.split_at(nd);
+        out.psi.extend_from_slice(psi);
+        out.dpsi.extend_from_slice(dpsi);
+        out.u.extend_from_slice(&rhs.torque(t[i], psi, dpsi));
+        out.y.extend_from_slice(&robot.output(psi)?);
+    }
+    Ok(out)
+}
