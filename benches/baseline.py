@@ -78,7 +78,8 @@ def rigid_psi(p: Params, y, r0=(0.0, 0.0), th0=0.0):
 @functools.lru_cache(maxsize=None)
 def clamped_free_roots(n_modes: int) -> np.ndarray:
     """First n_modes roots z_j of 1 + cos z cosh z = 0, shape (n_modes,) (brentq)."""
-    f = lambda z: np.cos(z) + 1.0 / np.cosh(z)     # same roots, bounded for large z
+    def f(z):
+        return np.cos(z) + 1.0 / np.cosh(z)       # same roots, bounded for large z
     return np.array([optimize.brentq(f, (j - 1) * np.pi, j * np.pi, xtol=1e-15, rtol=8.9e-16)
                      for j in range(1, n_modes + 1)])
 
@@ -108,22 +109,18 @@ def mode_shapes(length: float, n_modes: int, x, deriv: int = 0) -> np.ndarray:
     raise ValueError("deriv must be 0, 1 or 2")
 
 
-def modal_integrals(p: Params, link: int) -> dict:
-    """Modal integrals of link k (1 or 2) by scipy.integrate.quad.
+def modal_integrals(p: Params, link: int, n_gauss: int = 100) -> dict:
+    """Modal integrals of link k (1 or 2) by n_gauss-point Gauss-Legendre quadrature.
 
     Keys: 'phi' (nm,) int phi; 'xphi' (nm,) int x phi; 'phiphi' (nm,nm) int phi_i phi_j;
     'ddphi2' (nm,nm) int phi_i'' phi_j''; 'tip' (nm,) phi(l); 'tip_slope' (nm,) phi'(l).
     """
     l, nm = p.link_length[link - 1], p.n_modes
-    Q = lambda g: integrate.quad(g, 0.0, l, epsabs=1e-14 * l, epsrel=1e-13, limit=200)[0]
-    ph = lambda x, j, d=0: mode_shapes(l, nm, [x], d)[j, 0]
-    r = range(nm)
-    return dict(
-        phi=np.array([Q(lambda x: ph(x, j)) for j in r]),
-        xphi=np.array([Q(lambda x: x * ph(x, j)) for j in r]),
-        phiphi=np.array([[Q(lambda x: ph(x, i) * ph(x, j)) for j in r] for i in r]),
-        ddphi2=np.array([[Q(lambda x: ph(x, i, 2) * ph(x, j, 2)) for j in r] for i in r]),
-        tip=mode_shapes(l, nm, [l])[:, 0], tip_slope=mode_shapes(l, nm, [l], 1)[:, 0])
+    u, w = np.polynomial.legendre.leggauss(n_gauss)
+    x, w = 0.5 * l * (u + 1.0), 0.5 * l * w
+    ph, dd = mode_shapes(l, nm, x), mode_shapes(l, nm, x, 2)
+    return dict(phi=ph @ w, xphi=ph @ (w * x), phiphi=(ph * w) @ ph.T, ddphi2=(dd * w) @ dd.T,
+                tip=mode_shapes(l, nm, [l])[:, 0], tip_slope=mode_shapes(l, nm, [l], 1)[:, 0])
 
 
 # ------------------------------------------------------------------------ kinematics
@@ -163,6 +160,12 @@ def hub_angles(p: Params, psi):
     return a1, a2
 
 
+def _mount(p: Params, th0):
+    """R(th0) (d, h): joint 1 relative to the station centre of mass, (..., 2)."""
+    d, h = p.mount_offset
+    return np.stack([np.cos(th0) * d - np.sin(th0) * h, np.sin(th0) * d + np.cos(th0) * h], -1)
+
+
 def _link_points(p, psi, k, xs, phis, root, a):
     q = psi[..., 5 + (k - 1) * p.n_modes: 5 + k * p.n_modes]
     w = q @ phis                                                  # (..., nx)
@@ -172,10 +175,8 @@ def _link_points(p, psi, k, xs, phis, root, a):
 def _all_points(p: Params, psi):
     """Positions of all mass points, (..., P, 2); works for complex psi."""
     mesh, _, _ = _mesh(p)
-    th0 = psi[..., 2]
-    d, h = p.mount_offset
     r0 = psi[..., 0:2]
-    rj1 = r0 + np.stack([np.cos(th0) * d - np.sin(th0) * h, np.sin(th0) * d + np.cos(th0) * h], -1)
+    rj1 = r0 + _mount(p, psi[..., 2])
     a1, a2 = hub_angles(p, psi)
     r1 = _link_points(p, psi, 1, mesh[1][0], mesh[1][2], rj1, a1)
     r2 = _link_points(p, psi, 2, mesh[2][0], mesh[2][2], r1[..., -1, :], a2)
@@ -192,15 +193,12 @@ def position(p: Params, psi, link: int, x):
     if link == 0:
         return psi[..., None, 0:2]
     x = np.atleast_1d(np.asarray(x, float))
-    nm, l1 = p.n_modes, p.link_length[0]
-    rj2 = position(p, psi, 1, [l1])[..., 0, :] if link == 2 else None
     if link == 1:
-        th0, (d, h) = psi[..., 2], p.mount_offset
-        rj1 = psi[..., 0:2] + np.stack([np.cos(th0) * d - np.sin(th0) * h,
-                                        np.sin(th0) * d + np.cos(th0) * h], -1)
-    a = hub_angles(p, psi)[link - 1]
-    phis = mode_shapes(p.link_length[link - 1], nm, x)
-    return _link_points(p, psi, link, x, phis, rj1 if link == 1 else rj2, a)
+        root = psi[..., 0:2] + _mount(p, psi[..., 2])
+    else:
+        root = position(p, psi, 1, [p.link_length[0]])[..., 0, :]
+    phis = mode_shapes(p.link_length[link - 1], p.n_modes, x)
+    return _link_points(p, psi, link, x, phis, root, hub_angles(p, psi)[link - 1])
 
 
 _CS_H = 1e-30
@@ -209,17 +207,35 @@ _CS_H = 1e-30
 def _jacobians(p: Params, psi):
     """(positions (...,P,2), J (...,n,P,2) = d r_p / d psi_i, hub gradients (2, n))."""
     psi = np.asarray(psi, float)
-    n = p.n
-    pc = psi[..., None, :] + 1j * _CS_H * np.eye(n)
-    pts = _all_points(p, pc)
-    a1, a2 = hub_angles(p, 1j * _CS_H * np.eye(n))
-    return pts[..., 0, :, :].real, pts.imag / _CS_H, np.stack([a1.imag, a2.imag]) / _CS_H
+    pts = _all_points(p, psi[..., None, :] + 1j * _CS_H * np.eye(p.n))
+    return pts[..., 0, :, :].real, pts.imag / _CS_H, _hub_gradients(p)
 
 
-def _rot_block(p):
-    g = _jacobians(p, np.zeros(p.n))[2]
-    R = np.outer(np.eye(p.n)[2], np.eye(p.n)[2]) * p.station_inertia
-    return R + sum(Ib * np.outer(gk, gk) for Ib, gk in zip(p.hub_inertia, g))
+@functools.lru_cache(maxsize=None)
+def _hub_gradients(p: Params):
+    """da_k/dpsi (2, n) by complex step (constant: the hub angles are linear in psi)."""
+    a1, a2 = hub_angles(p, 1j * _CS_H * np.eye(p.n))
+    return np.stack([a1.imag, a2.imag]) / _CS_H
+
+
+@functools.lru_cache(maxsize=None)
+def _rot_block(p: Params):
+    """Rotational inertia part of M: I0 on th0 plus I_bk g_k g_k^T, (n, n)."""
+    e2 = np.eye(p.n)[2]
+    return p.station_inertia * np.outer(e2, e2) + sum(
+        Ib * np.outer(g, g) for Ib, g in zip(p.hub_inertia, _hub_gradients(p)))
+
+
+def _assemble(p: Params, J, acc=None):
+    """M = sum_p m_p J_p^T J_p + rotational block, and optionally H = sum_p m_p J_p^T acc_p."""
+    m = _mesh(p)[2]
+    Jf = J.reshape(J.shape[:-2] + (-1,))                           # (..., n, 2P)
+    Jm = (J * m[:, None]).reshape(Jf.shape)
+    M = Jf @ np.swapaxes(Jm, -1, -2)
+    M = 0.5 * (M + np.swapaxes(M, -1, -2)) + _rot_block(p)
+    if acc is None:
+        return M
+    return M, (Jm @ acc.reshape(acc.shape[:-2] + (-1, 1)))[..., 0]
 
 
 def mass_matrix(p: Params, psi) -> np.ndarray:
@@ -228,23 +244,18 @@ def mass_matrix(p: Params, psi) -> np.ndarray:
     M = sum_p m_p J_p^T J_p (station point, rho w_g at GL nodes, tip masses)
         + I0 e_th0 e_th0^T + sum_k I_bk (da_k/dpsi)(da_k/dpsi)^T, J by complex step.
     """
-    _, J, _ = _jacobians(p, psi)
-    m = _mesh(p)[2]
-    M = np.einsum("p,...ipa,...jpa->...ij", m, J, J)
-    return 0.5 * (M + np.swapaxes(M, -1, -2)) + _rot_block(p)
+    return _assemble(p, _jacobians(p, psi)[1])
 
 
 def _quadratic_accel(p: Params, psi, dpsi, pts, g):
     """Acceleration of every mass point at psi'' = 0 (velocity-quadratic part), (..., P, 2)."""
     mesh, _, _ = _mesh(p)
     nm = p.n_modes
-    th0, dth0 = psi[..., 2], dpsi[..., 2]
     a1, a2 = hub_angles(p, psi)
     da1, da2 = dpsi @ g[0], dpsi @ g[1]
-    d, h = p.mount_offset
     acc0 = np.zeros(pts.shape[:-2] + (1, 2))
-    rel0 = np.stack([np.cos(th0) * d - np.sin(th0) * h, np.sin(th0) * d + np.cos(th0) * h], -1)
-    accj = -(dth0 ** 2)[..., None] * rel0        # joint 1: -th0'^2 R(th0) p
+    rel0 = _mount(p, psi[..., 2])
+    accj = -(dpsi[..., 2] ** 2)[..., None] * rel0        # joint 1: -th0'^2 R(th0) p
     out, i0 = [acc0], 1
     for k, a, da in ((1, a1, da1), (2, a2, da2)):
         xs, _, phis = mesh[k]
@@ -264,23 +275,16 @@ def bias_forces(p: Params, psi, dpsi) -> np.ndarray:
 
     Exact route: H = sum_p m_p J_p^T a_p with a_p = r_p'' at psi'' = 0 written by hand
     (hubs contribute nothing: their rates are linear in psi' with constant coefficients).
-    Agrees with :func:`bias_forces_christoffel` to ~1e-10 relative.
+    Agrees with :func:`bias_forces_christoffel` to ~1e-11 relative.
     """
-    psi, dpsi = np.asarray(psi, float), np.asarray(dpsi, float)
-    pts, J, g = _jacobians(p, psi)
-    acc = _quadratic_accel(p, psi, dpsi, pts, g)
-    return np.einsum("p,...ipa,...pa->...i", _mesh(p)[2], J, acc)
+    return mass_and_bias(p, psi, dpsi)[1]
 
 
 def mass_and_bias(p: Params, psi, dpsi):
     """(M (...,n,n), H (...,n)) sharing one complex-step Jacobian evaluation."""
     psi, dpsi = np.asarray(psi, float), np.asarray(dpsi, float)
     pts, J, g = _jacobians(p, psi)
-    m = _mesh(p)[2]
-    M = np.einsum("p,...ipa,...jpa->...ij", m, J, J)
-    M = 0.5 * (M + np.swapaxes(M, -1, -2)) + _rot_block(p)
-    H = np.einsum("p,...ipa,...pa->...i", m, J, _quadratic_accel(p, psi, dpsi, pts, g))
-    return M, H
+    return _assemble(p, J, _quadratic_accel(p, psi, dpsi, pts, g))
 
 
 def bias_forces_christoffel(p: Params, psi, dpsi, h: float = 1e-3) -> np.ndarray:
@@ -333,18 +337,21 @@ def output_matrix(p: Params) -> np.ndarray:
 
 def accelerations(p: Params, psi, dpsi, u=(0.0, 0.0)) -> np.ndarray:
     """ddpsi (n,) solving M ddpsi = B u - H - C dpsi - K psi."""
+    psi, dpsi = np.asarray(psi, float), np.asarray(dpsi, float)
     M, H = mass_and_bias(p, psi, dpsi)
     rhs = input_matrix(p) @ np.asarray(u, float) - H - damping_matrix(p) @ dpsi - stiffness_matrix(p) @ psi
-    return linalg.solve(M, rhs, assume_a="pos")
+    return np.linalg.solve(M, rhs)
 
 
 def kinetic_energy(p: Params, psi, dpsi) -> float:
     """T = 1/2 dpsi^T M(psi) dpsi."""
+    dpsi = np.asarray(dpsi, float)
     return 0.5 * dpsi @ mass_matrix(p, psi) @ dpsi
 
 
 def potential_energy(p: Params, psi) -> float:
     """V = 1/2 psi^T K psi (elastic energy)."""
+    psi = np.asarray(psi, float)
     return 0.5 * psi @ stiffness_matrix(p) @ psi
 
 
@@ -356,12 +363,14 @@ def center_of_mass(p: Params, psi) -> np.ndarray:
 
 def linear_momentum(p: Params, psi, dpsi) -> np.ndarray:
     """Total linear momentum (2,)."""
+    dpsi = np.asarray(dpsi, float)
     _, J, _ = _jacobians(p, psi)
     return np.einsum("p,ipa,i->a", _mesh(p)[2], J, dpsi)
 
 
 def angular_momentum(p: Params, psi, dpsi) -> float:
     """Angular momentum about the system CoM: sum m (r-rc) x r' + I0 th0' + sum I_bk a_k'."""
+    dpsi = np.asarray(dpsi, float)
     pts, J, g = _jacobians(p, psi)
     m = _mesh(p)[2]
     rel = pts - m @ pts / p.total_mass
@@ -384,7 +393,7 @@ def simulate(p: Params, t_eval, psi0, dpsi0, torque=None, rtol=1e-8, atol=1e-10)
         f = -H - C @ dpsi - K @ psi
         if torque is not None:
             f = f + Bm @ np.asarray(torque(t, psi, dpsi), float)
-        return np.concatenate([dpsi, linalg.solve(M, f, assume_a="pos")])
+        return np.concatenate([dpsi, np.linalg.solve(M, f)])
 
     t_eval = np.asarray(t_eval, float)
     sol = integrate.solve_ivp(rhs, (t_eval[0], t_eval[-1]), np.concatenate([psi0, dpsi0]),
@@ -403,7 +412,7 @@ def zero_dynamics(p: Params, y_ref=None, y0=Y0, yf=YF) -> dict:
     N, E, A (4nm,4nm), B_z (4nm,2), eig (4nm,), X_s, X_u (4nm, ns/nu), J_s, J_u, B_s, B_u.
     """
     y_ref = (np.asarray(y0) + np.asarray(yf)) / 2 if y_ref is None else np.asarray(y_ref, float)
-    nm, nq = p.n_modes, 2 * p.n_modes
+    nq = 2 * p.n_modes
     Mr = mass_matrix(p, rigid_psi(p, y_ref))
     C, K = damping_matrix(p)[5:, 5:], stiffness_matrix(p)[5:, 5:]
     g = output_matrix(p)[:, 5:]                      # rows (g1, 0), (0, g2)
@@ -471,6 +480,8 @@ def inverse_modes_quadrature(zd: dict, t, tf: float, c, epsabs=1e-14):
     nq = zd["A"].shape[0] // 2
 
     def part(J, Bm, a, b, sign):
+        if J.shape[0] == 0:
+            return np.zeros((len(s), 0))
         lam, V = np.linalg.eig(tf * J)
         W = np.linalg.solve(V, Bm / tf) @ Ci.T                 # (m, nh)
 
@@ -504,6 +515,8 @@ def inverse_modes_closed_form(zd: dict, t, tf: float, c):
     def qtilde(J, Bm, ss, stable):
         Jf, Bf = tf * J, Bm / tf
         m = Jf.shape[0]
+        if m == 0:
+            return np.zeros((len(ss), 0))
         E = linalg.expm((ss if stable else ss - 1.0)[:, None, None] * Jf)     # (nt, m, m)
         out = np.zeros((len(ss), m))
         for wi, C in zip(w, Ci):
@@ -519,8 +532,10 @@ def inverse_modes_closed_form(zd: dict, t, tf: float, c):
     pre, post = s < 0, s > 1
     q1[pre] = 0.0
     q2[post] = 0.0
-    q2[pre] = np.einsum("tij,tj->ti", linalg.expm(s[pre, None, None] * tf * zd["J_u"]), q2[pre])
-    q1[post] = np.einsum("tij,tj->ti", linalg.expm((s[post] - 1)[:, None, None] * tf * zd["J_s"]), q1[post])
+    if q2.shape[1] and pre.any():
+        q2[pre] = np.einsum("tij,tj->ti", linalg.expm(s[pre, None, None] * tf * zd["J_u"]), q2[pre])
+    if q1.shape[1] and post.any():
+        q1[post] = np.einsum("tij,tj->ti", linalg.expm((s[post] - 1)[:, None, None] * tf * zd["J_s"]), q1[post])
     qbar = q1 @ zd["X_s"].T + q2 @ zd["X_u"].T
     ddy = trajectory(t, tf, c, zd["y0"], zd["yf"])[2]
     dqbar = qbar @ zd["A"].T + ddy @ zd["B_z"].T
@@ -561,10 +576,9 @@ def stable_inverse(p: Params, t, tf: float, c, zd: dict | None = None, method="q
 
 def horizon(zd: dict, tf: float, tol: float = 1e-6):
     """(t_start, t_end): pre/post tails cut where the slowest tail mode decays to tol."""
-    lam = zd["eig"]
-    T_pre = np.log(1 / tol) / lam[lam.real > 0].real.min()
-    T_post = np.log(1 / tol) / (-lam[lam.real < 0].real).min()
-    return -T_pre, tf + T_post
+    lam, k = zd["eig"], np.log(1 / tol)
+    un, st = lam.real[lam.real > 0], -lam.real[lam.real < 0]
+    return (-k / un.min() if un.size else 0.0), tf + (k / st.min() if st.size else 0.0)
 
 
 def l2_norms(p: Params, tf: float, c, zd=None, torque="nonlinear", method="closed",
@@ -619,7 +633,8 @@ if __name__ == "__main__":
     print("stable/unstable:", zd["X_s"].shape[1], zd["X_u"].shape[1])
     print("station final (x0, y0), CoM fixed, th0 = 0:", station_final_position(p))
     print("station final (x0, y0, th0), momentum, straight line in y:", station_final_pose_momentum(p))
-    print("station final th0, linearized:", -np.linalg.solve(zd["M_v1"], zd["M_y1"] @ (YF - Y0)))
+    print("station final v = (x0, y0, th0), linearized at midpoint:",
+          -np.linalg.solve(zd["M_v1"], zd["M_y1"] @ (YF - Y0)))
     a, b = horizon(zd, TF_PAPER)
     tt = np.linspace(a, b, 20001)
     r = stable_inverse(p, tt, TF_PAPER, CYCLOID, zd, method="closed", torque="nonlinear")

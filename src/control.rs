@@ -17,7 +17,11 @@ pub struct Table {
 impl Table {
     pub fn new(what: &str, t: Vec<f64>, values: Vec<f64>, width: usize) -> Result<Self> {
         if t.is_empty() {
-            return Err(Error::shape(format!("{what} times"), "(n,) with n >= 1", "(0,)"));
+            return Err(Error::shape(
+                format!("{what} times"),
+                "(n,) with n >= 1",
+                "(0,)",
+            ));
         }
         if values.len() != t.len() * width {
             return Err(Error::shape(
@@ -29,7 +33,11 @@ impl Table {
         check_finite(&format!("{what} times"), &t)?;
         check_finite(&format!("{what} values"), &values)?;
         if let Some(i) = t.windows(2).position(|w| w[1] <= w[0]) {
-            return Err(Error::invalid(format!("{what} times"), "strictly increasing", format!("t[{}] = {} after {}", i + 1, t[i + 1], t[i])));
+            return Err(Error::invalid(
+                format!("{what} times"),
+                "strictly increasing",
+                format!("t[{}] = {} after {}", i + 1, t[i + 1], t[i]),
+            ));
         }
         Ok(Table { t, values, width })
     }
@@ -70,14 +78,23 @@ pub enum Controller {
     Feedforward(Table),
     /// `u_k = kp_k (theta_ref,k(t) - theta_k) + kd_k (dtheta_ref,k(t) - dtheta_k)`,
     /// the reference tabulated as 4 columns (theta_ref, dtheta_ref).
-    JointPd { kp: [f64; 2], kd: [f64; 2], reference: Table },
+    JointPd {
+        kp: [f64; 2],
+        kd: [f64; 2],
+        reference: Table,
+    },
     /// The sum of several laws.
     Sum(Vec<Controller>),
 }
 
 impl Controller {
     pub fn feedforward(t: Vec<f64>, u: Vec<f64>) -> Result<Self> {
-        Ok(Controller::Feedforward(Table::new("feed-forward torque", t, u, 2)?))
+        Ok(Controller::Feedforward(Table::new(
+            "feed-forward torque",
+            t,
+            u,
+            2,
+        )?))
     }
 
     /// `reference` row-major (n, 4): theta_1, theta_2, dtheta_1, dtheta_2.
@@ -128,7 +145,13 @@ mod tests {
 
     #[test]
     fn tables_interpolate_and_hold() {
-        let tab = Table::new("x", vec![0.0, 1.0, 3.0], vec![0.0, 10.0, 2.0, 20.0, 6.0, 0.0], 2).unwrap();
+        let tab = Table::new(
+            "x",
+            vec![0.0, 1.0, 3.0],
+            vec![0.0, 10.0, 2.0, 20.0, 6.0, 0.0],
+            2,
+        )
+        .unwrap();
         let mut o = [0.0; 2];
         tab.eval(0.5, &mut o);
         assert_eq!(o, [1.0, 15.0]);
@@ -146,7 +169,13 @@ mod tests {
     #[test]
     fn pd_plus_feedforward_adds_up() {
         let ff = Controller::feedforward(vec![0.0, 1.0], vec![1.0, 2.0, 1.0, 2.0]).unwrap();
-        let pd = Controller::joint_pd([10.0, 20.0], [1.0, 2.0], vec![0.0], vec![1.0, 1.0, 0.0, 0.0]).unwrap();
+        let pd = Controller::joint_pd(
+            [10.0, 20.0],
+            [1.0, 2.0],
+            vec![0.0],
+            vec![1.0, 1.0, 0.0, 0.0],
+        )
+        .unwrap();
         let u = Controller::Sum(vec![ff, pd]).torque(0.5, [0.5, 0.0], [0.1, -0.1]);
         assert!((u[0] - (1.0 + 5.0 - 0.1)).abs() < 1e-14);
         assert!((u[1] - (2.0 + 20.0 + 0.2)).abs() < 1e-14);

@@ -99,7 +99,11 @@ impl Robot {
         let mut gram = [DMatrix::zeros(n + 2, n + 2), DMatrix::zeros(n + 2, n + 2)];
         let mut moment = [DVector::zeros(n + 2), DVector::zeros(n + 2)];
         for k in 0..2 {
-            let (rho, l, me) = (params.link_density[k], params.link_length[k], params.tip_mass[k]);
+            let (rho, l, me) = (
+                params.link_density[k],
+                params.link_length[k],
+                params.tip_mass[k],
+            );
             let m = &modes[k];
             // int rho b_a b_b dx
             let mut int_b = vec![0.0; n + 2];
@@ -149,7 +153,11 @@ impl Robot {
         let mut stiffness = DMatrix::zeros(nd, nd);
         let mut beam_frequencies = Vec::with_capacity(2 * n);
         for k in 0..2 {
-            let (rho, l, ei) = (params.link_density[k], params.link_length[k], params.link_EI[k]);
+            let (rho, l, ei) = (
+                params.link_density[k],
+                params.link_length[k],
+                params.link_EI[k],
+            );
             for j in 0..n {
                 let idx = 5 + k * n + j;
                 let kjj = ei * modes[k].beta[j].powi(4) * l; // EI b^4 l = EI int phi''^2
@@ -228,7 +236,11 @@ impl Robot {
 
     /// Root angle `a_k = c_k . psi` of link k.
     fn root_angle(&self, k: usize, psi: &[f64]) -> f64 {
-        self.root_angle_gradient[k].iter().zip(psi).map(|(c, p)| c * p).sum()
+        self.root_angle_gradient[k]
+            .iter()
+            .zip(psi)
+            .map(|(c, p)| c * p)
+            .sum()
     }
 
     fn check_state(&self, psi: &[f64], dpsi: Option<&[f64]>) -> Result<()> {
@@ -384,7 +396,12 @@ impl Robot {
 
     /// `M(psi) psi'' + H(psi, psi') + C psi' + K psi`: the generalized forces
     /// the accelerations `ddpsi` need (the left-hand side of (1)).
-    pub fn inverse_dynamics(&self, psi: &[f64], dpsi: &[f64], ddpsi: &[f64]) -> Result<DVector<f64>> {
+    pub fn inverse_dynamics(
+        &self,
+        psi: &[f64],
+        dpsi: &[f64],
+        ddpsi: &[f64],
+    ) -> Result<DVector<f64>> {
         self.check_state(psi, Some(dpsi))?;
         check_len("ddpsi", ddpsi, self.n_dof)?;
         check_finite("ddpsi", ddpsi)?;
@@ -514,20 +531,27 @@ impl Robot {
         let Mrr = M.view((0, 0), (5, 5)).into_owned();
         let Mrq = M.view((0, 5), (5, nq)).into_owned();
         let Mqq = M.view((5, 5), (nq, nq)).into_owned();
-        let chol_r = Mrr.cholesky().ok_or_else(|| Error::Singular { what: "rigid block of M".into() })?;
+        let chol_r = Mrr.cholesky().ok_or_else(|| Error::Singular {
+            what: "rigid block of M".into(),
+        })?;
         let S = &Mqq - Mrq.transpose() * chol_r.solve(&Mrq);
         let L = S
             .cholesky()
-            .ok_or_else(|| Error::Singular { what: "condensed elastic mass matrix".into() })?
+            .ok_or_else(|| Error::Singular {
+                what: "condensed elastic mass matrix".into(),
+            })?
             .l();
-        let Linv = L
-            .clone()
-            .try_inverse()
-            .ok_or_else(|| Error::Singular { what: "condensed elastic mass matrix".into() })?;
+        let Linv = L.clone().try_inverse().ok_or_else(|| Error::Singular {
+            what: "condensed elastic mass matrix".into(),
+        })?;
         let Kq = self.stiffness.view((5, 5), (nq, nq)).into_owned();
         let A = &Linv * Kq * Linv.transpose();
         let A = (&A + A.transpose()) * 0.5;
-        let mut w: Vec<f64> = A.symmetric_eigenvalues().iter().map(|l| l.max(0.0).sqrt()).collect();
+        let mut w: Vec<f64> = A
+            .symmetric_eigenvalues()
+            .iter()
+            .map(|l| l.max(0.0).sqrt())
+            .collect();
         w.sort_by(|a, b| a.total_cmp(b));
         Ok(w)
     }

@@ -44,7 +44,11 @@ pub enum Error {
 pub type Result<T> = std::result::Result<T, Error>;
 
 impl Error {
-    pub fn invalid(what: impl Into<String>, expected: impl Into<String>, found: impl ToString) -> Self {
+    pub fn invalid(
+        what: impl Into<String>,
+        expected: impl Into<String>,
+        found: impl ToString,
+    ) -> Self {
         Error::InvalidParameter {
             what: what.into(),
             expected: expected.into(),
@@ -52,7 +56,11 @@ impl Error {
         }
     }
 
-    pub fn shape(what: impl Into<String>, expected: impl Into<String>, found: impl Into<String>) -> Self {
+    pub fn shape(
+        what: impl Into<String>,
+        expected: impl Into<String>,
+        found: impl Into<String>,
+    ) -> Self {
         Error::DimensionMismatch {
             what: what.into(),
             expected: expected.into(),
@@ -64,7 +72,11 @@ impl Error {
 /// Check that a slice has length `n`.
 pub fn check_len(what: &str, x: &[f64], n: usize) -> Result<()> {
     if x.len() != n {
-        return Err(Error::shape(what, format!("({n},)"), format!("({},)", x.len())));
+        return Err(Error::shape(
+            what,
+            format!("({n},)"),
+            format!("({},)", x.len()),
+        ));
     }
     Ok(())
 }

@@ -92,7 +92,13 @@ fn check_times(t_out: &[f64]) -> Result<()> {
         return Err(Error::invalid(
             "t",
             "strictly increasing",
-            format!("t[{}] = {} after t[{}] = {}", i + 1, t_out[i + 1], i, t_out[i]),
+            format!(
+                "t[{}] = {} after t[{}] = {}",
+                i + 1,
+                t_out[i + 1],
+                i,
+                t_out[i]
+            ),
         ));
     }
     Ok(())
@@ -120,7 +126,13 @@ pub fn rk4<F: OdeRhs>(f: &mut F, t_out: &[f64], y0: &[f64], step: f64) -> Result
     let mut y = y0.to_vec();
     let mut out = Vec::with_capacity(n * t_out.len());
     out.extend_from_slice(&y);
-    let (mut k1, mut k2, mut k3, mut k4, mut tmp) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let (mut k1, mut k2, mut k3, mut k4, mut tmp) = (
+        vec![0.0; n],
+        vec![0.0; n],
+        vec![0.0; n],
+        vec![0.0; n],
+        vec![0.0; n],
+    );
     let mut stats = Stats::default();
     for w in t_out.windows(2) {
         let m = ((w[1] - w[0]) / step).ceil().max(1.0) as usize;
@@ -194,7 +206,12 @@ const D7: f64 = 69997945.0 / 29380423.0;
 /// the 4th-order dense output. The step is accepted when the weighted RMS of
 /// the embedded error estimate, with weights `atol + rtol max(|y_n|, |y_n+1|)`,
 /// is at most 1.
-pub fn dopri5<F: OdeRhs>(f: &mut F, t_out: &[f64], y0: &[f64], opt: &Rk45Options) -> Result<Solution> {
+pub fn dopri5<F: OdeRhs>(
+    f: &mut F,
+    t_out: &[f64],
+    y0: &[f64],
+    opt: &Rk45Options,
+) -> Result<Solution> {
     check_times(t_out)?;
     opt.validate()?;
     let n = f.dim();
@@ -246,7 +263,9 @@ pub fn dopri5<F: OdeRhs>(f: &mut F, t_out: &[f64], y0: &[f64], opt: &Rk45Options
         let (k3, rest) = rest.split_at_mut(1);
         let (k4, rest) = rest.split_at_mut(1);
         let (k5, k6) = rest.split_at_mut(1);
-        let (k0, k1, k2, k3, k4, k5, k6) = (&k0[0], &mut k1[0], &mut k2[0], &mut k3[0], &mut k4[0], &mut k5[0], &mut k6[0]);
+        let (k0, k1, k2, k3, k4, k5, k6) = (
+            &k0[0], &mut k1[0], &mut k2[0], &mut k3[0], &mut k4[0], &mut k5[0], &mut k6[0],
+        );
         f.rhs(t + C2 * h, &ys, k1)?;
         for i in 0..n {
             ys[i] = y[i] + h * (A31 * k0[i] + A32 * k1[i]);
@@ -261,18 +280,21 @@ pub fn dopri5<F: OdeRhs>(f: &mut F, t_out: &[f64], y0: &[f64], opt: &Rk45Options
         }
         f.rhs(t + C5 * h, &ys, k4)?;
         for i in 0..n {
-            ys[i] = y[i] + h * (A61 * k0[i] + A62 * k1[i] + A63 * k2[i] + A64 * k3[i] + A65 * k4[i]);
+            ys[i] =
+                y[i] + h * (A61 * k0[i] + A62 * k1[i] + A63 * k2[i] + A64 * k3[i] + A65 * k4[i]);
         }
         let t_new = if last { t_end } else { t + h };
         f.rhs(t_new, &ys, k5)?;
         for i in 0..n {
-            y1[i] = y[i] + h * (A71 * k0[i] + A73 * k2[i] + A74 * k3[i] + A75 * k4[i] + A76 * k5[i]);
+            y1[i] =
+                y[i] + h * (A71 * k0[i] + A73 * k2[i] + A74 * k3[i] + A75 * k4[i] + A76 * k5[i]);
         }
         f.rhs(t_new, &y1, k6)?;
         stats.evaluations += 6;
         let mut err = 0.0;
         for i in 0..n {
-            let e = h * (E1 * k0[i] + E3 * k2[i] + E4 * k3[i] + E5 * k4[i] + E6 * k5[i] + E7 * k6[i]);
+            let e =
+                h * (E1 * k0[i] + E3 * k2[i] + E4 * k3[i] + E5 * k4[i] + E6 * k5[i] + E7 * k6[i]);
             let sc = opt.atol + opt.rtol * y[i].abs().max(y1[i].abs());
             err += (e / sc) * (e / sc);
         }
@@ -298,13 +320,17 @@ pub fn dopri5<F: OdeRhs>(f: &mut F, t_out: &[f64], y0: &[f64], opt: &Rk45Options
                 rc[1][i] = dy;
                 rc[2][i] = bspl;
                 rc[3][i] = dy - h * k6[i] - bspl;
-                rc[4][i] = h * (D1 * k0[i] + D3 * k2[i] + D4 * k3[i] + D5 * k4[i] + D6 * k5[i] + D7 * k6[i]);
+                rc[4][i] = h
+                    * (D1 * k0[i] + D3 * k2[i] + D4 * k3[i] + D5 * k4[i] + D6 * k5[i] + D7 * k6[i]);
             }
             while next_out < t_out.len() && (t_out[next_out] <= t_new || last) {
                 let th = ((t_out[next_out] - t) / h).clamp(0.0, 1.0);
                 let th1 = 1.0 - th;
                 for i in 0..n {
-                    out.push(rc[0][i] + th * (rc[1][i] + th1 * (rc[2][i] + th * (rc[3][i] + th1 * rc[4][i]))));
+                    out.push(
+                        rc[0][i]
+                            + th * (rc[1][i] + th1 * (rc[2][i] + th * (rc[3][i] + th1 * rc[4][i]))),
+                    );
                 }
                 next_out += 1;
             }
@@ -330,12 +356,31 @@ pub fn dopri5<F: OdeRhs>(f: &mut F, t_out: &[f64], y0: &[f64], opt: &Rk45Options
 }
 
 /// Hairer's starting-step heuristic (`hinit` of dopri5).
-fn initial_step<F: OdeRhs>(f: &mut F, t: f64, y: &[f64], f0: &[f64], opt: &Rk45Options, span: f64, stats: &mut Stats) -> Result<f64> {
+fn initial_step<F: OdeRhs>(
+    f: &mut F,
+    t: f64,
+    y: &[f64],
+    f0: &[f64],
+    opt: &Rk45Options,
+    span: f64,
+    stats: &mut Stats,
+) -> Result<f64> {
     let n = y.len();
     let sc: Vec<f64> = y.iter().map(|v| opt.atol + opt.rtol * v.abs()).collect();
-    let rms = |v: &[f64]| (v.iter().zip(&sc).map(|(a, s)| (a / s) * (a / s)).sum::<f64>() / n as f64).sqrt();
+    let rms = |v: &[f64]| {
+        (v.iter()
+            .zip(&sc)
+            .map(|(a, s)| (a / s) * (a / s))
+            .sum::<f64>()
+            / n as f64)
+            .sqrt()
+    };
     let (d0, d1) = (rms(y), rms(f0));
-    let mut h0 = if d0 < 1e-10 || d1 < 1e-10 { 1e-6 } else { 0.01 * d0 / d1 };
+    let mut h0 = if d0 < 1e-10 || d1 < 1e-10 {
+        1e-6
+    } else {
+        0.01 * d0 / d1
+    };
     h0 = h0.min(opt.max_step).min(span);
     let y1: Vec<f64> = y.iter().zip(f0).map(|(y, f)| y + h0 * f).collect();
     let mut f1 = vec![0.0; n];
@@ -393,7 +438,10 @@ mod tests {
         };
         let (e1, e2, e3) = (err(0.1), err(0.05), err(0.025));
         let (r1, r2) = (e1 / e2, e2 / e3);
-        assert!((14.0..18.5).contains(&r1) && (14.0..18.5).contains(&r2), "ratios {r1} {r2}");
+        assert!(
+            (14.0..18.5).contains(&r1) && (14.0..18.5).contains(&r2),
+            "ratios {r1} {r2}"
+        );
     }
 
     #[test]
@@ -401,7 +449,11 @@ mod tests {
         let w = 2.0;
         let t: Vec<f64> = (0..=200).map(|i| i as f64 * 0.05).collect();
         for &rtol in &[1e-6, 1e-9] {
-            let opt = Rk45Options { rtol, atol: rtol * 1e-2, ..Default::default() };
+            let opt = Rk45Options {
+                rtol,
+                atol: rtol * 1e-2,
+                ..Default::default()
+            };
             let s = dopri5(&mut Oscillator { w }, &t, &[1.0, 0.0], &opt).unwrap();
             let maxerr = t
                 .iter()
@@ -413,15 +465,36 @@ mod tests {
             assert!(maxerr > 1e-3 * rtol, "suspiciously exact: {maxerr}");
         }
         // Tightening the tolerance costs more steps.
-        let loose = dopri5(&mut Riccati, &[0.0, 5.0], &[1.0], &Rk45Options { rtol: 1e-5, ..Default::default() }).unwrap();
-        let tight = dopri5(&mut Riccati, &[0.0, 5.0], &[1.0], &Rk45Options { rtol: 1e-10, ..Default::default() }).unwrap();
+        let loose = dopri5(
+            &mut Riccati,
+            &[0.0, 5.0],
+            &[1.0],
+            &Rk45Options {
+                rtol: 1e-5,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let tight = dopri5(
+            &mut Riccati,
+            &[0.0, 5.0],
+            &[1.0],
+            &Rk45Options {
+                rtol: 1e-10,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         assert!(tight.stats.steps > 3 * loose.stats.steps);
         assert!((tight.y[1] - 1.0 / 26.0).abs() < 1e-10);
     }
 
     #[test]
     fn dopri5_respects_max_step_and_reports_bad_times() {
-        let opt = Rk45Options { max_step: 0.01, ..Default::default() };
+        let opt = Rk45Options {
+            max_step: 0.01,
+            ..Default::default()
+        };
         let s = dopri5(&mut Riccati, &[0.0, 1.0], &[1.0], &opt).unwrap();
         assert!(s.stats.steps >= 100);
         assert!(dopri5(&mut Riccati, &[0.0, 1.0, 0.5], &[1.0], &opt).is_err());

@@ -11,9 +11,12 @@ pub mod control;
 pub mod dynamics;
 pub mod error;
 pub mod integrate;
+pub mod inversion;
 pub mod modes;
 pub mod params;
 pub mod simulate;
+pub mod trajectory;
+pub mod zero_dynamics;
 
 #[cfg(feature = "python")]
 mod python;

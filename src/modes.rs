@@ -232,19 +232,33 @@ mod tests {
             let (b, s) = (m.beta[j], m.s[j]);
             let z = b * 5.0;
             let closed = (z.sinh() - z.sin() - s * (z.cosh() + z.cos()) + 2.0 * s) / b;
-            assert!((m.int_phi[j] - closed).abs() < 1e-12, "{j}: {} vs {closed}", m.int_phi[j]);
+            assert!(
+                (m.int_phi[j] - closed).abs() < 1e-12,
+                "{j}: {} vs {closed}",
+                m.int_phi[j]
+            );
             let n = 20000;
             let h = 5.0 / n as f64;
             let simpson: f64 = (0..=n)
                 .map(|k| {
                     let x = k as f64 * h;
-                    let w = if k == 0 || k == n { 1.0 } else if k % 2 == 1 { 4.0 } else { 2.0 };
+                    let w = if k == 0 || k == n {
+                        1.0
+                    } else if k % 2 == 1 {
+                        4.0
+                    } else {
+                        2.0
+                    };
                     w * x * m.phi(j, x)
                 })
                 .sum::<f64>()
                 * h
                 / 3.0;
-            assert!((m.int_x_phi[j] - simpson).abs() < 1e-11, "{j}: {} vs {simpson}", m.int_x_phi[j]);
+            assert!(
+                (m.int_x_phi[j] - simpson).abs() < 1e-11,
+                "{j}: {} vs {simpson}",
+                m.int_x_phi[j]
+            );
         }
     }
 
@@ -253,7 +267,11 @@ mod tests {
         let (x, w) = gauss_legendre(8);
         for deg in 0..16 {
             let got: f64 = x.iter().zip(&w).map(|(x, w)| w * x.powi(deg)).sum();
-            let want = if deg % 2 == 0 { 2.0 / (deg as f64 + 1.0) } else { 0.0 };
+            let want = if deg % 2 == 0 {
+                2.0 / (deg as f64 + 1.0)
+            } else {
+                0.0
+            };
             assert!((got - want).abs() < 1e-14, "deg {deg}");
         }
     }

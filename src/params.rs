@@ -17,7 +17,11 @@ impl RootConvention {
         match s {
             "chord" => Ok(RootConvention::Chord),
             "tangent" => Ok(RootConvention::Tangent),
-            other => Err(Error::invalid("root_convention", "\"chord\" or \"tangent\"", format!("{other:?}"))),
+            other => Err(Error::invalid(
+                "root_convention",
+                "\"chord\" or \"tangent\"",
+                format!("{other:?}"),
+            )),
         }
     }
 
@@ -101,13 +105,21 @@ impl RobotParams {
             non_negative(&format!("tip_mass[{k}]"), self.tip_mass[k])?;
             non_negative(&format!("hub_inertia[{k}]"), self.hub_inertia[k])?;
             if !self.mount_offset[k].is_finite() {
-                return Err(Error::invalid(format!("mount_offset[{k}]"), "finite", self.mount_offset[k]));
+                return Err(Error::invalid(
+                    format!("mount_offset[{k}]"),
+                    "finite",
+                    self.mount_offset[k],
+                ));
             }
         }
         positive("station_mass", self.station_mass)?;
         positive("station_inertia", self.station_inertia)?;
         if !(1..=MAX_MODES).contains(&self.n_modes) {
-            return Err(Error::invalid("n_modes", format!("an integer in 1..={MAX_MODES}"), self.n_modes));
+            return Err(Error::invalid(
+                "n_modes",
+                format!("an integer in 1..={MAX_MODES}"),
+                self.n_modes,
+            ));
         }
         non_negative("zeta", self.zeta)?;
         Ok(())

@@ -60,14 +60,23 @@ impl OdeRhs for Rhs<'_> {
         let nd = self.robot.n_dof();
         let (psi, dpsi) = y.split_at(nd);
         if psi.iter().chain(dpsi).any(|v| !v.is_finite()) {
-            return Err(Error::Integration { t, detail: "the state became non-finite".into() });
+            return Err(Error::Integration {
+                t,
+                detail: "the state became non-finite".into(),
+            });
         }
         let u = self.torque(t, psi, dpsi);
         let dd = match &self.linear {
-            None => self.robot.accelerations(psi, dpsi, &u).map_err(|e| match e {
-                Error::Singular { what } => Error::Integration { t, detail: format!("{what} became singular") },
-                other => other,
-            })?,
+            None => self
+                .robot
+                .accelerations(psi, dpsi, &u)
+                .map_err(|e| match e {
+                    Error::Singular { what } => Error::Integration {
+                        t,
+                        detail: format!("{what} became singular"),
+                    },
+                    other => other,
+                })?,
             Some(chol) => {
                 let r = self.robot.input_matrix() * DVector::from_column_slice(&u)
                     - self.robot.damping_matrix() * col(dpsi)
@@ -100,10 +109,16 @@ pub fn simulate(
         Model::Nonlinear => None,
         Model::Linear { psi_ref } => {
             let M: DMatrix<f64> = robot.mass_matrix(psi_ref)?;
-            Some(M.cholesky().ok_or_else(|| Error::Singular { what: "M(psi_ref)".into() })?)
+            Some(M.cholesky().ok_or_else(|| Error::Singular {
+                what: "M(psi_ref)".into(),
+            })?)
         }
     };
-    let mut rhs = Rhs { robot, controller, linear };
+    let mut rhs = Rhs {
+        robot,
+        controller,
+        linear,
+    };
     let mut y0 = psi0.to_vec();
     y0.extend_from_slice(dpsi0);
     let sol = match method {
