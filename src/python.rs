@@ -1,1 +1,476 @@
+//! The pyo3 boundary: numpy arrays in and out, errors mapped to the exception
+//! classes of `flexspace_rs.errors`, the GIL released around long work.
+//! No physics lives here.
+#![allow(non_snake_case)]
 
+use nalgebra::DMatrix;
+use numpy::ndarray::{Array1, Array2, Array3};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::control::Controller;
+use crate::dynamics::Robot;
+use crate::error::Error;
+use crate::integrate::Rk45Options;
+use crate::inversion::{StableInverse, TorqueModel};
+use crate::params::{RobotParams, RootConvention};
+use crate::simulate::{simulate, Method, Model};
+use crate::trajectory::Harmonic;
+use crate::zero_dynamics::ZeroDynamics;
+
+/// Map a core error to its Python class in `flexspace_rs.errors`.
+fn to_py(py: Python<'_>, e: Error) -> PyErr {
+    let class = match &e {
+        Error::InvalidParameter { .. } | Error::DimensionMismatch { .. } | Error::NotFinite { .. } => "InvalidParameterError",
+        Error::NotHyperbolic { .. } => "NotHyperbolicError",
+        Error::Singular { .. } => "SingularMatrixError",
+        Error::NoConvergence { .. } => "ConvergenceError",
+        Error::Integration { .. } => "IntegrationError",
+    };
+    let msg = e.to_string();
+    match py.import("flexspace_rs.errors").and_then(|m| m.getattr(class)).and_then(|c| c.call1((msg.clone(),))) {
+        Ok(obj) => PyErr::from_value(obj),
+        Err(_) => PyValueError::new_err(msg),
+    }
+}
+
+trait IntoPy<T> {
+    fn py_err(self, py: Python<'_>) -> PyResult<T>;
+}
+
+impl<T> IntoPy<T> for Result<T, Error> {
+    fn py_err(self, py: Python<'_>) -> PyResult<T> {
+        self.map_err(|e| to_py(py, e))
+    }
+}
+
+/// A float64 array of exactly `shape` (-1 for any length), as a flat row-major vector.
+fn array(py: Python<'_>, what: &str, a: &PyReadonlyArrayDyn<'_, f64>, shape: &[isize]) -> PyResult<Vec<f64>> {
+    let got = a.shape();
+    let fits = got.len() == shape.len() && got.iter().zip(shape).all(|(&g, &s)| s < 0 || g == s as usize);
+    if !fits {
+        let want: Vec<String> = shape.iter().map(|&s| if s < 0 { "n".to_string() } else { s.to_string() }).collect();
+        let found: Vec<String> = got.iter().map(|g| g.to_string()).collect();
+        return Err(to_py(
+            py,
+            Error::shape(what, format!("({},)", want.join(", ")).replace(",)", ")").replace("(n)", "(n,)"), format!("({})", found.join(", "))),
+        ));
+    }
+    let v: Vec<f64> = a.as_array().iter().copied().collect();
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(to_py(py, Error::NotFinite { what: format!("{what} (flat index {i})"), found: format!("{}", v[i]) }));
+    }
+    Ok(v)
+}
+
+fn vec1<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
+    Array1::from_vec(v).into_pyarray(py)
+}
+
+fn vec2<'py>(py: Python<'py>, v: Vec<f64>, cols: usize) -> Bound<'py, PyArray2<f64>> {
+    let rows = if cols == 0 { 0 } else { v.len() / cols };
+    Array2::from_shape_vec((rows, cols), v).expect("row-major buffer of whole rows").into_pyarray(py)
+}
+
+fn vec3<'py>(py: Python<'py>, v: Vec<f64>, mid: usize, last: usize) -> Bound<'py, PyArray3<f64>> {
+    let rows = if mid * last == 0 { 0 } else { v.len() / (mid * last) };
+    Array3::from_shape_vec((rows, mid, last), v).expect("row-major buffer of whole blocks").into_pyarray(py)
+}
+
+fn mat<'py>(py: Python<'py>, m: &DMatrix<f64>) -> Bound<'py, PyArray2<f64>> {
+    let mut v = Vec::with_capacity(m.len());
+    for r in 0..m.nrows() {
+        for c in 0..m.ncols() {
+            v.push(m[(r, c)]);
+        }
+    }
+    vec2(py, v, m.ncols())
+}
+
+fn pair(py: Python<'_>, what: &str, v: Vec<f64>) -> PyResult<[f64; 2]> {
+    if v.len() != 2 {
+        return Err(to_py(py, Error::shape(what, "(2,)", format!("({},)", v.len()))));
+    }
+    Ok([v[0], v[1]])
+}
+
+/// The robot's dynamics (Rust core). Build it from `flexspace_rs.Robot`.
+#[pyclass(name = "Robot", module = "flexspace_rs._core", frozen)]
+pub struct PyRobot {
+    inner: Robot,
+}
+
+#[pymethods]
+impl PyRobot {
+    #[new]
+    #[pyo3(signature = (link_length, link_density, link_EI, tip_mass, hub_inertia, station_mass, station_inertia, mount_offset, n_modes, zeta, root_convention))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        link_length: [f64; 2],
+        link_density: [f64; 2],
+        link_EI: [f64; 2],
+        tip_mass: [f64; 2],
+        hub_inertia: [f64; 2],
+        station_mass: f64,
+        station_inertia: f64,
+        mount_offset: [f64; 2],
+        n_modes: i64,
+        zeta: f64,
+        root_convention: &str,
+    ) -> PyResult<Self> {
+        if !(1..=6).contains(&n_modes) {
+            return Err(to_py(py, Error::invalid("n_modes", "an integer in 1..=6", n_modes)));
+        }
+        let params = RobotParams {
+            link_length,
+            link_density,
+            link_EI,
+            tip_mass,
+            hub_inertia,
+            station_mass,
+            station_inertia,
+            mount_offset,
+            n_modes: n_modes as usize,
+            zeta,
+            root_convention: RootConvention::parse(root_convention).py_err(py)?,
+        };
+        Ok(PyRobot { inner: Robot::new(params).py_err(py)? })
+    }
+
+    #[getter]
+    fn n_dof(&self) -> usize {
+        self.inner.n_dof()
+    }
+
+    fn mass_matrix<'py>(&self, py: Python<'py>, psi: PyReadonlyArrayDyn<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let nd = self.inner.n_dof() as isize;
+        let psi = array(py, "psi", &psi, &[nd])?;
+        Ok(mat(py, &self.inner.mass_matrix(&psi).py_err(py)?))
+    }
+
+    fn bias_forces<'py>(&self, py: Python<'py>, psi: PyReadonlyArrayDyn<'py, f64>, dpsi: PyReadonlyArrayDyn<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let nd = self.inner.n_dof() as isize;
+        let (psi, dpsi) = (array(py, "psi", &psi, &[nd])?, array(py, "dpsi", &dpsi, &[nd])?);
+        Ok(vec1(py, self.inner.bias_forces(&psi, &dpsi).py_err(py)?.as_slice().to_vec()))
+    }
+
+    fn inverse_dynamics<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+        dpsi: PyReadonlyArrayDyn<'py, f64>,
+        ddpsi: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let nd = self.inner.n_dof() as isize;
+        let psi = array(py, "psi", &psi, &[nd])?;
+        let dpsi = array(py, "dpsi", &dpsi, &[nd])?;
+        let ddpsi = array(py, "ddpsi", &ddpsi, &[nd])?;
+        Ok(vec1(py, self.inner.inverse_dynamics(&psi, &dpsi, &ddpsi).py_err(py)?.as_slice().to_vec()))
+    }
+
+    fn accelerations<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+        dpsi: PyReadonlyArrayDyn<'py, f64>,
+        u: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let nd = self.inner.n_dof() as isize;
+        let psi = array(py, "psi", &psi, &[nd])?;
+        let dpsi = array(py, "dpsi", &dpsi, &[nd])?;
+        let u = array(py, "u", &u, &[2])?;
+        Ok(vec1(py, self.inner.accelerations(&psi, &dpsi, &u).py_err(py)?.as_slice().to_vec()))
+    }
+
+    fn damping_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        mat(py, self.inner.damping_matrix())
+    }
+
+    fn stiffness_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        mat(py, self.inner.stiffness_matrix())
+    }
+
+    fn input_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        mat(py, self.inner.input_matrix())
+    }
+
+    fn output_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        mat(py, self.inner.output_matrix())
+    }
+
+    fn output<'py>(&self, py: Python<'py>, psi: PyReadonlyArrayDyn<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
+        Ok(vec1(py, self.inner.output(&psi).py_err(py)?.to_vec()))
+    }
+
+    fn kinetic_energy(&self, py: Python<'_>, psi: PyReadonlyArrayDyn<'_, f64>, dpsi: PyReadonlyArrayDyn<'_, f64>) -> PyResult<f64> {
+        let nd = self.inner.n_dof() as isize;
+        let (psi, dpsi) = (array(py, "psi", &psi, &[nd])?, array(py, "dpsi", &dpsi, &[nd])?);
+        self.inner.kinetic_energy(&psi, &dpsi).py_err(py)
+    }
+
+    fn potential_energy(&self, py: Python<'_>, psi: PyReadonlyArrayDyn<'_, f64>) -> PyResult<f64> {
+        let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
+        self.inner.potential_energy(&psi).py_err(py)
+    }
+
+    fn linear_momentum<'py>(&self, py: Python<'py>, psi: PyReadonlyArrayDyn<'py, f64>, dpsi: PyReadonlyArrayDyn<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let nd = self.inner.n_dof() as isize;
+        let (psi, dpsi) = (array(py, "psi", &psi, &[nd])?, array(py, "dpsi", &dpsi, &[nd])?);
+        Ok(vec1(py, self.inner.linear_momentum(&psi, &dpsi).py_err(py)?.to_vec()))
+    }
+
+    fn angular_momentum(&self, py: Python<'_>, psi: PyReadonlyArrayDyn<'_, f64>, dpsi: PyReadonlyArrayDyn<'_, f64>) -> PyResult<f64> {
+        let nd = self.inner.n_dof() as isize;
+        let (psi, dpsi) = (array(py, "psi", &psi, &[nd])?, array(py, "dpsi", &dpsi, &[nd])?);
+        self.inner.angular_momentum(&psi, &dpsi).py_err(py)
+    }
+
+    fn center_of_mass<'py>(&self, py: Python<'py>, psi: PyReadonlyArrayDyn<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
+        Ok(vec1(py, self.inner.center_of_mass(&psi).py_err(py)?.to_vec()))
+    }
+
+    fn free_vibration_frequencies<'py>(&self, py: Python<'py>, psi: PyReadonlyArrayDyn<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
+        Ok(vec1(py, self.inner.free_vibration_frequencies(&psi).py_err(py)?))
+    }
+
+    fn beam_frequencies<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        vec1(py, self.inner.beam_frequencies().to_vec())
+    }
+
+    /// `parts`: a list of `("feedforward", t, u)` and `("pd", kp, kd, t, ref)` tuples.
+    #[pyo3(signature = (t, psi0, dpsi0, parts, method, rtol, atol, max_step, linear_psi_ref=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn simulate<'py>(
+        &self,
+        py: Python<'py>,
+        t: PyReadonlyArrayDyn<'py, f64>,
+        psi0: PyReadonlyArrayDyn<'py, f64>,
+        dpsi0: PyReadonlyArrayDyn<'py, f64>,
+        parts: Vec<Bound<'py, PyAny>>,
+        method: &str,
+        rtol: f64,
+        atol: f64,
+        max_step: f64,
+        linear_psi_ref: Option<PyReadonlyArrayDyn<'py, f64>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let nd = self.inner.n_dof() as isize;
+        let t = array(py, "t", &t, &[-1])?;
+        let psi0 = array(py, "psi0", &psi0, &[nd])?;
+        let dpsi0 = array(py, "dpsi0", &dpsi0, &[nd])?;
+        let mut laws = Vec::new();
+        for part in parts {
+            let kind: String = part.get_item(0)?.extract()?;
+            let law = match kind.as_str() {
+                "feedforward" => {
+                    let tt: PyReadonlyArrayDyn<f64> = part.get_item(1)?.extract()?;
+                    let uu: PyReadonlyArrayDyn<f64> = part.get_item(2)?.extract()?;
+                    let tt = array(py, "feed-forward t", &tt, &[-1])?;
+                    let uu = array(py, "feed-forward u", &uu, &[tt.len() as isize, 2])?;
+                    Controller::feedforward(tt, uu).py_err(py)?
+                }
+                "pd" => {
+                    let kp: [f64; 2] = part.get_item(1)?.extract()?;
+                    let kd: [f64; 2] = part.get_item(2)?.extract()?;
+                    let tt: PyReadonlyArrayDyn<f64> = part.get_item(3)?.extract()?;
+                    let rr: PyReadonlyArrayDyn<f64> = part.get_item(4)?.extract()?;
+                    let tt = array(py, "PD reference t", &tt, &[-1])?;
+                    let rr = array(py, "PD reference", &rr, &[tt.len() as isize, 4])?;
+                    Controller::joint_pd(kp, kd, tt, rr).py_err(py)?
+                }
+                other => return Err(to_py(py, Error::invalid("controller part", "\"feedforward\" or \"pd\"", other))),
+            };
+            laws.push(law);
+        }
+        let controller = match laws.len() {
+            0 => Controller::Zero,
+            1 => laws.pop().unwrap(),
+            _ => Controller::Sum(laws),
+        };
+        let method = match method {
+            "rk45" => Method::Rk45(Rk45Options { rtol, atol, max_step, ..Default::default() }),
+            "rk4" => {
+                if !(max_step.is_finite() && max_step > 0.0) {
+                    return Err(to_py(py, Error::invalid("step", "finite and > 0 for rk4", max_step)));
+                }
+                Method::Rk4 { step: max_step }
+            }
+            other => return Err(to_py(py, Error::invalid("method", "\"rk45\" or \"rk4\"", format!("{other:?}")))),
+        };
+        let model = match linear_psi_ref {
+            None => Model::Nonlinear,
+            Some(p) => Model::Linear { psi_ref: array(py, "psi_ref", &p, &[nd])? },
+        };
+        let robot = &self.inner;
+        let sim = py.detach(|| simulate(robot, &t, &psi0, &dpsi0, &controller, &model, &method)).py_err(py)?;
+        let nd = nd as usize;
+        let d = PyDict::new(py);
+        d.set_item("t", vec1(py, sim.t))?;
+        d.set_item("psi", vec2(py, sim.psi, nd))?;
+        d.set_item("dpsi", vec2(py, sim.dpsi, nd))?;
+        d.set_item("u", vec2(py, sim.u, 2))?;
+        d.set_item("y", vec2(py, sim.y, 2))?;
+        d.set_item("steps", sim.stats.steps)?;
+        d.set_item("rejected", sim.stats.rejected)?;
+        d.set_item("evaluations", sim.stats.evaluations)?;
+        Ok(d)
+    }
+
+    fn zero_dynamics(&self, py: Python<'_>, y_ref: Vec<f64>) -> PyResult<PyZeroDynamics> {
+        let y_ref = pair(py, "y_ref", y_ref)?;
+        Ok(PyZeroDynamics { inner: ZeroDynamics::new(&self.inner, y_ref).py_err(py)? })
+    }
+
+    /// The closed-form stable inverse at times `t`; returns a dict of arrays.
+    #[pyo3(signature = (zd, y0, yf, tf, coeffs, t, torque, derivatives))]
+    #[allow(clippy::too_many_arguments)]
+    fn stable_inverse<'py>(
+        &self,
+        py: Python<'py>,
+        zd: &PyZeroDynamics,
+        y0: Vec<f64>,
+        yf: Vec<f64>,
+        tf: f64,
+        coeffs: PyReadonlyArrayDyn<'py, f64>,
+        t: PyReadonlyArrayDyn<'py, f64>,
+        torque: &str,
+        derivatives: bool,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (y0, yf) = (pair(py, "y0", y0)?, pair(py, "yf", yf)?);
+        let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
+        let t = array(py, "t", &t, &[-1])?;
+        let torque = TorqueModel::parse(torque).py_err(py)?;
+        let traj = Harmonic::new(y0, yf, tf, c.chunks_exact(2).map(|r| [r[0], r[1]]).collect()).py_err(py)?;
+        let robot = &self.inner;
+        let zd = &zd.inner;
+        let s = py
+            .detach(|| StableInverse::new(robot, zd, traj, torque).and_then(|inv| inv.evaluate(&t, derivatives)))
+            .py_err(py)?;
+        let (nq, nd, nc) = (s.n_q, s.n_dof, s.n_c);
+        let d = PyDict::new(py);
+        d.set_item("t", vec1(py, s.t))?;
+        d.set_item("y_d", vec2(py, s.y_d, 2))?;
+        d.set_item("dy_d", vec2(py, s.dy_d, 2))?;
+        d.set_item("ddy_d", vec2(py, s.ddy_d, 2))?;
+        d.set_item("q", vec2(py, s.q, nq))?;
+        d.set_item("dq", vec2(py, s.dq, nq))?;
+        d.set_item("ddq", vec2(py, s.ddq, nq))?;
+        d.set_item("v", vec2(py, s.v, 3))?;
+        d.set_item("dv", vec2(py, s.dv, 3))?;
+        d.set_item("ddv", vec2(py, s.ddv, 3))?;
+        d.set_item("theta", vec2(py, s.theta, 2))?;
+        d.set_item("psi", vec2(py, s.psi, nd))?;
+        d.set_item("dpsi", vec2(py, s.dpsi, nd))?;
+        d.set_item("ddpsi", vec2(py, s.ddpsi, nd))?;
+        d.set_item("u", vec2(py, s.u, 2))?;
+        d.set_item("horizon", (s.horizon.0, s.horizon.1))?;
+        if derivatives {
+            d.set_item("dq_dc", vec3(py, s.dq_dc, nq, nc))?;
+            d.set_item("dv_dc", vec3(py, s.dv_dc, 3, nc))?;
+            d.set_item("ddv_dc", vec3(py, s.ddv_dc, 3, nc))?;
+            d.set_item("du_dc", vec3(py, s.du_dc, 2, nc))?;
+        }
+        Ok(d)
+    }
+}
+
+/// The linearized zero dynamics at a reference configuration (MODEL.md Sec. 5).
+#[pyclass(name = "ZeroDynamics", module = "flexspace_rs._core", frozen)]
+pub struct PyZeroDynamics {
+    inner: ZeroDynamics,
+}
+
+#[pymethods]
+impl PyZeroDynamics {
+    /// A dict of every matrix of (6)-(10) as numpy arrays.
+    fn matrices<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let z = &self.inner;
+        let d = PyDict::new(py);
+        for (name, m) in [
+            ("M_ref", &z.M_ref),
+            ("M_v1", &z.M_v1),
+            ("M_q1", &z.M_q1),
+            ("M_y1", &z.M_y1),
+            ("M_v2", &z.M_v2),
+            ("M_q2", &z.M_q2),
+            ("M_q3", &z.M_q3),
+            ("M_q4", &z.M_q4),
+            ("M_y2", &z.M_y2),
+            ("T_y", &z.T_y),
+            ("G", &z.G),
+            ("N", &z.N),
+            ("E", &z.E),
+            ("A", &z.A),
+            ("B_z", &z.B_z),
+            ("X_s", &z.X_s),
+            ("X_u", &z.X_u),
+            ("J_s", &z.J_s),
+            ("J_u", &z.J_u),
+            ("B_s", &z.B_s),
+            ("B_u", &z.B_u),
+            ("S_q", &z.S_q),
+            ("S_y", &z.S_y),
+        ] {
+            d.set_item(name, mat(py, m))?;
+        }
+        Ok(d)
+    }
+
+    #[getter]
+    fn y_ref(&self) -> (f64, f64) {
+        (self.inner.y_ref[0], self.inner.y_ref[1])
+    }
+
+    #[getter]
+    fn psi_ref<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        vec1(py, self.inner.psi_ref.clone())
+    }
+
+    /// Eigenvalues of A as (re, im) rows.
+    fn eigenvalues<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        vec2(py, self.inner.eigenvalues.iter().flat_map(|z| [z.re, z.im]).collect(), 2)
+    }
+
+    fn tail_lengths(&self, decay: f64) -> (f64, f64) {
+        self.inner.tail_lengths(decay)
+    }
+}
+
+/// The harmonic trajectory (5) sampled at `t`: (y_d, dy_d, ddy_d), each (m, 2).
+#[pyfunction]
+fn trajectory_samples<'py>(
+    py: Python<'py>,
+    y0: Vec<f64>,
+    yf: Vec<f64>,
+    tf: f64,
+    coeffs: PyReadonlyArrayDyn<'py, f64>,
+    t: PyReadonlyArrayDyn<'py, f64>,
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+    let (y0, yf) = (pair(py, "y0", y0)?, pair(py, "yf", yf)?);
+    let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
+    let t = array(py, "t", &t, &[-1])?;
+    let traj = Harmonic::new(y0, yf, tf, c.chunks_exact(2).map(|r| [r[0], r[1]]).collect()).py_err(py)?;
+    let (mut y, mut dy, mut ddy) = (Vec::with_capacity(2 * t.len()), Vec::with_capacity(2 * t.len()), Vec::with_capacity(2 * t.len()));
+    for &ti in &t {
+        let s = traj.sample(ti);
+        y.extend_from_slice(&s.y);
+        dy.extend_from_slice(&s.dy);
+        ddy.extend_from_slice(&s.ddy);
+    }
+    Ok((vec2(py, y, 2), vec2(py, dy, 2), vec2(py, ddy, 2)))
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyRobot>()?;
+    m.add_class::<PyZeroDynamics>()?;
+    m.add_function(wrap_pyfunction!(trajectory_samples, m)?)?;
+    m.add("HYPERBOLIC_TOL", crate::zero_dynamics::HYPERBOLIC_TOL)?;
+    m.add("TAIL_DECAY", crate::inversion::TAIL_DECAY)?;
+    Ok(())
+}

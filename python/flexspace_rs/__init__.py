@@ -1,0 +1,43 @@
+"""flexspace_rs: optimal motion planning of flexible space robots by stable inversion.
+
+A rigid space station carries a planar arm of two flexible links. The library
+plans the fastest maneuver of the tip angles that keeps link vibration, joint
+torque and station motion within bounds, using the non-causal stable inverse of
+the non-minimum-phase zero dynamics (pre- and post-actuation).
+"""
+
+from .errors import (
+    ConvergenceError,
+    FlexspaceError,
+    InfeasibleError,
+    IntegrationError,
+    InvalidParameterError,
+    NotHyperbolicError,
+    SingularMatrixError,
+)
+from .inversion import StableInverse, ZeroDynamics, stable_inverse
+from .params import RobotParams
+from .robot import Controller, FeedforwardTorque, JointPD, Robot, Simulation
+from .trajectory import Trajectory
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ConvergenceError",
+    "Controller",
+    "FeedforwardTorque",
+    "FlexspaceError",
+    "InfeasibleError",
+    "IntegrationError",
+    "InvalidParameterError",
+    "JointPD",
+    "NotHyperbolicError",
+    "Robot",
+    "RobotParams",
+    "Simulation",
+    "SingularMatrixError",
+    "StableInverse",
+    "Trajectory",
+    "ZeroDynamics",
+    "stable_inverse",
+]

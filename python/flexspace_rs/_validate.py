@@ -1,0 +1,67 @@
+"""Argument checks shared by the public API: every message says what was
+expected and what came."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .errors import InvalidParameterError
+
+
+def as_array(name: str, x: Any, shape: tuple[int | None, ...]) -> np.ndarray:
+    """``x`` as a C-contiguous float64 array of ``shape`` (None: any length), all finite."""
+    try:
+        a = np.ascontiguousarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise InvalidParameterError(f"{name} must be convertible to a float64 array of shape {_fmt(shape)}: {e}") from None
+    if a.ndim != len(shape) or any(s is not None and g != s for g, s in zip(a.shape, shape)):
+        raise InvalidParameterError(f"{name} must have shape {_fmt(shape)}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a))[0]
+        raise InvalidParameterError(f"{name} must be finite, got {a[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
+    return a
+
+
+def _fmt(shape: tuple[int | None, ...]) -> str:
+    parts = ["n" if s is None else str(s) for s in shape]
+    return "(" + ", ".join(parts) + ("," if len(parts) == 1 else "") + ")"
+
+
+def as_float(name: str, x: Any, *, positive: bool = False, nonnegative: bool = False) -> float:
+    if isinstance(x, bool):
+        raise InvalidParameterError(f"{name} must be a real number, got {x!r}")
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{name} must be a real number, got {x!r}") from None
+    if not math.isfinite(v):
+        raise InvalidParameterError(f"{name} must be finite, got {v}")
+    if positive and not v > 0:
+        raise InvalidParameterError(f"{name} must be > 0, got {v}")
+    if nonnegative and not v >= 0:
+        raise InvalidParameterError(f"{name} must be >= 0, got {v}")
+    return v
+
+
+def as_pair(name: str, x: Any, *, positive: bool = False, nonnegative: bool = False) -> tuple[float, float]:
+    a = as_array(name, x, (2,))
+    for k in range(2):
+        as_float(f"{name}[{k}]", a[k], positive=positive, nonnegative=nonnegative)
+    return float(a[0]), float(a[1])
+
+
+def as_int(name: str, x: Any, lo: int, hi: int) -> int:
+    if isinstance(x, bool) or not isinstance(x, (int, np.integer)):
+        raise InvalidParameterError(f"{name} must be an integer in {lo}..{hi}, got {x!r}")
+    if not lo <= int(x) <= hi:
+        raise InvalidParameterError(f"{name} must be an integer in {lo}..{hi}, got {x}")
+    return int(x)
+
+
+def as_choice(name: str, x: Any, choices: tuple[str, ...]) -> str:
+    if x not in choices:
+        raise InvalidParameterError(f"{name} must be one of {', '.join(repr(c) for c in choices)}, got {x!r}")
+    return x

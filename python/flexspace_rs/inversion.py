@@ -1,0 +1,173 @@
+"""Linearized zero dynamics (MODEL.md Sec. 5) and the paper's closed-form stable
+inverse with pre- and post-actuation (Sec. 6), computed in the Rust core."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence, Union
+
+import numpy as np
+
+from . import _core
+from ._validate import as_array, as_choice, as_int, as_pair
+from .errors import InvalidParameterError
+from .trajectory import Trajectory
+
+#: Relative decay of the pre/post-actuation tails at which the horizon is cut.
+TAIL_DECAY = _core.TAIL_DECAY
+#: |Re lambda| < HYPERBOLIC_TOL * |lambda|max makes the zero dynamics non-hyperbolic.
+HYPERBOLIC_TOL = _core.HYPERBOLIC_TOL
+
+LinearizeAt = Union[str, Sequence[float]]
+
+_MATRICES = (
+    "M_ref M_v1 M_q1 M_y1 M_v2 M_q2 M_q3 M_q4 M_y2 T_y G N E A B_z X_s X_u J_s J_u B_s B_u S_q S_y"
+).split()
+
+
+class ZeroDynamics:
+    """The linearized zero dynamics at rest at tip angles ``y_ref`` [rad].
+
+    Attributes (numpy arrays): the matrices of (6)-(8) ``M_v1, M_q1, M_y1,
+    M_v2, M_q2, M_q3, M_q4, M_y2``, ``T_y``, ``G`` (theta = T_y y - G q),
+    ``N``, ``E``, ``A`` and ``B_z`` of (8), the real orthonormal invariant
+    bases ``X_s``, ``X_u`` and ``J_s``, ``J_u``, ``B_s``, ``B_u`` of (10), and
+    the station maps ``S_q``, ``S_y`` (v = S_q q + S_y (y_d - y_d(0))).
+
+    Raises:
+        NotHyperbolicError: an eigenvalue of A lies on the imaginary axis.
+    """
+
+    def __init__(self, robot: Any, y_ref: Sequence[float]) -> None:
+        from .robot import Robot
+
+        if not isinstance(robot, Robot):
+            raise InvalidParameterError(f"robot must be a flexspace_rs.Robot, got {type(robot).__name__}")
+        self.robot = robot
+        self.y_ref = as_pair("y_ref", y_ref)
+        self._core = robot._core.zero_dynamics(list(self.y_ref))
+        for name, m in self._core.matrices().items():
+            m.setflags(write=False)
+            setattr(self, name, m)
+        ev = self._core.eigenvalues()
+        self.eigenvalues = ev[:, 0] + 1j * ev[:, 1]
+        self.psi_ref = self._core.psi_ref
+
+    @property
+    def n_stable(self) -> int:
+        return int(np.sum(self.eigenvalues.real < 0))
+
+    @property
+    def n_unstable(self) -> int:
+        return int(np.sum(self.eigenvalues.real > 0))
+
+    def tail_lengths(self, decay: float = TAIL_DECAY) -> tuple[float, float]:
+        """(t_pre, t_post) [s]: where ||exp(-J_u t)|| and ||exp(J_s t)|| fall below ``decay``."""
+        if not 0 < decay < 1:
+            raise InvalidParameterError(f"decay must be in (0, 1), got {decay}")
+        return self._core.tail_lengths(float(decay))
+
+    def __repr__(self) -> str:
+        return f"ZeroDynamics(y_ref={self.y_ref}, {self.n_stable} stable / {self.n_unstable} unstable)"
+
+
+def reference_output(trajectory: Trajectory, linearize_at: LinearizeAt) -> tuple[float, float]:
+    """The tip angles at which to linearize: "midpoint" (default), "start", "end", or a pair [rad]."""
+    if isinstance(linearize_at, str):
+        choice = as_choice("linearize_at", linearize_at, ("midpoint", "start", "end"))
+        y0, yf = np.asarray(trajectory.y0), np.asarray(trajectory.yf)
+        y = {"midpoint": (y0 + yf) / 2, "start": y0, "end": yf}[choice]
+        return float(y[0]), float(y[1])
+    return as_pair("linearize_at", linearize_at)
+
+
+@dataclass(frozen=True)
+class StableInverse:
+    """The stable inverse of a trajectory, sampled at ``t``. One row per time.
+
+    Attributes:
+        t: (m,) [s], before 0 is pre-actuation, after tf post-actuation.
+        y_d, dy_d, ddy_d: (m, 2) desired tip angles and derivatives.
+        q, dq, ddq: (m, 2 n_modes) elastic coordinates q* and derivatives.
+        v, dv, ddv: (m, 3) station (x0, y0, th0) from momentum.
+        theta: (m, 2) joint angles theta* = T_y y_d - G q*.
+        psi, dpsi, ddpsi: (m, n_dof) the full coordinates.
+        u: (m, 2) the torque u* [N m].
+        horizon: (t_start, t_end) where the tails have decayed to TAIL_DECAY.
+        dq_dc, dv_dc, ddv_dc, du_dc: (m, width, 2 n) derivatives with respect
+            to the flattened coefficients (index 2 i + k for c[i, k]), or None.
+    """
+
+    t: np.ndarray
+    y_d: np.ndarray
+    dy_d: np.ndarray
+    ddy_d: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    v: np.ndarray
+    dv: np.ndarray
+    ddv: np.ndarray
+    theta: np.ndarray
+    psi: np.ndarray
+    dpsi: np.ndarray
+    ddpsi: np.ndarray
+    u: np.ndarray
+    horizon: tuple[float, float]
+    trajectory: Trajectory
+    zero_dynamics: ZeroDynamics
+    torque: str
+    dq_dc: np.ndarray | None = None
+    dv_dc: np.ndarray | None = None
+    ddv_dc: np.ndarray | None = None
+    du_dc: np.ndarray | None = None
+
+
+def default_times(zd: ZeroDynamics, tf: float, n: int = 2001) -> np.ndarray:
+    """A uniform grid over the whole horizon [-t_pre, tf + t_post]."""
+    pre, post = zd.tail_lengths()
+    return np.linspace(-pre, tf + post, n)
+
+
+def stable_inverse(
+    robot: Any,
+    trajectory: Trajectory,
+    t: Any = None,
+    linearize_at: LinearizeAt = "midpoint",
+    torque: str = "nonlinear",
+    derivatives: bool = False,
+    zero_dynamics: ZeroDynamics | None = None,
+    n_samples: int = 2001,
+) -> StableInverse:
+    """The paper's closed-form stable inverse (11)-(15) of ``trajectory``.
+
+    Args:
+        robot: a :class:`flexspace_rs.Robot`.
+        trajectory: a :class:`flexspace_rs.Trajectory`.
+        t: (m,) times [s]; default ``n_samples`` points over the whole horizon.
+        linearize_at: "midpoint", "start", "end" or tip angles (2,) [rad].
+        torque: "nonlinear" (theta rows of (1)) or "linear" (of M_ref psi'').
+        derivatives: also return the coefficient derivatives.
+        zero_dynamics: reuse a ZeroDynamics (then ``linearize_at`` is ignored).
+
+    Raises:
+        NotHyperbolicError: the zero dynamics at the reference are not hyperbolic.
+    """
+    from .robot import Robot
+
+    if not isinstance(robot, Robot):
+        raise InvalidParameterError(f"robot must be a flexspace_rs.Robot, got {type(robot).__name__}")
+    if not isinstance(trajectory, Trajectory):
+        raise InvalidParameterError(f"trajectory must be a flexspace_rs.Trajectory, got {type(trajectory).__name__}")
+    torque = as_choice("torque", torque, ("nonlinear", "linear"))
+    if zero_dynamics is None:
+        zero_dynamics = ZeroDynamics(robot, reference_output(trajectory, linearize_at))
+    elif zero_dynamics.robot is not robot:
+        raise InvalidParameterError("zero_dynamics was built for another robot")
+    if t is None:
+        t = default_times(zero_dynamics, trajectory.tf, as_int("n_samples", n_samples, 2, 10_000_000))
+    t = as_array("t", np.atleast_1d(t), (None,))
+    d = robot._core.stable_inverse(
+        zero_dynamics._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs, t, torque, bool(derivatives)
+    )
+    return StableInverse(trajectory=trajectory, zero_dynamics=zero_dynamics, torque=torque, **d)

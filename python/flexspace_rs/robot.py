@@ -1,0 +1,290 @@
+"""The robot's nonlinear dynamics (MODEL.md Secs. 1-4) and its simulation, a
+thin layer over the Rust core ``flexspace_rs._core``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+from . import _core
+from ._validate import as_array, as_choice, as_float, as_pair
+from .errors import InvalidParameterError
+from .params import RobotParams
+
+
+class Controller:
+    """A joint-torque law evaluated inside the Rust simulation. Add laws with ``+``."""
+
+    def _parts(self) -> list[tuple]:
+        raise NotImplementedError
+
+    def __add__(self, other: "Controller") -> "Controller":
+        if not isinstance(other, Controller):
+            return NotImplemented
+        return SumController(tuple(self._parts_list()) + tuple(other._parts_list()))
+
+    def _parts_list(self) -> list["Controller"]:
+        return [self]
+
+
+@dataclass(frozen=True, eq=False)
+class FeedforwardTorque(Controller):
+    """A tabulated torque, linearly interpolated, held at its end values outside ``t``.
+
+    Args:
+        t: (m,) strictly increasing times [s].
+        u: (m, 2) joint torques [N m].
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+
+    def __post_init__(self) -> None:
+        t = as_array("t", self.t, (None,))
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "u", as_array("u", self.u, (t.size, 2)))
+        _increasing("t", t)
+
+    def _parts(self) -> list[tuple]:
+        return [("feedforward", self.t, self.u)]
+
+
+@dataclass(frozen=True, eq=False)
+class JointPD(Controller):
+    """``u = kp (theta_ref(t) - theta) + kd (dtheta_ref(t) - dtheta)`` on the joint angles.
+
+    Args:
+        kp: proportional gain [N m/rad], a number or one per joint, >= 0.
+        kd: derivative gain [N m s/rad], a number or one per joint, >= 0.
+        t: (m,) times of the reference [s].
+        theta_ref: (m, 2) joint-angle reference [rad].
+        dtheta_ref: (m, 2) joint-rate reference [rad/s].
+    """
+
+    kp: Any
+    kd: Any
+    t: np.ndarray
+    theta_ref: np.ndarray
+    dtheta_ref: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "kd"):
+            v = getattr(self, name)
+            v = (v, v) if np.ndim(v) == 0 else v
+            object.__setattr__(self, name, as_pair(name, v, nonnegative=True))
+        t = as_array("t", self.t, (None,))
+        _increasing("t", t)
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "theta_ref", as_array("theta_ref", self.theta_ref, (t.size, 2)))
+        object.__setattr__(self, "dtheta_ref", as_array("dtheta_ref", self.dtheta_ref, (t.size, 2)))
+
+    def _parts(self) -> list[tuple]:
+        ref = np.hstack([self.theta_ref, self.dtheta_ref])
+        return [("pd", self.kp, self.kd, self.t, np.ascontiguousarray(ref))]
+
+
+@dataclass(frozen=True, eq=False)
+class SumController(Controller):
+    """The sum of several torque laws."""
+
+    terms: tuple[Controller, ...]
+
+    def _parts_list(self) -> list[Controller]:
+        return list(self.terms)
+
+    def _parts(self) -> list[tuple]:
+        return [p for c in self.terms for p in c._parts()]
+
+
+def _increasing(name: str, t: np.ndarray) -> None:
+    if t.size == 0:
+        raise InvalidParameterError(f"{name} must have at least one time, got an empty array")
+    if t.size > 1 and not np.all(np.diff(t) > 0):
+        i = int(np.argmin(np.diff(t) > 0))
+        raise InvalidParameterError(f"{name} must be strictly increasing, got t[{i + 1}] = {t[i + 1]} after t[{i}] = {t[i]}")
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """A sampled simulation. Arrays have one row per time.
+
+    Attributes:
+        t: (m,) [s]; psi, dpsi: (m, n_dof) [m, rad]; u: (m, 2) [N m];
+        y: (m, 2) tip angles [rad]; steps, rejected, evaluations: integrator counters.
+    """
+
+    t: np.ndarray
+    psi: np.ndarray
+    dpsi: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    steps: int
+    rejected: int
+    evaluations: int
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.psi[:, 5:]
+
+    @property
+    def v(self) -> np.ndarray:
+        return self.psi[:, :3]
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.psi[:, 3:5]
+
+
+class Robot:
+    """The flexible space robot: nonlinear dynamics (1) of MODEL.md.
+
+    ``Robot()`` is the paper's robot. All arrays are float64, SI units, radians;
+    psi = (x0, y0, th0, th1, th2, q11..q1n, q21..q2n).
+    """
+
+    def __init__(self, params: RobotParams | None = None) -> None:
+        if params is None:
+            params = RobotParams()
+        if not isinstance(params, RobotParams):
+            raise InvalidParameterError(f"params must be a RobotParams, got {type(params).__name__}")
+        self.params = params
+        self._core = _core.Robot(**params.to_dict())
+
+    def __repr__(self) -> str:
+        return f"Robot({self.params!r})"
+
+    @property
+    def n_dof(self) -> int:
+        """Number of generalized coordinates, 5 + 2 n_modes."""
+        return self._core.n_dof
+
+    def _state(self, name: str, x: Any) -> np.ndarray:
+        return as_array(name, x, (self.n_dof,))
+
+    def mass_matrix(self, psi: Any) -> np.ndarray:
+        """M(psi) of (1), (n_dof, n_dof), symmetric positive definite. psi: (n_dof,)."""
+        return self._core.mass_matrix(self._state("psi", psi))
+
+    def bias_forces(self, psi: Any, dpsi: Any) -> np.ndarray:
+        """H(psi, dpsi) of (1): centrifugal and Coriolis terms, (n_dof,)."""
+        return self._core.bias_forces(self._state("psi", psi), self._state("dpsi", dpsi))
+
+    def inverse_dynamics(self, psi: Any, dpsi: Any, ddpsi: Any) -> np.ndarray:
+        """M psi'' + H + C psi' + K psi: the generalized force that produces ddpsi, (n_dof,)."""
+        return self._core.inverse_dynamics(self._state("psi", psi), self._state("dpsi", dpsi), self._state("ddpsi", ddpsi))
+
+    def damping_matrix(self) -> np.ndarray:
+        """C: modal damping 2 zeta w m on the q block, (n_dof, n_dof)."""
+        return self._core.damping_matrix()
+
+    def stiffness_matrix(self) -> np.ndarray:
+        """K: EI b^4 l on the q diagonal, (n_dof, n_dof)."""
+        return self._core.stiffness_matrix()
+
+    def input_matrix(self) -> np.ndarray:
+        """B = [0; I_2; 0], (n_dof, 2)."""
+        return self._core.input_matrix()
+
+    def output_matrix(self) -> np.ndarray:
+        """D of (3), (2, n_dof): y1 = th1 + w1(l1)/l1, y2 = th1 + th2 + w2(l2)/l2."""
+        return self._core.output_matrix()
+
+    def output(self, psi: Any) -> np.ndarray:
+        """Tip angles y = D psi [rad], (2,)."""
+        return self._core.output(self._state("psi", psi))
+
+    def accelerations(self, psi: Any, dpsi: Any, u: Any) -> np.ndarray:
+        """Forward dynamics psi'' = M^-1 (B u - H - C dpsi - K psi), (n_dof,). u: (2,) [N m]."""
+        return self._core.accelerations(self._state("psi", psi), self._state("dpsi", dpsi), as_array("u", u, (2,)))
+
+    def kinetic_energy(self, psi: Any, dpsi: Any) -> float:
+        """T = 1/2 dpsi^T M dpsi [J]."""
+        return self._core.kinetic_energy(self._state("psi", psi), self._state("dpsi", dpsi))
+
+    def potential_energy(self, psi: Any) -> float:
+        """V = 1/2 q^T K_qq q [J]."""
+        return self._core.potential_energy(self._state("psi", psi))
+
+    def linear_momentum(self, psi: Any, dpsi: Any) -> np.ndarray:
+        """Total linear momentum [kg m/s], (2,)."""
+        return self._core.linear_momentum(self._state("psi", psi), self._state("dpsi", dpsi))
+
+    def angular_momentum(self, psi: Any, dpsi: Any) -> float:
+        """Angular momentum about the system centre of mass [kg m^2/s]."""
+        return self._core.angular_momentum(self._state("psi", psi), self._state("dpsi", dpsi))
+
+    def center_of_mass(self, psi: Any) -> np.ndarray:
+        """System centre of mass [m], (2,)."""
+        return self._core.center_of_mass(self._state("psi", psi))
+
+    def free_vibration_frequencies(self, psi: Any) -> np.ndarray:
+        """Natural frequencies [rad/s] of the free-floating unactuated robot at psi, ascending, (2 n_modes,)."""
+        return self._core.free_vibration_frequencies(self._state("psi", psi))
+
+    def beam_frequencies(self) -> np.ndarray:
+        """Clamped-beam frequencies w_kj = sqrt(EI b^4 / rho) [rad/s], link-major, (2 n_modes,)."""
+        return self._core.beam_frequencies()
+
+    def rest_state(self, y: Sequence[float]) -> np.ndarray:
+        """psi at rest with the station at the origin, q = 0 and tip angles y [rad]."""
+        y1, y2 = as_pair("y", y)
+        psi = np.zeros(self.n_dof)
+        psi[3], psi[4] = y1, y2 - y1
+        return psi
+
+    def zero_dynamics(self, y_ref: Sequence[float]):
+        """The linearized zero dynamics at rest at tip angles y_ref [rad] (MODEL.md Sec. 5)."""
+        from .inversion import ZeroDynamics
+
+        return ZeroDynamics(self, y_ref)
+
+    def simulate(
+        self,
+        t: Any,
+        psi0: Any,
+        dpsi0: Any | None = None,
+        controller: Controller | None = None,
+        method: str = "rk45",
+        rtol: float = 1e-8,
+        atol: float = 1e-10,
+        max_step: float = np.inf,
+        step: float | None = None,
+        linearize_at: Any | None = None,
+    ) -> Simulation:
+        """Integrate the robot from (psi0, dpsi0) at t[0], sampled at the times t.
+
+        Args:
+            t: (m,) strictly increasing output times [s].
+            psi0, dpsi0: (n_dof,) initial state; dpsi0 defaults to rest.
+            controller: a FeedforwardTorque, JointPD or their sum; None is zero torque.
+            method: "rk45" (adaptive Dormand-Prince 5(4), dense output) or
+                "rk4" (fixed step ``step``, default the smallest spacing of t).
+            rtol, atol, max_step: error control of "rk45".
+            linearize_at: None for the nonlinear equations (1), or a psi_ref
+                (n_dof,) to integrate M(psi_ref) psi'' + C psi' + K psi = B u.
+        """
+        t = as_array("t", t, (None,))
+        _increasing("t", t)
+        psi0 = self._state("psi0", psi0)
+        dpsi0 = np.zeros(self.n_dof) if dpsi0 is None else self._state("dpsi0", dpsi0)
+        if controller is not None and not isinstance(controller, Controller):
+            raise InvalidParameterError(f"controller must be a FeedforwardTorque, JointPD, their sum or None, got {type(controller).__name__}")
+        method = as_choice("method", method, ("rk45", "rk4"))
+        rtol = as_float("rtol", rtol, positive=True)
+        atol = as_float("atol", atol, positive=True)
+        if method == "rk4":
+            if step is None:
+                step = float(np.min(np.diff(t))) if t.size > 1 else 1.0
+            h = as_float("step", step, positive=True)
+        else:
+            if step is not None:
+                raise InvalidParameterError("step is for method='rk4'; use max_step to limit rk45's steps")
+            h = float(max_step)
+            if not h > 0:
+                raise InvalidParameterError(f"max_step must be > 0, got {max_step}")
+        ref = None if linearize_at is None else self._state("linearize_at", linearize_at)
+        parts = [] if controller is None else controller._parts()
+        d = self._core.simulate(t, psi0, dpsi0, parts, method, rtol, atol, h, ref)
+        return Simulation(**d)
