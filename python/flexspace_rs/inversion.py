@@ -124,9 +124,17 @@ class StableInverse:
 
 
 def default_times(zd: ZeroDynamics, tf: float, n: int = 2001) -> np.ndarray:
-    """A uniform grid over the whole horizon [-t_pre, tf + t_post]."""
+    """About ``n`` times over the whole horizon [-t_pre, tf + t_post], nearly
+    uniform, with 0 and tf among them (the desired jerk jumps there)."""
     pre, post = zd.tail_lengths()
-    return np.linspace(-pre, tf + post, n)
+    span = pre + tf + post
+    pieces = []
+    for a, b in ((-pre, 0.0), (0.0, tf), (tf, tf + post)):
+        if b > a:
+            k = max(2, int(round((n - 1) * (b - a) / span)) + 1)
+            pieces.append(np.linspace(a, b, k))
+    t = np.concatenate([pieces[0]] + [p[1:] for p in pieces[1:]])
+    return t
 
 
 def stable_inverse(
