@@ -4,14 +4,28 @@
 
 use crate::error::{check_finite, Error, Result};
 
-/// Samples of a vector signal on strictly increasing times, linearly
-/// interpolated and held constant outside the table.
+/// How a [`Table`] interpolates between its samples.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Interpolation {
+    /// Piecewise linear: second-order accurate.
+    Linear,
+    /// Piecewise cubic through 4 neighbouring samples (Lagrange), fourth-order
+    /// accurate where the signal is smooth. Stencils never reach across a
+    /// break time (a sample time where the signal has a kink, as the stable
+    /// inverse's torque has at 0 and tf), so accuracy holds up to the kinks.
+    Cubic { breaks: Vec<f64> },
+}
+
+/// Samples of a vector signal on strictly increasing times, interpolated and
+/// held constant outside the table.
 #[derive(Debug, Clone)]
 pub struct Table {
     t: Vec<f64>,
     /// Row-major, `t.len() x width`.
     values: Vec<f64>,
     width: usize,
+    /// For cubic interpolation: the index ranges [lo, hi] of the smooth pieces.
+    pieces: Option<Vec<(usize, usize)>>,
 }
 
 impl Table {
@@ -39,7 +53,43 @@ impl Table {
                 format!("t[{}] = {} after {}", i + 1, t[i + 1], t[i]),
             ));
         }
-        Ok(Table { t, values, width })
+        Ok(Table {
+            t,
+            values,
+            width,
+            pieces: None,
+        })
+    }
+
+    /// The same table interpolated as asked.
+    pub fn with_interpolation(mut self, how: Interpolation) -> Result<Self> {
+        match how {
+            Interpolation::Linear => self.pieces = None,
+            Interpolation::Cubic { breaks } => {
+                check_finite("breaks", &breaks)?;
+                let n = self.t.len();
+                let mut cuts = vec![0];
+                for b in breaks {
+                    if b <= self.t[0] || b >= self.t[n - 1] {
+                        continue;
+                    }
+                    let i = self.t.partition_point(|&ti| ti < b);
+                    if (self.t[i] - b).abs() > 1e-9 * b.abs().max(1.0) {
+                        return Err(Error::invalid(
+                            "breaks",
+                            "times that are among the table's times",
+                            b,
+                        ));
+                    }
+                    cuts.push(i);
+                }
+                cuts.push(n - 1);
+                cuts.sort_unstable();
+                cuts.dedup();
+                self.pieces = Some(cuts.windows(2).map(|w| (w[0], w[1])).collect());
+            }
+        }
+        Ok(self)
     }
 
     pub fn width(&self) -> usize {
@@ -60,6 +110,28 @@ impl Table {
         }
         // First index with self.t[i] > t.
         let i = self.t.partition_point(|&ti| ti <= t);
+        if let Some(pieces) = &self.pieces {
+            // The piece holding [t_{i-1}, t_i], and a 4-sample stencil inside it.
+            let p = pieces
+                .iter()
+                .find(|(lo, hi)| *lo <= i - 1 && i <= *hi)
+                .copied()
+                .unwrap_or((0, n - 1));
+            if p.1 - p.0 >= 3 {
+                let s0 = (i - 1).saturating_sub(1).max(p.0).min(p.1 - 3);
+                let x: [f64; 4] = std::array::from_fn(|j| self.t[s0 + j]);
+                let l: [f64; 4] = std::array::from_fn(|j| {
+                    (0..4)
+                        .filter(|&m| m != j)
+                        .map(|m| (t - x[m]) / (x[j] - x[m]))
+                        .product()
+                });
+                for (k, o) in out.iter_mut().enumerate() {
+                    *o = (0..4).map(|j| l[j] * self.values[(s0 + j) * w + k]).sum();
+                }
+                return;
+            }
+        }
         let (t0, t1) = (self.t[i - 1], self.t[i]);
         let s = (t - t0) / (t1 - t0);
         for (j, o) in out.iter_mut().enumerate() {
@@ -95,6 +167,12 @@ impl Controller {
             u,
             2,
         )?))
+    }
+
+    /// A feed-forward torque interpolated as asked.
+    pub fn feedforward_with(t: Vec<f64>, u: Vec<f64>, how: Interpolation) -> Result<Self> {
+        let table = Table::new("feed-forward torque", t, u, 2)?.with_interpolation(how)?;
+        Ok(Controller::Feedforward(table))
     }
 
     /// `reference` row-major (n, 4): theta_1, theta_2, dtheta_1, dtheta_2.
@@ -164,6 +242,35 @@ mod tests {
         assert!(Table::new("x", vec![0.0, 0.0], vec![0.0; 4], 2).is_err());
         assert!(Table::new("x", vec![0.0, 1.0], vec![0.0; 3], 2).is_err());
         assert!(Table::new("x", vec![0.0, f64::NAN], vec![0.0; 4], 2).is_err());
+    }
+
+    #[test]
+    fn cubic_tables_are_fourth_order_and_respect_breaks() {
+        // |t| sin t has a kink at 0: with 0 as a break, cubic stays 4th order.
+        let f = |t: f64| t.abs() * t.sin() + t * t * t;
+        let err = |n: usize| {
+            let t: Vec<f64> = (0..=n).map(|i| -1.0 + 2.0 * i as f64 / n as f64).collect();
+            let v: Vec<f64> = t.iter().map(|&x| f(x)).collect();
+            let tab = Table::new("f", t, v, 1)
+                .unwrap()
+                .with_interpolation(Interpolation::Cubic { breaks: vec![0.0] })
+                .unwrap();
+            let mut o = [0.0];
+            (0..997)
+                .map(|i| {
+                    let x = -0.999 + 1.998 * i as f64 / 996.0;
+                    tab.eval(x, &mut o);
+                    (o[0] - f(x)).abs()
+                })
+                .fold(0.0, f64::max)
+        };
+        let (e1, e2) = (err(40), err(80));
+        assert!(e1 / e2 > 12.0, "{e1} {e2}");
+        let t = vec![0.0, 1.0, 2.0, 3.0];
+        assert!(Table::new("f", t, vec![0.0; 4], 1)
+            .unwrap()
+            .with_interpolation(Interpolation::Cubic { breaks: vec![1.5] })
+            .is_err());
     }
 
     #[test]

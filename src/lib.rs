@@ -13,6 +13,7 @@ pub mod error;
 pub mod integrate;
 pub mod inversion;
 pub mod modes;
+pub mod nonlinear_inversion;
 pub mod params;
 pub mod simulate;
 pub mod trajectory;

@@ -1,0 +1,616 @@
+//! Nonlinear stable inversion: the bounded (pre- and post-actuated) solution of
+//! the FULL nonlinear zero dynamics of (1) for a desired output, beyond the
+//! paper's linearization (Devasia, Chen & Paden, "Nonlinear inversion-based
+//! output tracking", IEEE TAC 41(7), 1996: iterate the linear non-causal
+//! solution operator on the nonlinear remainder).
+//!
+//! Holding `y = y_d`, the v and q rows of (1) carry no input. Split them at the
+//! reference `psi_ref` of the zero dynamics:
+//!
+//! ```text
+//! [M_ref psi'' + C psi' + K psi]_{v,q} = -R,   R = [(M(psi) - M_ref) psi'' + H(psi, psi')]_{v,q}
+//! ```
+//!
+//! and eliminate v'' as in (8): `qbar' = A qbar + B_z y_d'' + B_r rho`, with
+//! `B_r = [0; -N^-1]` and the reduced remainder `rho = R_q - M_v2 M_v1^-1 R_v`.
+//! For a given `rho(t)` the bounded solution is the paper's closed form for
+//! `y_d''` plus, for `rho`, the stable part integrated forward and the unstable
+//! part backward on a uniform grid, with `rho` interpolated by cubics on each
+//! step and the step integrals `int_0^h e^{J (h - s)} s^m ds` taken exactly from
+//! one augmented matrix exponential (Van Loan). The fixed point `rho = rho(psi(rho))`
+//! is found by Picard iteration with Anderson mixing.
+//!
+//! The station is exact: the generalized momenta of (x0, y0, th0) vanish for a
+//! robot that starts at rest, `M_v(psi) psi' = 0` (linear momentum and the
+//! angular momentum about the centre of mass), so x0, y0 follow from the fixed
+//! centre of mass and th0 from integrating `th0'` along the grid, and v'' from
+//! the v rows of (1) themselves. At the fixed point every v and q row of (1)
+//! holds at every node; the reported residual is their largest violation.
+#![allow(non_snake_case)]
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::dynamics::{Robot, TH0};
+use crate::error::{Error, Result};
+use crate::inversion::{InverseSamples, StableInverse, TorqueModel};
+use crate::trajectory::Harmonic;
+use crate::zero_dynamics::ZeroDynamics;
+
+/// Options of the fixed-point iteration.
+#[derive(Debug, Clone, Copy)]
+pub struct NonlinearOptions {
+    /// Target number of grid nodes over the horizon (the spacing divides tf exactly).
+    pub nodes: usize,
+    /// Stop when the largest v/q-row residual of (1), relative to the largest
+    /// elastic force `|K q|`, is below this.
+    pub tol: f64,
+    pub max_iter: usize,
+    /// Anderson memory; 0 is plain Picard.
+    pub anderson: usize,
+}
+
+impl Default for NonlinearOptions {
+    fn default() -> Self {
+        NonlinearOptions {
+            nodes: 4001,
+            tol: 1e-11,
+            max_iter: 200,
+            anderson: 6,
+        }
+    }
+}
+
+impl NonlinearOptions {
+    pub fn validate(&self) -> Result<()> {
+        if self.nodes < 16 {
+            return Err(Error::invalid("nodes", ">= 16", self.nodes));
+        }
+        if !(self.tol.is_finite() && self.tol > 0.0) {
+            return Err(Error::invalid("tol", "finite and > 0", self.tol));
+        }
+        if self.max_iter == 0 {
+            return Err(Error::invalid("max_iter", ">= 1", self.max_iter));
+        }
+        if self.anderson > 50 {
+            return Err(Error::invalid(
+                "anderson",
+                "a memory in 0..=50",
+                self.anderson,
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The nonlinear stable inverse on its grid, with how it converged.
+#[derive(Debug, Clone)]
+pub struct NonlinearSolution {
+    /// Signals at the grid nodes (`t`), same layout as the linear inverse; no
+    /// coefficient derivatives.
+    pub samples: InverseSamples,
+    /// The converged remainder rho (nodes x n_q, row-major) and station angle,
+    /// to warm-start a neighbouring solve on the same grid.
+    pub rho: Vec<f64>,
+    pub th0: Vec<f64>,
+    pub iterations: usize,
+    /// Relative residual after each iteration.
+    pub history: Vec<f64>,
+    /// Largest |v row| and |q row| of (1) at the nodes [N, N m].
+    pub residual_v: f64,
+    pub residual_q: f64,
+}
+
+/// A uniform grid of spacing `h = tf / m` covering `[-pre, tf + post]`, with 0
+/// and tf on nodes. Returns (t, index of 0, index of tf).
+pub fn uniform_grid(tf: f64, pre: f64, post: f64, nodes: usize) -> (Vec<f64>, usize, usize) {
+    let span = pre + tf + post;
+    let m = ((nodes as f64 - 1.0) * tf / span).round().max(8.0) as usize;
+    let h = tf / m as f64;
+    let k_pre = (pre / h).ceil() as usize;
+    let k_post = (post / h).ceil() as usize;
+    let t = (0..k_pre + m + k_post + 1)
+        .map(|k| (k as f64 - k_pre as f64) * h)
+        .collect();
+    (t, k_pre, k_pre + m)
+}
+
+/// `int_0^h e^{J (h - s)} s^m / m! ds` for m = 0..=3, from the exponential of
+/// the block matrix [[J, I, 0, 0, 0], [0, 0, I, 0, 0], .., [0, .., 0]] h.
+fn step_integrals(J: &DMatrix<f64>, h: f64) -> (DMatrix<f64>, [DMatrix<f64>; 4]) {
+    let n = J.nrows();
+    let mut big = DMatrix::zeros(5 * n, 5 * n);
+    big.view_mut((0, 0), (n, n)).copy_from(&(J * h));
+    for b in 0..4 {
+        big.view_mut((b * n, (b + 1) * n), (n, n))
+            .copy_from(&(DMatrix::identity(n, n) * h));
+    }
+    let e = big.exp();
+    let K = std::array::from_fn(|m| e.view((0, (m + 1) * n), (n, n)).into_owned());
+    (e.view((0, 0), (n, n)).into_owned(), K)
+}
+
+/// Weights of one step for a cubic through 4 nodes at `x_j` (in units of h,
+/// measured in the integration variable): `W_j = int_0^h e^{J(h-s)} L_j(s/h) ds`.
+fn cubic_weights(K: &[DMatrix<f64>; 4], h: f64, x: [f64; 4]) -> [DMatrix<f64>; 4] {
+    // Lagrange basis coefficients in x: L_j(x) = sum_m a[m][j] x^m.
+    let V = DMatrix::from_fn(4, 4, |i, m| x[i].powi(m as i32));
+    let a = V.try_inverse().expect("distinct stencil nodes");
+    let fact = [1.0, 1.0, 2.0, 6.0];
+    std::array::from_fn(|j| {
+        let mut w = DMatrix::zeros(K[0].nrows(), K[0].ncols());
+        for m in 0..4 {
+            // int e^{J(h-s)} (s/h)^m ds = m! h^-m K_m
+            w += &K[m] * (a[(m, j)] * fact[m] / h.powi(m as i32));
+        }
+        w
+    })
+}
+
+/// `int_0^h L_j(s/h) ds` for the same stencil: scalar quadrature weights.
+fn cubic_quadrature(h: f64, x: [f64; 4]) -> [f64; 4] {
+    let V = DMatrix::from_fn(4, 4, |i, m| x[i].powi(m as i32));
+    let a = V.try_inverse().expect("distinct stencil nodes");
+    std::array::from_fn(|j| (0..4).map(|m| a[(m, j)] * h / (m as f64 + 1.0)).sum())
+}
+
+/// The first node of the 4-node stencil for step [k, k+1] that stays inside
+/// the piece (-inf, 0], [0, tf] or [tf, inf) holding the step.
+fn stencil_start(k: usize, n: usize, k0: usize, kf: usize) -> usize {
+    let (lo, hi) = if k < k0 {
+        (0, k0)
+    } else if k < kf {
+        (k0, kf)
+    } else {
+        (kf, n - 1)
+    };
+    let s = k.saturating_sub(1).max(lo);
+    s.min(hi.saturating_sub(3)).max(lo)
+}
+
+/// The linear non-causal solution operator on the grid: the bounded solution
+/// of `qbar' = A qbar + B_r rho` for a remainder sampled at the nodes.
+struct RemainderOperator {
+    X_s: DMatrix<f64>,
+    X_u: DMatrix<f64>,
+    E_s: DMatrix<f64>,
+    E_u: DMatrix<f64>,
+    /// Per step: stencil start and the 4 weight matrices (n_s x n_q, n_u x n_q).
+    fwd: Vec<(usize, [DMatrix<f64>; 4])>,
+    bwd: Vec<(usize, [DMatrix<f64>; 4])>,
+    /// Scalar quadrature per step for th0.
+    quad: Vec<(usize, [f64; 4])>,
+}
+
+impl RemainderOperator {
+    fn new(zd: &ZeroDynamics, t: &[f64], k0: usize, kf: usize) -> Result<Self> {
+        let nq = zd.n_q();
+        let n = t.len();
+        let h = t[1] - t[0];
+        let N_inv =
+            zd.N.clone()
+                .try_inverse()
+                .ok_or_else(|| Error::Singular { what: "N".into() })?;
+        let mut B_r = DMatrix::zeros(2 * nq, nq);
+        B_r.view_mut((nq, 0), (nq, nq)).copy_from(&(-N_inv));
+        let (ns, nu) = (zd.X_s.ncols(), zd.X_u.ncols());
+        let mut X = DMatrix::zeros(2 * nq, 2 * nq);
+        X.view_mut((0, 0), (2 * nq, ns)).copy_from(&zd.X_s);
+        X.view_mut((0, ns), (2 * nq, nu)).copy_from(&zd.X_u);
+        let Bt = X.lu().solve(&B_r).ok_or_else(|| Error::Singular {
+            what: "[X_s X_u]".into(),
+        })?;
+        let (Bs, Bu) = (Bt.rows(0, ns).into_owned(), Bt.rows(ns, nu).into_owned());
+        let (E_s, Ks) = step_integrals(&zd.J_s, h);
+        let (E_u, Ku) = step_integrals(&(-&zd.J_u), h);
+        let mut fwd = Vec::with_capacity(n - 1);
+        let mut bwd = Vec::with_capacity(n - 1);
+        let mut quad = Vec::with_capacity(n - 1);
+        // Weights depend only on the stencil's offset pattern: cache them.
+        let mut cache: Vec<(isize, [DMatrix<f64>; 4], [DMatrix<f64>; 4], [f64; 4])> = Vec::new();
+        for k in 0..n - 1 {
+            let s = stencil_start(k, n, k0, kf);
+            let off = s as isize - k as isize;
+            if !cache.iter().any(|c| c.0 == off) {
+                // Forward: integration variable s = tau - t_k; nodes at (s + j - k) h.
+                let xf: [f64; 4] = std::array::from_fn(|j| (off + j as isize) as f64);
+                // Backward: variable s' = t_{k+1} - tau; nodes at (k + 1 - (s + j)) h.
+                let xb: [f64; 4] = std::array::from_fn(|j| 1.0 - (off + j as isize) as f64);
+                let wf = cubic_weights(&Ks, h, xf).map(|w| w * &Bs);
+                let wb = cubic_weights(&Ku, h, xb).map(|w| w * &Bu);
+                cache.push((off, wf, wb, cubic_quadrature(h, xf)));
+            }
+            let c = cache.iter().find(|c| c.0 == off).unwrap();
+            fwd.push((s, c.1.clone()));
+            bwd.push((s, c.2.clone()));
+            quad.push((s, c.3));
+        }
+        Ok(RemainderOperator {
+            X_s: zd.X_s.clone(),
+            X_u: zd.X_u.clone(),
+            E_s,
+            E_u,
+            fwd,
+            bwd,
+            quad,
+        })
+    }
+
+    /// qbar at every node (row-major, n x 2 n_q) for the remainder `rho` (n x n_q).
+    fn solve(&self, rho: &[f64], nq: usize) -> Vec<f64> {
+        let n = self.fwd.len() + 1;
+        let (ns, nu) = (self.X_s.ncols(), self.X_u.ncols());
+        let at = |k: usize| DVector::from_column_slice(&rho[k * nq..(k + 1) * nq]);
+        let mut zs = vec![DVector::zeros(ns); n];
+        for k in 0..n - 1 {
+            let (s, w) = &self.fwd[k];
+            let mut z = &self.E_s * &zs[k];
+            for j in 0..4 {
+                z += &w[j] * at(s + j);
+            }
+            zs[k + 1] = z;
+        }
+        let mut zu = vec![DVector::zeros(nu); n];
+        for k in (0..n - 1).rev() {
+            let (s, w) = &self.bwd[k];
+            let mut z = &self.E_u * &zu[k + 1];
+            for j in 0..4 {
+                z -= &w[j] * at(s + j);
+            }
+            zu[k] = z;
+        }
+        let mut out = Vec::with_capacity(n * 2 * nq);
+        for k in 0..n {
+            let qb = &self.X_s * &zs[k] + &self.X_u * &zu[k];
+            out.extend_from_slice(qb.as_slice());
+        }
+        out
+    }
+
+    /// Cumulative integral from node 0 of a sampled scalar.
+    fn integrate(&self, f: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; f.len()];
+        for (k, (s, w)) in self.quad.iter().enumerate() {
+            out[k + 1] = out[k] + (0..4).map(|j| w[j] * f[s + j]).sum::<f64>();
+        }
+        out
+    }
+}
+
+/// Anderson mixing (type II) for the fixed point x = g(x).
+struct Anderson {
+    memory: usize,
+    dx: Vec<DVector<f64>>,
+    df: Vec<DVector<f64>>,
+    last: Option<(DVector<f64>, DVector<f64>)>,
+}
+
+impl Anderson {
+    fn new(memory: usize) -> Self {
+        Anderson {
+            memory,
+            dx: vec![],
+            df: vec![],
+            last: None,
+        }
+    }
+
+    /// Next iterate from x and g(x).
+    fn step(&mut self, x: DVector<f64>, gx: DVector<f64>) -> DVector<f64> {
+        let f = &gx - &x;
+        if self.memory == 0 {
+            return gx;
+        }
+        if let Some((x0, f0)) = self.last.take() {
+            self.dx.push(&x - x0);
+            self.df.push(&f - f0);
+            if self.dx.len() > self.memory {
+                self.dx.remove(0);
+                self.df.remove(0);
+            }
+        }
+        self.last = Some((x.clone(), f.clone()));
+        if self.df.is_empty() {
+            return gx;
+        }
+        let F = DMatrix::from_columns(&self.df);
+        // gamma = argmin |f - F gamma| (least squares by SVD, tolerant of rank loss).
+        let svd = F.clone().svd(true, true);
+        let gamma = match svd.solve(&f, 1e-12 * svd.singular_values.max()) {
+            Ok(g) => g,
+            Err(_) => return gx,
+        };
+        let mut next = gx;
+        for (i, g) in gamma.iter().enumerate() {
+            next -= (&self.dx[i] + &self.df[i]) * *g;
+        }
+        next
+    }
+}
+
+/// The nonlinear stable inverse of `traj`, using the linear operator of `zd`.
+/// `warm` is a previous solution's (rho, th0) on the same grid.
+pub fn nonlinear_stable_inverse(
+    robot: &Robot,
+    zd: &ZeroDynamics,
+    traj: &Harmonic,
+    opt: &NonlinearOptions,
+    warm: Option<(&[f64], &[f64])>,
+) -> Result<NonlinearSolution> {
+    opt.validate()?;
+    let nq = zd.n_q();
+    let nd = robot.n_dof();
+    let tf = traj.tf;
+    let (pre, post) = zd.tail_lengths(crate::inversion::TAIL_DECAY);
+    let (t, k0, kf) = uniform_grid(tf, pre, post, opt.nodes);
+    let n = t.len();
+    let op = RemainderOperator::new(zd, &t, k0, kf)?;
+    // The paper's closed form carries y_d''; the grid operator carries rho.
+    let lin =
+        StableInverse::new(robot, zd, traj.clone(), TorqueModel::Linear)?.evaluate(&t, false)?;
+    let N_inv =
+        zd.N.clone()
+            .try_inverse()
+            .ok_or_else(|| Error::Singular { what: "N".into() })?;
+    let A_low = zd.A.rows(nq, nq).into_owned();
+    let Mv1_inv = zd
+        .M_v1
+        .clone()
+        .try_inverse()
+        .ok_or_else(|| Error::Singular {
+            what: "M_v1".into(),
+        })?;
+    let elim = &zd.M_v2 * &Mv1_inv; // M_v2 M_v1^-1
+    let M_ref = &zd.M_ref;
+    // The centre of mass stays where it was at rest at y0 with the station at the origin.
+    let mut rest = vec![0.0; nd];
+    let th_start = crate::zero_dynamics::theta_of_y(traj.y0);
+    rest[3] = th_start[0];
+    rest[4] = th_start[1];
+    let c_target = robot.center_of_mass(&rest)?;
+    let K = robot.stiffness_matrix();
+    let C = robot.damping_matrix();
+
+    // State of the iteration: rho (n x nq) and th0 (n).
+    let mut x = DVector::zeros(n * nq + n);
+    if let Some((rho, th0)) = warm {
+        if rho.len() != n * nq || th0.len() != n {
+            return Err(Error::shape(
+                "warm start",
+                format!("rho ({n}, {nq}) and th0 ({n},)"),
+                format!("{} and {}", rho.len(), th0.len()),
+            ));
+        }
+        x.rows_mut(0, n * nq).copy_from_slice(rho);
+        x.rows_mut(n * nq, n).copy_from_slice(th0);
+    }
+
+    struct Eval {
+        psi: Vec<f64>,
+        dpsi: Vec<f64>,
+        ddpsi: Vec<f64>,
+        rho: Vec<f64>,
+        dth0: Vec<f64>,
+        res_v: f64,
+        res_q: f64,
+        scale: f64,
+    }
+    // One application of the map: (rho, th0) -> psi, psi', psi'' -> new (rho, th0').
+    let evaluate = |x: &DVector<f64>| -> Result<Eval> {
+        let rho = &x.as_slice()[..n * nq];
+        let th0 = &x.as_slice()[n * nq..];
+        let qbar_r = op.solve(rho, nq);
+        let mut e = Eval {
+            psi: Vec::with_capacity(n * nd),
+            dpsi: Vec::with_capacity(n * nd),
+            ddpsi: Vec::with_capacity(n * nd),
+            rho: Vec::with_capacity(n * nq),
+            dth0: Vec::with_capacity(n),
+            res_v: 0.0,
+            res_q: 0.0,
+            scale: 0.0,
+        };
+        for k in 0..n {
+            let qb = DVector::from_column_slice(&qbar_r[k * 2 * nq..(k + 1) * 2 * nq]);
+            let rk = DVector::from_column_slice(&rho[k * nq..(k + 1) * nq]);
+            let row = |a: &Vec<f64>, w: usize| DVector::from_column_slice(&a[k * w..(k + 1) * w]);
+            let q = row(&lin.q, nq) + qb.rows(0, nq);
+            let dq = row(&lin.dq, nq) + qb.rows(nq, nq);
+            let ddq = row(&lin.ddq, nq) + &A_low * &qb - &N_inv * &rk;
+            let (y, dy, ddy) = (row(&lin.y_d, 2), row(&lin.dy_d, 2), row(&lin.ddy_d, 2));
+            let th = &zd.T_y * &y - &zd.G * &q;
+            let dth = &zd.T_y * &dy - &zd.G * &dq;
+            let ddth = &zd.T_y * &ddy - &zd.G * &ddq;
+            let mut psi = vec![0.0; nd];
+            psi[TH0] = th0[k];
+            psi[3..5].copy_from_slice(th.as_slice());
+            psi[5..].copy_from_slice(q.as_slice());
+            let c = robot.center_of_mass(&psi)?;
+            psi[0] = c_target[0] - c[0];
+            psi[1] = c_target[1] - c[1];
+            let M = robot.mass_matrix(&psi)?;
+            let Mvv = M.view((0, 0), (3, 3)).into_owned();
+            let Mvv_lu = Mvv.lu();
+            let Mvr = M.view((0, 3), (3, nd - 3)).into_owned();
+            let mut rest_d = DVector::zeros(nd - 3);
+            rest_d.rows_mut(0, 2).copy_from(&dth);
+            rest_d.rows_mut(2, nq).copy_from(&dq);
+            // Momentum: M_v psi' = 0.
+            let dv = -Mvv_lu
+                .solve(&(&Mvr * &rest_d))
+                .ok_or_else(|| Error::Singular {
+                    what: "station block of M".into(),
+                })?;
+            let mut dpsi = vec![0.0; nd];
+            dpsi[..3].copy_from_slice(dv.as_slice());
+            dpsi[3..5].copy_from_slice(dth.as_slice());
+            dpsi[5..].copy_from_slice(dq.as_slice());
+            let H = robot.bias_forces(&psi, &dpsi)?;
+            let mut rest_dd = DVector::zeros(nd - 3);
+            rest_dd.rows_mut(0, 2).copy_from(&ddth);
+            rest_dd.rows_mut(2, nq).copy_from(&ddq);
+            // The v rows of (1): M_vv v'' = -(M_v,rest psi''_rest + H_v).
+            let ddv = -Mvv_lu
+                .solve(&(&Mvr * &rest_dd + H.rows(0, 3)))
+                .ok_or_else(|| Error::Singular {
+                    what: "station block of M".into(),
+                })?;
+            let mut ddpsi = vec![0.0; nd];
+            ddpsi[..3].copy_from_slice(ddv.as_slice());
+            ddpsi[3..5].copy_from_slice(ddth.as_slice());
+            ddpsi[5..].copy_from_slice(ddq.as_slice());
+            let (p, d, dd) = (
+                DVector::from_column_slice(&psi),
+                DVector::from_column_slice(&dpsi),
+                DVector::from_column_slice(&ddpsi),
+            );
+            let R = (&M - M_ref) * &dd + &H;
+            let rho_new = R.rows(5, nq) - &elim * R.rows(0, 3);
+            // Residual of the v and q rows of (1) at this node.
+            let full = &M * &dd + &H + C * &d + K * &p;
+            e.res_v = e.res_v.max(full.rows(0, 3).amax());
+            e.res_q = e.res_q.max(full.rows(5, nq).amax());
+            e.scale = e.scale.max((K * &p).amax());
+            e.rho.extend_from_slice(rho_new.as_slice());
+            e.dth0.push(dv[2]);
+            e.psi.extend_from_slice(&psi);
+            e.dpsi.extend_from_slice(&dpsi);
+            e.ddpsi.extend_from_slice(&ddpsi);
+        }
+        Ok(e)
+    };
+
+    let mut acc = Anderson::new(opt.anderson);
+    let mut history = Vec::new();
+    let mut iterations = 0;
+    let last = loop {
+        let e = evaluate(&x)?;
+        let rel = e.res_v.max(e.res_q) / e.scale.max(1e-300);
+        history.push(rel);
+        if !rel.is_finite() {
+            return Err(Error::NoConvergence {
+                what: "nonlinear stable inversion".into(),
+                detail: format!("the iteration diverged after {iterations} steps (try a longer tf or a smaller maneuver)"),
+            });
+        }
+        if rel <= opt.tol {
+            break e;
+        }
+        if iterations >= opt.max_iter {
+            return Err(Error::NoConvergence {
+                what: "nonlinear stable inversion".into(),
+                detail: format!(
+                    "relative residual {rel:.3e} after {iterations} iterations (tolerance {:.1e})",
+                    opt.tol
+                ),
+            });
+        }
+        let th0_new = op.integrate(&e.dth0);
+        let mut gx = DVector::zeros(n * nq + n);
+        gx.rows_mut(0, n * nq).copy_from_slice(&e.rho);
+        gx.rows_mut(n * nq, n).copy_from_slice(&th0_new);
+        x = acc.step(x, gx);
+        iterations += 1;
+    };
+
+    // Assemble the signals at the converged state.
+    let mut s = InverseSamples {
+        t: t.clone(),
+        n_q: nq,
+        n_dof: nd,
+        n_c: 0,
+        horizon: (t[0], t[n - 1]),
+        y_d: lin.y_d.clone(),
+        dy_d: lin.dy_d.clone(),
+        ddy_d: lin.ddy_d.clone(),
+        ..Default::default()
+    };
+    for k in 0..n {
+        let (p, d, dd) = (
+            &last.psi[k * nd..(k + 1) * nd],
+            &last.dpsi[k * nd..(k + 1) * nd],
+            &last.ddpsi[k * nd..(k + 1) * nd],
+        );
+        s.q.extend_from_slice(&p[5..]);
+        s.dq.extend_from_slice(&d[5..]);
+        s.ddq.extend_from_slice(&dd[5..]);
+        s.v.extend_from_slice(&p[..3]);
+        s.dv.extend_from_slice(&d[..3]);
+        s.ddv.extend_from_slice(&dd[..3]);
+        s.theta.extend_from_slice(&p[3..5]);
+        let f = robot.inverse_dynamics(p, d, dd)?;
+        s.u.extend_from_slice(&[f[3], f[4]]);
+    }
+    s.psi = last.psi;
+    s.dpsi = last.dpsi;
+    s.ddpsi = last.ddpsi;
+    let rho = x.as_slice()[..n * nq].to_vec();
+    let th0 = x.as_slice()[n * nq..].to_vec();
+    Ok(NonlinearSolution {
+        samples: s,
+        rho,
+        th0,
+        iterations,
+        history,
+        residual_v: last.res_v,
+        residual_q: last.res_q,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn step_integrals_match_quadrature() {
+        let J = DMatrix::from_row_slice(2, 2, &[-3.0, 2.0, -1.0, -0.5]);
+        let h = 0.3;
+        let (E, K) = step_integrals(&J, h);
+        assert!((E - (&J * h).exp()).amax() < 1e-14);
+        let (x, w) = crate::modes::gauss_legendre(20);
+        let fact = [1.0, 1.0, 2.0, 6.0];
+        for m in 0..4 {
+            let mut q = DMatrix::zeros(2, 2);
+            for (xi, wi) in x.iter().zip(&w) {
+                let s = 0.5 * h * (xi + 1.0);
+                q += (&J * (h - s)).exp() * (s.powi(m as i32) / fact[m] * 0.5 * h * wi);
+            }
+            assert!((&K[m] - q).amax() < 1e-15, "m = {m}");
+        }
+    }
+
+    #[test]
+    fn cubic_weights_integrate_cubics_exactly() {
+        let J = DMatrix::from_row_slice(1, 1, &[-2.0]);
+        let h = 0.25;
+        let (_, K) = step_integrals(&J, h);
+        for x in [
+            [-1.0, 0.0, 1.0, 2.0],
+            [0.0, 1.0, 2.0, 3.0],
+            [-2.0, -1.0, 0.0, 1.0],
+        ] {
+            let w = cubic_weights(&K, h, x);
+            let f = |s: f64| 1.0 - 2.0 * s + 0.5 * s * s * s; // s in seconds
+            let got: f64 = (0..4).map(|j| w[j][(0, 0)] * f(x[j] * h)).sum();
+            let (gx, gw) = crate::modes::gauss_legendre(12);
+            let want: f64 = gx
+                .iter()
+                .zip(&gw)
+                .map(|(xi, wi)| {
+                    let s = 0.5 * h * (xi + 1.0);
+                    (-2.0 * (h - s)).exp() * f(s) * 0.5 * h * wi
+                })
+                .sum();
+            assert!((got - want).abs() < 1e-15, "{got} vs {want}");
+        }
+    }
+
+    #[test]
+    fn grid_has_zero_and_tf_on_nodes() {
+        let (t, k0, kf) = uniform_grid(12.24, 1.5, 1.6, 2001);
+        assert_eq!(t[k0], 0.0);
+        assert!((t[kf] - 12.24).abs() < 1e-12);
+        assert!(t[0] <= -1.5 && *t.last().unwrap() >= 12.24 + 1.6);
+        let h = t[1] - t[0];
+        assert!(t.windows(2).all(|w| ((w[1] - w[0]) - h).abs() < 1e-12));
+    }
+}
