@@ -10,11 +10,12 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::control::Controller;
+use crate::control::{Controller, Interpolation};
 use crate::dynamics::Robot;
 use crate::error::Error;
 use crate::integrate::Rk45Options;
-use crate::inversion::{StableInverse, TorqueModel};
+use crate::inversion::{InverseSamples, StableInverse, TorqueModel};
+use crate::nonlinear_inversion::{nonlinear_stable_inverse, NonlinearOptions};
 use crate::params::{RobotParams, RootConvention};
 use crate::simulate::{simulate, Method, Model};
 use crate::trajectory::Harmonic;
@@ -23,14 +24,20 @@ use crate::zero_dynamics::ZeroDynamics;
 /// Map a core error to its Python class in `flexspace_rs.errors`.
 fn to_py(py: Python<'_>, e: Error) -> PyErr {
     let class = match &e {
-        Error::InvalidParameter { .. } | Error::DimensionMismatch { .. } | Error::NotFinite { .. } => "InvalidParameterError",
+        Error::InvalidParameter { .. }
+        | Error::DimensionMismatch { .. }
+        | Error::NotFinite { .. } => "InvalidParameterError",
         Error::NotHyperbolic { .. } => "NotHyperbolicError",
         Error::Singular { .. } => "SingularMatrixError",
         Error::NoConvergence { .. } => "ConvergenceError",
         Error::Integration { .. } => "IntegrationError",
     };
     let msg = e.to_string();
-    match py.import("flexspace_rs.errors").and_then(|m| m.getattr(class)).and_then(|c| c.call1((msg.clone(),))) {
+    match py
+        .import("flexspace_rs.errors")
+        .and_then(|m| m.getattr(class))
+        .and_then(|c| c.call1((msg.clone(),)))
+    {
         Ok(obj) => PyErr::from_value(obj),
         Err(_) => PyValueError::new_err(msg),
     }
@@ -47,20 +54,50 @@ impl<T> IntoPy<T> for Result<T, Error> {
 }
 
 /// A float64 array of exactly `shape` (-1 for any length), as a flat row-major vector.
-fn array(py: Python<'_>, what: &str, a: &PyReadonlyArrayDyn<'_, f64>, shape: &[isize]) -> PyResult<Vec<f64>> {
+fn array(
+    py: Python<'_>,
+    what: &str,
+    a: &PyReadonlyArrayDyn<'_, f64>,
+    shape: &[isize],
+) -> PyResult<Vec<f64>> {
     let got = a.shape();
-    let fits = got.len() == shape.len() && got.iter().zip(shape).all(|(&g, &s)| s < 0 || g == s as usize);
+    let fits = got.len() == shape.len()
+        && got
+            .iter()
+            .zip(shape)
+            .all(|(&g, &s)| s < 0 || g == s as usize);
     if !fits {
-        let want: Vec<String> = shape.iter().map(|&s| if s < 0 { "n".to_string() } else { s.to_string() }).collect();
+        let want: Vec<String> = shape
+            .iter()
+            .map(|&s| {
+                if s < 0 {
+                    "n".to_string()
+                } else {
+                    s.to_string()
+                }
+            })
+            .collect();
         let found: Vec<String> = got.iter().map(|g| g.to_string()).collect();
         return Err(to_py(
             py,
-            Error::shape(what, format!("({},)", want.join(", ")).replace(",)", ")").replace("(n)", "(n,)"), format!("({})", found.join(", "))),
+            Error::shape(
+                what,
+                format!("({},)", want.join(", "))
+                    .replace(",)", ")")
+                    .replace("(n)", "(n,)"),
+                format!("({})", found.join(", ")),
+            ),
         ));
     }
     let v: Vec<f64> = a.as_array().iter().copied().collect();
     if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-        return Err(to_py(py, Error::NotFinite { what: format!("{what} (flat index {i})"), found: format!("{}", v[i]) }));
+        return Err(to_py(
+            py,
+            Error::NotFinite {
+                what: format!("{what} (flat index {i})"),
+                found: format!("{}", v[i]),
+            },
+        ));
     }
     Ok(v)
 }
@@ -71,12 +108,20 @@ fn vec1<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
 
 fn vec2<'py>(py: Python<'py>, v: Vec<f64>, cols: usize) -> Bound<'py, PyArray2<f64>> {
     let rows = if cols == 0 { 0 } else { v.len() / cols };
-    Array2::from_shape_vec((rows, cols), v).expect("row-major buffer of whole rows").into_pyarray(py)
+    Array2::from_shape_vec((rows, cols), v)
+        .expect("row-major buffer of whole rows")
+        .into_pyarray(py)
 }
 
 fn vec3<'py>(py: Python<'py>, v: Vec<f64>, mid: usize, last: usize) -> Bound<'py, PyArray3<f64>> {
-    let rows = if mid * last == 0 { 0 } else { v.len() / (mid * last) };
-    Array3::from_shape_vec((rows, mid, last), v).expect("row-major buffer of whole blocks").into_pyarray(py)
+    let rows = if mid * last == 0 {
+        0
+    } else {
+        v.len() / (mid * last)
+    };
+    Array3::from_shape_vec((rows, mid, last), v)
+        .expect("row-major buffer of whole blocks")
+        .into_pyarray(py)
 }
 
 fn mat<'py>(py: Python<'py>, m: &DMatrix<f64>) -> Bound<'py, PyArray2<f64>> {
@@ -91,7 +136,10 @@ fn mat<'py>(py: Python<'py>, m: &DMatrix<f64>) -> Bound<'py, PyArray2<f64>> {
 
 fn pair(py: Python<'_>, what: &str, v: Vec<f64>) -> PyResult<[f64; 2]> {
     if v.len() != 2 {
-        return Err(to_py(py, Error::shape(what, "(2,)", format!("({},)", v.len()))));
+        return Err(to_py(
+            py,
+            Error::shape(what, "(2,)", format!("({},)", v.len())),
+        ));
     }
     Ok([v[0], v[1]])
 }
@@ -122,7 +170,10 @@ impl PyRobot {
         root_convention: &str,
     ) -> PyResult<Self> {
         if !(1..=6).contains(&n_modes) {
-            return Err(to_py(py, Error::invalid("n_modes", "an integer in 1..=6", n_modes)));
+            return Err(to_py(
+                py,
+                Error::invalid("n_modes", "an integer in 1..=6", n_modes),
+            ));
         }
         let params = RobotParams {
             link_length,
@@ -137,7 +188,9 @@ impl PyRobot {
             zeta,
             root_convention: RootConvention::parse(root_convention).py_err(py)?,
         };
-        Ok(PyRobot { inner: Robot::new(params).py_err(py)? })
+        Ok(PyRobot {
+            inner: Robot::new(params).py_err(py)?,
+        })
     }
 
     #[getter]
@@ -145,16 +198,35 @@ impl PyRobot {
         self.inner.n_dof()
     }
 
-    fn mass_matrix<'py>(&self, py: Python<'py>, psi: PyReadonlyArrayDyn<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn mass_matrix<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let nd = self.inner.n_dof() as isize;
         let psi = array(py, "psi", &psi, &[nd])?;
         Ok(mat(py, &self.inner.mass_matrix(&psi).py_err(py)?))
     }
 
-    fn bias_forces<'py>(&self, py: Python<'py>, psi: PyReadonlyArrayDyn<'py, f64>, dpsi: PyReadonlyArrayDyn<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn bias_forces<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+        dpsi: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let nd = self.inner.n_dof() as isize;
-        let (psi, dpsi) = (array(py, "psi", &psi, &[nd])?, array(py, "dpsi", &dpsi, &[nd])?);
-        Ok(vec1(py, self.inner.bias_forces(&psi, &dpsi).py_err(py)?.as_slice().to_vec()))
+        let (psi, dpsi) = (
+            array(py, "psi", &psi, &[nd])?,
+            array(py, "dpsi", &dpsi, &[nd])?,
+        );
+        Ok(vec1(
+            py,
+            self.inner
+                .bias_forces(&psi, &dpsi)
+                .py_err(py)?
+                .as_slice()
+                .to_vec(),
+        ))
     }
 
     fn inverse_dynamics<'py>(
@@ -168,7 +240,14 @@ impl PyRobot {
         let psi = array(py, "psi", &psi, &[nd])?;
         let dpsi = array(py, "dpsi", &dpsi, &[nd])?;
         let ddpsi = array(py, "ddpsi", &ddpsi, &[nd])?;
-        Ok(vec1(py, self.inner.inverse_dynamics(&psi, &dpsi, &ddpsi).py_err(py)?.as_slice().to_vec()))
+        Ok(vec1(
+            py,
+            self.inner
+                .inverse_dynamics(&psi, &dpsi, &ddpsi)
+                .py_err(py)?
+                .as_slice()
+                .to_vec(),
+        ))
     }
 
     fn accelerations<'py>(
@@ -182,7 +261,14 @@ impl PyRobot {
         let psi = array(py, "psi", &psi, &[nd])?;
         let dpsi = array(py, "dpsi", &dpsi, &[nd])?;
         let u = array(py, "u", &u, &[2])?;
-        Ok(vec1(py, self.inner.accelerations(&psi, &dpsi, &u).py_err(py)?.as_slice().to_vec()))
+        Ok(vec1(
+            py,
+            self.inner
+                .accelerations(&psi, &dpsi, &u)
+                .py_err(py)?
+                .as_slice()
+                .to_vec(),
+        ))
     }
 
     fn damping_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
@@ -201,14 +287,26 @@ impl PyRobot {
         mat(py, self.inner.output_matrix())
     }
 
-    fn output<'py>(&self, py: Python<'py>, psi: PyReadonlyArrayDyn<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn output<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
         Ok(vec1(py, self.inner.output(&psi).py_err(py)?.to_vec()))
     }
 
-    fn kinetic_energy(&self, py: Python<'_>, psi: PyReadonlyArrayDyn<'_, f64>, dpsi: PyReadonlyArrayDyn<'_, f64>) -> PyResult<f64> {
+    fn kinetic_energy(
+        &self,
+        py: Python<'_>,
+        psi: PyReadonlyArrayDyn<'_, f64>,
+        dpsi: PyReadonlyArrayDyn<'_, f64>,
+    ) -> PyResult<f64> {
         let nd = self.inner.n_dof() as isize;
-        let (psi, dpsi) = (array(py, "psi", &psi, &[nd])?, array(py, "dpsi", &dpsi, &[nd])?);
+        let (psi, dpsi) = (
+            array(py, "psi", &psi, &[nd])?,
+            array(py, "dpsi", &dpsi, &[nd])?,
+        );
         self.inner.kinetic_energy(&psi, &dpsi).py_err(py)
     }
 
@@ -217,26 +315,59 @@ impl PyRobot {
         self.inner.potential_energy(&psi).py_err(py)
     }
 
-    fn linear_momentum<'py>(&self, py: Python<'py>, psi: PyReadonlyArrayDyn<'py, f64>, dpsi: PyReadonlyArrayDyn<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn linear_momentum<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+        dpsi: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let nd = self.inner.n_dof() as isize;
-        let (psi, dpsi) = (array(py, "psi", &psi, &[nd])?, array(py, "dpsi", &dpsi, &[nd])?);
-        Ok(vec1(py, self.inner.linear_momentum(&psi, &dpsi).py_err(py)?.to_vec()))
+        let (psi, dpsi) = (
+            array(py, "psi", &psi, &[nd])?,
+            array(py, "dpsi", &dpsi, &[nd])?,
+        );
+        Ok(vec1(
+            py,
+            self.inner.linear_momentum(&psi, &dpsi).py_err(py)?.to_vec(),
+        ))
     }
 
-    fn angular_momentum(&self, py: Python<'_>, psi: PyReadonlyArrayDyn<'_, f64>, dpsi: PyReadonlyArrayDyn<'_, f64>) -> PyResult<f64> {
+    fn angular_momentum(
+        &self,
+        py: Python<'_>,
+        psi: PyReadonlyArrayDyn<'_, f64>,
+        dpsi: PyReadonlyArrayDyn<'_, f64>,
+    ) -> PyResult<f64> {
         let nd = self.inner.n_dof() as isize;
-        let (psi, dpsi) = (array(py, "psi", &psi, &[nd])?, array(py, "dpsi", &dpsi, &[nd])?);
+        let (psi, dpsi) = (
+            array(py, "psi", &psi, &[nd])?,
+            array(py, "dpsi", &dpsi, &[nd])?,
+        );
         self.inner.angular_momentum(&psi, &dpsi).py_err(py)
     }
 
-    fn center_of_mass<'py>(&self, py: Python<'py>, psi: PyReadonlyArrayDyn<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn center_of_mass<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
-        Ok(vec1(py, self.inner.center_of_mass(&psi).py_err(py)?.to_vec()))
+        Ok(vec1(
+            py,
+            self.inner.center_of_mass(&psi).py_err(py)?.to_vec(),
+        ))
     }
 
-    fn free_vibration_frequencies<'py>(&self, py: Python<'py>, psi: PyReadonlyArrayDyn<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn free_vibration_frequencies<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
-        Ok(vec1(py, self.inner.free_vibration_frequencies(&psi).py_err(py)?))
+        Ok(vec1(
+            py,
+            self.inner.free_vibration_frequencies(&psi).py_err(py)?,
+        ))
     }
 
     fn beam_frequencies<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -272,7 +403,18 @@ impl PyRobot {
                     let uu: PyReadonlyArrayDyn<f64> = part.get_item(2)?.extract()?;
                     let tt = array(py, "feed-forward t", &tt, &[-1])?;
                     let uu = array(py, "feed-forward u", &uu, &[tt.len() as isize, 2])?;
-                    Controller::feedforward(tt, uu).py_err(py)?
+                    // Optional 4th item: the break times of a cubic table (None: linear).
+                    let breaks: Option<Vec<f64>> = match part.len()? {
+                        n if n > 3 => part.get_item(3)?.extract()?,
+                        _ => None,
+                    };
+                    match breaks {
+                        None => Controller::feedforward(tt, uu).py_err(py)?,
+                        Some(b) => {
+                            Controller::feedforward_with(tt, uu, Interpolation::Cubic { breaks: b })
+                                .py_err(py)?
+                        }
+                    }
                 }
                 "pd" => {
                     let kp: [f64; 2] = part.get_item(1)?.extract()?;
@@ -283,7 +425,12 @@ impl PyRobot {
                     let rr = array(py, "PD reference", &rr, &[tt.len() as isize, 4])?;
                     Controller::joint_pd(kp, kd, tt, rr).py_err(py)?
                 }
-                other => return Err(to_py(py, Error::invalid("controller part", "\"feedforward\" or \"pd\"", other))),
+                other => {
+                    return Err(to_py(
+                        py,
+                        Error::invalid("controller part", "\"feedforward\" or \"pd\"", other),
+                    ))
+                }
             };
             laws.push(law);
         }
@@ -293,21 +440,38 @@ impl PyRobot {
             _ => Controller::Sum(laws),
         };
         let method = match method {
-            "rk45" => Method::Rk45(Rk45Options { rtol, atol, max_step, ..Default::default() }),
+            "rk45" => Method::Rk45(Rk45Options {
+                rtol,
+                atol,
+                max_step,
+                ..Default::default()
+            }),
             "rk4" => {
                 if !(max_step.is_finite() && max_step > 0.0) {
-                    return Err(to_py(py, Error::invalid("step", "finite and > 0 for rk4", max_step)));
+                    return Err(to_py(
+                        py,
+                        Error::invalid("step", "finite and > 0 for rk4", max_step),
+                    ));
                 }
                 Method::Rk4 { step: max_step }
             }
-            other => return Err(to_py(py, Error::invalid("method", "\"rk45\" or \"rk4\"", format!("{other:?}")))),
+            other => {
+                return Err(to_py(
+                    py,
+                    Error::invalid("method", "\"rk45\" or \"rk4\"", format!("{other:?}")),
+                ))
+            }
         };
         let model = match linear_psi_ref {
             None => Model::Nonlinear,
-            Some(p) => Model::Linear { psi_ref: array(py, "psi_ref", &p, &[nd])? },
+            Some(p) => Model::Linear {
+                psi_ref: array(py, "psi_ref", &p, &[nd])?,
+            },
         };
         let robot = &self.inner;
-        let sim = py.detach(|| simulate(robot, &t, &psi0, &dpsi0, &controller, &model, &method)).py_err(py)?;
+        let sim = py
+            .detach(|| simulate(robot, &t, &psi0, &dpsi0, &controller, &model, &method))
+            .py_err(py)?;
         let nd = nd as usize;
         let d = PyDict::new(py);
         d.set_item("t", vec1(py, sim.t))?;
@@ -321,9 +485,75 @@ impl PyRobot {
         Ok(d)
     }
 
+    /// The nonlinear stable inverse on its own uniform grid; returns a dict of
+    /// arrays plus the iteration record and the warm-start state (rho, th0).
+    #[pyo3(signature = (zd, y0, yf, tf, coeffs, nodes, tol, max_iter, anderson, warm_rho=None, warm_th0=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn nonlinear_stable_inverse<'py>(
+        &self,
+        py: Python<'py>,
+        zd: &PyZeroDynamics,
+        y0: Vec<f64>,
+        yf: Vec<f64>,
+        tf: f64,
+        coeffs: PyReadonlyArrayDyn<'py, f64>,
+        nodes: usize,
+        tol: f64,
+        max_iter: usize,
+        anderson: usize,
+        warm_rho: Option<PyReadonlyArrayDyn<'py, f64>>,
+        warm_th0: Option<PyReadonlyArrayDyn<'py, f64>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (y0, yf) = (pair(py, "y0", y0)?, pair(py, "yf", yf)?);
+        let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
+        let traj = Harmonic::new(
+            y0,
+            yf,
+            tf,
+            c.chunks_exact(2).map(|r| [r[0], r[1]]).collect(),
+        )
+        .py_err(py)?;
+        let warm = match (warm_rho, warm_th0) {
+            (Some(r), Some(t)) => Some((
+                array(py, "warm_rho", &r, &[-1, -1])?,
+                array(py, "warm_th0", &t, &[-1])?,
+            )),
+            (None, None) => None,
+            _ => {
+                return Err(to_py(
+                    py,
+                    Error::invalid("warm start", "both rho and th0, or neither", "one of them"),
+                ))
+            }
+        };
+        let opt = NonlinearOptions {
+            nodes,
+            tol,
+            max_iter,
+            anderson,
+        };
+        let (robot, zd) = (&self.inner, &zd.inner);
+        let sol = py
+            .detach(|| {
+                let w = warm.as_ref().map(|(r, t)| (r.as_slice(), t.as_slice()));
+                nonlinear_stable_inverse(robot, zd, &traj, &opt, w)
+            })
+            .py_err(py)?;
+        let d = samples_dict(py, sol.samples, false)?;
+        d.set_item("rho", vec2(py, sol.rho, zd.n_q()))?;
+        d.set_item("th0", vec1(py, sol.th0))?;
+        d.set_item("iterations", sol.iterations)?;
+        d.set_item("history", vec1(py, sol.history))?;
+        d.set_item("residual_v", sol.residual_v)?;
+        d.set_item("residual_q", sol.residual_q)?;
+        Ok(d)
+    }
+
     fn zero_dynamics(&self, py: Python<'_>, y_ref: Vec<f64>) -> PyResult<PyZeroDynamics> {
         let y_ref = pair(py, "y_ref", y_ref)?;
-        Ok(PyZeroDynamics { inner: ZeroDynamics::new(&self.inner, y_ref).py_err(py)? })
+        Ok(PyZeroDynamics {
+            inner: ZeroDynamics::new(&self.inner, y_ref).py_err(py)?,
+        })
     }
 
     /// The closed-form stable inverse at times `t`; returns a dict of arrays.
@@ -345,38 +575,56 @@ impl PyRobot {
         let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
         let t = array(py, "t", &t, &[-1])?;
         let torque = TorqueModel::parse(torque).py_err(py)?;
-        let traj = Harmonic::new(y0, yf, tf, c.chunks_exact(2).map(|r| [r[0], r[1]]).collect()).py_err(py)?;
+        let traj = Harmonic::new(
+            y0,
+            yf,
+            tf,
+            c.chunks_exact(2).map(|r| [r[0], r[1]]).collect(),
+        )
+        .py_err(py)?;
         let robot = &self.inner;
         let zd = &zd.inner;
         let s = py
-            .detach(|| StableInverse::new(robot, zd, traj, torque).and_then(|inv| inv.evaluate(&t, derivatives)))
+            .detach(|| {
+                StableInverse::new(robot, zd, traj, torque)
+                    .and_then(|inv| inv.evaluate(&t, derivatives))
+            })
             .py_err(py)?;
-        let (nq, nd, nc) = (s.n_q, s.n_dof, s.n_c);
-        let d = PyDict::new(py);
-        d.set_item("t", vec1(py, s.t))?;
-        d.set_item("y_d", vec2(py, s.y_d, 2))?;
-        d.set_item("dy_d", vec2(py, s.dy_d, 2))?;
-        d.set_item("ddy_d", vec2(py, s.ddy_d, 2))?;
-        d.set_item("q", vec2(py, s.q, nq))?;
-        d.set_item("dq", vec2(py, s.dq, nq))?;
-        d.set_item("ddq", vec2(py, s.ddq, nq))?;
-        d.set_item("v", vec2(py, s.v, 3))?;
-        d.set_item("dv", vec2(py, s.dv, 3))?;
-        d.set_item("ddv", vec2(py, s.ddv, 3))?;
-        d.set_item("theta", vec2(py, s.theta, 2))?;
-        d.set_item("psi", vec2(py, s.psi, nd))?;
-        d.set_item("dpsi", vec2(py, s.dpsi, nd))?;
-        d.set_item("ddpsi", vec2(py, s.ddpsi, nd))?;
-        d.set_item("u", vec2(py, s.u, 2))?;
-        d.set_item("horizon", (s.horizon.0, s.horizon.1))?;
-        if derivatives {
-            d.set_item("dq_dc", vec3(py, s.dq_dc, nq, nc))?;
-            d.set_item("dv_dc", vec3(py, s.dv_dc, 3, nc))?;
-            d.set_item("ddv_dc", vec3(py, s.ddv_dc, 3, nc))?;
-            d.set_item("du_dc", vec3(py, s.du_dc, 2, nc))?;
-        }
-        Ok(d)
+        samples_dict(py, s, derivatives)
     }
+}
+
+/// The signals of an inverse as a dict of numpy arrays.
+fn samples_dict<'py>(
+    py: Python<'py>,
+    s: InverseSamples,
+    derivatives: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (nq, nd, nc) = (s.n_q, s.n_dof, s.n_c);
+    let d = PyDict::new(py);
+    d.set_item("t", vec1(py, s.t))?;
+    d.set_item("y_d", vec2(py, s.y_d, 2))?;
+    d.set_item("dy_d", vec2(py, s.dy_d, 2))?;
+    d.set_item("ddy_d", vec2(py, s.ddy_d, 2))?;
+    d.set_item("q", vec2(py, s.q, nq))?;
+    d.set_item("dq", vec2(py, s.dq, nq))?;
+    d.set_item("ddq", vec2(py, s.ddq, nq))?;
+    d.set_item("v", vec2(py, s.v, 3))?;
+    d.set_item("dv", vec2(py, s.dv, 3))?;
+    d.set_item("ddv", vec2(py, s.ddv, 3))?;
+    d.set_item("theta", vec2(py, s.theta, 2))?;
+    d.set_item("psi", vec2(py, s.psi, nd))?;
+    d.set_item("dpsi", vec2(py, s.dpsi, nd))?;
+    d.set_item("ddpsi", vec2(py, s.ddpsi, nd))?;
+    d.set_item("u", vec2(py, s.u, 2))?;
+    d.set_item("horizon", (s.horizon.0, s.horizon.1))?;
+    if derivatives {
+        d.set_item("dq_dc", vec3(py, s.dq_dc, nq, nc))?;
+        d.set_item("dv_dc", vec3(py, s.dv_dc, 3, nc))?;
+        d.set_item("ddv_dc", vec3(py, s.ddv_dc, 3, nc))?;
+        d.set_item("du_dc", vec3(py, s.du_dc, 2, nc))?;
+    }
+    Ok(d)
 }
 
 /// The linearized zero dynamics at a reference configuration (MODEL.md Sec. 5).
@@ -433,7 +681,15 @@ impl PyZeroDynamics {
 
     /// Eigenvalues of A as (re, im) rows.
     fn eigenvalues<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        vec2(py, self.inner.eigenvalues.iter().flat_map(|z| [z.re, z.im]).collect(), 2)
+        vec2(
+            py,
+            self.inner
+                .eigenvalues
+                .iter()
+                .flat_map(|z| [z.re, z.im])
+                .collect(),
+            2,
+        )
     }
 
     fn tail_lengths(&self, decay: f64) -> (f64, f64) {
@@ -450,12 +706,26 @@ fn trajectory_samples<'py>(
     tf: f64,
     coeffs: PyReadonlyArrayDyn<'py, f64>,
     t: PyReadonlyArrayDyn<'py, f64>,
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+) -> PyResult<(
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+)> {
     let (y0, yf) = (pair(py, "y0", y0)?, pair(py, "yf", yf)?);
     let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
     let t = array(py, "t", &t, &[-1])?;
-    let traj = Harmonic::new(y0, yf, tf, c.chunks_exact(2).map(|r| [r[0], r[1]]).collect()).py_err(py)?;
-    let (mut y, mut dy, mut ddy) = (Vec::with_capacity(2 * t.len()), Vec::with_capacity(2 * t.len()), Vec::with_capacity(2 * t.len()));
+    let traj = Harmonic::new(
+        y0,
+        yf,
+        tf,
+        c.chunks_exact(2).map(|r| [r[0], r[1]]).collect(),
+    )
+    .py_err(py)?;
+    let (mut y, mut dy, mut ddy) = (
+        Vec::with_capacity(2 * t.len()),
+        Vec::with_capacity(2 * t.len()),
+        Vec::with_capacity(2 * t.len()),
+    );
     for &ti in &t {
         let s = traj.sample(ti);
         y.extend_from_slice(&s.y);

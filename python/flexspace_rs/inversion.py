@@ -9,7 +9,7 @@ from typing import Any, Sequence, Union
 import numpy as np
 
 from . import _core
-from ._validate import as_array, as_choice, as_int, as_pair
+from ._validate import as_array, as_choice, as_float, as_int, as_pair
 from .errors import InvalidParameterError
 from .trajectory import Trajectory
 
@@ -121,6 +121,20 @@ class StableInverse:
     dv_dc: np.ndarray | None = None
     ddv_dc: np.ndarray | None = None
     du_dc: np.ndarray | None = None
+    method: str = "linear"
+    #: For method="nonlinear": fixed-point iterations, the relative residual after
+    #: each, the largest |v row| and |q row| of (1) at the nodes, and the
+    #: converged remainder and station angle (a warm start for a neighbour).
+    iterations: int = 0
+    history: np.ndarray | None = None
+    residual_v: float = 0.0
+    residual_q: float = 0.0
+    rho: np.ndarray | None = None
+    th0: np.ndarray | None = None
+
+    def warm_start(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The state that warm-starts a nonlinear solve of a neighbouring trajectory."""
+        return None if self.rho is None else (self.rho, self.th0)
 
 
 def default_times(zd: ZeroDynamics, tf: float, n: int = 2001) -> np.ndarray:
@@ -146,20 +160,42 @@ def stable_inverse(
     derivatives: bool = False,
     zero_dynamics: ZeroDynamics | None = None,
     n_samples: int = 2001,
+    method: str = "linear",
+    nodes: int = 2001,
+    tol: float = 1e-11,
+    max_iter: int = 200,
+    anderson: int = 6,
+    warm_start: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> StableInverse:
-    """The paper's closed-form stable inverse (11)-(15) of ``trajectory``.
+    """The stable inverse of ``trajectory``: the paper's closed form (11)-(15)
+    (``method="linear"``), or the exact bounded solution of the nonlinear zero
+    dynamics (``method="nonlinear"``).
 
     Args:
         robot: a :class:`flexspace_rs.Robot`.
         trajectory: a :class:`flexspace_rs.Trajectory`.
-        t: (m,) times [s]; default ``n_samples`` points over the whole horizon.
-        linearize_at: "midpoint", "start", "end" or tip angles (2,) [rad].
+        t: (m,) times [s]; default ``n_samples`` points over the whole horizon
+            with 0 and tf among them. Linear method only.
+        linearize_at: "midpoint", "start", "end" or tip angles (2,) [rad]: the
+            reference of the zero dynamics (for "nonlinear", only of the
+            iteration's operator; the result does not depend on it).
         torque: "nonlinear" (theta rows of (1)) or "linear" (of M_ref psi'').
-        derivatives: also return the coefficient derivatives.
+            The nonlinear method always uses the nonlinear equations.
+        derivatives: also return the coefficient derivatives (linear method).
         zero_dynamics: reuse a ZeroDynamics (then ``linearize_at`` is ignored).
+        method: "linear" (the paper's) or "nonlinear".
+        nodes: target number of grid nodes of the nonlinear method (uniform,
+            0 and tf on nodes); its error falls like nodes^-4.
+        tol: relative residual of the v and q rows of (1) at which the nonlinear
+            iteration stops (relative to the largest elastic force |K q|).
+        max_iter, anderson: iteration limit and Anderson memory (0: plain Picard).
+        warm_start: ``previous.warm_start()`` of a solve on the same grid
+            (same tf and nodes): a neighbouring trajectory converges faster.
 
     Raises:
         NotHyperbolicError: the zero dynamics at the reference are not hyperbolic.
+        ConvergenceError: the nonlinear iteration did not converge (the message
+            gives the residual reached).
     """
     from .robot import Robot
 
@@ -168,10 +204,15 @@ def stable_inverse(
     if not isinstance(trajectory, Trajectory):
         raise InvalidParameterError(f"trajectory must be a flexspace_rs.Trajectory, got {type(trajectory).__name__}")
     torque = as_choice("torque", torque, ("nonlinear", "linear"))
+    method = as_choice("method", method, ("linear", "nonlinear"))
     if zero_dynamics is None:
         zero_dynamics = ZeroDynamics(robot, reference_output(trajectory, linearize_at))
+    elif not isinstance(zero_dynamics, ZeroDynamics):
+        raise InvalidParameterError(f"zero_dynamics must be a ZeroDynamics or None, got {type(zero_dynamics).__name__}")
     elif zero_dynamics.robot is not robot:
         raise InvalidParameterError("zero_dynamics was built for another robot")
+    if method == "nonlinear":
+        return _nonlinear(robot, trajectory, t, zero_dynamics, derivatives, nodes, tol, max_iter, anderson, warm_start)
     if t is None:
         t = default_times(zero_dynamics, trajectory.tf, as_int("n_samples", n_samples, 2, 10_000_000))
     t = as_array("t", np.atleast_1d(t), (None,))
@@ -179,3 +220,26 @@ def stable_inverse(
         zero_dynamics._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs, t, torque, bool(derivatives)
     )
     return StableInverse(trajectory=trajectory, zero_dynamics=zero_dynamics, torque=torque, **d)
+
+
+def _nonlinear(robot, trajectory, t, zd, derivatives, nodes, tol, max_iter, anderson, warm_start) -> StableInverse:
+    if t is not None:
+        raise InvalidParameterError("method='nonlinear' computes on its own uniform grid: pass nodes=N instead of t")
+    if derivatives:
+        raise InvalidParameterError("derivatives=True is for method='linear'; the planner differentiates the nonlinear inverse itself")
+    nodes = as_int("nodes", nodes, 16, 10_000_000)
+    tol = as_float("tol", tol, positive=True)
+    max_iter = as_int("max_iter", max_iter, 1, 100_000)
+    anderson = as_int("anderson", anderson, 0, 50)
+    rho = th0 = None
+    if warm_start is not None:
+        try:
+            rho, th0 = warm_start
+        except (TypeError, ValueError):
+            raise InvalidParameterError("warm_start must be the (rho, th0) pair of StableInverse.warm_start()") from None
+        rho = as_array("warm_start rho", rho, (None, zd.N.shape[0]))
+        th0 = as_array("warm_start th0", th0, (rho.shape[0],))
+    d = robot._core.nonlinear_stable_inverse(
+        zd._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs, nodes, tol, max_iter, anderson, rho, th0
+    )
+    return StableInverse(trajectory=trajectory, zero_dynamics=zd, torque="nonlinear", method="nonlinear", **d)

@@ -31,23 +31,35 @@ class Controller:
 
 @dataclass(frozen=True, eq=False)
 class FeedforwardTorque(Controller):
-    """A tabulated torque, linearly interpolated, held at its end values outside ``t``.
+    """A tabulated torque, interpolated, held at its end values outside ``t``.
 
     Args:
         t: (m,) strictly increasing times [s].
         u: (m, 2) joint torques [N m].
+        interpolation: "linear" (2nd order) or "cubic" (4-sample Lagrange, 4th order).
+        breaks: for "cubic", sample times where u has a kink (the stable
+            inverse's torque has them at 0 and tf); stencils never cross them.
     """
 
     t: np.ndarray
     u: np.ndarray
+    interpolation: str = "linear"
+    breaks: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         t = as_array("t", self.t, (None,))
         object.__setattr__(self, "t", t)
         object.__setattr__(self, "u", as_array("u", self.u, (t.size, 2)))
         _increasing("t", t)
+        as_choice("interpolation", self.interpolation, ("linear", "cubic"))
+        breaks = tuple(float(b) for b in as_array("breaks", np.atleast_1d(np.asarray(self.breaks, dtype=float)), (None,)))
+        if breaks and self.interpolation != "cubic":
+            raise InvalidParameterError("breaks are for interpolation='cubic'")
+        object.__setattr__(self, "breaks", breaks)
 
     def _parts(self) -> list[tuple]:
+        if self.interpolation == "cubic":
+            return [("feedforward", self.t, self.u, list(self.breaks))]
         return [("feedforward", self.t, self.u)]
 
 
