@@ -375,9 +375,9 @@ pub fn nonlinear_stable_inverse(
     if let Some((rho, th0)) = warm {
         if rho.len() != n * nq || th0.len() != n {
             return Err(Error::shape(
-                "warm start",
+                "warm_start (from a solve on the same grid)",
                 format!("rho ({n}, {nq}) and th0 ({n},)"),
-                format!("{} and {}", rho.len(), th0.len()),
+                format!("{} and {} entries", rho.len(), th0.len()),
             ));
         }
         x.rows_mut(0, n * nq).copy_from_slice(rho);

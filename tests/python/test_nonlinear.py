@@ -1,0 +1,116 @@
+"""Nonlinear stable inversion (issue: beyond the paper): the exact bounded
+solution of the full nonlinear zero dynamics, and what it changes."""
+
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline
+
+import flexspace_rs as fs
+from conftest import Y0, YF
+
+TF = 12.24
+
+
+@pytest.fixture(scope="module")
+def cycloid():
+    return fs.Trajectory.cycloidal(Y0, YF, TF, 3)
+
+
+@pytest.fixture(scope="module")
+def nonlinear(robot, cycloid):
+    return fs.stable_inverse(robot, cycloid, method="nonlinear", nodes=2001)
+
+
+def replay(robot, inv, cubic=True):
+    """The nonlinear robot driven open loop by inv.u from the pre-actuation start."""
+    kw = dict(interpolation="cubic", breaks=(0.0, inv.trajectory.tf)) if cubic else {}
+    ff = fs.FeedforwardTorque(inv.t, inv.u, **kw)
+    return robot.simulate(inv.t, inv.psi[0], inv.dpsi[0], controller=ff, rtol=1e-11, atol=1e-13)
+
+
+def test_converges_and_satisfies_every_unactuated_row(nonlinear, robot):
+    assert nonlinear.method == "nonlinear" and 1 <= nonlinear.iterations < 30
+    # The v and q rows of (1) hold at every node; the output is exact.
+    scale = np.abs(nonlinear.q @ robot.stiffness_matrix()[5:, 5:]).max()
+    assert nonlinear.residual_q < 1e-10 * scale and nonlinear.residual_v < 1e-10 * scale
+    for k in range(0, nonlinear.t.size, 97):
+        f = robot.inverse_dynamics(nonlinear.psi[k], nonlinear.dpsi[k], nonlinear.ddpsi[k])
+        assert np.abs(f[[0, 1, 2, 5, 6, 7, 8]]).max() < 1e-9 * scale
+        np.testing.assert_allclose(f[3:5], nonlinear.u[k], atol=1e-12)
+    np.testing.assert_allclose(nonlinear.psi @ robot.output_matrix().T, nonlinear.y_d, atol=1e-13)
+
+
+def test_the_nonlinear_robot_follows_the_nonlinear_inverse_to_1e_6(robot, cycloid, nonlinear):
+    sim = replay(robot, nonlinear)
+    tip = np.abs(sim.y - nonlinear.y_d).max()
+    assert tip < 1e-6, tip
+    assert np.abs(sim.q - nonlinear.q).max() < 1e-6
+    assert np.abs(sim.v - nonlinear.v).max() < 1e-6
+    # The paper's (linear) inverse on the same robot misses by four orders more.
+    lin = fs.stable_inverse(robot, cycloid, n_samples=2001)
+    tip_lin = np.abs(replay(robot, lin).y - lin.y_d).max()
+    assert tip_lin > 1e3 * tip and tip_lin > 1e-3, (tip_lin, tip)
+
+
+def test_station_is_exact_momentum_and_centre_of_mass(robot, nonlinear):
+    c0 = robot.center_of_mass(robot.rest_state(Y0))
+    for k in range(0, nonlinear.t.size, 50):
+        p, d = nonlinear.psi[k], nonlinear.dpsi[k]
+        assert np.abs(robot.linear_momentum(p, d)).max() < 1e-9
+        assert abs(robot.angular_momentum(p, d)) < 1e-9
+        assert np.abs(robot.center_of_mass(p) - c0).max() < 1e-9
+    # The station ends where MODEL.md Sec. 1 says momentum conservation puts it.
+    x0, y0, th0 = nonlinear.v[-1]
+    assert (round(x0, 4), round(y0, 4), round(th0, 4)) == (0.0331, 0.0111, -0.0435)
+
+
+def test_result_does_not_depend_on_the_linearization_point(robot, cycloid, nonlinear):
+    ref = CubicSpline(nonlinear.t, nonlinear.q)
+    s = np.linspace(0.0, TF, 301)
+    for at in ("start", "end"):
+        other = fs.stable_inverse(robot, cycloid, method="nonlinear", nodes=2001, linearize_at=at)
+        np.testing.assert_allclose(CubicSpline(other.t, other.q)(s), ref(s), atol=1e-7)
+        np.testing.assert_allclose(other.u[-1], nonlinear.u[-1], atol=1e-6)
+
+
+def test_nonlinear_correction_vanishes_like_the_square_of_the_amplitude(robot):
+    mid = (Y0 + YF) / 2
+    zd = robot.zero_dynamics(mid)
+    amps, gaps, sizes = [0.4, 0.2, 0.1, 0.05], [], []
+    for a in amps:
+        tr = fs.Trajectory.cycloidal(mid - a * (YF - Y0) / 2, mid + a * (YF - Y0) / 2, TF, 3)
+        nl = fs.stable_inverse(robot, tr, method="nonlinear", nodes=1201, zero_dynamics=zd)
+        lin = fs.stable_inverse(robot, tr, t=nl.t, zero_dynamics=zd)
+        gaps.append(np.abs(nl.q - lin.q).max())
+        sizes.append(np.abs(lin.q).max())
+    slope = np.polyfit(np.log(amps), np.log(gaps), 1)[0]
+    assert 1.8 < slope < 2.2, slope
+    assert np.polyfit(np.log(amps), np.log(sizes), 1)[0] == pytest.approx(1.0, abs=0.02)
+
+
+def test_error_falls_like_nodes_to_the_minus_four(robot, cycloid):
+    errs = []
+    for n in (801, 1601):
+        inv = fs.stable_inverse(robot, cycloid, method="nonlinear", nodes=n)
+        errs.append(np.abs(replay(robot, inv).y - inv.y_d).max())
+    assert errs[0] / errs[1] > 10, errs
+
+
+def test_warm_start_and_plain_picard(robot, cycloid, nonlinear):
+    near = cycloid.with_coeffs([[0.95, 0.95], [0.05, 0.05], [0.0, 0.0]])
+    cold = fs.stable_inverse(robot, near, method="nonlinear", nodes=2001)
+    warm = fs.stable_inverse(robot, near, method="nonlinear", nodes=2001, warm_start=nonlinear.warm_start())
+    assert warm.iterations <= cold.iterations
+    np.testing.assert_allclose(warm.q, cold.q, atol=1e-9)
+    picard = fs.stable_inverse(robot, near, method="nonlinear", nodes=2001, anderson=0)
+    assert picard.iterations >= warm.iterations
+    np.testing.assert_allclose(picard.q, cold.q, atol=1e-9)
+
+
+def test_non_convergence_is_a_clear_error(robot, cycloid):
+    with pytest.raises(fs.ConvergenceError, match=r"relative residual .* after 1 iterations"):
+        fs.stable_inverse(robot, cycloid, method="nonlinear", max_iter=1)
+    with pytest.raises(fs.InvalidParameterError, match="nodes=N instead of t"):
+        fs.stable_inverse(robot, cycloid, method="nonlinear", t=[0.0, 1.0])
+    with pytest.raises(fs.InvalidParameterError, match="warm_start"):
+        fs.stable_inverse(robot, cycloid, method="nonlinear", warm_start=(np.zeros((5, 4)), np.zeros(5)))
