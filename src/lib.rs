@@ -10,6 +10,7 @@
 pub mod control;
 pub mod dynamics;
 pub mod error;
+pub mod family;
 pub mod integrate;
 pub mod inversion;
 pub mod modes;

@@ -1,0 +1,144 @@
+//! The spline output family and its exact piecewise-polynomial stable inverse.
+#![allow(non_snake_case)]
+
+use flexspace_rs::family::{BSplineBasis, SplineInverse};
+use flexspace_rs::zero_dynamics::ZeroDynamics;
+use flexspace_rs::{Robot, RobotParams};
+use nalgebra::{DMatrix, DVector};
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+const Y0: [f64; 2] = [-45.0 * DEG, 45.0 * DEG];
+const YF: [f64; 2] = [40.0 * DEG, 140.0 * DEG];
+
+#[test]
+fn basis_is_a_partition_of_unity_with_rest_to_rest_ends() {
+    for n in [7, 9, 15] {
+        let b = BSplineBasis::new(n).unwrap();
+        for i in 0..=50 {
+            let s = i as f64 / 50.0;
+            let v = b.eval(s, 0);
+            assert!((v.iter().sum::<f64>() - 1.0).abs() < 1e-13);
+            assert!((b.eval(s, 1).iter().sum::<f64>()).abs() < 1e-10);
+        }
+        // With c_0..2 = 0 and c_{n-3..n-1} = 1 the output is at rest at both ends.
+        let mut c = vec![0.3; n];
+        for (j, v) in b.fixed() {
+            c[j] = v;
+        }
+        for (s, want) in [(0.0, 0.0), (1.0, 1.0)] {
+            let y: f64 = b.eval(s, 0).iter().zip(&c).map(|(a, b)| a * b).sum();
+            let dy: f64 = b.eval(s, 1).iter().zip(&c).map(|(a, b)| a * b).sum();
+            let ddy: f64 = b.eval(s, 2).iter().zip(&c).map(|(a, b)| a * b).sum();
+            assert!(
+                (y - want).abs() < 1e-13 && dy.abs() < 1e-9 && ddy.abs() < 1e-7,
+                "{s}: {y} {dy} {ddy}"
+            );
+        }
+    }
+    assert!(BSplineBasis::new(6).is_err());
+}
+
+#[test]
+fn derivatives_match_finite_differences() {
+    let b = BSplineBasis::new(10).unwrap();
+    let h = 1e-6;
+    for &s in &[0.13, 0.5, 0.77] {
+        for d in 0..3 {
+            let (p, m, mid) = (b.eval(s + h, d), b.eval(s - h, d), b.eval(s, d + 1));
+            for j in 0..10 {
+                let fd = (p[j] - m[j]) / (2.0 * h);
+                assert!(
+                    (fd - mid[j]).abs() < 1e-5 * (1.0 + mid[j].abs()),
+                    "d{d} j{j}: {fd} vs {}",
+                    mid[j]
+                );
+            }
+        }
+    }
+}
+
+/// Quadrature of (11)-(12) for the spline output, independent of the span recursion.
+fn quadrature(
+    zd: &ZeroDynamics,
+    b: &BSplineBasis,
+    c: &[f64],
+    tf: f64,
+    t: f64,
+) -> (DVector<f64>, DVector<f64>) {
+    let (x, w) = flexspace_rs::modes::gauss_legendre(16);
+    let dy = [YF[0] - Y0[0], YF[1] - Y0[1]];
+    let ydd = |tau: f64| {
+        let v = b.eval(tau / tf, 2);
+        let mut out = [0.0; 2];
+        for j in 0..b.n_basis {
+            for k in 0..2 {
+                out[k] += dy[k] * c[2 * j + k] * v[j] / (tf * tf);
+            }
+        }
+        DVector::from_column_slice(&out)
+    };
+    let integrate = |a: f64, bb: f64, J: &DMatrix<f64>, B: &DMatrix<f64>| {
+        let mut acc = DVector::zeros(J.nrows());
+        // Panels aligned with the knot spans keep the integrand smooth per panel.
+        let spans = b.spans() * 8;
+        let edges: Vec<f64> = (0..=spans)
+            .map(|i| i as f64 * tf / spans as f64)
+            .filter(|&e| e > a && e < bb)
+            .collect();
+        let mut pts = vec![a];
+        pts.extend(edges);
+        pts.push(bb);
+        for win in pts.windows(2) {
+            let (lo, hi) = (win[0], win[1]);
+            if hi <= lo {
+                continue;
+            }
+            for (xi, wi) in x.iter().zip(&w) {
+                let tau = lo + 0.5 * (hi - lo) * (xi + 1.0);
+                acc += (J * (t - tau)).exp() * B * ydd(tau) * (0.5 * (hi - lo) * wi);
+            }
+        }
+        acc
+    };
+    let tc = t.clamp(0.0, tf);
+    (
+        integrate(0.0, tc, &zd.J_s, &zd.B_s),
+        -integrate(tc, tf, &zd.J_u, &zd.B_u),
+    )
+}
+
+#[test]
+fn spline_inverse_matches_quadrature_of_11_12() {
+    let robot = Robot::new(RobotParams::default()).unwrap();
+    let zd = ZeroDynamics::new(&robot, [(Y0[0] + YF[0]) / 2.0, (Y0[1] + YF[1]) / 2.0]).unwrap();
+    let n = 11;
+    let b = BSplineBasis::new(n).unwrap();
+    let tf = 11.0;
+    let mut c: Vec<f64> = (0..2 * n)
+        .map(|i| 0.5 + 0.3 * ((i as f64) * 0.7).sin())
+        .collect();
+    for (j, v) in b.fixed() {
+        c[2 * j] = v;
+        c[2 * j + 1] = v;
+    }
+    let inv = SplineInverse::new(&zd, b.clone(), Y0, YF, tf).unwrap();
+    let cv = DVector::from_column_slice(&c);
+    for &t in &[
+        -1.2, -0.1, 0.0, 0.37, 2.5, 5.5, 8.01, 10.99, 11.0, 11.5, 13.0,
+    ] {
+        let (a, bb) = inv.decoupled_columns(t);
+        let (qa, qb) = quadrature(&zd, &b, &c, tf, t);
+        let (za, zb) = (&a * &cv, &bb * &cv);
+        let scale = 1.0 + za.amax().max(zb.amax());
+        assert!(
+            (&za - &qa).amax() < 1e-10 * scale,
+            "q~1 at {t}: {}",
+            (&za - &qa).amax()
+        );
+        assert!(
+            (&zb - &qb).amax() < 1e-10 * scale,
+            "q~2 at {t}: {}",
+            (&zb - &qb).amax()
+        );
+    }
+}
