@@ -12,9 +12,10 @@
 //! matrix exponential (Van Loan, see `nonlinear_inversion`).
 #![allow(non_snake_case)]
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 
-use crate::error::{Error, Result};
+use crate::error::{check_finite, Error, Result};
+use crate::inversion::{FamilyColumns, OutputColumns};
 use crate::zero_dynamics::ZeroDynamics;
 
 /// Degree of the spline family (so that the desired acceleration is C^2).
@@ -177,6 +178,7 @@ pub struct SplineInverse<'a> {
     zd: &'a ZeroDynamics,
     basis: BSplineBasis,
     tf: f64,
+    y0: [f64; 2],
     dy: [f64; 2],
     /// q~1 at every knot (n_s x 2N) and q~2 at every knot (n_u x 2N).
     z_s: Vec<DMatrix<f64>>,
@@ -204,6 +206,7 @@ impl<'a> SplineInverse<'a> {
             zd,
             basis,
             tf,
+            y0,
             dy,
             z_s: vec![],
             z_u: vec![],
@@ -334,4 +337,57 @@ fn reverse_poly(a: [f64; 4], w: f64) -> [f64; 4] {
             })
             .sum()
     })
+}
+
+impl FamilyColumns for SplineInverse<'_> {
+    fn n_c(&self) -> usize {
+        2 * self.basis.n_basis
+    }
+
+    fn tf(&self) -> f64 {
+        self.tf
+    }
+
+    fn y0(&self) -> [f64; 2] {
+        self.y0
+    }
+
+    fn output_columns(&self, t: f64) -> OutputColumns {
+        let (Y, dY, ddY) = SplineInverse::output_columns(self, t);
+        (DVector::zeros(2), DVector::zeros(2), Y, dY, ddY)
+    }
+
+    fn qbar_columns(&self, t: f64) -> DMatrix<f64> {
+        SplineInverse::qbar_columns(self, t)
+    }
+}
+
+/// Tolerance on the six coefficients that rest to rest fixes.
+pub const FIXED_TOL: f64 = 1e-9;
+
+/// Check spline coefficients `c` (n_basis x 2, row-major): finite, and the
+/// rest-to-rest entries at their values.
+pub fn check_spline_coeffs(basis: &BSplineBasis, c: &[f64]) -> Result<()> {
+    let n = basis.n_basis;
+    if c.len() != 2 * n {
+        return Err(Error::shape(
+            "coeffs",
+            format!("({n}, 2)"),
+            format!("{} entries", c.len()),
+        ));
+    }
+    check_finite("coeffs", c)?;
+    for (j, v) in basis.fixed() {
+        for k in 0..2 {
+            let got = c[2 * j + k];
+            if (got - v).abs() > FIXED_TOL {
+                return Err(Error::invalid(
+                    format!("coeffs[{j}, {k}]"),
+                    format!("{v} (the first three spline coefficients are 0 and the last three 1, so that the output starts and ends at rest)"),
+                    got,
+                ));
+            }
+        }
+    }
+    Ok(())
 }

@@ -233,199 +233,304 @@ impl<'a> StableInverse<'a> {
     /// Evaluate everything at the times `t` [s], with coefficient derivatives
     /// when `derivatives` is set.
     pub fn evaluate(&self, t: &[f64], derivatives: bool) -> Result<InverseSamples> {
-        check_finite("t", t)?;
-        let zd = self.zd;
-        let robot = self.robot;
-        let nq = zd.n_q();
-        let nd = robot.n_dof();
+        let c = self.flat_coeffs();
+        evaluate_family(
+            self.robot,
+            self.zd,
+            self,
+            &c,
+            t,
+            self.torque,
+            derivatives,
+            self.horizon(),
+        )
+    }
+}
+
+impl FamilyColumns for StableInverse<'_> {
+    fn n_c(&self) -> usize {
+        2 * self.traj.n_harmonics()
+    }
+
+    fn tf(&self) -> f64 {
+        self.traj.tf
+    }
+
+    fn y0(&self) -> [f64; 2] {
+        self.traj.y0
+    }
+
+    fn output_columns(&self, ti: f64) -> OutputColumns {
         let nh = self.traj.n_harmonics();
         let nc = 2 * nh;
-        let m = t.len();
         let tf = self.traj.tf;
         let d = self.traj.delta();
-        let c = self.flat_coeffs();
-        let mut out = InverseSamples {
-            t: t.to_vec(),
-            n_q: nq,
-            n_dof: nd,
-            n_c: nc,
-            horizon: self.horizon(),
-            ..Default::default()
+        let s = ti / tf;
+        let inside = s > 0.0 && s < 1.0;
+        // Output: base + columns (2 x n_c) for y - y0, y', y''.
+        let (mut Y, mut dY, mut ddY) = (
+            DMatrix::zeros(2, nc),
+            DMatrix::zeros(2, nc),
+            DMatrix::zeros(2, nc),
+        );
+        let mut y_base = DVector::from_column_slice(&if s >= 1.0 { d } else { [0.0, 0.0] });
+        let mut dy_base = DVector::zeros(2);
+        if inside {
+            y_base = DVector::from_column_slice(&[d[0] * s, d[1] * s]);
+            dy_base = DVector::from_column_slice(&[d[0] / tf, d[1] / tf]);
+            for i in 0..nh {
+                let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
+                let (sn, cs) = (w * s).sin_cos();
+                for k in 0..2 {
+                    Y[(k, 2 * i + k)] = -d[k] * sn / w;
+                    dY[(k, 2 * i + k)] = -d[k] / tf * cs;
+                    ddY[(k, 2 * i + k)] = d[k] / (tf * tf) * w * sn;
+                }
+            }
+        }
+        (y_base, dy_base, Y, dY, ddY)
+    }
+
+    fn qbar_columns(&self, t: f64) -> DMatrix<f64> {
+        StableInverse::qbar_columns(self, t)
+    }
+}
+
+/// `(y_base, dy_base, Y, dY, ddY)`: the output relative to y0 and its rate as
+/// a base (2,) plus columns (2 x n_c) per coefficient, and the acceleration's columns.
+pub type OutputColumns = (
+    DVector<f64>,
+    DVector<f64>,
+    DMatrix<f64>,
+    DMatrix<f64>,
+    DMatrix<f64>,
+);
+
+/// An output family linear in its flat coefficients, with its exact linear stable inverse.
+pub trait FamilyColumns {
+    fn n_c(&self) -> usize;
+    fn tf(&self) -> f64;
+    fn y0(&self) -> [f64; 2];
+    /// The output at t as maps of the coefficients.
+    fn output_columns(&self, t: f64) -> OutputColumns;
+    /// `qbar(t)` of (13) as a (2 nq x n_c) map of the coefficients.
+    fn qbar_columns(&self, t: f64) -> DMatrix<f64>;
+}
+
+/// Everything at the times `t` [s] for any family whose output and linear
+/// inverse are linear maps of its flat coefficients `c` (the harmonics of (5),
+/// the splines of `family`), with coefficient derivatives when `derivatives`
+/// is set.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_family<F: FamilyColumns + ?Sized>(
+    robot: &Robot,
+    zd: &ZeroDynamics,
+    fam: &F,
+    coeffs: &DVector<f64>,
+    t: &[f64],
+    torque: TorqueModel,
+    derivatives: bool,
+    horizon: (f64, f64),
+) -> Result<InverseSamples> {
+    check_finite("t", t)?;
+    let nq = zd.n_q();
+    let nd = robot.n_dof();
+    let nc = fam.n_c();
+    if coeffs.len() != nc {
+        return Err(Error::shape(
+            "coefficients",
+            format!("({nc},)"),
+            format!("({},)", coeffs.len()),
+        ));
+    }
+    let c = coeffs.clone();
+    let m = t.len();
+    let mut out = InverseSamples {
+        t: t.to_vec(),
+        n_q: nq,
+        n_dof: nd,
+        n_c: nc,
+        horizon,
+        ..Default::default()
+    };
+    let reserve = |w: usize| Vec::with_capacity(m * w);
+    out.y_d = reserve(2);
+    out.dy_d = reserve(2);
+    out.ddy_d = reserve(2);
+    out.q = reserve(nq);
+    out.dq = reserve(nq);
+    out.ddq = reserve(nq);
+    out.v = reserve(3);
+    out.dv = reserve(3);
+    out.ddv = reserve(3);
+    out.theta = reserve(2);
+    out.psi = reserve(nd);
+    out.dpsi = reserve(nd);
+    out.ddpsi = reserve(nd);
+    out.u = reserve(2);
+    if derivatives {
+        out.dq_dc = reserve(nq * nc);
+        out.dv_dc = reserve(3 * nc);
+        out.ddv_dc = reserve(3 * nc);
+        out.du_dc = reserve(2 * nc);
+    }
+    let A_low = zd.A.rows(nq, nq).into_owned();
+    let Bz_low = zd.B_z.rows(nq, nq).into_owned();
+    for &ti in t {
+        let (y_base, dy_base, Y, dY, ddY) = fam.output_columns(ti);
+        let Qbar = fam.qbar_columns(ti);
+        let Q = Qbar.rows(0, nq).into_owned();
+        let dQ = Qbar.rows(nq, nq).into_owned();
+        let ddQ = &A_low * &Qbar + &Bz_low * &ddY;
+        // Station (Sec. 5) and joints: theta = T_y y - G q.
+        let V = &zd.S_q * &Q + &zd.S_y * &Y;
+        let v_base = &zd.S_y * &y_base;
+        let dV = &zd.S_q * &dQ + &zd.S_y * &dY;
+        let dv_base = &zd.S_y * &dy_base;
+        let ddV = &zd.S_q * &ddQ + &zd.S_y * &ddY;
+        let y0 = DVector::from_column_slice(&fam.y0());
+        let Th = &zd.T_y * &Y - &zd.G * &Q;
+        let th_base = &zd.T_y * (&y_base + &y0);
+        let dTh = &zd.T_y * &dY - &zd.G * &dQ;
+        let dth_base = &zd.T_y * &dy_base;
+        let ddTh = &zd.T_y * &ddY - &zd.G * &ddQ;
+        // Values at the trajectory's own coefficients.
+        let yv = &y_base + &Y * &c + &y0;
+        let dyv = &dy_base + &dY * &c;
+        let ddyv = &ddY * &c;
+        let (q, dq, ddq) = (&Q * &c, &dQ * &c, &ddQ * &c);
+        let (v, dv, ddv) = (&v_base + &V * &c, &dv_base + &dV * &c, &ddV * &c);
+        let (th, dth, ddth) = (&th_base + &Th * &c, &dth_base + &dTh * &c, &ddTh * &c);
+        let stack = |a: &DVector<f64>, b: &DVector<f64>, q: &DVector<f64>| {
+            let mut p = Vec::with_capacity(nd);
+            p.extend_from_slice(a.as_slice());
+            p.extend_from_slice(b.as_slice());
+            p.extend_from_slice(q.as_slice());
+            p
         };
-        let reserve = |w: usize| Vec::with_capacity(m * w);
-        out.y_d = reserve(2);
-        out.dy_d = reserve(2);
-        out.ddy_d = reserve(2);
-        out.q = reserve(nq);
-        out.dq = reserve(nq);
-        out.ddq = reserve(nq);
-        out.v = reserve(3);
-        out.dv = reserve(3);
-        out.ddv = reserve(3);
-        out.theta = reserve(2);
-        out.psi = reserve(nd);
-        out.dpsi = reserve(nd);
-        out.ddpsi = reserve(nd);
-        out.u = reserve(2);
+        let psi = stack(&v, &th, &q);
+        let dpsi = stack(&dv, &dth, &dq);
+        let ddpsi = stack(&ddv, &ddth, &ddq);
+        let u = torque_at(robot, zd, torque, &psi, &dpsi, &ddpsi)?;
+        out.y_d.extend_from_slice(yv.as_slice());
+        out.dy_d.extend_from_slice(dyv.as_slice());
+        out.ddy_d.extend_from_slice(ddyv.as_slice());
+        out.q.extend_from_slice(q.as_slice());
+        out.dq.extend_from_slice(dq.as_slice());
+        out.ddq.extend_from_slice(ddq.as_slice());
+        out.v.extend_from_slice(v.as_slice());
+        out.dv.extend_from_slice(dv.as_slice());
+        out.ddv.extend_from_slice(ddv.as_slice());
+        out.theta.extend_from_slice(th.as_slice());
+        out.u.extend_from_slice(&u);
         if derivatives {
-            out.dq_dc = reserve(nq * nc);
-            out.dv_dc = reserve(3 * nc);
-            out.ddv_dc = reserve(3 * nc);
-            out.du_dc = reserve(2 * nc);
-        }
-        let A_low = zd.A.rows(nq, nq).into_owned();
-        let Bz_low = zd.B_z.rows(nq, nq).into_owned();
-        for &ti in t {
-            let s = ti / tf;
-            let inside = s > 0.0 && s < 1.0;
-            // Output: base + columns (2 x n_c) for y - y0, y', y''.
-            let (mut Y, mut dY, mut ddY) = (
-                DMatrix::zeros(2, nc),
-                DMatrix::zeros(2, nc),
-                DMatrix::zeros(2, nc),
-            );
-            let mut y_base = DVector::from_column_slice(&if s >= 1.0 { d } else { [0.0, 0.0] });
-            let mut dy_base = DVector::zeros(2);
-            if inside {
-                y_base = DVector::from_column_slice(&[d[0] * s, d[1] * s]);
-                dy_base = DVector::from_column_slice(&[d[0] / tf, d[1] / tf]);
-                for i in 0..nh {
-                    let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
-                    let (sn, cs) = (w * s).sin_cos();
-                    for k in 0..2 {
-                        Y[(k, 2 * i + k)] = -d[k] * sn / w;
-                        dY[(k, 2 * i + k)] = -d[k] / tf * cs;
-                        ddY[(k, 2 * i + k)] = d[k] / (tf * tf) * w * sn;
-                    }
-                }
+            push_rows(&mut out.dq_dc, &Q);
+            push_rows(&mut out.dv_dc, &V);
+            push_rows(&mut out.ddv_dc, &dV);
+            // Torque: directional derivative along each coefficient's column.
+            let mut du = DMatrix::zeros(2, nc);
+            for j in 0..nc {
+                let dir = |a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>| {
+                    stack(
+                        &a.column(j).into_owned(),
+                        &b.column(j).into_owned(),
+                        &q.column(j).into_owned(),
+                    )
+                };
+                let (p1, p2, p3) = (
+                    dir(&V, &Th, &Q),
+                    dir(&dV, &dTh, &dQ),
+                    dir(&ddV, &ddTh, &ddQ),
+                );
+                let g = torque_directional(robot, zd, torque, &psi, &dpsi, &ddpsi, &p1, &p2, &p3)?;
+                du[(0, j)] = g[0];
+                du[(1, j)] = g[1];
             }
-            let Qbar = self.qbar_columns(ti);
-            let Q = Qbar.rows(0, nq).into_owned();
-            let dQ = Qbar.rows(nq, nq).into_owned();
-            let ddQ = &A_low * &Qbar + &Bz_low * &ddY;
-            // Station (Sec. 5) and joints: theta = T_y y - G q.
-            let V = &zd.S_q * &Q + &zd.S_y * &Y;
-            let v_base = &zd.S_y * &y_base;
-            let dV = &zd.S_q * &dQ + &zd.S_y * &dY;
-            let dv_base = &zd.S_y * &dy_base;
-            let ddV = &zd.S_q * &ddQ + &zd.S_y * &ddY;
-            let y0 = DVector::from_column_slice(&self.traj.y0);
-            let Th = &zd.T_y * &Y - &zd.G * &Q;
-            let th_base = &zd.T_y * (&y_base + &y0);
-            let dTh = &zd.T_y * &dY - &zd.G * &dQ;
-            let dth_base = &zd.T_y * &dy_base;
-            let ddTh = &zd.T_y * &ddY - &zd.G * &ddQ;
-            // Values at the trajectory's own coefficients.
-            let yv = &y_base + &Y * &c + &y0;
-            let dyv = &dy_base + &dY * &c;
-            let ddyv = &ddY * &c;
-            let (q, dq, ddq) = (&Q * &c, &dQ * &c, &ddQ * &c);
-            let (v, dv, ddv) = (&v_base + &V * &c, &dv_base + &dV * &c, &ddV * &c);
-            let (th, dth, ddth) = (&th_base + &Th * &c, &dth_base + &dTh * &c, &ddTh * &c);
-            let stack = |a: &DVector<f64>, b: &DVector<f64>, q: &DVector<f64>| {
-                let mut p = Vec::with_capacity(nd);
-                p.extend_from_slice(a.as_slice());
-                p.extend_from_slice(b.as_slice());
-                p.extend_from_slice(q.as_slice());
-                p
-            };
-            let psi = stack(&v, &th, &q);
-            let dpsi = stack(&dv, &dth, &dq);
-            let ddpsi = stack(&ddv, &ddth, &ddq);
-            let u = self.torque_at(&psi, &dpsi, &ddpsi)?;
-            out.y_d.extend_from_slice(yv.as_slice());
-            out.dy_d.extend_from_slice(dyv.as_slice());
-            out.ddy_d.extend_from_slice(ddyv.as_slice());
-            out.q.extend_from_slice(q.as_slice());
-            out.dq.extend_from_slice(dq.as_slice());
-            out.ddq.extend_from_slice(ddq.as_slice());
-            out.v.extend_from_slice(v.as_slice());
-            out.dv.extend_from_slice(dv.as_slice());
-            out.ddv.extend_from_slice(ddv.as_slice());
-            out.theta.extend_from_slice(th.as_slice());
-            out.u.extend_from_slice(&u);
-            if derivatives {
-                push_rows(&mut out.dq_dc, &Q);
-                push_rows(&mut out.dv_dc, &V);
-                push_rows(&mut out.ddv_dc, &dV);
-                // Torque: directional derivative along each coefficient's column.
-                let mut du = DMatrix::zeros(2, nc);
-                for j in 0..nc {
-                    let dir = |a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>| {
-                        stack(
-                            &a.column(j).into_owned(),
-                            &b.column(j).into_owned(),
-                            &q.column(j).into_owned(),
-                        )
-                    };
-                    let (p1, p2, p3) = (
-                        dir(&V, &Th, &Q),
-                        dir(&dV, &dTh, &dQ),
-                        dir(&ddV, &ddTh, &ddQ),
-                    );
-                    let g = self.torque_directional(&psi, &dpsi, &ddpsi, &p1, &p2, &p3)?;
-                    du[(0, j)] = g[0];
-                    du[(1, j)] = g[1];
-                }
-                push_rows(&mut out.du_dc, &du);
-            }
-            out.psi.extend_from_slice(&psi);
-            out.dpsi.extend_from_slice(&dpsi);
-            out.ddpsi.extend_from_slice(&ddpsi);
+            push_rows(&mut out.du_dc, &du);
         }
-        Ok(out)
+        out.psi.extend_from_slice(&psi);
+        out.dpsi.extend_from_slice(&dpsi);
+        out.ddpsi.extend_from_slice(&ddpsi);
     }
+    Ok(out)
+}
 
-    /// (15): the joint torque that makes psi* happen.
-    fn torque_at(&self, psi: &[f64], dpsi: &[f64], ddpsi: &[f64]) -> Result<[f64; 2]> {
-        match self.torque {
-            TorqueModel::Nonlinear => {
-                let f = self.robot.inverse_dynamics(psi, dpsi, ddpsi)?;
-                Ok([f[TH1], f[TH2]])
-            }
-            TorqueModel::Linear => {
-                let f = &self.zd.M_ref * DVector::from_column_slice(ddpsi);
-                Ok([f[TH1], f[TH2]])
-            }
+/// (15): the joint torque that makes psi* happen.
+fn torque_at(
+    robot: &Robot,
+    zd: &ZeroDynamics,
+    torque: TorqueModel,
+    psi: &[f64],
+    dpsi: &[f64],
+    ddpsi: &[f64],
+) -> Result<[f64; 2]> {
+    match torque {
+        TorqueModel::Nonlinear => {
+            let f = robot.inverse_dynamics(psi, dpsi, ddpsi)?;
+            Ok([f[TH1], f[TH2]])
+        }
+        TorqueModel::Linear => {
+            let f = &zd.M_ref * DVector::from_column_slice(ddpsi);
+            Ok([f[TH1], f[TH2]])
         }
     }
+}
 
-    /// Derivative of the torque along `(d psi, d dpsi, d ddpsi)`: exact for the
-    /// linear torque; a central difference (relative step 1e-6, error ~1e-10
-    /// relative) for the nonlinear one, whose dependence on psi is trigonometric.
-    fn torque_directional(
-        &self,
-        psi: &[f64],
-        dpsi: &[f64],
-        ddpsi: &[f64],
-        a: &[f64],
-        b: &[f64],
-        c: &[f64],
-    ) -> Result<[f64; 2]> {
-        if self.torque == TorqueModel::Linear {
-            return self.torque_at(&vec![0.0; psi.len()], &vec![0.0; psi.len()], c);
-        }
-        let size = a
-            .iter()
-            .chain(b)
-            .chain(c)
-            .fold(0.0f64, |m, x| m.max(x.abs()));
-        if size == 0.0 {
-            return Ok([0.0, 0.0]);
-        }
-        let h = 1e-6 / size.max(1e-300)
-            * 1.0f64.max(psi.iter().fold(0.0f64, |m, x| m.max(x.abs())).min(1.0));
-        let shift = |x: &[f64], dx: &[f64], s: f64| -> Vec<f64> {
-            x.iter().zip(dx).map(|(x, d)| x + s * d).collect()
-        };
-        let up = self.torque_at(&shift(psi, a, h), &shift(dpsi, b, h), &shift(ddpsi, c, h))?;
-        let dn = self.torque_at(
-            &shift(psi, a, -h),
-            &shift(dpsi, b, -h),
-            &shift(ddpsi, c, -h),
-        )?;
-        Ok([(up[0] - dn[0]) / (2.0 * h), (up[1] - dn[1]) / (2.0 * h)])
+/// Derivative of the torque along `(d psi, d dpsi, d ddpsi)`: exact for the
+/// linear torque; a central difference (relative step 1e-6, error ~1e-10
+/// relative) for the nonlinear one, whose dependence on psi is trigonometric.
+#[allow(clippy::too_many_arguments)]
+fn torque_directional(
+    robot: &Robot,
+    zd: &ZeroDynamics,
+    torque: TorqueModel,
+    psi: &[f64],
+    dpsi: &[f64],
+    ddpsi: &[f64],
+    a: &[f64],
+    b: &[f64],
+    c: &[f64],
+) -> Result<[f64; 2]> {
+    if torque == TorqueModel::Linear {
+        return torque_at(
+            robot,
+            zd,
+            torque,
+            &vec![0.0; psi.len()],
+            &vec![0.0; psi.len()],
+            c,
+        );
     }
+    let size = a
+        .iter()
+        .chain(b)
+        .chain(c)
+        .fold(0.0f64, |m, x| m.max(x.abs()));
+    if size == 0.0 {
+        return Ok([0.0, 0.0]);
+    }
+    let h = 1e-6 / size.max(1e-300)
+        * 1.0f64.max(psi.iter().fold(0.0f64, |m, x| m.max(x.abs())).min(1.0));
+    let shift = |x: &[f64], dx: &[f64], s: f64| -> Vec<f64> {
+        x.iter().zip(dx).map(|(x, d)| x + s * d).collect()
+    };
+    let up = torque_at(
+        robot,
+        zd,
+        torque,
+        &shift(psi, a, h),
+        &shift(dpsi, b, h),
+        &shift(ddpsi, c, h),
+    )?;
+    let dn = torque_at(
+        robot,
+        zd,
+        torque,
+        &shift(psi, a, -h),
+        &shift(dpsi, b, -h),
+        &shift(ddpsi, c, -h),
+    )?;
+    Ok([(up[0] - dn[0]) / (2.0 * h), (up[1] - dn[1]) / (2.0 * h)])
 }
 
 fn push_rows(out: &mut Vec<f64>, m: &DMatrix<f64>) {

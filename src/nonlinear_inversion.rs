@@ -32,7 +32,9 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::dynamics::{Robot, TH0};
 use crate::error::{Error, Result};
-use crate::inversion::{InverseSamples, StableInverse, TorqueModel};
+use crate::inversion::{
+    evaluate_family, FamilyColumns, InverseSamples, StableInverse, TorqueModel,
+};
 use crate::trajectory::Harmonic;
 use crate::zero_dynamics::ZeroDynamics;
 
@@ -336,17 +338,43 @@ pub fn nonlinear_stable_inverse(
     opt: &NonlinearOptions,
     warm: Option<(&[f64], &[f64])>,
 ) -> Result<NonlinearSolution> {
+    let inverse = StableInverse::new(robot, zd, traj.clone(), TorqueModel::Linear)?;
+    let c = DVector::from_iterator(
+        2 * traj.n_harmonics(),
+        traj.coeffs.iter().flatten().copied(),
+    );
+    nonlinear_stable_inverse_of(robot, zd, &inverse, &c, opt, warm)
+}
+
+/// The nonlinear stable inverse of any output family (coefficients `c`) whose
+/// exact linear inverse carries the desired output.
+pub fn nonlinear_stable_inverse_of(
+    robot: &Robot,
+    zd: &ZeroDynamics,
+    fam: &dyn FamilyColumns,
+    c: &DVector<f64>,
+    opt: &NonlinearOptions,
+    warm: Option<(&[f64], &[f64])>,
+) -> Result<NonlinearSolution> {
     opt.validate()?;
     let nq = zd.n_q();
     let nd = robot.n_dof();
-    let tf = traj.tf;
+    let tf = fam.tf();
     let (pre, post) = zd.tail_lengths(crate::inversion::TAIL_DECAY);
     let (t, k0, kf) = uniform_grid(tf, pre, post, opt.nodes);
     let n = t.len();
     let op = RemainderOperator::new(zd, &t, k0, kf)?;
-    // The paper's closed form carries y_d''; the grid operator carries rho.
-    let lin =
-        StableInverse::new(robot, zd, traj.clone(), TorqueModel::Linear)?.evaluate(&t, false)?;
+    // The family's exact linear inverse carries y_d''; the grid operator carries rho.
+    let lin = evaluate_family(
+        robot,
+        zd,
+        fam,
+        c,
+        &t,
+        TorqueModel::Linear,
+        false,
+        (t[0], t[n - 1]),
+    )?;
     let N_inv =
         zd.N.clone()
             .try_inverse()
@@ -363,7 +391,7 @@ pub fn nonlinear_stable_inverse(
     let M_ref = &zd.M_ref;
     // The centre of mass stays where it was at rest at y0 with the station at the origin.
     let mut rest = vec![0.0; nd];
-    let th_start = crate::zero_dynamics::theta_of_y(traj.y0);
+    let th_start = crate::zero_dynamics::theta_of_y(fam.y0());
     rest[3] = th_start[0];
     rest[4] = th_start[1];
     let c_target = robot.center_of_mass(&rest)?;
