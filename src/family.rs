@@ -14,8 +14,16 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::dynamics::Robot;
 use crate::error::{check_finite, Error, Result};
-use crate::inversion::{FamilyColumns, OutputColumns};
+use crate::inversion::{
+    evaluate_family, FamilyColumns, InverseSamples, OutputColumns, StableInverse, TorqueModel,
+    TAIL_DECAY,
+};
+use crate::nonlinear_inversion::{
+    nonlinear_stable_inverse, nonlinear_stable_inverse_of, NonlinearOptions, NonlinearSolution,
+};
+use crate::trajectory::{Harmonic, OutputSample};
 use crate::zero_dynamics::ZeroDynamics;
 
 /// Degree of the spline family (so that the desired acceleration is C^2).
@@ -390,4 +398,176 @@ pub fn check_spline_coeffs(basis: &BSplineBasis, c: &[f64]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// A desired output of either family, as the Python API names them.
+#[derive(Debug, Clone)]
+pub enum OutputFamily {
+    /// The paper's harmonics (5).
+    Harmonic(Harmonic),
+    /// Clamped quintic B-splines; `coeffs` row-major (n_basis x 2).
+    Spline {
+        basis: BSplineBasis,
+        y0: [f64; 2],
+        yf: [f64; 2],
+        tf: f64,
+        coeffs: Vec<f64>,
+    },
+}
+
+impl OutputFamily {
+    /// `kind`: "harmonic" or "spline"; `coeffs` row-major (n x 2).
+    pub fn new(kind: &str, y0: [f64; 2], yf: [f64; 2], tf: f64, coeffs: Vec<f64>) -> Result<Self> {
+        check_finite("y0", &y0)?;
+        check_finite("yf", &yf)?;
+        if !(tf.is_finite() && tf > 0.0) {
+            return Err(Error::invalid("tf", "finite and > 0", tf));
+        }
+        if coeffs.len() % 2 != 0 || coeffs.is_empty() {
+            return Err(Error::shape(
+                "coeffs",
+                "(n, 2) with n >= 1",
+                format!("{} entries", coeffs.len()),
+            ));
+        }
+        match kind {
+            "harmonic" => Ok(OutputFamily::Harmonic(Harmonic::new(
+                y0,
+                yf,
+                tf,
+                coeffs.chunks_exact(2).map(|r| [r[0], r[1]]).collect(),
+            )?)),
+            "spline" => {
+                let basis = BSplineBasis::new(coeffs.len() / 2)?;
+                check_spline_coeffs(&basis, &coeffs)?;
+                Ok(OutputFamily::Spline {
+                    basis,
+                    y0,
+                    yf,
+                    tf,
+                    coeffs,
+                })
+            }
+            other => Err(Error::invalid(
+                "family",
+                "\"harmonic\" or \"spline\"",
+                format!("{other:?}"),
+            )),
+        }
+    }
+
+    pub fn tf(&self) -> f64 {
+        match self {
+            OutputFamily::Harmonic(h) => h.tf,
+            OutputFamily::Spline { tf, .. } => *tf,
+        }
+    }
+
+    /// `y_d`, `y_d'`, `y_d''` at t [s], constant outside [0, tf].
+    pub fn sample(&self, t: f64) -> OutputSample {
+        match self {
+            OutputFamily::Harmonic(h) => h.sample(t),
+            OutputFamily::Spline {
+                basis,
+                y0,
+                yf,
+                tf,
+                coeffs,
+            } => {
+                let s = (t / tf).clamp(0.0, 1.0);
+                let inside = t > 0.0 && t < *tf;
+                let mut out = OutputSample {
+                    y: *y0,
+                    dy: [0.0; 2],
+                    ddy: [0.0; 2],
+                };
+                let dyv = [yf[0] - y0[0], yf[1] - y0[1]];
+                let b: Vec<Vec<f64>> = (0..3)
+                    .map(|d| {
+                        if d == 0 || inside {
+                            basis.eval(s, d)
+                        } else {
+                            vec![0.0; basis.n_basis]
+                        }
+                    })
+                    .collect();
+                for j in 0..basis.n_basis {
+                    for k in 0..2 {
+                        let c = coeffs[2 * j + k] * dyv[k];
+                        out.y[k] += c * b[0][j];
+                        out.dy[k] += c * b[1][j] / tf;
+                        out.ddy[k] += c * b[2][j] / (tf * tf);
+                    }
+                }
+                out
+            }
+        }
+    }
+
+    /// The paper's linear stable inverse (closed form, or exact span by span).
+    pub fn stable_inverse(
+        &self,
+        robot: &Robot,
+        zd: &ZeroDynamics,
+        t: &[f64],
+        torque: TorqueModel,
+        derivatives: bool,
+    ) -> Result<InverseSamples> {
+        match self {
+            OutputFamily::Harmonic(h) => {
+                StableInverse::new(robot, zd, h.clone(), torque)?.evaluate(t, derivatives)
+            }
+            OutputFamily::Spline {
+                basis,
+                y0,
+                yf,
+                tf,
+                coeffs,
+            } => {
+                let inv = SplineInverse::new(zd, basis.clone(), *y0, *yf, *tf)?;
+                let (pre, post) = zd.tail_lengths(TAIL_DECAY);
+                let c = DVector::from_column_slice(coeffs);
+                evaluate_family(
+                    robot,
+                    zd,
+                    &inv,
+                    &c,
+                    t,
+                    torque,
+                    derivatives,
+                    (-pre, tf + post),
+                )
+            }
+        }
+    }
+
+    /// The nonlinear stable inverse (see `nonlinear_inversion`).
+    pub fn nonlinear_stable_inverse(
+        &self,
+        robot: &Robot,
+        zd: &ZeroDynamics,
+        opt: &NonlinearOptions,
+        warm: Option<(&[f64], &[f64])>,
+    ) -> Result<NonlinearSolution> {
+        match self {
+            OutputFamily::Harmonic(h) => nonlinear_stable_inverse(robot, zd, h, opt, warm),
+            OutputFamily::Spline {
+                basis,
+                y0,
+                yf,
+                tf,
+                coeffs,
+            } => {
+                let inv = SplineInverse::new(zd, basis.clone(), *y0, *yf, *tf)?;
+                nonlinear_stable_inverse_of(
+                    robot,
+                    zd,
+                    &inv,
+                    &DVector::from_column_slice(coeffs),
+                    opt,
+                    warm,
+                )
+            }
+        }
+    }
 }

@@ -13,12 +13,12 @@ use pyo3::types::PyDict;
 use crate::control::{Controller, Interpolation};
 use crate::dynamics::Robot;
 use crate::error::Error;
+use crate::family::OutputFamily;
 use crate::integrate::Rk45Options;
-use crate::inversion::{InverseSamples, StableInverse, TorqueModel};
-use crate::nonlinear_inversion::{nonlinear_stable_inverse, NonlinearOptions};
+use crate::inversion::{InverseSamples, TorqueModel};
+use crate::nonlinear_inversion::NonlinearOptions;
 use crate::params::{RobotParams, RootConvention};
 use crate::simulate::{simulate, Method, Model};
-use crate::trajectory::Harmonic;
 use crate::zero_dynamics::ZeroDynamics;
 
 /// Map a core error to its Python class in `flexspace_rs.errors`.
@@ -487,7 +487,7 @@ impl PyRobot {
 
     /// The nonlinear stable inverse on its own uniform grid; returns a dict of
     /// arrays plus the iteration record and the warm-start state (rho, th0).
-    #[pyo3(signature = (zd, y0, yf, tf, coeffs, nodes, tol, max_iter, anderson, warm_rho=None, warm_th0=None))]
+    #[pyo3(signature = (zd, y0, yf, tf, coeffs, nodes, tol, max_iter, anderson, warm_rho=None, warm_th0=None, family="harmonic"))]
     #[allow(clippy::too_many_arguments)]
     fn nonlinear_stable_inverse<'py>(
         &self,
@@ -503,16 +503,11 @@ impl PyRobot {
         anderson: usize,
         warm_rho: Option<PyReadonlyArrayDyn<'py, f64>>,
         warm_th0: Option<PyReadonlyArrayDyn<'py, f64>>,
+        family: &str,
     ) -> PyResult<Bound<'py, PyDict>> {
         let (y0, yf) = (pair(py, "y0", y0)?, pair(py, "yf", yf)?);
         let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
-        let traj = Harmonic::new(
-            y0,
-            yf,
-            tf,
-            c.chunks_exact(2).map(|r| [r[0], r[1]]).collect(),
-        )
-        .py_err(py)?;
+        let traj = OutputFamily::new(family, y0, yf, tf, c).py_err(py)?;
         let warm = match (warm_rho, warm_th0) {
             (Some(r), Some(t)) => Some((
                 array(py, "warm_rho", &r, &[-1, -1])?,
@@ -536,7 +531,7 @@ impl PyRobot {
         let sol = py
             .detach(|| {
                 let w = warm.as_ref().map(|(r, t)| (r.as_slice(), t.as_slice()));
-                nonlinear_stable_inverse(robot, zd, &traj, &opt, w)
+                traj.nonlinear_stable_inverse(robot, zd, &opt, w)
             })
             .py_err(py)?;
         let d = samples_dict(py, sol.samples, false)?;
@@ -557,7 +552,7 @@ impl PyRobot {
     }
 
     /// The closed-form stable inverse at times `t`; returns a dict of arrays.
-    #[pyo3(signature = (zd, y0, yf, tf, coeffs, t, torque, derivatives))]
+    #[pyo3(signature = (zd, y0, yf, tf, coeffs, t, torque, derivatives, family="harmonic"))]
     #[allow(clippy::too_many_arguments)]
     fn stable_inverse<'py>(
         &self,
@@ -570,25 +565,17 @@ impl PyRobot {
         t: PyReadonlyArrayDyn<'py, f64>,
         torque: &str,
         derivatives: bool,
+        family: &str,
     ) -> PyResult<Bound<'py, PyDict>> {
         let (y0, yf) = (pair(py, "y0", y0)?, pair(py, "yf", yf)?);
         let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
         let t = array(py, "t", &t, &[-1])?;
         let torque = TorqueModel::parse(torque).py_err(py)?;
-        let traj = Harmonic::new(
-            y0,
-            yf,
-            tf,
-            c.chunks_exact(2).map(|r| [r[0], r[1]]).collect(),
-        )
-        .py_err(py)?;
+        let traj = OutputFamily::new(family, y0, yf, tf, c).py_err(py)?;
         let robot = &self.inner;
         let zd = &zd.inner;
         let s = py
-            .detach(|| {
-                StableInverse::new(robot, zd, traj, torque)
-                    .and_then(|inv| inv.evaluate(&t, derivatives))
-            })
+            .detach(|| traj.stable_inverse(robot, zd, &t, torque, derivatives))
             .py_err(py)?;
         samples_dict(py, s, derivatives)
     }
@@ -697,8 +684,10 @@ impl PyZeroDynamics {
     }
 }
 
-/// The harmonic trajectory (5) sampled at `t`: (y_d, dy_d, ddy_d), each (m, 2).
+/// A trajectory of the family ("harmonic" (5) or "spline") sampled at `t`:
+/// (y_d, dy_d, ddy_d), each (m, 2).
 #[pyfunction]
+#[pyo3(signature = (y0, yf, tf, coeffs, t, family="harmonic"))]
 fn trajectory_samples<'py>(
     py: Python<'py>,
     y0: Vec<f64>,
@@ -706,6 +695,7 @@ fn trajectory_samples<'py>(
     tf: f64,
     coeffs: PyReadonlyArrayDyn<'py, f64>,
     t: PyReadonlyArrayDyn<'py, f64>,
+    family: &str,
 ) -> PyResult<(
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray2<f64>>,
@@ -714,13 +704,7 @@ fn trajectory_samples<'py>(
     let (y0, yf) = (pair(py, "y0", y0)?, pair(py, "yf", yf)?);
     let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
     let t = array(py, "t", &t, &[-1])?;
-    let traj = Harmonic::new(
-        y0,
-        yf,
-        tf,
-        c.chunks_exact(2).map(|r| [r[0], r[1]]).collect(),
-    )
-    .py_err(py)?;
+    let traj = OutputFamily::new(family, y0, yf, tf, c).py_err(py)?;
     let (mut y, mut dy, mut ddy) = (
         Vec::with_capacity(2 * t.len()),
         Vec::with_capacity(2 * t.len()),

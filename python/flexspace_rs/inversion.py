@@ -217,7 +217,8 @@ def stable_inverse(
         t = default_times(zero_dynamics, trajectory.tf, as_int("n_samples", n_samples, 2, 10_000_000))
     t = as_array("t", np.atleast_1d(t), (None,))
     d = robot._core.stable_inverse(
-        zero_dynamics._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs, t, torque, bool(derivatives)
+        zero_dynamics._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs, t, torque, bool(derivatives),
+        trajectory.family,
     )
     return StableInverse(trajectory=trajectory, zero_dynamics=zero_dynamics, torque=torque, **d)
 
@@ -240,6 +241,7 @@ def _nonlinear(robot, trajectory, t, zd, derivatives, nodes, tol, max_iter, ande
         rho = as_array("warm_start rho", rho, (None, zd.N.shape[0]))
         th0 = as_array("warm_start th0", th0, (rho.shape[0],))
     d = robot._core.nonlinear_stable_inverse(
-        zd._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs, nodes, tol, max_iter, anderson, rho, th0
+        zd._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs, nodes, tol, max_iter, anderson, rho, th0,
+        trajectory.family,
     )
     return StableInverse(trajectory=trajectory, zero_dynamics=zd, torque="nonlinear", method="nonlinear", **d)
