@@ -63,3 +63,17 @@ def test_nonlinear_inverse_works_for_splines(robot):
     assert np.abs(sim.y - inv.y_d).max() < 1e-5
     scale = np.abs(inv.q @ robot.stiffness_matrix()[5:, 5:]).max()
     assert inv.residual_q < 1e-10 * scale
+
+
+def test_motion_time_limit_of_the_paper_case(robot):
+    from flexspace_rs.limits import motion_time_limit
+
+    zd = robot.zero_dynamics((Y0 + YF) / 2)
+    lim = motion_time_limit(zd, Y0, YF, [0.06] * 4)
+    assert lim.mode == 0 and 10.5 < lim.limit < 10.8  # q11 binds, about 10.6-10.7 s
+    # Another route: the steady state of (8), qbar' = A qbar + B_z a, for a constant a = dy.
+    g = -np.linalg.solve(zd.A, zd.B_z @ (YF - Y0))[:4]
+    np.testing.assert_allclose(lim.static_gain, g, rtol=1e-10)
+    # The paper's plan (about 12 s) respects it; the cycloid at the limit breaks q.
+    tr = fs.Trajectory.cycloidal(Y0, YF, lim.limit, 1)
+    assert np.abs(fs.stable_inverse(robot, tr, zero_dynamics=zd).q[:, 0]).max() > 0.06
