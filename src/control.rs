@@ -108,8 +108,9 @@ impl Table {
             out.copy_from_slice(&self.values[(n - 1) * w..]);
             return;
         }
-        // First index with self.t[i] > t.
-        let i = self.t.partition_point(|&ti| ti <= t);
+        // First index with self.t[i] > t (at least 1, also for a NaN t, so that
+        // i - 1 is always a row: a NaN t gives a NaN value, never a panic).
+        let i = self.t.partition_point(|&ti| ti <= t).max(1);
         if let Some(pieces) = &self.pieces {
             // The piece holding [t_{i-1}, t_i], and a 4-sample stencil inside it.
             let p = pieces

@@ -36,6 +36,10 @@ impl RootConvention {
 /// Highest number of assumed modes per link that is supported.
 pub const MAX_MODES: usize = 6;
 
+/// Range of every derived physical quantity (SI units) the model computes with;
+/// see [`RobotParams::validate`]. Far beyond any real robot, far inside f64.
+pub const SCALE_RANGE: (f64, f64) = (1e-100, 1e100);
+
 /// The robot's parameters, SI units. Pairs are (link 1, link 2).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotParams {
@@ -122,6 +126,72 @@ impl RobotParams {
             ));
         }
         non_negative("zeta", self.zeta)?;
+        self.check_scales()
+    }
+
+    /// The derived quantities the dynamics are built from (link masses and
+    /// moments, modal stiffness, damping and frequencies, the station's
+    /// inertia about the arm) must lie within `SCALE_RANGE`: beyond it products
+    /// in the mass matrix and the zero dynamics overflow or underflow, and
+    /// would surface as NaN far from their cause.
+    fn check_scales(&self) -> Result<()> {
+        let (lo, hi) = SCALE_RANGE;
+        let check = |what: String, from: String, v: f64| -> Result<()> {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return Err(Error::invalid(
+                    format!("{what} (from {from})"),
+                    format!("within {lo:.0e}..{hi:.0e} for the model to be computable"),
+                    format!("{v:.3e}"),
+                ));
+            }
+            Ok(())
+        };
+        // Largest clamped-free root in use, (2 n - 1) pi / 2 to 1e-3 (mode 1: 1.875).
+        let z_max = ((2 * self.n_modes - 1) as f64 * std::f64::consts::FRAC_PI_2).max(1.875);
+        let z_min = 1.875_f64;
+        let mut reach = self.mount_offset[0].abs() + self.mount_offset[1].abs();
+        for k in 0..2 {
+            let (l, rho, ei, me) = (
+                self.link_length[k],
+                self.link_density[k],
+                self.link_EI[k],
+                self.tip_mass[k],
+            );
+            reach += l;
+            let src = format!("link_length[{k}], link_density[{k}], tip_mass[{k}]");
+            check(format!("mass of link {}", k + 1), src.clone(), rho * l + me)?;
+            check(
+                format!("second moment of link {}", k + 1),
+                src,
+                rho * l.powi(3) / 3.0 + me * l * l,
+            )?;
+            let src = format!("link_EI[{k}], link_length[{k}], link_density[{k}]");
+            for (j, z) in [(1, z_min), (self.n_modes, z_max)] {
+                let stiff = ei * (z / l).powi(4) * l;
+                check(format!("modal stiffness EI b^4 l of link {} mode {j}", k + 1), src.clone(), stiff)?;
+                let w = (stiff / (rho * l)).sqrt();
+                check(format!("beam frequency of link {} mode {j} [rad/s]", k + 1), src.clone(), w)?;
+                if self.zeta > 0.0 {
+                    check(
+                        format!("modal damping of link {} mode {j}", k + 1),
+                        format!("{src}, zeta"),
+                        2.0 * self.zeta * w * rho * l,
+                    )?;
+                }
+            }
+            if self.hub_inertia[k] > 0.0 {
+                check(format!("hub_inertia[{k}]"), "itself".into(), self.hub_inertia[k])?;
+            }
+        }
+        check("station_mass".into(), "itself".into(), self.station_mass)?;
+        check("station_inertia".into(), "itself".into(), self.station_inertia)?;
+        if reach > 0.0 {
+            check(
+                "inertia of the whole robot about the station's centre".into(),
+                "the masses, link_length and mount_offset".into(),
+                self.total_mass() * reach * reach + self.station_inertia,
+            )?;
+        }
         Ok(())
     }
 

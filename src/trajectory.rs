@@ -15,6 +15,9 @@ use crate::error::{check_finite, Error, Result};
 /// Tolerance on the column sums of the coefficients.
 pub const COLUMN_SUM_TOL: f64 = 1e-9;
 
+/// Largest |yf - y0| [rad], speed and acceleration [rad/s^2] of a maneuver.
+pub const MAX_SCALE: f64 = 1e150;
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Harmonic {
     pub y0: [f64; 2],
@@ -54,7 +57,35 @@ impl Harmonic {
                 ));
             }
         }
-        Ok(Harmonic { y0, yf, tf, coeffs })
+        let h = Harmonic { y0, yf, tf, coeffs };
+        h.check_scale()?;
+        Ok(h)
+    }
+
+    /// The maneuver's size and speed must stay far inside f64: otherwise y_d'
+    /// and y_d'' (and everything the inverse builds from them) overflow.
+    fn check_scale(&self) -> Result<()> {
+        let d = self.delta();
+        let dmax = d[0].abs().max(d[1].abs());
+        let csum = (0..2)
+            .map(|k| {
+                self.coeffs
+                    .iter()
+                    .enumerate()
+                    .map(|(i, c)| c[k].abs() * 2.0 * std::f64::consts::PI * (i + 1) as f64)
+                    .sum::<f64>()
+            })
+            .fold(0.0, f64::max);
+        let peak = dmax * (1.0 + csum) / (self.tf * self.tf);
+        let fine = |v: f64| v.is_finite() && v <= MAX_SCALE;
+        if !(fine(dmax) && fine(dmax / self.tf) && fine(peak)) {
+            return Err(Error::invalid(
+                "the maneuver's peak acceleration |yf - y0| (1 + sum_i |c_ik| 2 pi i) / tf^2",
+                format!("finite and <= {MAX_SCALE:.0e} rad/s^2 (a longer tf or a smaller maneuver)"),
+                format!("{peak:.3e} (tf = {:e} s, |yf - y0| = {dmax:e} rad)", self.tf),
+            ));
+        }
+        Ok(())
     }
 
     /// The cycloid: c = (1, 0, ..., 0) with `n` harmonics.
