@@ -19,10 +19,38 @@ from .inversion import StableInverse, ZeroDynamics, stable_inverse
 from .params import RobotParams
 from .robot import Controller, FeedforwardTorque, JointPD, Robot, Simulation
 from .trajectory import Trajectory
+from .scenario import Scenario
+from .planning import ActiveConstraint, Plan, PlannerOptions, TfEvaluation, Verification, energy_cost, plan
+from .compare import (
+    CycloidComparison,
+    EnergyComparison,
+    NonlinearCheck,
+    Study,
+    cycloid_comparison,
+    energy_comparison,
+    nonlinear_check,
+    study,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "ActiveConstraint",
+    "CycloidComparison",
+    "EnergyComparison",
+    "NonlinearCheck",
+    "Plan",
+    "PlannerOptions",
+    "Scenario",
+    "Study",
+    "TfEvaluation",
+    "Verification",
+    "cycloid_comparison",
+    "energy_comparison",
+    "energy_cost",
+    "nonlinear_check",
+    "plan",
+    "study",
     "ConvergenceError",
     "Controller",
     "FeedforwardTorque",

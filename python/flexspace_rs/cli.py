@@ -1,0 +1,163 @@
+"""The ``flexspace`` command: argument parsing, progress, exit codes. No numerics here.
+
+Exit codes: 0 a plan was made; 2 the scenario is infeasible or the input is
+bad (the message says which bound or which key, and why); 1 an unexpected
+internal error (``--debug`` shows its traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from typing import Sequence
+
+EXIT_OK, EXIT_INTERNAL, EXIT_BAD = 0, 1, 2
+
+_DESCRIPTION = """\
+Optimal motion planning of a flexible space robot by stable inversion.
+
+A rigid station carries a planar arm of two flexible links. `flexspace plan`
+finds the fastest maneuver of the tip angles (or, with weights W_q, W_u, the
+one with the least tf + J_e) whose link vibration q, joint torques u and
+station motion v, v' stay within bounds at all times, pre- and
+post-actuation included; then it compares it with the heuristic cycloid, redoes
+the paper's Table 2 and flies the plan on the nonlinear model.
+"""
+
+_PLAN_EPILOG = """\
+examples:
+  flexspace plan                          the paper's case (tf* about 12.05 s)
+  flexspace plan my.toml --out results    a scenario from a TOML file
+  flexspace plan --harmonics 5 --no-figures --json plan.json
+  flexspace scenario --paper > my.toml    start a scenario file from the paper's
+
+units: SI (m, kg, s, N m); angles in radians in Python, in degrees in TOML
+files (keys ending in _deg, _deg_s). Bounds are component-wise, |x(t)| <= eps.
+
+outputs (in --out, default ./plan-out): report.md, PNG figures, plan.json
+(every number). Progress goes to stderr, the summary to stdout.
+exit codes: 0 planned, 2 infeasible scenario or bad input, 1 internal error.
+"""
+
+_SCENARIO_EPILOG = """\
+examples:
+  flexspace scenario --paper              print the paper's scenario as TOML
+  flexspace scenario my.toml              check a scenario file, print it normalized
+"""
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="flexspace", description=_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    pl = sub.add_parser("plan", help="plan a maneuver and write the report", description=_DESCRIPTION,
+                        epilog=_PLAN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    pl.add_argument("scenario", nargs="?", metavar="SCENARIO.toml",
+                    help="scenario file (default: the paper's case, `flexspace scenario --paper`)")
+    pl.add_argument("--out", default="plan-out", metavar="DIR", help="output folder (default: plan-out)")
+    pl.add_argument("--harmonics", type=int, metavar="N", help="harmonics per tip angle n (default: the scenario's, 3)")
+    pl.add_argument("--json", metavar="FILE", help="where to write every number as JSON (default: DIR/plan.json)")
+    pl.add_argument("--no-figures", action="store_true", help="skip the PNG figures (report.md and JSON still written)")
+    pl.add_argument("--pd", nargs=2, type=float, metavar=("KP", "KD"),
+                    help="PD gains of Table 2 [N m/rad, N m s/rad] (default: 400 300)")
+    pl.add_argument("--check-pd", nargs=2, type=float, metavar=("KP", "KD"), default=(0.0, 0.0),
+                    help="light PD added to u* in the nonlinear check (default: 0 0, pure feed-forward)")
+    pl.add_argument("--search", choices=("brent", "bisection"), default="brent",
+                    help="how the tf bracket is shrunk to 1e-3 s (default: brent)")
+    pl.add_argument("--spacing", type=float, default=0.01, metavar="S",
+                    help="dense-grid spacing [s] for the bounds (default: 0.01; peaks are refined between samples)")
+    pl.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+    sc = sub.add_parser("scenario", help="print a scenario as TOML", epilog=_SCENARIO_EPILOG,
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    g = sc.add_mutually_exclusive_group(required=True)
+    g.add_argument("--paper", action="store_true", help="the paper's case (MODEL.md Sec. 7)")
+    g.add_argument("file", nargs="?", metavar="SCENARIO.toml", help="a scenario file to check and print")
+    return p
+
+
+def _progress(quiet: bool):
+    if quiet:
+        return None
+
+    def show(ev) -> None:  # noqa: ANN001 (a TfEvaluation)
+        state = "feasible  " if ev.feasible else "infeasible"
+        extra = f"  J_e = {ev.J_e:.5g}" if ev.phase == "weighted" else ""
+        print(f"  [{ev.phase:>9s}] tf = {ev.tf:9.5f} s  peak/bound = {ev.r:8.5f}  {state}  "
+              f"active {ev.active:<16s}{extra}  ({ev.iterations} it, {ev.wall_time * 1e3:.0f} ms)", file=sys.stderr)
+
+    return show
+
+
+def _say(msg: str, quiet: bool = False) -> None:
+    if not quiet:
+        print(msg, file=sys.stderr)
+
+
+def _cmd_scenario(args) -> int:  # noqa: ANN001
+    from .scenario import Scenario
+
+    s = Scenario.paper() if args.paper else Scenario.load(args.file)
+    sys.stdout.write(s.to_toml())
+    return EXIT_OK
+
+
+def _cmd_plan(args) -> int:  # noqa: ANN001
+    from . import compare, report
+    from .errors import InvalidParameterError
+    from .planning import PlannerOptions, plan
+    from .scenario import Scenario
+
+    s = Scenario.paper() if args.scenario is None else Scenario.load(args.scenario)
+    if args.harmonics is not None:
+        s = s.replace(n_harmonics=args.harmonics)
+    options = PlannerOptions(search=args.search, spacing=args.spacing)
+    out = args.out
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as e:
+        raise InvalidParameterError(f"--out: cannot create folder {out!r}: {e.strerror}") from None
+    json_path = args.json or os.path.join(out, "plan.json")
+    source = "the paper's case" if args.scenario is None else args.scenario
+    _say(f"flexspace: planning {source} (n = {s.n_harmonics}) ...", args.quiet)
+    p = plan(s, options=options, progress=_progress(args.quiet))
+    _say(f"flexspace: tf* = {p.tf:.4f} s in {p.wall_time:.2f} s; comparing (cycloid, Table 2, nonlinear check) ...", args.quiet)
+    kp, kd = args.pd if args.pd else (compare.PD_KP, compare.PD_KD)
+    st = compare.study(p, kp, kd, args.check_pd[0], args.check_pd[1])
+    text = report.summary_text(st)
+    sys.stdout.write(text)
+    t0 = time.perf_counter()
+    try:
+        report.write_json(json_path, st)
+        paths = report.write_report(out, st, figures=not args.no_figures)
+    except OSError as e:
+        raise InvalidParameterError(f"cannot write the outputs: {e}") from None
+    _say(f"flexspace: wrote {json_path} and {len(paths)} files in {out} ({time.perf_counter() - t0:.1f} s)", args.quiet)
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``flexspace`` (and ``python -m flexspace_rs``)."""
+    args = _parser().parse_args(argv)
+    from .errors import FlexspaceError, InfeasibleError, InvalidParameterError
+
+    try:
+        return _cmd_plan(args) if args.command == "plan" else _cmd_scenario(args)
+    except InfeasibleError as e:
+        print(f"flexspace: infeasible scenario: {e}", file=sys.stderr)
+        return EXIT_BAD
+    except InvalidParameterError as e:
+        print(f"flexspace: bad input: {e}", file=sys.stderr)
+        return EXIT_BAD
+    except KeyboardInterrupt:
+        print("flexspace: interrupted", file=sys.stderr)
+        return 130
+    except (FlexspaceError, Exception) as e:  # noqa: BLE001 (never a traceback unless --debug)
+        if args.debug:
+            raise
+        print(f"flexspace: internal error ({type(e).__name__}): {e} (run with --debug for the traceback)", file=sys.stderr)
+        return EXIT_INTERNAL

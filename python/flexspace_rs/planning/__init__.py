@@ -1,0 +1,32 @@
+"""Optimal trajectory planning (paper Sec. 3; MODEL.md Sec. 7).
+
+The pipeline, one module each:
+
+- :mod:`.provider`: the planner's one window on the stable inverse.
+- :mod:`.components`: the bounded components (q, u, v, v') in one table.
+- :mod:`.grid`: dense grids, their 4x refinement, peaks between samples.
+- :mod:`.fixed_tf`: the problem at one tf: affine maps, peaks, working set.
+- :mod:`.programs`: the convex subproblems (LP / SOCP) for clarabel.
+- :mod:`.scp`: the sequential convex loop at fixed tf.
+- :mod:`.search`: the searches over tf.
+- :mod:`.result`, :mod:`.plan`: ``plan(scenario) -> Plan``.
+"""
+
+from .plan import PlannerOptions, energy_cost, plan, station_floor
+from .provider import inverse_provider
+from .result import BOUND_TOL, ActiveConstraint, Plan, TfEvaluation, Verification
+from .scp import LoopOptions
+
+__all__ = [
+    "BOUND_TOL",
+    "ActiveConstraint",
+    "LoopOptions",
+    "Plan",
+    "PlannerOptions",
+    "TfEvaluation",
+    "Verification",
+    "energy_cost",
+    "inverse_provider",
+    "plan",
+    "station_floor",
+]

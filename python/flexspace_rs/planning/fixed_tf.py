@@ -1,0 +1,266 @@
+"""The planning problem at one fixed final time tf: its dense grid, the affine
+maps of q, v, v' on it (computed once), the peaks of every bounded component,
+and the working set of constraint rows handed to the convex subproblems.
+
+At fixed tf, q, v and v' are affine in the coefficients (13)-(14), so their
+values at any c follow from one evaluation with derivatives; only u (15) is
+re-evaluated, on the dense grid, for every trial point of the sequential loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..scenario import GROUPS
+from .components import Components
+from .grid import constraint_grid, local_peaks, refine_peaks
+from .provider import LinearizedInverse
+
+
+@dataclass
+class Survey:
+    """The peaks of some components at one coefficient set c_s.
+
+    Attributes:
+        cols: (k,) the surveyed components.
+        ratios: (k,) each component's peak |x| / eps (grid and refined peaks).
+        times: (k,) where each component peaks [s].
+        peak_t, peak_col, peak_ratio: (P,) the candidate peaks (refined).
+        peak_h, peak_G: (P,) signed x / eps and (P, p) its gradient at c_s, or
+            None when the survey was made without derivatives.
+    """
+
+    cols: np.ndarray
+    ratios: np.ndarray
+    times: np.ndarray
+    peak_t: np.ndarray
+    peak_col: np.ndarray
+    peak_ratio: np.ndarray
+    peak_h: np.ndarray | None = None
+    peak_G: np.ndarray | None = None
+
+    @property
+    def r(self) -> float:
+        """The largest ratio."""
+        return float(self.ratios.max()) if self.ratios.size else 0.0
+
+    def above(self, level: float) -> np.ndarray:
+        """Mask of the candidate peaks whose ratio exceeds ``level``."""
+        return self.peak_ratio > level
+
+
+@dataclass
+class Rows:
+    """The working set: constraint rows ``|h_i + G_i (c - c_lin)| <= level``.
+
+    Attributes (R rows): t (R,) [s], col (R,) component index, h (R,) value
+    divided by the bound at c_lin, G (R, p) gradient divided by the bound.
+    """
+
+    p: int
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    col: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    h: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    G: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    def __post_init__(self) -> None:
+        if self.G.shape != (self.t.size, self.p):
+            self.G = np.zeros((self.t.size, self.p))
+
+    @property
+    def size(self) -> int:
+        return int(self.t.size)
+
+    def add(self, t: np.ndarray, col: np.ndarray, h: np.ndarray, G: np.ndarray) -> int:
+        """Add rows, replacing any row of the same component within 1e-9 s. Returns the number added."""
+        keep = np.ones(self.size, dtype=bool)
+        for ti, ci in zip(t, col):
+            keep &= ~((self.col == ci) & (np.abs(self.t - ti) < 1e-9))
+        self.t = np.concatenate([self.t[keep], t])
+        self.col = np.concatenate([self.col[keep], col]).astype(int)
+        self.h = np.concatenate([self.h[keep], h])
+        self.G = np.vstack([self.G[keep], G])
+        return int(t.size - (~keep).sum())
+
+    def select(self, mask: np.ndarray) -> None:
+        self.t, self.col, self.h, self.G = self.t[mask], self.col[mask], self.h[mask], self.G[mask]
+
+
+class FixedTf:
+    """The bounded signals of one scenario at one tf, and the tools of the convex loop.
+
+    Args:
+        provider: the inverse at this tf (:func:`inverse_provider`).
+        components: the bounded components of the scenario.
+        spacing: dense-grid spacing [s].
+        c_ref: (2 n,) where the affine maps are evaluated (any valid coefficients).
+    """
+
+    def __init__(self, provider: LinearizedInverse, components: Components, spacing: float, c_ref: np.ndarray) -> None:
+        self.provider = provider
+        self.comps = components
+        self.tf = provider.tf
+        self.grid = constraint_grid(provider.horizon, provider.tf, spacing)
+        self.p = 2 * provider.n_harmonics
+        self.affine_groups = tuple(g for g in GROUPS if g in provider.affine_groups)
+        self.other_groups = tuple(g for g in GROUPS if g not in provider.affine_groups)
+        self.affine_cols = components.columns_of(self.affine_groups)
+        self.other_cols = components.columns_of(self.other_groups) if self.other_groups else np.zeros(0, dtype=int)
+        self.affine = np.zeros(components.size, dtype=bool)
+        self.affine[self.affine_cols] = True
+        self.evaluations = 0  # calls of the inverse
+        self.samples = 0  # time samples evaluated
+        self.c_ref = np.asarray(c_ref, dtype=float).ravel()
+        cols, X, J = self._call(self.c_ref, self.grid, True, self.affine_groups)
+        self._X_ref, self._J_ref = X, J  # (m, k_aff), (m, k_aff, p)
+
+    # ---------------------------------------------------------------- signals
+
+    def _call(self, c: np.ndarray, t: np.ndarray, derivatives: bool, groups: tuple[str, ...]):
+        self.evaluations += 1
+        self.samples += int(np.size(t))
+        s = self.provider.signals(c, t, derivatives=derivatives, groups=groups)
+        return self.comps.stack(s)
+
+    def affine_dense(self, c: np.ndarray) -> np.ndarray:
+        """q, v, v' (m, k_aff) on the dense grid at c, from the affine maps (no inverse call)."""
+        return self._X_ref + self._J_ref @ (np.asarray(c).ravel() - self.c_ref)
+
+    def other_dense(self, c: np.ndarray) -> np.ndarray:
+        """The non-affine groups (u) (m, k_other) on the dense grid at c (one inverse call)."""
+        if not self.other_groups:
+            return np.zeros((self.grid.size, 0))
+        return self._call(c, self.grid, False, self.other_groups)[1]
+
+    def evaluate(self, c: np.ndarray, t: np.ndarray, groups: tuple[str, ...], derivatives: bool = False):
+        """(cols, values (L, k), jacobian (L, k, p) or None) of ``groups`` at times t."""
+        return self._call(c, np.asarray(t, dtype=float), derivatives, groups)
+
+    # ------------------------------------------------------------------ peaks
+
+    def survey(
+        self, c: np.ndarray, X: np.ndarray, cols: np.ndarray, floor: float | None = None, derivatives: bool = False,
+        rounds: int = 3,
+    ) -> Survey:
+        """Peaks of components ``cols`` at c, from their dense values X (m, k).
+
+        Every local peak of |x| / eps with a ratio >= ``floor`` is refined to the
+        continuous local maximum; with ``floor`` None, each component's peaks
+        within 5% of its own maximum are. With ``derivatives``, the survey also
+        returns each peak's value and gradient (the rows of the working set).
+        """
+        eps = self.comps.eps[cols]
+        R = X / eps
+        m = self.grid.size
+        ratios = np.abs(R).max(axis=0) if m else np.zeros(cols.size)
+        times = self.grid[np.abs(R).argmax(axis=0)]
+        P_k, P_j = [], []
+        for k in range(cols.size):
+            fl = 0.95 * ratios[k] if floor is None else floor
+            idx = local_peaks(R[:, k], max(fl, 1e-12))
+            P_j.append(idx)
+            P_k.append(np.full(idx.size, k))
+        j = np.concatenate(P_j).astype(int) if P_j else np.zeros(0, dtype=int)
+        kk = np.concatenate(P_k).astype(int) if P_k else np.zeros(0, dtype=int)
+        if j.size == 0:
+            z = np.zeros(0)
+            return Survey(cols, ratios, times, z, z.astype(int), z,
+                          z if derivatives else None, np.zeros((0, self.p)) if derivatives else None)
+        sg = np.sign(R[j, kk])
+        jm, jp = np.clip(j - 1, 0, m - 1), np.clip(j + 1, 0, m - 1)
+        f3 = np.stack([sg * R[jm, kk], sg * R[j, kk], sg * R[jp, kk]], axis=1)
+        groups = tuple(g for g in GROUPS if np.intersect1d(self.comps.columns[g], cols).size)
+        seen: dict[int, tuple[float, float, np.ndarray | None]] = {}
+
+        def own(times_: np.ndarray, which: np.ndarray) -> np.ndarray:
+            cs, V, J = self.evaluate(c, times_, groups, derivatives)
+            pos = {cc: i for i, cc in enumerate(cs)}
+            ci = np.array([pos[cols[kk[w]]] for w in which])
+            e = eps[kk[which]]
+            vals = V[np.arange(which.size), ci] / e
+            for n, w in enumerate(which):
+                g = J[n, ci[n], :] / e[n] if derivatives else None
+                prev = seen.get(int(w))
+                if prev is None or sg[w] * vals[n] > sg[w] * prev[1]:
+                    seen[int(w)] = (float(times_[n]), float(vals[n]), g)
+            return sg[which] * vals
+
+        t_pk, f_pk = refine_peaks(self.grid, j, f3, own, rounds=rounds)
+        for k in np.unique(kk):
+            sel = kk == k
+            best = np.argmax(f_pk[sel])
+            if f_pk[sel][best] > ratios[k]:
+                ratios[k] = f_pk[sel][best]
+                times[k] = t_pk[sel][best]
+        h = G = None
+        if derivatives:
+            h = sg * f_pk
+            G = np.zeros((j.size, self.p))
+            missing = []
+            for w in range(j.size):
+                got = seen.get(w)
+                if got is not None and got[0] == t_pk[w]:
+                    G[w] = got[2]
+                else:
+                    missing.append(w)
+            if missing:
+                miss = np.array(missing)
+                hh, GG = self.rows_at(c, t_pk[miss], cols[kk[miss]])
+                h[miss], G[miss] = hh, GG
+        return Survey(cols, ratios, times, t_pk, cols[kk], f_pk, h, G)
+
+    def dense_rows(self, c_lin: np.ndarray, idx: np.ndarray, col: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t, h, G) of affine components ``col`` at grid samples ``idx``, linearized (exactly) at c_lin."""
+        k = np.searchsorted(self.affine_cols, col)
+        eps = self.comps.eps[col]
+        J = self._J_ref[idx, k, :]
+        x = self._X_ref[idx, k] + J @ (np.asarray(c_lin).ravel() - self.c_ref)
+        return self.grid[idx], x / eps, J / eps[:, None]
+
+    # ------------------------------------------------------------------- rows
+
+    def rows_at(self, c_lin: np.ndarray, t: np.ndarray, col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(h (L,), G (L, p)): rows for components ``col`` at times t, linearized at c_lin."""
+        h = np.zeros(t.size)
+        G = np.zeros((t.size, self.p))
+        for affine in (True, False):
+            sel = self.affine[col] == affine
+            if not np.any(sel):
+                continue
+            groups = self.affine_groups if affine else self.other_groups
+            ts, inv = np.unique(t[sel], return_inverse=True)
+            cs, V, J = self.evaluate(c_lin, ts, groups, derivatives=True)
+            pos = {cc: i for i, cc in enumerate(cs)}
+            ci = np.array([pos[cc] for cc in col[sel]])
+            eps = self.comps.eps[col[sel]]
+            h[sel] = V[inv, ci] / eps
+            G[sel] = J[inv, ci, :] / eps[:, None]
+        return h, G
+
+    def add_rows(self, rows: Rows, c_lin: np.ndarray, t: np.ndarray, col: np.ndarray) -> int:
+        if t.size == 0:
+            return 0
+        h, G = self.rows_at(c_lin, t, col)
+        return rows.add(t, col, h, G)
+
+    def add_survey_rows(self, rows: Rows, c_lin: np.ndarray, s: Survey, mask: np.ndarray, c_s: np.ndarray) -> int:
+        """Add the survey's peaks ``mask`` as rows linearized at c_lin (the survey was made at c_s)."""
+        if not np.any(mask):
+            return 0
+        t, col = s.peak_t[mask], s.peak_col[mask]
+        G = s.peak_G[mask].copy()
+        h = s.peak_h[mask] + G @ (np.asarray(c_lin) - np.asarray(c_s))  # exact for affine rows
+        other = ~self.affine[col]
+        if np.any(other) and not np.array_equal(c_lin, c_s):
+            h[other], G[other] = self.rows_at(c_lin, t[other], col[other])
+        return rows.add(t, col, h, G)
+
+    def relinearize(self, rows: Rows, c_old: np.ndarray, c_new: np.ndarray) -> None:
+        """Move the rows' linearization point: affine rows exactly, others by a new evaluation."""
+        aff = self.affine[rows.col]
+        rows.h[aff] += rows.G[aff] @ (c_new - c_old)
+        if np.any(~aff):
+            h, G = self.rows_at(c_new, rows.t[~aff], rows.col[~aff])
+            rows.h[~aff], rows.G[~aff] = h, G

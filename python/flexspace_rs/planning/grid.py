@@ -1,0 +1,139 @@
+"""Time grids for the "for all t" bounds, and the peaks on them.
+
+A bound that must hold at all times is a semi-infinite constraint. The planner
+keeps only the samples that matter: the local peaks of each bounded component
+on a dense grid, each moved to the true (continuous) local maximum by a few
+steps of parabolic interpolation, plus any sample an iterate violates.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+#: Default spacing of the dense grid [s]; the peaks are refined between its samples.
+DEFAULT_SPACING = 0.01
+#: At most this many intervals in the middle of [0, tf] (long maneuvers get a
+#: coarser middle; the edges, where the fast tail dynamics act, keep the spacing).
+MAX_MIDDLE_INTERVALS = 3000
+
+
+def _segment(a: float, b: float, h: float, min_intervals: int = 4) -> np.ndarray:
+    n = max(min_intervals, math.ceil((b - a) / h - 1e-9))
+    return np.linspace(a, b, n + 1)
+
+
+def constraint_grid(horizon: tuple[float, float], tf: float, spacing: float = DEFAULT_SPACING, edge: float = 2.0) -> np.ndarray:
+    """The dense grid over the whole horizon [s], with 0 and tf among its samples.
+
+    Args:
+        horizon: (t_start, t_end) [s], t_start <= 0 < tf <= t_end.
+        tf: maneuver time [s].
+        spacing: sample spacing [s] in the tails and within ``edge`` of 0 and tf.
+        edge: [s] width near 0 and tf kept at ``spacing`` (the fast tail modes act there).
+    """
+    t0, t1 = horizon
+    e = min(edge, tf / 3)
+    h_mid = max(spacing, (tf - 2 * e) / MAX_MIDDLE_INTERVALS)
+    parts = [
+        _segment(t0, 0.0, spacing),
+        _segment(0.0, e, spacing),
+        _segment(e, tf - e, h_mid),
+        _segment(tf - e, tf, spacing),
+        _segment(tf, t1, spacing),
+    ]
+    return np.concatenate([parts[0]] + [p[1:] for p in parts[1:]])
+
+
+def subdivide(t: np.ndarray, factor: int = 4) -> np.ndarray:
+    """Every interval of t split into ``factor`` equal parts (a grid ``factor`` times finer)."""
+    t = np.asarray(t, dtype=float)
+    frac = np.arange(factor) / factor
+    inner = (t[:-1, None] + np.diff(t)[:, None] * frac[None, :]).ravel()
+    return np.append(inner, t[-1])
+
+
+def local_peaks(x: np.ndarray, floor: float) -> np.ndarray:
+    """Indices of the local maxima of |x| (m,) that reach ``floor`` (> 0), endpoints included."""
+    a = np.abs(x)
+    m = a.size
+    if m == 1:
+        return np.array([0]) if a[0] >= floor else np.array([], dtype=int)
+    left = np.empty(m, dtype=bool)
+    right = np.empty(m, dtype=bool)
+    left[0], right[-1] = True, True
+    left[1:] = a[1:] >= a[:-1]
+    right[:-1] = a[:-1] > a[1:]
+    right[:-1] |= (a[:-1] == a[1:]) & (a[:-1] > 0)
+    return np.flatnonzero(left & right & (a >= floor))
+
+
+def parabola_vertex(ta: np.ndarray, tb: np.ndarray, tc: np.ndarray, fa: np.ndarray, fb: np.ndarray, fc: np.ndarray) -> np.ndarray:
+    """Abscissa of the vertex of the parabola through three points (vectorized), clipped to [ta, tc]."""
+    p = (tb - ta) ** 2 * (fb - fc) - (tb - tc) ** 2 * (fb - fa)
+    q = (tb - ta) * (fb - fc) - (tb - tc) * (fb - fa)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = tb - 0.5 * p / q
+    x = np.where(np.isfinite(x), x, tb)
+    return np.clip(x, ta, tc)
+
+
+def refine_peaks(
+    t: np.ndarray,
+    index: np.ndarray,
+    f_grid: np.ndarray,
+    evaluate: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    rounds: int = 3,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Move grid peaks to the continuous local maxima of a signal.
+
+    Args:
+        t: (m,) the grid [s].
+        index: (P,) grid indices of peaks (interior ones are refined; peaks at
+            the grid's ends stay where they are).
+        f_grid: (P, 3) the signal at t[index-1], t[index], t[index+1], each
+            peak's own signal (signed so that the peak is a maximum).
+        evaluate: (times (L,), peaks (L,) indices into ``index``) -> values (L,)
+            of each of those peaks' own signal at those times.
+        rounds: parabolic steps; each shrinks the bracket around the maximum.
+
+    Returns:
+        (times (P,), values (P,)): the best point found for each peak.
+    """
+    index = np.asarray(index)
+    interior = (index > 0) & (index < t.size - 1)
+    tb = t[index].astype(float)
+    fb = f_grid[:, 1].copy()
+    if not np.any(interior):
+        return tb, fb
+    ii = np.flatnonzero(interior)
+    a, b, c = t[index[ii] - 1], t[index[ii]].astype(float), t[index[ii] + 1]
+    fa, fbb, fc = f_grid[ii, 0], f_grid[ii, 1].copy(), f_grid[ii, 2]
+    live = np.ones(ii.size, dtype=bool)
+    for _ in range(rounds):
+        x = parabola_vertex(a, b, c, fa, fbb, fc)
+        step_ok = np.abs(x - b) > 1e-12 * np.maximum(1.0, np.abs(b))
+        live &= step_ok
+        if not np.any(live):
+            break
+        k = np.flatnonzero(live)
+        fx = np.asarray(evaluate(x[k], ii[k]), dtype=float)
+        xk, bk = x[k], b[k]
+        better = fx > fbb[k]
+        left = xk < bk
+        # New bracket (a, b, c) with b the best point so far.
+        na, nb, nc = a[k].copy(), b[k].copy(), c[k].copy()
+        nfa, nfb, nfc = fa[k].copy(), fbb[k].copy(), fc[k].copy()
+        m1 = better & left  # (a, x, b)
+        nc[m1], nfc[m1], nb[m1], nfb[m1] = bk[m1], fbb[k][m1], xk[m1], fx[m1]
+        m2 = better & ~left  # (b, x, c)
+        na[m2], nfa[m2], nb[m2], nfb[m2] = bk[m2], fbb[k][m2], xk[m2], fx[m2]
+        m3 = ~better & left  # (x, b, c)
+        na[m3], nfa[m3] = xk[m3], fx[m3]
+        m4 = ~better & ~left  # (a, b, x)
+        nc[m4], nfc[m4] = xk[m4], fx[m4]
+        a[k], b[k], c[k], fa[k], fbb[k], fc[k] = na, nb, nc, nfa, nfb, nfc
+    tb[ii], fb[ii] = b, fbb
+    return tb, fb

@@ -1,0 +1,242 @@
+"""``plan(scenario)``: the suboptimal trajectory planning of the paper (Sec. 3,
+"Suboptimal Trajectory Planning"): min over tf and the coefficients C of
+tf + J_e subject to the bounds on T_q(C), T_u(C), T_v(C), T_v'(C) at all
+times, pre- and post-actuation included (MODEL.md Sec. 7)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .._validate import as_choice, as_float, as_int
+from ..errors import InfeasibleError, InvalidParameterError
+from ..scenario import GROUPS, Scenario
+from .components import Components
+from .fixed_tf import FixedTf
+from .grid import DEFAULT_SPACING, constraint_grid, subdivide
+from .provider import inverse_provider, model_of
+from .result import BOUND_TOL, ActiveConstraint, Plan, TfEvaluation, Verification
+from .scp import LoopOptions, LoopResult, energy, minimize_energy, minimize_peak
+from .search import minimize_objective, smallest_feasible_tf
+
+Progress = Callable[[TfEvaluation], None]
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """How the planner searches.
+
+    Attributes:
+        spacing: dense-grid spacing [s] (peaks are refined between samples).
+        tf_tol: width of the final tf bracket [s] (W = 0).
+        tf_guess: first tf tried [s].
+        tf_min, tf_max: [s] the search range; no feasible tf below tf_max is
+            reported as infeasible.
+        search: "brent" (default) or "bisection" inside the bracket.
+        weighted_tol: tolerance on tf of the W > 0 search [s].
+        max_evaluations: tf evaluations per search.
+        loop: the fixed-tf sequential convex loop's options.
+    """
+
+    spacing: float = DEFAULT_SPACING
+    tf_tol: float = 1e-3
+    tf_guess: float = 10.0
+    tf_min: float = 0.1
+    tf_max: float = 600.0
+    search: str = "brent"
+    weighted_tol: float = 1e-2
+    max_evaluations: int = 60
+    loop: LoopOptions = field(default_factory=LoopOptions)
+
+    def __post_init__(self) -> None:
+        for name in ("spacing", "tf_tol", "tf_guess", "tf_min", "tf_max", "weighted_tol"):
+            object.__setattr__(self, name, as_float(name, getattr(self, name), positive=True))
+        if not self.tf_min < self.tf_max:
+            raise InvalidParameterError(f"tf_min must be < tf_max, got {self.tf_min} and {self.tf_max}")
+        as_choice("search", self.search, ("brent", "bisection"))
+        as_int("max_evaluations", self.max_evaluations, 3, 10_000)
+        if not isinstance(self.loop, LoopOptions):
+            raise InvalidParameterError(f"loop must be a LoopOptions, got {type(self.loop).__name__}")
+
+
+def station_floor(scenario: Scenario) -> np.ndarray:
+    """(3,) the station's final (x0, y0, th0) [m, m, rad], the same for every trajectory and tf.
+
+    With q back at rest, momentum conservation (6) integrated from rest leaves
+    v(t_end) = S_y (yf - y0) = -M_v1^-1 M_y1 (yf - y0) (MODEL.md Sec. 5).
+    """
+    _, zd = model_of(scenario)
+    return np.asarray(zd.S_y) @ scenario.delta
+
+
+def check_station_floor(scenario: Scenario, comps: Components) -> None:
+    """Raise InfeasibleError when a bound on v is below the final station displacement."""
+    v_end = station_floor(scenario)
+    names = ("x0", "y0", "th0")
+    units = ("m", "m", "rad")
+    for i in range(3):
+        if abs(v_end[i]) > scenario.eps_v[i]:
+            where = scenario.linearize_at if isinstance(scenario.linearize_at, str) else "the given tip angles"
+            raise InfeasibleError(
+                f"eps_v[{i}] (station {names[i]}) = {scenario.eps_v[i]:.6g} {units[i]} is below "
+                f"|{names[i]}(t_end)| = {abs(v_end[i]):.6g} {units[i]}, the final station displacement that momentum "
+                f"conservation forces for every trajectory and every tf (v(t_end) = -M_v1^-1 M_y1 (yf - y0), zero "
+                f"dynamics linearized at the {where}): no maneuver time is feasible. Raise eps_v[{i}] above "
+                f"{abs(v_end[i]):.6g} {units[i]}."
+            )
+
+
+def _cycloid(n: int) -> np.ndarray:
+    c = np.zeros((n, 2))
+    c[0] = 1.0
+    return c.ravel()
+
+
+def _active(comps: Components, ratios: np.ndarray, times: np.ndarray) -> ActiveConstraint:
+    k = int(np.argmax(ratios))
+    return ActiveConstraint(comps.groups[k], int(comps.index[k]), comps.names[k], comps.label(k), float(ratios[k]), float(times[k]))
+
+
+def energy_cost(scenario: Scenario, tf: float, coeffs: np.ndarray, spacing: float = DEFAULT_SPACING, inverse: str = "linear") -> float:
+    """J_e (4) [s] of a trajectory with the scenario's weights, by the trapezoid
+    rule on the planner's dense grid over the whole horizon."""
+    prov = inverse_provider(scenario, tf, inverse)
+    grid = constraint_grid(prov.horizon, tf, spacing)
+    s = prov.signals(np.ravel(coeffs), grid, groups=("q", "u"))
+    w = np.zeros(grid.size)
+    d = np.diff(grid)
+    w[:-1] += d / 2
+    w[1:] += d / 2
+    return float(w @ (scenario.W_q * np.linalg.norm(s.values["q"], axis=1) + scenario.W_u * np.linalg.norm(s.values["u"], axis=1)))
+
+
+def _verify(scenario: Scenario, comps: Components, tf: float, c: np.ndarray, spacing: float, inverse: str):
+    prov = inverse_provider(scenario, tf, inverse)
+    grid = constraint_grid(prov.horizon, tf, spacing)
+    inv = prov.inverse(c, grid)
+    fine = prov.signals(c, subdivide(grid, 4))
+    eps = scenario.bounds()
+    peaks = {g: np.abs(getattr(inv, g)).max(axis=0) / eps[g] for g in GROUPS}
+    fine_peaks = {g: np.abs(fine.values[g]).max(axis=0) / eps[g] for g in GROUPS}
+    ok = all(float(v.max()) <= 1 + BOUND_TOL for d in (peaks, fine_peaks) for v in d.values())
+    return inv, Verification(grid.size, fine.t.size, peaks, fine_peaks, ok)
+
+
+def plan(
+    scenario: Scenario,
+    *,
+    options: PlannerOptions | None = None,
+    progress: Progress | None = None,
+    inverse: str = "linear",
+) -> Plan:
+    """Plan the fastest (W = 0) or cheapest (W > 0: min tf + J_e) maneuver of a scenario.
+
+    Args:
+        scenario: the problem, e.g. ``Scenario.paper()``.
+        options: :class:`PlannerOptions` (grid, tolerances, search method).
+        progress: called with every :class:`TfEvaluation` as the search runs.
+        inverse: "linear" (the closed-form inverse of the linearized zero
+            dynamics, the only one today).
+
+    Returns:
+        a :class:`Plan`.
+
+    Raises:
+        InfeasibleError: no tf up to ``options.tf_max`` satisfies the bounds;
+            the message names the bound and why.
+        InvalidParameterError: bad arguments.
+    """
+    t_start = time.perf_counter()
+    if not isinstance(scenario, Scenario):
+        raise InvalidParameterError(f"scenario must be a flexspace_rs.Scenario, got {type(scenario).__name__}")
+    opt = PlannerOptions() if options is None else options
+    if not isinstance(opt, PlannerOptions):
+        raise InvalidParameterError(f"options must be a PlannerOptions, got {type(opt).__name__}")
+    inverse_provider(scenario, 1.0, inverse)  # validates ``inverse`` early
+    comps = Components.of(scenario)
+    check_station_floor(scenario, comps)
+    results: dict[float, tuple[TfEvaluation, LoopResult]] = {}
+    history: list[TfEvaluation] = []
+
+    def warm_start(tf: float, want_feasible: bool) -> np.ndarray:
+        cands = [(abs(t - tf), r.c) for t, (e, r) in results.items() if e.feasible or not want_feasible]
+        return min(cands, key=lambda x: x[0])[1] if cands else _cycloid(scenario.n_harmonics)
+
+    def record(tf: float, phase: str, res: LoopResult) -> TfEvaluation:
+        J = res.J_e if res.J_e is not None else 0.0
+        k = int(np.argmax(res.ratios))
+        ev = TfEvaluation(
+            tf=tf, r=res.r, feasible=res.r <= 1.0, J_e=J, objective=tf + J, active=comps.label(k), status=res.status,
+            phase=phase, iterations=res.iterations, subproblems=res.subproblems, wall_time=res.wall_time,
+        )
+        results[tf] = (ev, res)
+        history.append(ev)
+        if progress is not None:
+            progress(ev)
+        return ev
+
+    def fastest(tf: float, phase: str) -> TfEvaluation:
+        c0 = warm_start(tf, False)
+        prob = FixedTf(inverse_provider(scenario, tf, inverse), comps, opt.spacing, c0)
+        return record(tf, phase, minimize_peak(prob, c0, opt.loop))
+
+    hi, lo, status = smallest_feasible_tf(
+        fastest, opt.tf_guess, opt.tf_tol, opt.tf_max, opt.tf_min, opt.search, opt.max_evaluations
+    )
+    if hi is None:
+        res = results[lo.tf][1]
+        k = int(np.argmax(res.ratios))
+        raise InfeasibleError(
+            f"no maneuver time up to tf_max = {opt.tf_max:g} s satisfies the bounds: at tf = {lo.tf:.6g} s the best "
+            f"trajectory of the family (n = {scenario.n_harmonics}) still puts {comps.label(k)} at "
+            f"{res.ratios[k]:.4f} of its bound (peak at t = {res.times[k]:.3f} s). Loosen that bound or raise tf_max."
+        )
+    bracket = (lo.tf, hi.tf) if lo is not None else None
+    best_tf = hi.tf
+    if scenario.weighted:
+        fastest_c = results[hi.tf][1].c
+
+        def cheapest(tf: float, phase: str) -> TfEvaluation:
+            if tf == hi.tf:
+                # At tf*_0 the feasible set has shrunk to (a neighbourhood of
+                # width ~tf_tol of) the W = 0 solution itself: take its J_e.
+                prob = FixedTf(inverse_provider(scenario, tf, inverse), comps, opt.spacing, fastest_c)
+                res = results[hi.tf][1]
+                J = energy(prob, prob.affine_dense(fastest_c), prob.other_dense(fastest_c), scenario.W_q, scenario.W_u)
+                return record(tf, phase, LoopResult(fastest_c, res.r, res.ratios, res.times, J, res.status, 0, 0, 0, 0.0))
+            c0 = warm_start(tf, True)
+            prob = FixedTf(inverse_provider(scenario, tf, inverse), comps, opt.spacing, c0)
+            start = minimize_peak(prob, c0, opt.loop)
+            if start.r > 1.0:
+                return record(tf, phase, start)
+            return record(tf, phase, minimize_energy(prob, start.c, scenario.W_q, scenario.W_u, opt.loop))
+
+        best, st = minimize_objective(cheapest, hi.tf, opt.weighted_tol, opt.tf_max, opt.max_evaluations)
+        best_tf = best.tf
+        status = st if status == "optimal" else status
+    ev, res = results[best_tf]
+    c = res.c
+    inv, ver = _verify(scenario, comps, best_tf, c, opt.spacing, inverse)
+    peaks = comps.peaks_by_group(res.ratios)
+    peak_times = comps.peaks_by_group(res.times)
+    J_e = energy_cost(scenario, best_tf, c, opt.spacing, inverse) if scenario.weighted else 0.0
+    return Plan(
+        scenario=scenario,
+        tf=best_tf,
+        coeffs=c.reshape(scenario.n_harmonics, 2),
+        trajectory=inv.trajectory,
+        inverse=inv,
+        status=status,
+        active=_active(comps, res.ratios, res.times),
+        peaks=peaks,
+        peak_times=peak_times,
+        J_e=J_e,
+        objective=best_tf + J_e,
+        tf_bracket=bracket,
+        history=tuple(history),
+        verification=ver,
+        wall_time=time.perf_counter() - t_start,
+    )

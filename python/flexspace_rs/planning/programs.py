@@ -1,0 +1,181 @@
+"""The convex subproblems of the sequential convex loop, solved by clarabel.
+
+Every subproblem lives in the flattened coefficients c (2 n,), linearized
+around a point c_lin, with the rest-to-rest equalities sum_i c_ik = 1 of (5)
+and a box trust region |c - c_lin|_inf <= delta. The constraint rows are the
+working-set samples, already divided by their bounds: row i says
+``|h_i + G_i (c - c_lin)| <= level``.
+
+- :func:`solve_minimax`: min r s.t. every row <= r (an LP; the W = 0 problem).
+- :func:`solve_energy`: min J_e (4) by quadrature s.t. every row <= 1, with
+  second-order cones for |q(t_j)|_2 and |u(t_j)|_2 (an SOCP; W > 0).
+
+clarabel form: min 1/2 x'Px + q'x s.t. A x + s = b, s in the cones, the cones
+covering A's rows in order (zero cone, nonnegative cone, second-order cones);
+P is CSC and only its upper triangle is read.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import ConvergenceError
+
+_OK = (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved)
+
+
+@dataclass(frozen=True)
+class Subproblem:
+    """The solution of one convex subproblem.
+
+    Attributes:
+        c: (2 n,) coefficients.
+        value: predicted objective: the peak ratio r (minimax) or J_e (energy).
+        status: clarabel's status, as a string.
+        rows: number of constraint rows.
+        solve_time: [s].
+    """
+
+    c: np.ndarray
+    value: float
+    status: str
+    rows: int
+    solve_time: float
+
+
+def _settings() -> clarabel.DefaultSettings:
+    s = clarabel.DefaultSettings()
+    s.verbose = False  # clarabel prints by default
+    return s
+
+
+def _sum_rows(n_harmonics: int) -> np.ndarray:
+    """E (2, 2 n): E c = (sum_i c_i1, sum_i c_i2), the rest-to-rest equalities of (5)."""
+    E = np.zeros((2, 2 * n_harmonics))
+    E[0, 0::2] = 1.0
+    E[1, 1::2] = 1.0
+    return E
+
+
+def project_sums(c: np.ndarray) -> np.ndarray:
+    """c (2 n,) moved (by at most the solver's tolerance) onto sum_i c_ik = 1 exactly."""
+    c = np.array(c, dtype=float).reshape(-1, 2)
+    c += (1.0 - c.sum(axis=0)) / c.shape[0]
+    return c.ravel()
+
+
+def _solve(P, q, A, b, cones) -> tuple[np.ndarray, str, float]:
+    solver = clarabel.DefaultSolver(sp.csc_matrix(P), q, sp.csc_matrix(A), b, cones, _settings())
+    sol = solver.solve()
+    status = str(sol.status).split(".")[-1]
+    if sol.status not in _OK:
+        raise ConvergenceError(f"clarabel could not solve a planning subproblem: status {status}")
+    return np.asarray(sol.x), status, float(sol.solve_time)
+
+
+def solve_minimax(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float) -> Subproblem:
+    """min r over (c, r) s.t. |h_i + G_i (c - c_lin)| <= r, E c = 1, |c - c_lin| <= delta.
+
+    Args:
+        G: (R, p) row gradients, h: (R,) row values at c_lin (both divided by the bounds).
+        c_lin: (p,) linearization point; delta: trust-region half-width.
+    """
+    R, p = G.shape
+    n = p + 1
+    E = _sum_rows(p // 2)
+    I = np.eye(p)
+    g0 = h - G @ c_lin
+    # Rows: zero cone E c = 1; nonnegative cone: +-(G c + g0) - r <= 0, trust box.
+    A = np.block(
+        [
+            [E, np.zeros((2, 1))],
+            [G, -np.ones((R, 1))],
+            [-G, -np.ones((R, 1))],
+            [I, np.zeros((p, 1))],
+            [-I, np.zeros((p, 1))],
+        ]
+    )
+    b = np.concatenate([np.ones(2), -g0, g0, c_lin + delta, -(c_lin - delta)])
+    q = np.zeros(n)
+    q[-1] = 1.0
+    cones = [clarabel.ZeroConeT(2), clarabel.NonnegativeConeT(2 * R + 2 * p)]
+    x, status, t = _solve(sp.csc_matrix((n, n)), q, A, b, cones)
+    return Subproblem(c=project_sums(x[:p]), value=float(x[-1]), status=status, rows=A.shape[0], solve_time=t)
+
+
+@dataclass(frozen=True)
+class Quadrature:
+    """J_e (4) by quadrature, linearized at c_lin.
+
+    J_e ~ sum_j w_j (W_q |q_j + Q_j (c - c_lin)|_2 + W_u |u_j + U_j (c - c_lin)|_2).
+
+    Attributes:
+        w: (M,) quadrature weights [s]; W_q, W_u: the weights of (4).
+        q, Q: (M, nq) and (M, nq, p); u, U: (M, 2) and (M, 2, p).
+    """
+
+    w: np.ndarray
+    W_q: float
+    W_u: float
+    q: np.ndarray
+    Q: np.ndarray
+    u: np.ndarray
+    U: np.ndarray
+
+    def value(self, q: np.ndarray, u: np.ndarray) -> float:
+        """J_e for sampled q (M, nq) and u (M, 2)."""
+        return float(self.w @ (self.W_q * np.linalg.norm(q, axis=1) + self.W_u * np.linalg.norm(u, axis=1)))
+
+
+def solve_energy(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float, quad: Quadrature, level: float = 1.0) -> Subproblem:
+    """min J_e(c) (linearized, by quadrature) s.t. |h_i + G_i (c - c_lin)| <= level, E c = 1, trust box.
+
+    Variables x = (c (p), s (M) if W_q > 0, z (M) if W_u > 0), with the epigraph
+    cones (s_j, q_j(c)) and (z_j, u_j(c)) of Eq. (4).
+    """
+    R, p = G.shape
+    M = quad.w.size
+    parts = [("q", quad.W_q, quad.q, quad.Q), ("u", quad.W_u, quad.u, quad.U)]
+    parts = [pt for pt in parts if pt[1] > 0]
+    n = p + M * len(parts)
+    E = _sum_rows(p // 2)
+    I = np.eye(p)
+    g0 = h - G @ c_lin
+    Z = lambda r: np.zeros((r, n - p))  # noqa: E731
+    A_lin = np.vstack(
+        [
+            np.hstack([E, Z(2)]),
+            np.hstack([G, Z(R)]),
+            np.hstack([-G, Z(R)]),
+            np.hstack([I, Z(p)]),
+            np.hstack([-I, Z(p)]),
+        ]
+    )
+    b_lin = np.concatenate([np.ones(2), level - g0, level + g0, c_lin + delta, -(c_lin - delta)])
+    cones = [clarabel.ZeroConeT(2), clarabel.NonnegativeConeT(2 * R + 2 * p)]
+    blocks, rhs = [A_lin], [b_lin]
+    q = np.zeros(n)
+    for k, (_, W, val, jac) in enumerate(parts):
+        d = val.shape[1]
+        off = p + k * M
+        q[off:off + M] = W * quad.w
+        # Cone j: (epigraph_j, val_j + jac_j (c - c_lin)) = b - A x, rows j (1 + d) ...
+        rows = M * (1 + d)
+        head = np.arange(M) * (1 + d)
+        body = (head[:, None] + 1 + np.arange(d)[None, :]).ravel()  # (M d,)
+        r_idx = np.concatenate([head, np.repeat(body, p)])
+        c_idx = np.concatenate([off + np.arange(M), np.tile(np.arange(p), M * d)])
+        vals = np.concatenate([-np.ones(M), -jac.reshape(M * d * p)])
+        A = sp.csc_matrix((vals, (r_idx, c_idx)), shape=(rows, n))
+        b = np.zeros(rows)
+        b[body] = (val - np.einsum("jdp,p->jd", jac, c_lin)).ravel()
+        cones.extend(clarabel.SecondOrderConeT(1 + d) for _ in range(M))
+        blocks.append(A)
+        rhs.append(b)
+    A_all = sp.vstack([sp.csc_matrix(blocks[0])] + blocks[1:]).tocsc()
+    x, status, t = _solve(sp.csc_matrix((n, n)), q, A_all, np.concatenate(rhs), cones)
+    return Subproblem(c=project_sums(x[:p]), value=float(q @ x), status=status, rows=A_all.shape[0], solve_time=t)

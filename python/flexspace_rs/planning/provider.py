@@ -1,0 +1,134 @@
+"""The planner's one window on the stable inverse.
+
+The planner never calls :func:`flexspace_rs.stable_inverse` itself: it asks
+:func:`inverse_provider` for an object that, at one final time tf, maps the
+coefficients c of the trajectory family (5) to the bounded signals q, u, v, v'
+(and their derivatives with respect to c) at any times. Today that object is
+the paper's closed-form inverse of the linearized zero dynamics (MODEL.md
+Sec. 6), for which q, v and v' are exactly affine in c at fixed tf (13)-(14)
+and only u (15) is nonlinear; a nonlinear inverse can later slot in behind the
+same call with ``affine_groups`` empty.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Iterable
+
+import numpy as np
+
+from ..inversion import StableInverse, ZeroDynamics, stable_inverse
+from ..robot import Robot
+from ..scenario import GROUPS, Scenario
+from ..trajectory import Trajectory
+from ..errors import InvalidParameterError
+
+#: The inverses a provider can be built on.
+INVERSES = ("linear",)
+
+
+@dataclass(frozen=True)
+class Signals:
+    """The bounded signals at times ``t`` for one coefficient set.
+
+    Attributes:
+        t: (m,) times [s].
+        values: group name -> (m, k) array: "q" (m, 2 n_modes) [m], "u" (m, 2)
+            [N m], "v" (m, 3) [m, m, rad], "dv" (m, 3) [m/s, m/s, rad/s].
+        jacobians: group name -> (m, k, 2 n) derivative with respect to
+            c.ravel() (index 2 i + k for c[i, k]), or empty without derivatives.
+    """
+
+    t: np.ndarray
+    values: dict[str, np.ndarray]
+    jacobians: dict[str, np.ndarray]
+
+
+class _Model:
+    """What does not depend on tf: the robot, its zero dynamics and tail lengths."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.robot = Robot(scenario.robot)
+        self.zero_dynamics = ZeroDynamics(self.robot, scenario.reference_output())
+        self.t_pre, self.t_post = self.zero_dynamics.tail_lengths()
+
+
+@functools.lru_cache(maxsize=8)
+def _model(scenario: Scenario) -> _Model:
+    return _Model(scenario)
+
+
+class LinearizedInverse:
+    """The closed-form stable inverse (11)-(15) at one final time tf.
+
+    Attributes:
+        tf: maneuver time [s].
+        horizon: (t_start, t_end) [s]: -t_pre and tf + t_post, where the pre-
+            and post-actuation tails have decayed to 1e-6 of their peak.
+        n_harmonics: n of (5); coefficient arrays are (n, 2), flattened 2 n.
+        affine_groups: the groups that are exactly affine in c at this tf.
+    """
+
+    affine_groups = frozenset({"q", "v", "dv"})
+
+    def __init__(self, scenario: Scenario, tf: float) -> None:
+        self.scenario = scenario
+        self.tf = float(tf)
+        self._m = _model(scenario)
+        self.robot = self._m.robot
+        self.zero_dynamics = self._m.zero_dynamics
+        self.horizon = (-self._m.t_pre, self.tf + self._m.t_post)
+        self.n_harmonics = scenario.n_harmonics
+
+    def trajectory(self, c: np.ndarray) -> Trajectory:
+        """The trajectory (5) of coefficients c (n, 2) at this tf."""
+        return Trajectory(self.scenario.y0, self.scenario.yf, self.tf, np.reshape(c, (self.n_harmonics, 2)))
+
+    def signals(
+        self, c: np.ndarray, t: np.ndarray, derivatives: bool = False, groups: Iterable[str] = GROUPS
+    ) -> Signals:
+        """q, u, v, v' at times t (m,) [s] for coefficients c (n, 2) or (2 n,).
+
+        Asking only for affine groups skips the nonlinear torque (cheaper).
+        """
+        groups = tuple(groups)
+        need_u = "u" in groups
+        torque = self.scenario.torque if need_u else "linear"
+        inv = stable_inverse(
+            self.robot, self.trajectory(c), t=t, torque=torque, derivatives=derivatives, zero_dynamics=self.zero_dynamics
+        )
+        values = {g: getattr(inv, g) for g in groups}
+        jac = {}
+        if derivatives:
+            names = {"q": "dq_dc", "u": "du_dc", "v": "dv_dc", "dv": "ddv_dc"}
+            jac = {g: getattr(inv, names[g]) for g in groups}
+        return Signals(t=inv.t, values=values, jacobians=jac)
+
+    def inverse(self, c: np.ndarray, t: np.ndarray) -> StableInverse:
+        """The full stable inverse of coefficients c at times t (for results and figures)."""
+        return stable_inverse(
+            self.robot, self.trajectory(c), t=t, torque=self.scenario.torque, zero_dynamics=self.zero_dynamics
+        )
+
+
+def inverse_provider(scenario: Scenario, tf: float, inverse: str = "linear") -> LinearizedInverse:
+    """The stable inverse of ``scenario`` at final time tf [s], as the planner uses it.
+
+    Args:
+        inverse: "linear", the paper's closed-form inverse of the zero dynamics
+            linearized at ``scenario.linearize_at``; the name is reserved for
+            other inverses behind the same interface.
+    """
+    if inverse not in INVERSES:
+        raise InvalidParameterError(
+            f"inverse must be one of {', '.join(repr(i) for i in INVERSES)} (the closed-form stable inverse of the "
+            f"linearized zero dynamics), got {inverse!r}"
+        )
+    return LinearizedInverse(scenario, tf)
+
+
+def model_of(scenario: Scenario) -> tuple[Robot, ZeroDynamics]:
+    """The (cached) robot and zero dynamics of a scenario."""
+    m = _model(scenario)
+    return m.robot, m.zero_dynamics

@@ -1,0 +1,376 @@
+"""The report of a planning study: a text summary, PNG figures in the spirit of
+the paper's Figs. 3-5 (and more), and a report.md that embeds them.
+
+This is the only module that imports matplotlib (lazily, Agg backend), so the
+numerics and the CLI's text output never need it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .compare import PAPER_TABLE2, PAPER_TF, Study
+from .planning.components import Components
+from .scenario import GROUPS, default_file_mode, write_text_atomic
+
+DEG = 180.0 / math.pi
+
+_UNITS = {"q": "m", "u": "N m", "v": ("m", "m", "rad"), "dv": ("m/s", "m/s", "rad/s")}
+
+
+def _unit(group: str, i: int) -> str:
+    u = _UNITS[group]
+    return u if isinstance(u, str) else u[i]
+
+
+# ------------------------------------------------------------------- text
+
+
+def summary_text(st: Study) -> str:
+    """The human summary of a study (what the CLI prints and report.md embeds)."""
+    p, sc = st.plan, st.plan.scenario
+    comps = Components.of(sc)
+    pre, post = -p.inverse.horizon[0], p.inverse.horizon[1] - p.tf
+    L = []
+    w = "W = 0 (fastest)" if not sc.weighted else f"W_q = {sc.W_q:g}, W_u = {sc.W_u:g} (min tf + J_e)"
+    L.append(f"Plan: n = {sc.n_harmonics} harmonics, {w}, linearized at the {sc.linearize_at if isinstance(sc.linearize_at, str) else 'given tip angles'}; status {p.status}")
+    line = f"  tf* = {p.tf:.4f} s"
+    if p.tf_bracket:
+        line += f"   (W = 0 bracket {p.tf_bracket[0]:.4f} .. {p.tf_bracket[1]:.4f} s)"
+    if st.table2_paper_tf is not None:
+        line += f"   paper: {PAPER_TF} s"
+    L.append(line)
+    if sc.weighted:
+        L.append(f"  J_e = {p.J_e:.6g} s, objective tf + J_e = {p.objective:.6g} s")
+    L.append(f"  horizon {p.inverse.horizon[0]:.3f} .. {p.inverse.horizon[1]:.3f} s "
+             f"(pre-actuation {pre:.3f} s, post-actuation {post:.3f} s)")
+    L.append("  coefficients c_ik        y1 (k=1)     y2 (k=2)")
+    for i, row in enumerate(p.coeffs):
+        L.append(f"    i = {i + 1:<2d}              {row[0]:+.6f}    {row[1]:+.6f}")
+    a = p.active
+    L.append(f"  active constraint: {a.label} at {a.ratio:.6f} of its bound (t = {a.time:.3f} s)")
+    v = p.verification
+    L.append(f"  verified: max peak/bound {v.max_ratio:.6f} on {v.points} samples, {v.fine_max_ratio:.6f} on "
+             f"{v.fine_points} (4x finer): {'passed' if v.passed else 'FAILED'}")
+    L.append(f"  planned in {p.wall_time:.3f} s ({len(p.history)} tf evaluations)")
+    L.append("")
+    L.append("Bounds, peak / bound (> 1 breaks it)      planned   cycloid   nonlinear")
+    kpd = st.check.kp
+    nl_note = "u* fed forward" if max(kpd) == 0 and max(st.check.kd) == 0 else f"u* + PD kp={kpd[0]:g} kd={st.check.kd[0]:g}"
+    L.append(f"  (cycloid at the same tf; nonlinear: {nl_note}, model (1))")
+    for k in range(comps.size):
+        g, i = comps.groups[k], int(comps.index[k])
+        vals = (p.peaks[g][i], st.cycloid.peaks[g][i], st.check.simulated[g][i])
+        cells = "".join(f"  {x:8.4f}{'!' if x > 1 else ' '}" for x in vals)
+        L.append(f"  {comps.names[k]:<5s} eps = {comps.eps[k]:<8.4g} {_unit(g, i):<6s}{cells}")
+    L.append(f"  cycloid breaks: {', '.join(st.cycloid.violated) if st.cycloid.violated else 'nothing'}")
+    L.append(f"  nonlinear check: max |q - q*| = {st.check.q_deviation:.3f} eps_q, tip error "
+             f"{st.check.tip_error[0] * DEG:.3f} / {st.check.tip_error[1] * DEG:.3f} deg; bounds "
+             f"{'hold' if st.check.holds else 'do NOT all hold'} on the nonlinear response")
+    L.append("")
+    t2 = st.table2
+    L.append(f"Table 2 (cycloid; L2 norms sqrt(int |x|^2 dt) up to t = tf + t_post)")
+    L.append("                          tf [s]   ||q||_2 [1e-3]   ||u||_2")
+    rows = [(t2, "")]
+    if st.table2_paper_tf is not None:
+        rows.append((st.table2_paper_tf, ""))
+    for t, _ in rows:
+        L.append(f"  stable inversion        {t.tf:7.3f}   {t.si_q * 1e3:10.2f}     {t.si_u:8.3f}")
+        L.append(f"  PD kp={t.kp[0]:g} kd={t.kd[0]:g}       {t.tf:7.3f}   {t.pd_q * 1e3:10.2f}     {t.pd_u:8.3f}"
+                 f"   (tip error {t.pd_tip_error[0] * DEG:.2f} / {t.pd_tip_error[1] * DEG:.2f} deg)")
+    si, pd = PAPER_TABLE2["stable_inversion"], PAPER_TABLE2["pd"]
+    L.append(f"  paper, stable inversion {PAPER_TF:7.3f}   {si[0] * 1e3:10.2f}     {si[1]:8.3f}")
+    L.append(f"  paper, PD               {PAPER_TF:7.3f}   {pd[0] * 1e3:10.2f}     {pd[1]:8.3f}")
+    L.append(f"  stable inversion below PD in both norms: {'yes' if t2.si_below_pd else 'NO'}")
+    return "\n".join(L) + "\n"
+
+
+def write_json(path: str, st: Study) -> None:
+    """Every number of the study as JSON, written atomically."""
+    write_text_atomic(path, json.dumps(st.to_dict(), indent=2, default=_jsonable) + "\n")
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.bool_):
+        return bool(x)
+    raise TypeError(f"cannot write {type(x).__name__} as JSON")
+
+
+# ---------------------------------------------------------------- figures
+
+
+@dataclass(frozen=True)
+class Figure:
+    """A written figure: its file name and what it shows."""
+
+    name: str
+    title: str
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: str) -> None:
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=folder)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, format="png", dpi=110)
+        os.chmod(tmp, default_file_mode())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _phases(ax, tf: float, horizon: tuple[float, float], label: bool = False) -> None:
+    """Shade pre-actuation [t_start, 0] and post-actuation [tf, t_end]."""
+    ax.axvspan(horizon[0], 0.0, color="0.88", zorder=0, lw=0)
+    ax.axvspan(tf, horizon[1], color="0.88", zorder=0, lw=0)
+    ax.set_xlim(horizon[0], horizon[1])
+    if label:
+        ax.text(horizon[0] + 0.05, 1.01, "pre-actuation", transform=ax.get_xaxis_transform(), fontsize=7, va="bottom")
+        ax.text(tf + 0.05, 1.01, "post-actuation", transform=ax.get_xaxis_transform(), fontsize=7, va="bottom")
+
+
+def _bounds(ax, eps: float, scale: float = 1.0) -> None:
+    for s in (1, -1):
+        ax.axhline(s * eps * scale, color="crimson", ls="--", lw=1.0)
+
+
+def _trajectory_figure(plt, inv, tf: float, title: str):
+    fig, axs = plt.subplots(2, 1, figsize=(8, 5.6), sharex=True)
+    for k, c in enumerate(("tab:blue", "tab:orange")):
+        axs[0].plot(inv.t, inv.y_d[:, k] * DEG, color=c, label=f"y{k + 1}")
+        axs[1].plot(inv.t, inv.ddy_d[:, k] * DEG, color=c, label=f"y{k + 1}''")
+    axs[0].set_ylabel("tip angle [deg]")
+    axs[1].set_ylabel("tip acceleration [deg/s^2]")
+    axs[1].set_xlabel("t [s]")
+    for i, ax in enumerate(axs):
+        _phases(ax, tf, inv.horizon, label=i == 0)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def _fig_modes(plt, st: Study):
+    p, cyc, sc = st.plan, st.cycloid, st.plan.scenario
+    comps = Components.of(sc)
+    names = [comps.names[k] for k in comps.columns["q"]]
+    fig, axs = plt.subplots(2, 1, figsize=(8, 6.4), sharex=True, sharey=True)
+    for ax, inv, name in ((axs[0], cyc.inverse, f"cycloid (heuristic), tf = {cyc.tf:.3f} s"),
+                          (axs[1], p.inverse, f"planned, tf* = {p.tf:.3f} s")):
+        for i, nm in enumerate(names):
+            ax.plot(inv.t, inv.q[:, i], lw=1.4 if i % 2 == 0 else 0.9, label=nm)
+        _bounds(ax, sc.eps_q[0])
+        over = np.abs(inv.q).max(axis=1) > max(sc.eps_q)
+        if np.any(over):
+            ax.fill_between(inv.t, -0.1, 0.1, where=over, color="crimson", alpha=0.12, lw=0, label="bound broken")
+        _phases(ax, inv.trajectory.tf, inv.horizon, label=ax is axs[0])
+        ax.set_title(name, fontsize=10)
+        ax.set_ylabel("q [m]")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper left", fontsize=7, ncol=5)
+    lim = 1.35 * max(np.abs(cyc.inverse.q).max(), sc.eps_q[0])
+    axs[0].set_ylim(-lim, lim)
+    axs[1].set_xlabel("t [s]")
+    fig.suptitle("Vibration modes q and their bound eps_q (paper Fig. 5)")
+    fig.tight_layout()
+    return fig
+
+
+def _fig_torques(plt, st: Study):
+    p, cyc, sc = st.plan, st.cycloid, st.plan.scenario
+    fig, axs = plt.subplots(2, 1, figsize=(8, 5.6), sharex=True)
+    for k, ax in enumerate(axs):
+        ax.plot(cyc.inverse.t, cyc.inverse.u[:, k], color="0.5", ls="--", lw=1, label="cycloid")
+        ax.plot(p.inverse.t, p.inverse.u[:, k], color="tab:blue", label="planned")
+        _bounds(ax, sc.eps_u[k])
+        _phases(ax, p.tf, p.inverse.horizon, label=k == 0)
+        ax.set_ylabel(f"u{k + 1} [N m]")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    axs[1].set_xlabel("t [s]")
+    fig.suptitle(f"Joint torques u* against eps_u (planned tf* = {p.tf:.3f} s)")
+    fig.tight_layout()
+    return fig
+
+
+def _fig_station(plt, st: Study):
+    p, cyc, sc = st.plan, st.cycloid, st.plan.scenario
+    fig, axs = plt.subplots(3, 2, figsize=(10, 7.5), sharex=True)
+    labels = (("x0 [m]", "y0 [m]", "th0 [rad]"), ("dx0 [m/s]", "dy0 [m/s]", "dth0 [rad/s]"))
+    for j, (g, eps) in enumerate((("v", sc.eps_v), ("dv", sc.eps_dv))):
+        for i in range(3):
+            ax = axs[i, j]
+            ax.plot(cyc.inverse.t, getattr(cyc.inverse, g)[:, i], color="0.5", ls="--", lw=1, label="cycloid")
+            ax.plot(p.inverse.t, getattr(p.inverse, g)[:, i], color="tab:green", label="planned")
+            _bounds(ax, eps[i])
+            _phases(ax, p.tf, p.inverse.horizon, label=i == 0)
+            ax.set_ylabel(labels[j][i])
+            ax.grid(alpha=0.3)
+            if i == 0:
+                ax.legend(loc="lower left", fontsize=7)
+        axs[2, j].set_xlabel("t [s]")
+    axs[0, 0].set_title("station position v", fontsize=10, pad=14)
+    axs[0, 1].set_title("station velocity v'", fontsize=10, pad=14)
+    fig.suptitle("Interference on the station against eps_v, eps_v'")
+    fig.tight_layout()
+    return fig
+
+
+def _fig_table2(plt, st: Study):
+    t2 = st.table2
+    fig, axs = plt.subplots(1, 2, figsize=(9, 4))
+    si, pd = PAPER_TABLE2["stable_inversion"], PAPER_TABLE2["pd"]
+    sets = [(f"ours, tf = {t2.tf:.2f} s", (t2.si_q, t2.si_u), (t2.pd_q, t2.pd_u), "tab:blue")]
+    if st.table2_paper_tf is not None:
+        t3 = st.table2_paper_tf
+        sets.append((f"ours, tf = {t3.tf:.2f} s", (t3.si_q, t3.si_u), (t3.pd_q, t3.pd_u), "tab:cyan"))
+    sets.append((f"paper, tf = {PAPER_TF} s", si, pd, "0.6"))
+    width = 0.8 / len(sets)
+    for m, (ax, ylabel, scale) in enumerate(((axs[0], "||q||_2 [1e-3 m s^1/2]", 1e3), (axs[1], "||u||_2 [N m s^1/2]", 1.0))):
+        for j, (lab, s_si, s_pd, col) in enumerate(sets):
+            x = np.array([0, 1]) + (j - (len(sets) - 1) / 2) * width
+            vals = [s_si[m] * scale, s_pd[m] * scale]
+            bars = ax.bar(x, vals, width, label=lab, color=col)
+            ax.bar_label(bars, fmt="%.1f" if m == 0 else "%.2f", fontsize=7)
+        ax.set_xticks([0, 1], ["stable inversion", f"PD (kp={t2.kp[0]:g}, kd={t2.kd[0]:g})"])
+        ax.set_ylabel(ylabel)
+        ax.grid(axis="y", alpha=0.3)
+    axs[0].legend(fontsize=7, loc="upper left")
+    fig.suptitle("Table 2: vibration and control energy on the cycloid")
+    fig.tight_layout()
+    return fig
+
+
+def _fig_margins(plt, st: Study):
+    p, sc = st.plan, st.plan.scenario
+    comps = Components.of(sc)
+    K = comps.size
+    series = [("planned (stable inverse)", p.peaks, "tab:blue"), (f"cycloid, tf = {st.cycloid.tf:.2f} s", st.cycloid.peaks, "0.6"),
+              ("planned u* on the nonlinear model", st.check.simulated, "tab:red")]
+    fig, ax = plt.subplots(figsize=(8, 6.5))
+    y = np.arange(K)
+    h = 0.27
+    for j, (lab, peaks, col) in enumerate(series):
+        vals = np.concatenate([peaks[g] for g in GROUPS])
+        ax.barh(y + (j - 1) * h, vals, h, label=lab, color=col)
+    ax.axvline(1.0, color="crimson", ls="--", lw=1.2)
+    ax.set_yticks(y, [f"{comps.names[k]} ({comps.groups[k]})" for k in range(K)])
+    ax.invert_yaxis()
+    ax.set_xlabel("peak |x| / bound (1 = on the bound)")
+    ax.grid(axis="x", alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_title(f"Every bound's peak, tf* = {p.tf:.3f} s (active: {p.active.label})", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _fig_check(plt, st: Study):
+    ch, sc = st.check, st.plan.scenario
+    sim, ref = ch.simulation, ch.reference
+    comps = Components.of(sc)
+    fig, axs = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+    for i, k in enumerate(comps.columns["q"]):
+        if i % 2:
+            continue  # the second mode of each link is small
+        (ln,) = axs[0].plot(ref.t, ref.q[:, i], lw=1.2, label=f"{comps.names[k]} planned")
+        axs[0].plot(sim.t, sim.q[:, i], lw=1.0, ls="--", color=ln.get_color(), label=f"{comps.names[k]} nonlinear")
+    _bounds(axs[0], sc.eps_q[0])
+    axs[0].set_ylabel("q [m]")
+    for k in range(2):
+        axs[1].plot(sim.t, (sim.y[:, k] - ref.y_d[:, k]) * DEG, label=f"y{k + 1} - y{k + 1},d")
+    axs[1].set_ylabel("tip error [deg]")
+    for i, nm in enumerate(("dx0", "dy0", "dth0")):
+        axs[2].plot(sim.t, sim.dpsi[:, i] / sc.eps_dv[i], label=f"{nm} nonlinear")
+        axs[2].plot(ref.t, ref.dv[:, i] / sc.eps_dv[i], lw=0.8, ls=":", color=axs[2].lines[-1].get_color())
+    axs[2].axhline(1, color="crimson", ls="--", lw=1)
+    axs[2].axhline(-1, color="crimson", ls="--", lw=1)
+    axs[2].set_ylabel("v' / eps_v' (dotted: planned)")
+    axs[2].set_xlabel("t [s]")
+    for i, ax in enumerate(axs):
+        _phases(ax, st.plan.tf, ref.horizon, label=i == 0)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left", ncol=2)
+    mode = "feed-forward u*" if max(ch.kp) == 0 and max(ch.kd) == 0 else f"u* + PD (kp={ch.kp[0]:g}, kd={ch.kd[0]:g})"
+    fig.suptitle(f"The plan on the nonlinear model (1): {mode}")
+    fig.tight_layout()
+    return fig
+
+
+FIGURES = (
+    ("fig3_planned_trajectory.png", "Planned tip angles and accelerations (paper Fig. 3)"),
+    ("fig4_cycloid_trajectory.png", "The heuristic cycloid at the same tf (paper Fig. 4)"),
+    ("fig5_vibration_modes.png", "q of both trajectories against eps_q (paper Fig. 5)"),
+    ("torques.png", "Joint torques against eps_u"),
+    ("station.png", "Station position and velocity against their bounds"),
+    ("margins.png", "Every bound's peak: planned, cycloid, nonlinear check"),
+    ("table2.png", "Table 2 as a chart"),
+    ("nonlinear_check.png", "The plan flown on the nonlinear model"),
+)
+
+
+def write_figures(out_dir: str, st: Study) -> list[Figure]:
+    """Write every figure (PNG) into out_dir; returns what was written."""
+    plt = _plt()
+    p, cyc = st.plan, st.cycloid
+    makers = {
+        "fig3_planned_trajectory.png": lambda: _trajectory_figure(plt, p.inverse, p.tf, f"Planned trajectory, tf* = {p.tf:.3f} s (n = {p.scenario.n_harmonics})"),
+        "fig4_cycloid_trajectory.png": lambda: _trajectory_figure(plt, cyc.inverse, cyc.tf, f"Heuristic trajectory (cycloid), tf = {cyc.tf:.3f} s"),
+        "fig5_vibration_modes.png": lambda: _fig_modes(plt, st),
+        "torques.png": lambda: _fig_torques(plt, st),
+        "station.png": lambda: _fig_station(plt, st),
+        "margins.png": lambda: _fig_margins(plt, st),
+        "table2.png": lambda: _fig_table2(plt, st),
+        "nonlinear_check.png": lambda: _fig_check(plt, st),
+    }
+    written = []
+    for name, title in FIGURES:
+        fig = makers[name]()
+        try:
+            _save(fig, os.path.join(out_dir, name))
+        finally:
+            plt.close(fig)
+        written.append(Figure(name, title))
+    return written
+
+
+def report_markdown(st: Study, figures: list[Figure]) -> str:
+    """report.md: the summary and the figures."""
+    p = st.plan
+    L = [f"# Optimal motion plan, tf* = {p.tf:.4f} s", ""]
+    L.append("Stable-inversion planning of the flexible space robot (closed-form inverse of the linearized "
+             "zero dynamics, MODEL.md Secs. 5-7). Every number below is also in the JSON file.")
+    L += ["", "```text", summary_text(st).rstrip(), "```", ""]
+    for f in figures:
+        L += [f"## {f.title}", "", f"![{f.title}]({f.name})", ""]
+    return "\n".join(L)
+
+
+def write_report(out_dir: str, st: Study, figures: bool = True) -> list[str]:
+    """Write the figures (unless ``figures`` is False) and report.md into out_dir; returns the paths."""
+    os.makedirs(out_dir, exist_ok=True)
+    figs = write_figures(out_dir, st) if figures else []
+    md = os.path.join(out_dir, "report.md")
+    write_text_atomic(md, report_markdown(st, figs))
+    return [os.path.join(out_dir, f.name) for f in figs] + [md]
