@@ -2,27 +2,58 @@
 //! with the output (3) `y = D psi`, energies, momenta and centre of mass
 //! (MODEL.md Secs. 2-4).
 //!
-//! Every material point of link k is written in the basis `b(x) = (1, x, phi_1(x), .., phi_n(x))`:
+//! Each link k is seen from its root: with the root's velocity `V`, the root
+//! angle rate `a' = c_k . psi'` and the link's own modal rates `q_k'`, a material
+//! point moves as
 //!
 //! ```text
-//!   r(x)   = sum_a b_a(x) P_a          (positions,  P_a in R^2)
-//!   r'(x)  = sum_a b_a(x) J_a psi'     (velocities, J_a in R^{2 x n_dof})
-//!   r''(x) = sum_a b_a(x) (J_a psi'' + kappa_a)   (kappa_a: velocity-product terms)
+//!   r'(x)  = V + a' u(x) + n w'(x),            u(x) = x n - w(x) e,   w = phi(x) . q_k
+//!   r''(x) = A + a'' u(x) + n w''(x) - a'^2 (x e + w n) - 2 a' w'(x) e      (A = V')
 //! ```
 //!
-//! so with the state-independent Gram matrix `G_ab = int rho b_a b_b dx + m_e b_a(l) b_b(l)`
-//! (tip mass included) the link's share of Lagrange's equations is exact:
-//! `M = sum_ab G_ab J_a^T J_b` and `H = sum_ab G_ab J_a^T kappa_b`, because
-//! `d/dt dT/dpsi' - dT/dpsi = int J^T r'' dm` for `T = 1/2 int |r'|^2 dm`.
-//! The hubs and the station add `I_bk c_k c_k^T`, `I0` and `m0` with constant
-//! coefficients `c_k = d a_k / d psi`, so they contribute nothing to `H`.
+//! (`e`, `n` the link's axis and deflection direction, `de/da = n`, `dn/da = -e`).
+//! So the link's kinetic energy `1/2 int |r'|^2 dm` is a quadratic form in the
+//! reduced velocity `xi = (V, a', q_k')` whose coefficients are the modal
+//! integrals (tip mass included): `m = int dm`, `m1 = int x dm`, `m2 = int x^2 dm`,
+//! `mu = int phi dm`, `chi = int x phi dm`, `Phi = int phi phi^T dm`:
+//!
+//! ```text
+//!   M_red = [[ m I,               s,                    n mu^T ],
+//!            [ s^T,               m2 + q^T Phi q,       chi^T  ],
+//!            [ mu n^T,            chi,                  Phi    ]],   s = m1 n - (mu . q) e
+//! ```
+//!
+//! and Lagrange's equations, `d/dt dT/dpsi' - dT/dpsi = int J^T r'' dm` (J =
+//! dr'/dpsi'), give the link's reduced force `F = int (r'', u . r'', phi n . r'') dm`:
+//!
+//! ```text
+//!   F_V = m A + s a'' + n (mu . q'') - a'^2 (m1 e + (mu . q) n) - 2 a' (mu . q') e
+//!   F_a = s . A + (m2 + q^T Phi q) a'' + chi . q'' + 2 a' q^T Phi q'
+//!   F_q = mu (n . A) + chi a'' + Phi q'' - a'^2 Phi q
+//! ```
+//!
+//! Link 2's root is link 1's tip, so link 2's root force acts on link 1 as a
+//! tip force and is carried back by link 1's tip kinematics (a recursive
+//! Newton-Euler pass over two bodies). The generalized force `M psi'' + H` is
+//! then `J_root^T F_V + c_k F_a + S_k^T F_q` summed over the links, plus the
+//! station (`m0`, `I0`) and the hubs `I_bk c_k (c_k . psi'')`, whose angular
+//! velocities are linear in psi' with constant coefficients and so add nothing
+//! to `H`. Everything is exact for MODEL.md's kinematics (terms quadratic in q
+//! included), costs O(n_dof) per evaluation, and allocates nothing. `M` is the
+//! same map applied to the unit vectors.
+//!
+//! The scalar type is generic ([`Real`]): with [`crate::dual::Dual`] the same code
+//! returns exact directional derivatives (used by the inverse's torque derivatives).
 #![allow(non_snake_case)]
 
-use nalgebra::{DMatrix, DVector, Vector2};
+use std::ops::{Add, Mul, Sub};
 
+use nalgebra::{DMatrix, DVector};
+
+pub use crate::dual::Real;
 use crate::error::{check_finite, check_len, Error, Result};
 use crate::modes::LinkModes;
-use crate::params::{RobotParams, RootConvention};
+use crate::params::{RobotParams, RootConvention, MAX_MODES};
 
 /// Indices into psi.
 pub const X0: usize = 0;
@@ -31,36 +62,140 @@ pub const TH0: usize = 2;
 pub const TH1: usize = 3;
 pub const TH2: usize = 4;
 
-/// Link axis `e(a) = (-sin a, cos a)` (arm angle zero along the station's y axis).
-#[inline]
-fn axis(a: f64) -> Vector2<f64> {
-    Vector2::new(-a.sin(), a.cos())
+/// Largest number of generalized coordinates, `5 + 2 MAX_MODES`.
+pub const MAX_DOF: usize = 5 + 2 * MAX_MODES;
+
+/// Runs `$body` with `$N` (modes per link) and `$D` (`5 + 2 N` coordinates) as
+/// constants, so that every loop of the kernels has compile-time bounds and
+/// every buffer its exact size on the stack. `n_modes` is validated to 1..=6.
+macro_rules! with_sizes {
+    ($n:expr, |$N:ident, $D:ident| $body:expr) => {
+        match $n {
+            1 => {
+                const $N: usize = 1;
+                const $D: usize = 7;
+                $body
+            }
+            2 => {
+                const $N: usize = 2;
+                const $D: usize = 9;
+                $body
+            }
+            3 => {
+                const $N: usize = 3;
+                const $D: usize = 11;
+                $body
+            }
+            4 => {
+                const $N: usize = 4;
+                const $D: usize = 13;
+                $body
+            }
+            5 => {
+                const $N: usize = 5;
+                const $D: usize = 15;
+                $body
+            }
+            _ => {
+                const $N: usize = 6;
+                const $D: usize = 17;
+                $body
+            }
+        }
+    };
 }
 
-/// Deflection direction `n(a) = (-cos a, -sin a) = de/da`.
-#[inline]
-fn normal(a: f64) -> Vector2<f64> {
-    Vector2::new(-a.cos(), -a.sin())
+/// A planar vector over any [`Real`].
+#[derive(Debug, Clone, Copy)]
+struct V2<T> {
+    x: T,
+    y: T,
 }
 
-/// `R(a) p`.
-#[inline]
-fn rotate(a: f64, p: [f64; 2]) -> Vector2<f64> {
-    let (s, c) = a.sin_cos();
-    Vector2::new(c * p[0] - s * p[1], s * p[0] + c * p[1])
+impl<T: Real> V2<T> {
+    #[inline(always)]
+    fn new(x: T, y: T) -> Self {
+        V2 { x, y }
+    }
+    #[inline(always)]
+    fn dot(self, o: Self) -> T {
+        self.x * o.x + self.y * o.y
+    }
+    #[inline(always)]
+    fn cross(self, o: Self) -> T {
+        self.x * o.y - self.y * o.x
+    }
+    #[inline(always)]
+    fn scale(self, s: T) -> Self {
+        V2::new(self.x * s, self.y * s)
+    }
+    #[inline(always)]
+    fn scalef(self, s: f64) -> Self {
+        V2::new(self.x * s, self.y * s)
+    }
 }
 
-#[inline]
-fn cross(a: &Vector2<f64>, b: &Vector2<f64>) -> f64 {
-    a.x * b.y - a.y * b.x
+impl<T: Real> Add for V2<T> {
+    type Output = Self;
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        V2::new(self.x + o.x, self.y + o.y)
+    }
 }
 
-/// Positions, Jacobians and velocity-product accelerations of one link in the
-/// basis `b(x)`. `kappa` is filled only when velocities are given.
-struct LinkState {
-    P: Vec<Vector2<f64>>,
-    J: Vec<DMatrix<f64>>,
-    kappa: Vec<Vector2<f64>>,
+impl<T: Real> Sub for V2<T> {
+    type Output = Self;
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        V2::new(self.x - o.x, self.y - o.y)
+    }
+}
+
+impl<T: Real> Mul<T> for V2<T> {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, s: T) -> Self {
+        self.scale(s)
+    }
+}
+
+/// The state-independent inertia of one link in its reduced coordinates
+/// (tip mass included), and where its coordinates sit in psi.
+#[derive(Debug, Clone)]
+struct LinkInertia {
+    /// `int dm`, `int x dm`, `int x^2 dm`.
+    m: f64,
+    m1: f64,
+    m2: f64,
+    /// `int phi_j dm`, `int x phi_j dm`.
+    mu: [f64; MAX_MODES],
+    chi: [f64; MAX_MODES],
+    /// `int phi_i phi_j dm`, row-major with stride MAX_MODES.
+    phi: [f64; MAX_MODES * MAX_MODES],
+    /// Index of `q_k1` in psi.
+    q0: usize,
+}
+
+/// What the state-dependent part of one link's kinematics needs.
+#[derive(Debug, Clone, Copy)]
+struct LinkKin<T, const N: usize> {
+    e: V2<T>,
+    n: V2<T>,
+    /// `mu . q`, `Phi q`, `q^T Phi q`.
+    mu_q: T,
+    phi_q: [T; N],
+    q_phi_q: T,
+}
+
+/// The kinematics at one configuration psi.
+#[derive(Debug, Clone, Copy)]
+struct Kin<T, const N: usize> {
+    /// `R(th0) p`: joint 1 from the station's centre of mass.
+    rp: V2<T>,
+    links: [LinkKin<T, N>; 2],
+    /// Link 1's tip deflection `w1(l1)` and `u1(l1) = l1 n1 - w1(l1) e1`.
+    w_tip: T,
+    u_tip: V2<T>,
 }
 
 /// The robot: parameters plus everything that does not depend on the state.
@@ -70,16 +205,21 @@ pub struct Robot {
     pub modes: [LinkModes; 2],
     n_modes: usize,
     n_dof: usize,
-    /// Gram matrix of each link's basis, tip mass included.
-    gram: [DMatrix<f64>; 2],
-    /// `int rho b_a dx + m_e b_a(l)`: the mass moments of each basis function.
-    moment: [DVector<f64>; 2],
-    /// `b_a(l1)`: the basis at link 1's tip (link 2's root).
-    tip_basis_1: DVector<f64>,
-    /// `c_k = d a_k / d psi`, the root angle of each link.
-    root_angle_gradient: [DVector<f64>; 2],
+    links: [LinkInertia; 2],
+    /// `phi_1j(l1)`: link 1's modes at its tip (link 2's root).
+    tip_1: [f64; MAX_MODES],
+    /// Tangent convention: `phi_1j'(l1)`, link 2's root angle turning with
+    /// link 1's tip slope (`a2 = th0 + th1 + th2 + w1'(l1)`).
+    tip_slope_1: Option<[f64; MAX_MODES]>,
+    /// `c_k = d a_k / d psi`.
+    root_angle_gradient: [[f64; MAX_DOF]; 2],
+    /// `m0 + m_1 + m_2`, the translation block of M (summed as there).
+    translation_mass: f64,
     damping: DMatrix<f64>,
     stiffness: DMatrix<f64>,
+    /// Diagonals of C and K.
+    damping_diag: [f64; MAX_DOF],
+    stiffness_diag: [f64; MAX_DOF],
     input: DMatrix<f64>,
     output: DMatrix<f64>,
     /// Clamped-beam natural frequencies `w_kj` [rad/s], link-major.
@@ -96,61 +236,62 @@ impl Robot {
             LinkModes::new(params.link_length[0], n)?,
             LinkModes::new(params.link_length[1], n)?,
         ];
-        let mut gram = [DMatrix::zeros(n + 2, n + 2), DMatrix::zeros(n + 2, n + 2)];
-        let mut moment = [DVector::zeros(n + 2), DVector::zeros(n + 2)];
-        for k in 0..2 {
-            let (rho, l, me) = (
-                params.link_density[k],
-                params.link_length[k],
-                params.tip_mass[k],
-            );
-            let m = &modes[k];
-            // int rho b_a b_b dx
-            let mut int_b = vec![0.0; n + 2];
-            int_b[0] = l;
-            int_b[1] = l * l / 2.0;
-            let g = &mut gram[k];
-            g[(0, 0)] = rho * l;
-            g[(0, 1)] = rho * l * l / 2.0;
-            g[(1, 1)] = rho * l.powi(3) / 3.0;
-            for j in 0..n {
-                int_b[2 + j] = m.int_phi[j];
-                g[(0, 2 + j)] = rho * m.int_phi[j];
-                g[(1, 2 + j)] = rho * m.int_x_phi[j];
-                for i in 0..n {
-                    g[(2 + i, 2 + j)] = rho * m.int_phi_phi[i * n + j];
-                }
-            }
-            let mut btip = vec![1.0, l];
-            btip.extend_from_slice(&m.tip);
-            for a in 0..n + 2 {
-                for b in a..n + 2 {
-                    g[(a, b)] += me * btip[a] * btip[b];
-                    g[(b, a)] = g[(a, b)];
-                }
-                moment[k][a] = rho * int_b[a] + me * btip[a];
-            }
-        }
-        let mut tip_basis_1 = DVector::zeros(n + 2);
-        tip_basis_1[0] = 1.0;
-        tip_basis_1[1] = params.link_length[0];
-        for j in 0..n {
-            tip_basis_1[2 + j] = modes[0].tip[j];
-        }
+        let tip_slope_1 = (params.root_convention == RootConvention::Tangent).then(|| {
+            let mut s = [0.0; MAX_MODES];
+            s[..n].copy_from_slice(&modes[0].tip_slope);
+            s
+        });
 
-        let mut c1 = DVector::zeros(nd);
-        c1[TH0] = 1.0;
-        c1[TH1] = 1.0;
-        let mut c2 = c1.clone();
-        c2[TH2] = 1.0;
-        if params.root_convention == RootConvention::Tangent {
-            for j in 0..n {
-                c2[5 + j] = modes[0].tip_slope[j];
-            }
+        // Modal integrals of each link in its basis b(x) = (1, x, phi_1, .., phi_n):
+        // int rho b_a b_b dx + m_e b_a(l) b_b(l).
+        let links: Vec<LinkInertia> = (0..2)
+            .map(|k| {
+                let (rho, l, me) = (
+                    params.link_density[k],
+                    params.link_length[k],
+                    params.tip_mass[k],
+                );
+                let md = &modes[k];
+                let mut li = LinkInertia {
+                    m: rho * l + me,
+                    m1: rho * l * l / 2.0 + me * l,
+                    m2: rho * l.powi(3) / 3.0 + me * l * l,
+                    mu: [0.0; MAX_MODES],
+                    chi: [0.0; MAX_MODES],
+                    phi: [0.0; MAX_MODES * MAX_MODES],
+                    q0: 5 + k * n,
+                };
+                for j in 0..n {
+                    li.mu[j] = rho * md.int_phi[j] + me * md.tip[j];
+                    li.chi[j] = rho * md.int_x_phi[j] + me * l * md.tip[j];
+                    for i in 0..n {
+                        // Symmetric to the last bit, so that M is.
+                        let pij = rho * md.int_phi_phi[i * n + j] + me * md.tip[i] * md.tip[j];
+                        let pji = rho * md.int_phi_phi[j * n + i] + me * md.tip[j] * md.tip[i];
+                        li.phi[i * MAX_MODES + j] = 0.5 * (pij + pji);
+                    }
+                }
+                li
+            })
+            .collect();
+        let mut tip_1 = [0.0; MAX_MODES];
+        tip_1[..n].copy_from_slice(&modes[0].tip);
+        let mut root_angle_gradient = [[0.0; MAX_DOF]; 2];
+        for c in root_angle_gradient.iter_mut() {
+            c[TH0] = 1.0;
+            c[TH1] = 1.0;
         }
+        root_angle_gradient[1][TH2] = 1.0;
+        if let Some(slope) = &tip_slope_1 {
+            root_angle_gradient[1][5..5 + n].copy_from_slice(&slope[..n]);
+        }
+        // M's translation block is this total mass times I, summed as in M.
+        let translation_mass = (params.station_mass + links[0].m) + links[1].m;
 
         let mut damping = DMatrix::zeros(nd, nd);
         let mut stiffness = DMatrix::zeros(nd, nd);
+        let mut damping_diag = [0.0; MAX_DOF];
+        let mut stiffness_diag = [0.0; MAX_DOF];
         let mut beam_frequencies = Vec::with_capacity(2 * n);
         for k in 0..2 {
             let (rho, l, ei) = (
@@ -165,6 +306,8 @@ impl Robot {
                 let w = (kjj / mkj).sqrt();
                 stiffness[(idx, idx)] = kjj;
                 damping[(idx, idx)] = 2.0 * params.zeta * w * mkj;
+                stiffness_diag[idx] = kjj;
+                damping_diag[idx] = damping[(idx, idx)];
                 beam_frequencies.push(w);
             }
         }
@@ -179,17 +322,21 @@ impl Robot {
             output[(0, 5 + j)] = modes[0].tip[j] / params.link_length[0];
             output[(1, 5 + n + j)] = modes[1].tip[j] / params.link_length[1];
         }
+        let links: [LinkInertia; 2] = links.try_into().expect("two links");
         Ok(Robot {
             params,
             modes,
             n_modes: n,
             n_dof: nd,
-            gram,
-            moment,
-            tip_basis_1,
-            root_angle_gradient: [c1, c2],
+            links,
+            tip_1,
+            tip_slope_1,
+            root_angle_gradient,
+            translation_mass,
             damping,
             stiffness,
+            damping_diag,
+            stiffness_diag,
             input,
             output,
             beam_frequencies,
@@ -234,15 +381,6 @@ impl Robot {
         &self.beam_frequencies
     }
 
-    /// Root angle `a_k = c_k . psi` of link k.
-    fn root_angle(&self, k: usize, psi: &[f64]) -> f64 {
-        self.root_angle_gradient[k]
-            .iter()
-            .zip(psi)
-            .map(|(c, p)| c * p)
-            .sum()
-    }
-
     fn check_state(&self, psi: &[f64], dpsi: Option<&[f64]>) -> Result<()> {
         let nd = self.n_dof;
         check_len("psi", psi, nd)?;
@@ -254,144 +392,345 @@ impl Robot {
         Ok(())
     }
 
-    /// The basis expansion of both links at `psi` (and `dpsi` for kappa).
-    fn link_states(&self, psi: &[f64], dpsi: Option<&[f64]>) -> [LinkState; 2] {
-        let n = self.n_modes;
-        let nd = self.n_dof;
-        let p = self.params.mount_offset;
-        let th0 = psi[TH0];
-        // Link 1.
-        let a1 = self.root_angle(0, psi);
-        let (e1, n1) = (axis(a1), normal(a1));
-        let c1 = &self.root_angle_gradient[0];
-        let mut P = Vec::with_capacity(n + 2);
-        let mut J = Vec::with_capacity(n + 2);
-        let mut kappa = Vec::with_capacity(n + 2);
-        let rp = rotate(th0, p);
-        let drp = Vector2::new(-rp.y, rp.x); // d/dth0 R(th0) p
-        P.push(Vector2::new(psi[X0], psi[Y0]) + rp);
-        let mut J0 = DMatrix::zeros(2, nd);
-        J0[(0, X0)] = 1.0;
-        J0[(1, Y0)] = 1.0;
-        J0[(0, TH0)] = drp.x;
-        J0[(1, TH0)] = drp.y;
-        J.push(J0);
-        P.push(e1);
-        J.push(outer(&n1, c1));
-        for j in 0..n {
-            let qj = psi[5 + j];
-            P.push(qj * n1);
-            let mut Jj = outer(&(-qj * e1), c1);
-            Jj[(0, 5 + j)] += n1.x;
-            Jj[(1, 5 + j)] += n1.y;
-            J.push(Jj);
-        }
-        if let Some(d) = dpsi {
-            let w0 = d[TH0];
-            let w1 = dot(c1, d);
-            kappa.push(-w0 * w0 * rp);
-            kappa.push(-w1 * w1 * e1);
-            for j in 0..n {
-                let (qj, dqj) = (psi[5 + j], d[5 + j]);
-                kappa.push(-2.0 * dqj * w1 * e1 - qj * w1 * w1 * n1);
+    /// Root angle rates `(a1', a2')` for velocities (or positions, accelerations) `x`:
+    /// `a1 = th0 + th1`, `a2 = a1 + th2` (+ `w1'(l1)` in the tangent convention).
+    #[inline(always)]
+    fn root_rates<T: Real, const N: usize>(&self, x: &[T]) -> (T, T) {
+        let a1 = x[TH0] + x[TH1];
+        let mut a2 = a1 + x[TH2];
+        if let Some(slope) = &self.tip_slope_1 {
+            for j in 0..N {
+                a2 += x[5 + j] * slope[j];
             }
         }
-        let link1 = LinkState { P, J, kappa };
+        (a1, a2)
+    }
 
-        // Link 2: its root is link 1's tip.
-        let a2 = self.root_angle(1, psi);
-        let (e2, n2) = (axis(a2), normal(a2));
-        let c2 = &self.root_angle_gradient[1];
-        let tb = &self.tip_basis_1;
-        let mut P = Vec::with_capacity(n + 2);
-        let mut J = Vec::with_capacity(n + 2);
-        let mut kappa = Vec::with_capacity(n + 2);
-        let mut root = Vector2::zeros();
-        let mut Jroot = DMatrix::zeros(2, nd);
-        for a in 0..n + 2 {
-            root += tb[a] * link1.P[a];
-            Jroot += tb[a] * &link1.J[a];
+    /// The configuration-dependent kinematics (MODEL.md Sec. 2) at psi.
+    #[inline(always)]
+    fn kinematics<T: Real, const N: usize>(&self, psi: &[T]) -> Kin<T, N> {
+        let [px, py] = self.params.mount_offset;
+        let (s0, c0) = psi[TH0].sin_cos();
+        let rp = V2::new(c0 * px - s0 * py, s0 * px + c0 * py);
+        let (a1, a2) = self.root_rates::<T, N>(psi);
+        let link = |k: usize, a: T| {
+            let li = &self.links[k];
+            let (s, c) = a.sin_cos();
+            // e(a) = (-sin a, cos a), n(a) = (-cos a, -sin a).
+            let e = V2::new(-s, c);
+            let nn = V2::new(-c, -s);
+            let q = &psi[li.q0..li.q0 + N];
+            let mut mu_q = T::from(0.0);
+            let mut phi_q = [T::from(0.0); N];
+            let mut q_phi_q = T::from(0.0);
+            for i in 0..N {
+                mu_q += q[i] * li.mu[i];
+                let mut acc = T::from(0.0);
+                for j in 0..N {
+                    acc += q[j] * li.phi[i * MAX_MODES + j];
+                }
+                phi_q[i] = acc;
+                q_phi_q += q[i] * acc;
+            }
+            LinkKin {
+                e,
+                n: nn,
+                mu_q,
+                phi_q,
+                q_phi_q,
+            }
+        };
+        let links = [link(0, a1), link(1, a2)];
+        let mut w_tip = T::from(0.0);
+        for j in 0..N {
+            w_tip += psi[5 + j] * self.tip_1[j];
         }
-        P.push(root);
-        J.push(Jroot);
-        P.push(e2);
-        J.push(outer(&n2, c2));
-        for j in 0..n {
-            let qj = psi[5 + n + j];
-            P.push(qj * n2);
-            let mut Jj = outer(&(-qj * e2), c2);
-            Jj[(0, 5 + n + j)] += n2.x;
-            Jj[(1, 5 + n + j)] += n2.y;
-            J.push(Jj);
+        let l1 = self.params.link_length[0];
+        let u_tip = links[0].n.scalef(l1) - links[0].e.scale(w_tip);
+        Kin {
+            rp,
+            links,
+            w_tip,
+            u_tip,
         }
+    }
+
+    /// One link's reduced force `(F_V, F_a, F_q)` (module doc) for root
+    /// acceleration `A` and, when given, the root angle and modal accelerations
+    /// `(a'', q'')` and the root angle and modal rates `(a', q')`.
+    #[inline(always)]
+    fn link_force<T: Real, const N: usize>(
+        &self,
+        k: usize,
+        kin: &LinkKin<T, N>,
+        A: V2<T>,
+        acc: Option<(T, &[T])>,
+        vel: Option<(T, &[T])>,
+    ) -> (V2<T>, T, [T; N]) {
+        let li = &self.links[k];
+        let (e, nn) = (kin.e, kin.n);
+        let s = nn.scalef(li.m1) - e.scale(kin.mu_q);
+        let nA = nn.dot(A);
+        let mut FV = A.scalef(li.m);
+        let mut Fa = s.dot(A);
+        let mut Fq = [T::from(0.0); N];
+        for i in 0..N {
+            Fq[i] = nA * li.mu[i];
+        }
+        if let Some((dda, ddq)) = acc {
+            let mut mu_ddq = T::from(0.0);
+            let mut chi_ddq = T::from(0.0);
+            for j in 0..N {
+                mu_ddq += ddq[j] * li.mu[j];
+                chi_ddq += ddq[j] * li.chi[j];
+            }
+            FV = FV + s.scale(dda) + nn.scale(mu_ddq);
+            Fa += dda * (kin.q_phi_q + T::from(li.m2)) + chi_ddq;
+            for i in 0..N {
+                let mut acc = dda * li.chi[i];
+                for j in 0..N {
+                    acc += ddq[j] * li.phi[i * MAX_MODES + j];
+                }
+                Fq[i] += acc;
+            }
+        }
+        if let Some((da, dq)) = vel {
+            let mut mu_dq = T::from(0.0);
+            let mut phiq_dq = T::from(0.0);
+            for j in 0..N {
+                mu_dq += dq[j] * li.mu[j];
+                phiq_dq += dq[j] * kin.phi_q[j];
+            }
+            let da2 = da * da;
+            FV = FV - (e.scalef(li.m1) + nn.scale(kin.mu_q)).scale(da2) - e.scale(da * mu_dq * 2.0);
+            Fa += da * phiq_dq * 2.0;
+            for i in 0..N {
+                Fq[i] -= da2 * kin.phi_q[i];
+            }
+        }
+        (FV, Fa, Fq)
+    }
+
+    /// `M(psi) ddpsi + H(psi, dpsi)` into `out`, with `H` left out when `dpsi`
+    /// is None and `M ddpsi` when `ddpsi` is.
+    #[inline(always)]
+    fn inertial_forces<T: Real, const N: usize>(
+        &self,
+        kin: &Kin<T, N>,
+        dpsi: Option<&[T]>,
+        ddpsi: Option<&[T]>,
+        out: &mut [T],
+    ) {
+        let pr = &self.params;
+        let [L1, L2] = &self.links;
+        let [K1, K2] = &kin.links;
+        let zero = T::from(0.0);
+        // Joint 1: r_J1 = r0 + R(th0) p, so r_J1'' = r0'' + R' p th0'' - th0'^2 R p.
+        // Joint 2 = link 1's tip: r_J2'' = r_J1'' + a1'' u1(l1) + n1 w1''(l1)
+        //   - a1'^2 (l1 e1 + w1(l1) n1) - 2 a1' w1'(l1) e1.
+        let drp = V2::new(-kin.rp.y, kin.rp.x);
+        let (mut A1, mut A2) = (V2::new(zero, zero), V2::new(zero, zero));
+        let (mut acc1, mut acc2) = (None, None);
+        let (mut dda1, mut dda2) = (zero, zero);
+        if let Some(dd) = ddpsi {
+            A1 = V2::new(dd[X0], dd[Y0]) + drp.scale(dd[TH0]);
+            (dda1, dda2) = self.root_rates::<T, N>(dd);
+            let ddq1 = &dd[L1.q0..L1.q0 + N];
+            let mut tip_ddq = zero;
+            for j in 0..N {
+                tip_ddq += ddq1[j] * self.tip_1[j];
+            }
+            A2 = A1 + kin.u_tip.scale(dda1) + K1.n.scale(tip_ddq);
+            acc1 = Some((dda1, ddq1));
+            acc2 = Some((dda2, &dd[L2.q0..L2.q0 + N]));
+        }
+        let (mut vel1, mut vel2) = (None, None);
         if let Some(d) = dpsi {
-            let mut k0 = Vector2::zeros();
-            for a in 0..n + 2 {
-                k0 += tb[a] * link1.kappa[a];
+            let th0 = d[TH0];
+            let (da1, da2) = self.root_rates::<T, N>(d);
+            let dq1 = &d[L1.q0..L1.q0 + N];
+            let mut tip_dq = zero;
+            for j in 0..N {
+                tip_dq += dq1[j] * self.tip_1[j];
             }
-            let w2 = dot(c2, d);
-            kappa.push(k0);
-            kappa.push(-w2 * w2 * e2);
-            for j in 0..n {
-                let (qj, dqj) = (psi[5 + n + j], d[5 + n + j]);
-                kappa.push(-2.0 * dqj * w2 * e2 - qj * w2 * w2 * n2);
+            let l1 = pr.link_length[0];
+            let centripetal = kin.rp.scale(th0 * th0);
+            A1 = A1 - centripetal;
+            A2 = A2
+                - centripetal
+                - (K1.e.scalef(l1) + K1.n.scale(kin.w_tip)).scale(da1 * da1)
+                - K1.e.scale(da1 * tip_dq * 2.0);
+            vel1 = Some((da1, dq1));
+            vel2 = Some((da2, &d[L2.q0..L2.q0 + N]));
+        }
+        let (F2V, F2a, F2q) = self.link_force(1, K2, A2, acc2, vel2);
+        let (mut F1V, mut F1a, mut F1q) = self.link_force(0, K1, A1, acc1, vel1);
+        // Link 2's root force is a tip force on link 1.
+        F1V = F1V + F2V;
+        F1a += kin.u_tip.dot(F2V);
+        let nF = K1.n.dot(F2V);
+        for j in 0..N {
+            F1q[j] += nF * self.tip_1[j];
+        }
+        // Back to psi: J_root1^T F1V + c_k (F_a + I_bk a_k'') + S_k^T F_q, station.
+        let g1 = F1a + dda1 * pr.hub_inertia[0];
+        let g2 = F2a + dda2 * pr.hub_inertia[1];
+        out[X0] = F1V.x;
+        out[Y0] = F1V.y;
+        out[TH0] = drp.dot(F1V) + g1 + g2;
+        if let Some(dd) = ddpsi {
+            out[X0] += dd[X0] * pr.station_mass;
+            out[Y0] += dd[Y0] * pr.station_mass;
+            out[TH0] += dd[TH0] * pr.station_inertia;
+        }
+        out[TH1] = g1 + g2;
+        out[TH2] = g2;
+        for j in 0..N {
+            out[L1.q0 + j] = F1q[j];
+            out[L2.q0 + j] = F2q[j];
+        }
+        if let Some(slope) = &self.tip_slope_1 {
+            for j in 0..N {
+                out[L1.q0 + j] += g2 * slope[j];
             }
         }
-        [link1, LinkState { P, J, kappa }]
+    }
+
+    /// `M(psi) ddpsi + H(psi, dpsi)`: the inertial part of (1), over any [`Real`]
+    /// (with [`crate::dual::Dual`] it returns exact directional derivatives).
+    /// psi, dpsi, ddpsi, out: (n_dof,). Damping, stiffness and input are not included.
+    pub fn inertial_forces_into<T: Real>(
+        &self,
+        psi: &[T],
+        dpsi: &[T],
+        ddpsi: &[T],
+        out: &mut [T],
+    ) -> Result<()> {
+        let nd = self.n_dof;
+        for (what, len) in [
+            ("psi", psi.len()),
+            ("dpsi", dpsi.len()),
+            ("ddpsi", ddpsi.len()),
+            ("out", out.len()),
+        ] {
+            if len != nd {
+                return Err(Error::shape(what, format!("({nd},)"), format!("({len},)")));
+            }
+        }
+        with_sizes!(self.n_modes, |N, _D| {
+            let kin = self.kinematics::<T, N>(psi);
+            self.inertial_forces(&kin, Some(dpsi), Some(ddpsi), out)
+        });
+        Ok(())
+    }
+
+    /// `M(psi)` assembled from each link's reduced inertia (module doc):
+    /// with `xi_k = L_k psi'`, `L_k = [J_root; c_k^T; S_k]`,
+    ///
+    /// ```text
+    ///   L^T M_red L = m J_r^T J_r + c w^T + w c^T + h mu_S^T + mu_S h^T + aa c c^T + S^T Phi S,
+    ///   w = J_r^T s + S^T chi,  h = J_r^T n,  mu_S = S^T mu,  aa = m2 + q^T Phi q + I_bk,
+    /// ```
+    ///
+    /// each term over the few coordinates it touches, plus the station's `m0`, `I0`.
+    /// Every entry is summed in the same order as its mirror, so M is exactly symmetric.
+    #[inline(always)]
+    fn mass_matrix_buf<const N: usize, const D: usize>(&self, kin: &Kin<f64, N>) -> [[f64; D]; D] {
+        let pr = &self.params;
+        let mut m = [[0.0; D]; D];
+        m[X0][X0] = pr.station_mass;
+        m[Y0][Y0] = pr.station_mass;
+        m[TH0][TH0] = pr.station_inertia;
+        let drp = V2::new(-kin.rp.y, kin.rp.x);
+        // Columns of the root Jacobians: J_r1 = [I2, R'(th0) p, 0], and
+        // J_r2 = J_r1 + u1(l1) c1^T + n1 phi1(l1)^T S1 (link 2 hangs on link 1's tip).
+        let zero = V2::new(0.0, 0.0);
+        let mut jr = [[zero; D]; 2];
+        jr[0][X0] = V2::new(1.0, 0.0);
+        jr[0][Y0] = V2::new(0.0, 1.0);
+        jr[0][TH0] = drp;
+        jr[1] = jr[0];
+        jr[1][TH0] = drp + kin.u_tip;
+        jr[1][TH1] = kin.u_tip;
+        for j in 0..N {
+            jr[1][5 + j] = kin.links[0].n.scalef(self.tip_1[j]);
+        }
+        let tangent = self.tip_slope_1.is_some();
+        for k in 0..2 {
+            let (li, K, J) = (&self.links[k], &kin.links[k], &jr[k]);
+            let c = &self.root_angle_gradient[k];
+            // Where J_r, c and S_k are nonzero.
+            let jr_end = if k == 0 { TH0 + 1 } else { 5 + N };
+            let c_end = match (k, tangent) {
+                (0, _) => TH1 + 1,
+                (_, false) => TH2 + 1,
+                (_, true) => 5 + N,
+            };
+            let (q0, q_end) = (li.q0, li.q0 + N);
+            let w_end = jr_end.max(q_end);
+            let s = K.n.scalef(li.m1) - K.e.scale(K.mu_q);
+            let aa = li.m2 + K.q_phi_q + pr.hub_inertia[k];
+            let mut w = [0.0; D];
+            let mut h = [0.0; D];
+            for i in 0..jr_end {
+                w[i] = J[i].dot(s);
+                h[i] = J[i].dot(K.n);
+            }
+            for j in 0..N {
+                w[q0 + j] += li.chi[j];
+            }
+            for i in 0..jr_end {
+                for j in 0..jr_end {
+                    m[i][j] += li.m * J[i].dot(J[j]);
+                }
+            }
+            for i in TH0..c_end {
+                for j in 0..w_end {
+                    let t = c[i] * w[j];
+                    m[i][j] += t;
+                    m[j][i] += t;
+                }
+            }
+            for i in 0..jr_end {
+                for j in 0..N {
+                    let t = h[i] * li.mu[j];
+                    m[i][q0 + j] += t;
+                    m[q0 + j][i] += t;
+                }
+            }
+            for i in TH0..c_end {
+                for j in TH0..c_end {
+                    m[i][j] += aa * (c[i] * c[j]);
+                }
+            }
+            for i in 0..N {
+                for j in 0..N {
+                    m[q0 + i][q0 + j] += li.phi[i * MAX_MODES + j];
+                }
+            }
+        }
+        m
     }
 
     /// Inertia matrix `M(psi)` of (1), symmetric positive definite. psi: (n_dof,) [m, rad].
     pub fn mass_matrix(&self, psi: &[f64]) -> Result<DMatrix<f64>> {
         self.check_state(psi, None)?;
-        let links = self.link_states(psi, None);
-        Ok(self.mass_matrix_from(&links))
-    }
-
-    fn mass_matrix_from(&self, links: &[LinkState; 2]) -> DMatrix<f64> {
         let nd = self.n_dof;
-        let pr = &self.params;
-        let mut M = DMatrix::zeros(nd, nd);
-        for (k, link) in links.iter().enumerate() {
-            let g = &self.gram[k];
-            for a in 0..link.J.len() {
-                // sum_b G_ab J_b
-                let mut GJ = DMatrix::zeros(2, nd);
-                for b in 0..link.J.len() {
-                    GJ += g[(a, b)] * &link.J[b];
-                }
-                M += link.J[a].transpose() * GJ;
-            }
-            let c = &self.root_angle_gradient[k];
-            M += pr.hub_inertia[k] * c * c.transpose();
-        }
-        M[(X0, X0)] += pr.station_mass;
-        M[(Y0, Y0)] += pr.station_mass;
-        M[(TH0, TH0)] += pr.station_inertia;
-        // Symmetrize away rounding.
-        let Mt = M.transpose();
-        (M + Mt) * 0.5
+        Ok(with_sizes!(self.n_modes, |N, D| {
+            let m = self.mass_matrix_buf::<N, D>(&self.kinematics::<f64, N>(psi));
+            DMatrix::from_fn(nd, nd, |i, j| m[i][j])
+        }))
     }
 
     /// Centrifugal and Coriolis terms `H(psi, psi')` of (1). Units of generalized force.
     pub fn bias_forces(&self, psi: &[f64], dpsi: &[f64]) -> Result<DVector<f64>> {
         self.check_state(psi, Some(dpsi))?;
-        let links = self.link_states(psi, Some(dpsi));
-        Ok(self.bias_forces_from(&links))
-    }
-
-    fn bias_forces_from(&self, links: &[LinkState; 2]) -> DVector<f64> {
-        let mut H = DVector::zeros(self.n_dof);
-        for (k, link) in links.iter().enumerate() {
-            let g = &self.gram[k];
-            for a in 0..link.J.len() {
-                let mut gk = Vector2::zeros();
-                for b in 0..link.J.len() {
-                    gk += g[(a, b)] * link.kappa[b];
-                }
-                H += link.J[a].transpose() * gk;
-            }
-        }
-        H
+        let mut h = DVector::zeros(self.n_dof);
+        with_sizes!(self.n_modes, |N, _D| {
+            let kin = self.kinematics::<f64, N>(psi);
+            self.inertial_forces(&kin, Some(dpsi), None, h.as_mut_slice())
+        });
+        Ok(h)
     }
 
     /// `M(psi) psi'' + H(psi, psi') + C psi' + K psi`: the generalized forces
@@ -405,11 +744,12 @@ impl Robot {
         self.check_state(psi, Some(dpsi))?;
         check_len("ddpsi", ddpsi, self.n_dof)?;
         check_finite("ddpsi", ddpsi)?;
-        let links = self.link_states(psi, Some(dpsi));
-        let M = self.mass_matrix_from(&links);
-        let H = self.bias_forces_from(&links);
-        let (psi, dpsi, ddpsi) = (col(psi), col(dpsi), col(ddpsi));
-        Ok(M * ddpsi + H + &self.damping * dpsi + &self.stiffness * psi)
+        let mut f = DVector::zeros(self.n_dof);
+        self.inertial_forces_into(psi, dpsi, ddpsi, f.as_mut_slice())?;
+        for i in 0..self.n_dof {
+            f[i] += self.damping_diag[i] * dpsi[i] + self.stiffness_diag[i] * psi[i];
+        }
+        Ok(f)
     }
 
     /// Forward dynamics: `psi'' = M^-1 (B u - H - C psi' - K psi)`. u: (2,) [N m].
@@ -417,108 +757,197 @@ impl Robot {
         self.check_state(psi, Some(dpsi))?;
         check_len("u", u, 2)?;
         check_finite("u", u)?;
-        let links = self.link_states(psi, Some(dpsi));
-        let M = self.mass_matrix_from(&links);
-        let H = self.bias_forces_from(&links);
-        let rhs = &self.input * col(u) - H - &self.damping * col(dpsi) - &self.stiffness * col(psi);
-        let chol = M.cholesky().ok_or_else(|| Error::Singular {
-            what: "mass matrix M(psi)".into(),
-        })?;
-        Ok(chol.solve(&rhs))
+        let mut out = DVector::zeros(self.n_dof);
+        self.accelerations_unchecked(psi, dpsi, [u[0], u[1]], out.as_mut_slice())?;
+        Ok(out)
+    }
+
+    /// [`Robot::accelerations`] into `out` (n_dof,), allocating nothing: the
+    /// kernel of every simulation step.
+    pub fn accelerations_into(
+        &self,
+        psi: &[f64],
+        dpsi: &[f64],
+        u: [f64; 2],
+        out: &mut [f64],
+    ) -> Result<()> {
+        self.check_state(psi, Some(dpsi))?;
+        check_finite("u", &u)?;
+        check_len("out", out, self.n_dof)?;
+        self.accelerations_unchecked(psi, dpsi, u, out)
+    }
+
+    /// Forward dynamics with the shapes known right and the inputs finite.
+    pub(crate) fn accelerations_unchecked(
+        &self,
+        psi: &[f64],
+        dpsi: &[f64],
+        u: [f64; 2],
+        out: &mut [f64],
+    ) -> Result<()> {
+        let ok = with_sizes!(self.n_modes, |N, D| self
+            .forward_dynamics::<N, D>(psi, dpsi, u, out));
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::Singular {
+                what: "mass matrix M(psi)".into(),
+            })
+        }
+    }
+
+    #[inline(always)]
+    fn forward_dynamics<const N: usize, const D: usize>(
+        &self,
+        psi: &[f64],
+        dpsi: &[f64],
+        u: [f64; 2],
+        out: &mut [f64],
+    ) -> bool {
+        let kin = self.kinematics::<f64, N>(psi);
+        let mut m = self.mass_matrix_buf::<N, D>(&kin);
+        let mut f = [0.0; D];
+        self.inertial_forces(&kin, Some(dpsi), None, &mut f);
+        for i in 0..D {
+            f[i] = -f[i] - self.damping_diag[i] * dpsi[i] - self.stiffness_diag[i] * psi[i];
+        }
+        f[TH1] += u[0];
+        f[TH2] += u[1];
+        let ok = solve_mass(&mut m, &mut f, 1.0 / self.translation_mass);
+        out.copy_from_slice(&f);
+        ok
     }
 
     /// Kinetic energy `T = 1/2 psi'^T M psi'` [J].
     pub fn kinetic_energy(&self, psi: &[f64], dpsi: &[f64]) -> Result<f64> {
-        let M = self.mass_matrix(psi)?;
         self.check_state(psi, Some(dpsi))?;
-        let d = col(dpsi);
-        Ok(0.5 * d.dot(&(M * &d)))
+        let mut f = [0.0; MAX_DOF];
+        let nd = self.n_dof;
+        with_sizes!(self.n_modes, |N, _D| {
+            let kin = self.kinematics::<f64, N>(psi);
+            self.inertial_forces(&kin, None, Some(dpsi), &mut f[..nd])
+        });
+        Ok(0.5 * f[..nd].iter().zip(dpsi).map(|(a, b)| a * b).sum::<f64>())
     }
 
     /// Elastic potential energy `V = 1/2 q^T K_qq q` [J].
     pub fn potential_energy(&self, psi: &[f64]) -> Result<f64> {
         self.check_state(psi, None)?;
-        let p = col(psi);
-        Ok(0.5 * p.dot(&(&self.stiffness * &p)))
+        Ok(0.5
+            * psi
+                .iter()
+                .zip(&self.stiffness_diag)
+                .map(|(p, k)| k * p * p)
+                .sum::<f64>())
+    }
+
+    /// Roots of both links: `r_J1 = r0 + R(th0) p`, `r_J2 = r_J1 + l1 e1 + w1(l1) n1`.
+    fn roots<const N: usize>(&self, psi: &[f64], kin: &Kin<f64, N>) -> [V2<f64>; 2] {
+        let r1 = V2::new(psi[X0], psi[Y0]) + kin.rp;
+        let K1 = &kin.links[0];
+        let r2 = r1 + K1.e.scalef(self.params.link_length[0]) + K1.n.scale(kin.w_tip);
+        [r1, r2]
     }
 
     /// System centre of mass [m].
     pub fn center_of_mass(&self, psi: &[f64]) -> Result<[f64; 2]> {
         self.check_state(psi, None)?;
-        let links = self.link_states(psi, None);
-        let c = self.first_moment(psi, &links) / self.params.total_mass();
+        let c = with_sizes!(self.n_modes, |N, _D| {
+            self.first_moment(psi, &self.kinematics::<f64, N>(psi))
+        })
+        .scalef(1.0 / self.params.total_mass());
         Ok([c.x, c.y])
     }
 
-    fn first_moment(&self, psi: &[f64], links: &[LinkState; 2]) -> Vector2<f64> {
-        let mut s = self.params.station_mass * Vector2::new(psi[X0], psi[Y0]);
-        for (k, link) in links.iter().enumerate() {
-            for (a, Pa) in link.P.iter().enumerate() {
-                s += self.moment[k][a] * Pa;
-            }
+    /// `m0 r0 + sum_k (m r_root + m1 e + (mu . q) n)`.
+    fn first_moment<const N: usize>(&self, psi: &[f64], kin: &Kin<f64, N>) -> V2<f64> {
+        let roots = self.roots(psi, kin);
+        let mut s = V2::new(psi[X0], psi[Y0]).scalef(self.params.station_mass);
+        for k in 0..2 {
+            let (li, K) = (&self.links[k], &kin.links[k]);
+            s = s + roots[k].scalef(li.m) + K.e.scalef(li.m1) + K.n.scale(K.mu_q);
         }
         s
+    }
+
+    /// Root velocities `V_J1`, `V_J2`, root angle rates and each link's linear
+    /// momentum `m V + s a' + n (mu . q')`.
+    fn link_momenta<const N: usize>(
+        &self,
+        dpsi: &[f64],
+        kin: &Kin<f64, N>,
+    ) -> ([V2<f64>; 2], [V2<f64>; 2], [f64; 2]) {
+        let drp = V2::new(-kin.rp.y, kin.rp.x);
+        let v1 = V2::new(dpsi[X0], dpsi[Y0]) + drp.scale(dpsi[TH0]);
+        let (da1, da2) = self.root_rates::<f64, N>(dpsi);
+        let tip_dq: f64 = (0..N).map(|j| dpsi[5 + j] * self.tip_1[j]).sum();
+        let v2 = v1 + kin.u_tip.scale(da1) + kin.links[0].n.scale(tip_dq);
+        let (v, da) = ([v1, v2], [da1, da2]);
+        let mut p = [V2::new(0.0, 0.0); 2];
+        for k in 0..2 {
+            let (li, K) = (&self.links[k], &kin.links[k]);
+            let s = K.n.scalef(li.m1) - K.e.scale(K.mu_q);
+            let mu_dq: f64 = (0..N).map(|j| dpsi[li.q0 + j] * li.mu[j]).sum();
+            p[k] = v[k].scalef(li.m) + s.scale(da[k]) + K.n.scale(mu_dq);
+        }
+        (p, v, da)
     }
 
     /// Linear momentum of the whole system [kg m/s].
     pub fn linear_momentum(&self, psi: &[f64], dpsi: &[f64]) -> Result<[f64; 2]> {
         self.check_state(psi, Some(dpsi))?;
-        let links = self.link_states(psi, None);
-        let p = self.momentum_from(dpsi, &links);
-        Ok([p.x, p.y])
-    }
-
-    fn momentum_from(&self, dpsi: &[f64], links: &[LinkState; 2]) -> Vector2<f64> {
-        let d = col(dpsi);
-        let mut p = self.params.station_mass * Vector2::new(dpsi[X0], dpsi[Y0]);
-        for (k, link) in links.iter().enumerate() {
-            for (a, Ja) in link.J.iter().enumerate() {
-                let v = Ja * &d;
-                p += self.moment[k][a] * Vector2::new(v[0], v[1]);
-            }
-        }
-        p
+        let (p, _, _) = with_sizes!(self.n_modes, |N, _D| {
+            self.link_momenta(dpsi, &self.kinematics::<f64, N>(psi))
+        });
+        let t = V2::new(dpsi[X0], dpsi[Y0]).scalef(self.params.station_mass) + p[0] + p[1];
+        Ok([t.x, t.y])
     }
 
     /// Angular momentum about the system centre of mass [kg m^2/s]: the
     /// orbital part of every mass element plus `I0 th0'` and `I_bk a_k'`.
     pub fn angular_momentum(&self, psi: &[f64], dpsi: &[f64]) -> Result<f64> {
         self.check_state(psi, Some(dpsi))?;
-        let links = self.link_states(psi, None);
-        let d = col(dpsi);
+        Ok(with_sizes!(self.n_modes, |N, _D| {
+            self.angular_momentum_of::<N>(psi, dpsi)
+        }))
+    }
+
+    fn angular_momentum_of<const N: usize>(&self, psi: &[f64], dpsi: &[f64]) -> f64 {
         let pr = &self.params;
-        let r0 = Vector2::new(psi[X0], psi[Y0]);
-        let v0 = Vector2::new(dpsi[X0], dpsi[Y0]);
-        // About the origin first: sum_ab G_ab P_a x (J_b psi').
-        let mut L = pr.station_mass * cross(&r0, &v0) + pr.station_inertia * dpsi[TH0];
-        for (k, link) in links.iter().enumerate() {
-            let g = &self.gram[k];
-            let vel: Vec<Vector2<f64>> = link
-                .J
-                .iter()
-                .map(|Jb| {
-                    let v = Jb * &d;
-                    Vector2::new(v[0], v[1])
-                })
-                .collect();
-            for (a, Pa) in link.P.iter().enumerate() {
-                for (b, vb) in vel.iter().enumerate() {
-                    L += g[(a, b)] * cross(Pa, vb);
-                }
-            }
-            L += pr.hub_inertia[k] * dot(&self.root_angle_gradient[k], dpsi);
+        let kin = self.kinematics::<f64, N>(psi);
+        let roots = self.roots(psi, &kin);
+        let (p, v, da) = self.link_momenta(dpsi, &kin);
+        let r0 = V2::new(psi[X0], psi[Y0]);
+        let v0 = V2::new(dpsi[X0], dpsi[Y0]);
+        // About the origin: int r x r' dm with r = r_root + x e + w n per link, so
+        // r_root x p + (m1 e + (mu . q) n) x V + a' (m2 + q^T Phi q) + chi . q'.
+        let mut L = r0.cross(v0) * pr.station_mass + pr.station_inertia * dpsi[TH0];
+        let mut P = v0.scalef(pr.station_mass);
+        for k in 0..2 {
+            let (li, K) = (&self.links[k], &kin.links[k]);
+            let chi_dq: f64 = (0..N).map(|j| dpsi[li.q0 + j] * li.chi[j]).sum();
+            let rho = K.e.scalef(li.m1) + K.n.scale(K.mu_q);
+            L += roots[k].cross(p[k])
+                + rho.cross(v[k])
+                + da[k] * (li.m2 + K.q_phi_q)
+                + chi_dq
+                + pr.hub_inertia[k] * da[k];
+            P = P + p[k];
         }
         // Shift to the centre of mass: L_c = L_O - r_c x P.
-        let rc = self.first_moment(psi, &links) / pr.total_mass();
-        let p = self.momentum_from(dpsi, &links);
-        Ok(L - cross(&rc, &p))
+        let rc = self.first_moment(psi, &kin).scalef(1.0 / pr.total_mass());
+        L - rc.cross(P)
     }
 
     /// Output (3): `y = D psi` [rad].
     pub fn output(&self, psi: &[f64]) -> Result<[f64; 2]> {
         self.check_state(psi, None)?;
-        let y = &self.output * col(psi);
-        Ok([y[0], y[1]])
+        let D = &self.output;
+        let mut y = [0.0; 2];
+        for (k, yk) in y.iter_mut().enumerate() {
+            *yk = (0..self.n_dof).map(|i| D[(k, i)] * psi[i]).sum();
+        }
+        Ok(y)
     }
 
     /// Natural frequencies [rad/s] of the free-floating, unactuated robot
@@ -557,19 +986,154 @@ impl Robot {
     }
 }
 
-fn outer(v: &Vector2<f64>, c: &DVector<f64>) -> DMatrix<f64> {
-    let mut m = DMatrix::zeros(2, c.len());
-    for j in 0..c.len() {
-        m[(0, j)] = v.x * c[j];
-        m[(1, j)] = v.y * c[j];
+/// Solve `M x = b` in place (M overwritten) for the symmetric positive
+/// definite mass matrix, false when it is not positive definite.
+///
+/// The translation block is `M_tt = m_tot I` exactly (x0 and y0 are coupled to
+/// nothing but through momentum), so x0 and y0 are eliminated with the known
+/// reciprocal `inv_mass = 1 / m_tot`: `S = M_rr - M_rt M_tr / m_tot`,
+/// `S x_r = b_r - M_rt b_t / m_tot`, `x_t = (b_t - M_tr x_r) / m_tot`. `S` is
+/// factored as `L D L^T` (right-looking, no square roots): the solve is bound by
+/// the latency of its pivot chain, which this keeps short.
+#[inline(always)]
+fn solve_mass<const D: usize>(a: &mut [[f64; D]; D], b: &mut [f64; D], inv_mass: f64) -> bool {
+    const R: usize = 2;
+    for i in R..D {
+        for j in R..=i {
+            a[i][j] -= (a[i][X0] * a[j][X0] + a[i][Y0] * a[j][Y0]) * inv_mass;
+        }
+        b[i] -= (a[i][X0] * b[X0] + a[i][Y0] * b[Y0]) * inv_mass;
     }
-    m
+    let mut dinv = [0.0; D];
+    for j in R..D {
+        let d = a[j][j];
+        if !(d > 0.0) {
+            return false;
+        }
+        let inv = 1.0 / d;
+        dinv[j] = inv;
+        let mut c = [0.0; D];
+        for i in j + 1..D {
+            c[i] = a[i][j];
+        }
+        for i in j + 1..D {
+            let l = c[i] * inv;
+            for k in j + 1..=i {
+                a[i][k] -= l * c[k];
+            }
+            a[i][j] = l;
+        }
+    }
+    // L y = b_r, D z = y, L^T x_r = z.
+    for k in R..D {
+        let bk = b[k];
+        for i in k + 1..D {
+            b[i] -= a[i][k] * bk;
+        }
+    }
+    for i in R..D {
+        b[i] *= dinv[i];
+    }
+    for k in (R..D).rev() {
+        let bk = b[k];
+        for i in R..k {
+            b[i] -= a[k][i] * bk;
+        }
+    }
+    for t in [X0, Y0] {
+        let mut s = b[t];
+        for i in R..D {
+            s -= a[i][t] * b[i];
+        }
+        b[t] = s * inv_mass;
+    }
+    true
 }
 
-fn dot(c: &DVector<f64>, x: &[f64]) -> f64 {
-    c.iter().zip(x).map(|(a, b)| a * b).sum()
-}
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dual::Dual;
 
-pub(crate) fn col(x: &[f64]) -> DVector<f64> {
-    DVector::from_column_slice(x)
+    #[test]
+    fn inertial_forces_have_exact_directional_derivatives() {
+        let robot = Robot::new(RobotParams {
+            root_convention: RootConvention::Tangent,
+            n_modes: 3,
+            ..Default::default()
+        })
+        .unwrap();
+        let nd = robot.n_dof();
+        let psi: Vec<f64> = (0..nd).map(|i| 0.3 * (i as f64 * 1.7).sin()).collect();
+        let dpsi: Vec<f64> = (0..nd).map(|i| 0.5 * (i as f64 * 0.9).cos()).collect();
+        let ddpsi: Vec<f64> = (0..nd).map(|i| (i as f64 * 2.3).sin()).collect();
+        let dirs: Vec<Vec<f64>> = (0..3)
+            .map(|k| (0..nd).map(|i| ((i + 7 * k) as f64).cos()).collect())
+            .collect();
+        let seed = |x: &[f64], d: usize| -> Vec<Dual<3>> {
+            x.iter()
+                .enumerate()
+                .map(|(i, &v)| Dual::new(v, [0.0; 3]).with_tangent(d, dirs[d][i]))
+                .collect()
+        };
+        // Direction 0 moves psi, 1 moves dpsi, 2 moves ddpsi.
+        let (p, dp, ddp) = (seed(&psi, 0), seed(&dpsi, 1), seed(&ddpsi, 2));
+        let mut out = vec![Dual::<3>::from(0.0); nd];
+        robot.inertial_forces_into(&p, &dp, &ddp, &mut out).unwrap();
+        let f = |p: &[f64], d: &[f64], dd: &[f64]| {
+            let mut o = vec![0.0; nd];
+            robot.inertial_forces_into(p, d, dd, &mut o).unwrap();
+            o
+        };
+        let h = 1e-6;
+        let shift = |x: &[f64], d: &[f64], s: f64| -> Vec<f64> {
+            x.iter().zip(d).map(|(a, b)| a + s * b).collect()
+        };
+        for k in 0..3 {
+            let (pp, pm) = match k {
+                0 => (
+                    f(&shift(&psi, &dirs[0], h), &dpsi, &ddpsi),
+                    f(&shift(&psi, &dirs[0], -h), &dpsi, &ddpsi),
+                ),
+                1 => (
+                    f(&psi, &shift(&dpsi, &dirs[1], h), &ddpsi),
+                    f(&psi, &shift(&dpsi, &dirs[1], -h), &ddpsi),
+                ),
+                _ => (
+                    f(&psi, &dpsi, &shift(&ddpsi, &dirs[2], h)),
+                    f(&psi, &dpsi, &shift(&ddpsi, &dirs[2], -h)),
+                ),
+            };
+            for i in 0..nd {
+                let fd = (pp[i] - pm[i]) / (2.0 * h);
+                assert!(
+                    (out[i].eps[k] - fd).abs() < 1e-7 * (1.0 + fd.abs()),
+                    "direction {k}, row {i}: {} vs {fd}",
+                    out[i].eps[k]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn mass_matrix_solve_solves() {
+        let robot = Robot::new(RobotParams::default()).unwrap();
+        let psi = [0.1, -0.2, 0.3, -0.7, 1.4, 0.05, -0.02, 0.03, 0.01];
+        let m = robot.mass_matrix(&psi).unwrap();
+        let x = [1.0, -2.0, 0.5, 0.3, -0.1, 2.0, 0.0, -1.0, 0.25];
+        let mut a = [[0.0; 9]; 9];
+        let mut b = [0.0; 9];
+        for i in 0..9 {
+            for j in 0..9 {
+                a[i][j] = m[(i, j)];
+                b[i] += m[(i, j)] * x[j];
+            }
+        }
+        assert!(solve_mass(&mut a, &mut b, 1.0 / robot.translation_mass));
+        for i in 0..9 {
+            assert!((b[i] - x[i]).abs() < 1e-10, "{i}: {}", b[i]);
+        }
+        let mut bad = [[332.2, 0.0, 0.0], [0.0, 332.2, 0.0], [0.0, 0.0, -1.0]];
+        assert!(!solve_mass(&mut bad, &mut [0.0; 3], 1.0 / 332.2));
+    }
 }

@@ -8,6 +8,7 @@
 //! boundary and nothing here depends on it.
 
 pub mod control;
+pub mod dual;
 pub mod dynamics;
 pub mod error;
 pub mod family;

@@ -2,10 +2,10 @@
 //! of the method (does the robot do what the inverse promised?).
 #![allow(non_snake_case)]
 
-use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
+use nalgebra::DMatrix;
 
 use crate::control::Controller;
-use crate::dynamics::{col, Robot, TH1, TH2};
+use crate::dynamics::{Robot, TH1, TH2};
 use crate::error::{check_finite, check_len, Error, Result};
 use crate::integrate::{dopri5, rk4, OdeRhs, Rk45Options, Stats};
 
@@ -38,20 +38,62 @@ pub struct Trajectory {
     pub stats: Stats,
 }
 
-struct Rhs<'a> {
+/// The robot and a torque law as a first-order system `y = (psi, dpsi)`,
+/// `y' = (dpsi, psi'')`, for the integrators of [`crate::integrate`].
+pub struct RobotOde<'a> {
     robot: &'a Robot,
     controller: &'a Controller,
-    linear: Option<Cholesky<f64, Dyn>>,
+    linear: Option<LinearModel>,
 }
 
-impl Rhs<'_> {
+/// `psi'' = M_ref^-1 (B u - C psi' - K psi)` with `M_ref^-1` formed once.
+struct LinearModel {
+    /// Row-major `n_dof x n_dof`.
+    M_inv: Vec<f64>,
+    damping: Vec<f64>,
+    stiffness: Vec<f64>,
+    rhs: Vec<f64>,
+}
+
+impl<'a> RobotOde<'a> {
+    /// The right-hand side of `model` under `controller`.
+    pub fn new(robot: &'a Robot, controller: &'a Controller, model: &Model) -> Result<Self> {
+        let linear = match model {
+            Model::Nonlinear => None,
+            Model::Linear { psi_ref } => {
+                let M: DMatrix<f64> = robot.mass_matrix(psi_ref)?;
+                let chol = M.cholesky().ok_or_else(|| Error::Singular {
+                    what: "M(psi_ref)".into(),
+                })?;
+                let inv = chol.inverse();
+                let nd = robot.n_dof();
+                Some(LinearModel {
+                    M_inv: (0..nd * nd).map(|k| inv[(k / nd, k % nd)]).collect(),
+                    damping: robot.damping_matrix().diagonal().iter().copied().collect(),
+                    stiffness: robot
+                        .stiffness_matrix()
+                        .diagonal()
+                        .iter()
+                        .copied()
+                        .collect(),
+                    rhs: vec![0.0; nd],
+                })
+            }
+        };
+        Ok(RobotOde {
+            robot,
+            controller,
+            linear,
+        })
+    }
+
     fn torque(&self, t: f64, psi: &[f64], dpsi: &[f64]) -> [f64; 2] {
         self.controller
             .torque(t, [psi[TH1], psi[TH2]], [dpsi[TH1], dpsi[TH2]])
     }
 }
 
-impl OdeRhs for Rhs<'_> {
+impl OdeRhs for RobotOde<'_> {
     fn dim(&self) -> usize {
         2 * self.robot.n_dof()
     }
@@ -66,10 +108,18 @@ impl OdeRhs for Rhs<'_> {
             });
         }
         let u = self.torque(t, psi, dpsi);
-        let dd = match &self.linear {
+        if !(u[0].is_finite() && u[1].is_finite()) {
+            return Err(Error::Integration {
+                t,
+                detail: format!("the torque became non-finite: {u:?}"),
+            });
+        }
+        let (dq, ddq) = dy.split_at_mut(nd);
+        dq.copy_from_slice(dpsi);
+        match &mut self.linear {
             None => self
                 .robot
-                .accelerations(psi, dpsi, &u)
+                .accelerations_unchecked(psi, dpsi, u, ddq)
                 .map_err(|e| match e {
                     Error::Singular { what } => Error::Integration {
                         t,
@@ -77,15 +127,19 @@ impl OdeRhs for Rhs<'_> {
                     },
                     other => other,
                 })?,
-            Some(chol) => {
-                let r = self.robot.input_matrix() * DVector::from_column_slice(&u)
-                    - self.robot.damping_matrix() * col(dpsi)
-                    - self.robot.stiffness_matrix() * col(psi);
-                chol.solve(&r)
+            Some(lin) => {
+                // B u - C psi' - K psi (C and K are diagonal).
+                for i in 0..nd {
+                    lin.rhs[i] = -lin.damping[i] * dpsi[i] - lin.stiffness[i] * psi[i];
+                }
+                lin.rhs[TH1] += u[0];
+                lin.rhs[TH2] += u[1];
+                for (i, o) in ddq.iter_mut().enumerate() {
+                    let row = &lin.M_inv[i * nd..(i + 1) * nd];
+                    *o = row.iter().zip(&lin.rhs).map(|(a, b)| a * b).sum();
+                }
             }
-        };
-        dy[..nd].copy_from_slice(dpsi);
-        dy[nd..].copy_from_slice(dd.as_slice());
+        }
         Ok(())
     }
 }
@@ -105,20 +159,7 @@ pub fn simulate(
     check_finite("psi0", psi0)?;
     check_len("dpsi0", dpsi0, nd)?;
     check_finite("dpsi0", dpsi0)?;
-    let linear = match model {
-        Model::Nonlinear => None,
-        Model::Linear { psi_ref } => {
-            let M: DMatrix<f64> = robot.mass_matrix(psi_ref)?;
-            Some(M.cholesky().ok_or_else(|| Error::Singular {
-                what: "M(psi_ref)".into(),
-            })?)
-        }
-    };
-    let mut rhs = Rhs {
-        robot,
-        controller,
-        linear,
-    };
+    let mut rhs = RobotOde::new(robot, controller, model)?;
     let mut y0 = psi0.to_vec();
     y0.extend_from_slice(dpsi0);
     let sol = match method {
