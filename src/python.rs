@@ -6,16 +6,16 @@
 use nalgebra::DMatrix;
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArrayDyn, PyUntypedArrayMethods};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBool, PyDict};
 
 use crate::control::{Controller, Interpolation};
 use crate::dynamics::Robot;
 use crate::error::Error;
 use crate::family::OutputFamily;
 use crate::integrate::Rk45Options;
-use crate::inversion::{InverseSamples, TorqueModel};
+use crate::inversion::{InverseSamples, TorqueModel, TAIL_DECAY};
 use crate::nonlinear_inversion::NonlinearOptions;
 use crate::params::{RobotParams, RootConvention};
 use crate::simulate::{simulate, Method, Model};
@@ -106,25 +106,63 @@ fn vec1<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
     Array1::from_vec(v).into_pyarray(py)
 }
 
-fn vec2<'py>(py: Python<'py>, v: Vec<f64>, cols: usize) -> Bound<'py, PyArray2<f64>> {
-    let rows = if cols == 0 { 0 } else { v.len() / cols };
+/// A broken invariant of the core (never an input's fault): an error, not a panic.
+fn internal(what: String) -> PyErr {
+    PyRuntimeError::new_err(format!("flexspace_rs internal error: {what} (please report it)"))
+}
+
+fn vec2<'py>(py: Python<'py>, v: Vec<f64>, cols: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let (n, rows) = (v.len(), if cols == 0 { 0 } else { v.len() / cols });
     Array2::from_shape_vec((rows, cols), v)
-        .expect("row-major buffer of whole rows")
-        .into_pyarray(py)
+        .map(|a| a.into_pyarray(py))
+        .map_err(|_| internal(format!("{n} values do not fill rows of {cols}")))
 }
 
-fn vec3<'py>(py: Python<'py>, v: Vec<f64>, mid: usize, last: usize) -> Bound<'py, PyArray3<f64>> {
-    let rows = if mid * last == 0 {
-        0
-    } else {
-        v.len() / (mid * last)
-    };
+fn vec3<'py>(
+    py: Python<'py>,
+    v: Vec<f64>,
+    mid: usize,
+    last: usize,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    let n = v.len();
+    let rows = if mid * last == 0 { 0 } else { n / (mid * last) };
     Array3::from_shape_vec((rows, mid, last), v)
-        .expect("row-major buffer of whole blocks")
-        .into_pyarray(py)
+        .map(|a| a.into_pyarray(py))
+        .map_err(|_| internal(format!("{n} values do not fill blocks of {mid} x {last}")))
 }
 
-fn mat<'py>(py: Python<'py>, m: &DMatrix<f64>) -> Bound<'py, PyArray2<f64>> {
+/// An integer argument in `lo..=hi`; anything else (a float, a bool, an int
+/// too large for i64) is an InvalidParameterError, not an OverflowError.
+fn int_arg(py: Python<'_>, what: &str, x: &Bound<'_, PyAny>, lo: i64, hi: i64) -> PyResult<i64> {
+    let range = format!("an integer in {lo}..={hi}");
+    let got = || x.repr().map(|r| r.to_string()).unwrap_or_else(|_| "?".into());
+    match x.extract::<i64>() {
+        Ok(v) if !x.is_instance_of::<PyBool>() && (lo..=hi).contains(&v) => Ok(v),
+        _ => Err(to_py(py, Error::invalid(what, range, got()))),
+    }
+}
+
+/// A result that overflowed for finite but huge inputs is an error, never a
+/// silent NaN or inf handed back.
+fn checked<T: AsRef<[f64]>>(py: Python<'_>, func: &str, out: T, inputs: &[&[f64]]) -> PyResult<T> {
+    if let Some(i) = out.as_ref().iter().position(|v| !v.is_finite()) {
+        let big = inputs
+            .iter()
+            .flat_map(|x| x.iter())
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        return Err(to_py(
+            py,
+            Error::invalid(
+                "the state",
+                format!("small enough for {func} to be finite in double precision"),
+                format!("entries up to {big:e} ({func} entry {i} = {})", out.as_ref()[i]),
+            ),
+        ));
+    }
+    Ok(out)
+}
+
+fn mat<'py>(py: Python<'py>, m: &DMatrix<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let mut v = Vec::with_capacity(m.len());
     for r in 0..m.nrows() {
         for c in 0..m.ncols() {
@@ -165,16 +203,11 @@ impl PyRobot {
         station_mass: f64,
         station_inertia: f64,
         mount_offset: [f64; 2],
-        n_modes: i64,
+        n_modes: &Bound<'_, PyAny>,
         zeta: f64,
         root_convention: &str,
     ) -> PyResult<Self> {
-        if !(1..=6).contains(&n_modes) {
-            return Err(to_py(
-                py,
-                Error::invalid("n_modes", "an integer in 1..=6", n_modes),
-            ));
-        }
+        let n_modes = int_arg(py, "n_modes", n_modes, 1, crate::params::MAX_MODES as i64)?;
         let params = RobotParams {
             link_length,
             link_density,
@@ -205,7 +238,9 @@ impl PyRobot {
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let nd = self.inner.n_dof() as isize;
         let psi = array(py, "psi", &psi, &[nd])?;
-        Ok(mat(py, &self.inner.mass_matrix(&psi).py_err(py)?))
+        let m = self.inner.mass_matrix(&psi).py_err(py)?;
+        checked(py, "mass_matrix", m.as_slice(), &[&psi])?;
+        mat(py, &m)
     }
 
     fn bias_forces<'py>(
@@ -219,14 +254,8 @@ impl PyRobot {
             array(py, "psi", &psi, &[nd])?,
             array(py, "dpsi", &dpsi, &[nd])?,
         );
-        Ok(vec1(
-            py,
-            self.inner
-                .bias_forces(&psi, &dpsi)
-                .py_err(py)?
-                .as_slice()
-                .to_vec(),
-        ))
+        let h = self.inner.bias_forces(&psi, &dpsi).py_err(py)?;
+        Ok(vec1(py, checked(py, "bias_forces", h.as_slice().to_vec(), &[&psi, &dpsi])?))
     }
 
     fn inverse_dynamics<'py>(
@@ -240,14 +269,9 @@ impl PyRobot {
         let psi = array(py, "psi", &psi, &[nd])?;
         let dpsi = array(py, "dpsi", &dpsi, &[nd])?;
         let ddpsi = array(py, "ddpsi", &ddpsi, &[nd])?;
-        Ok(vec1(
-            py,
-            self.inner
-                .inverse_dynamics(&psi, &dpsi, &ddpsi)
-                .py_err(py)?
-                .as_slice()
-                .to_vec(),
-        ))
+        let f = self.inner.inverse_dynamics(&psi, &dpsi, &ddpsi).py_err(py)?;
+        let f = checked(py, "inverse_dynamics", f.as_slice().to_vec(), &[&psi, &dpsi, &ddpsi])?;
+        Ok(vec1(py, f))
     }
 
     fn accelerations<'py>(
@@ -261,29 +285,23 @@ impl PyRobot {
         let psi = array(py, "psi", &psi, &[nd])?;
         let dpsi = array(py, "dpsi", &dpsi, &[nd])?;
         let u = array(py, "u", &u, &[2])?;
-        Ok(vec1(
-            py,
-            self.inner
-                .accelerations(&psi, &dpsi, &u)
-                .py_err(py)?
-                .as_slice()
-                .to_vec(),
-        ))
+        let a = self.inner.accelerations(&psi, &dpsi, &u).py_err(py)?;
+        Ok(vec1(py, checked(py, "accelerations", a.as_slice().to_vec(), &[&psi, &dpsi, &u])?))
     }
 
-    fn damping_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+    fn damping_matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         mat(py, self.inner.damping_matrix())
     }
 
-    fn stiffness_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+    fn stiffness_matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         mat(py, self.inner.stiffness_matrix())
     }
 
-    fn input_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+    fn input_matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         mat(py, self.inner.input_matrix())
     }
 
-    fn output_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+    fn output_matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         mat(py, self.inner.output_matrix())
     }
 
@@ -293,7 +311,8 @@ impl PyRobot {
         psi: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
-        Ok(vec1(py, self.inner.output(&psi).py_err(py)?.to_vec()))
+        let y = self.inner.output(&psi).py_err(py)?;
+        Ok(vec1(py, checked(py, "output", y, &[&psi])?.to_vec()))
     }
 
     fn kinetic_energy(
@@ -307,12 +326,14 @@ impl PyRobot {
             array(py, "psi", &psi, &[nd])?,
             array(py, "dpsi", &dpsi, &[nd])?,
         );
-        self.inner.kinetic_energy(&psi, &dpsi).py_err(py)
+        let e = self.inner.kinetic_energy(&psi, &dpsi).py_err(py)?;
+        Ok(checked(py, "kinetic_energy", [e], &[&psi, &dpsi])?[0])
     }
 
     fn potential_energy(&self, py: Python<'_>, psi: PyReadonlyArrayDyn<'_, f64>) -> PyResult<f64> {
         let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
-        self.inner.potential_energy(&psi).py_err(py)
+        let e = self.inner.potential_energy(&psi).py_err(py)?;
+        Ok(checked(py, "potential_energy", [e], &[&psi])?[0])
     }
 
     fn linear_momentum<'py>(
@@ -328,7 +349,7 @@ impl PyRobot {
         );
         Ok(vec1(
             py,
-            self.inner.linear_momentum(&psi, &dpsi).py_err(py)?.to_vec(),
+            checked(py, "linear_momentum", self.inner.linear_momentum(&psi, &dpsi).py_err(py)?, &[&psi, &dpsi])?.to_vec(),
         ))
     }
 
@@ -343,7 +364,8 @@ impl PyRobot {
             array(py, "psi", &psi, &[nd])?,
             array(py, "dpsi", &dpsi, &[nd])?,
         );
-        self.inner.angular_momentum(&psi, &dpsi).py_err(py)
+        let h = self.inner.angular_momentum(&psi, &dpsi).py_err(py)?;
+        Ok(checked(py, "angular_momentum", [h], &[&psi, &dpsi])?[0])
     }
 
     fn center_of_mass<'py>(
@@ -354,7 +376,7 @@ impl PyRobot {
         let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
         Ok(vec1(
             py,
-            self.inner.center_of_mass(&psi).py_err(py)?.to_vec(),
+            checked(py, "center_of_mass", self.inner.center_of_mass(&psi).py_err(py)?, &[&psi])?.to_vec(),
         ))
     }
 
@@ -366,7 +388,7 @@ impl PyRobot {
         let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
         Ok(vec1(
             py,
-            self.inner.free_vibration_frequencies(&psi).py_err(py)?,
+            checked(py, "free_vibration_frequencies", self.inner.free_vibration_frequencies(&psi).py_err(py)?, &[&psi])?,
         ))
     }
 
@@ -396,16 +418,38 @@ impl PyRobot {
         let dpsi0 = array(py, "dpsi0", &dpsi0, &[nd])?;
         let mut laws = Vec::new();
         for part in parts {
-            let kind: String = part.get_item(0)?.extract()?;
+            let form = "a tuple (\"feedforward\", t, u[, breaks]) or (\"pd\", kp, kd, t, ref)";
+            let part: Vec<Bound<'py, PyAny>> = match part.extract() {
+                Ok(items) if !part.is_instance_of::<pyo3::types::PyString>() => items,
+                _ => {
+                    let got = part.get_type().name().map(|n| n.to_string()).unwrap_or_default();
+                    return Err(to_py(py, Error::invalid("controller part", form, got)));
+                }
+            };
+            let kind: String = match part.first().map(|k| k.extract()) {
+                Some(Ok(k)) => k,
+                _ => return Err(to_py(py, Error::invalid("controller part", form, format!("{} items without a name", part.len())))),
+            };
+            let n_items = match kind.as_str() {
+                "feedforward" => 3..=4,
+                "pd" => 5..=5,
+                _ => 0..=usize::MAX,
+            };
+            if !n_items.contains(&part.len()) {
+                return Err(to_py(
+                    py,
+                    Error::invalid(format!("controller part {kind:?}"), form, format!("{} items", part.len())),
+                ));
+            }
             let law = match kind.as_str() {
                 "feedforward" => {
-                    let tt: PyReadonlyArrayDyn<f64> = part.get_item(1)?.extract()?;
-                    let uu: PyReadonlyArrayDyn<f64> = part.get_item(2)?.extract()?;
+                    let tt: PyReadonlyArrayDyn<f64> = part[1].extract()?;
+                    let uu: PyReadonlyArrayDyn<f64> = part[2].extract()?;
                     let tt = array(py, "feed-forward t", &tt, &[-1])?;
                     let uu = array(py, "feed-forward u", &uu, &[tt.len() as isize, 2])?;
                     // Optional 4th item: the break times of a cubic table (None: linear).
-                    let breaks: Option<Vec<f64>> = match part.len()? {
-                        n if n > 3 => part.get_item(3)?.extract()?,
+                    let breaks: Option<Vec<f64>> = match part.len() {
+                        n if n > 3 => part[3].extract()?,
                         _ => None,
                     };
                     match breaks {
@@ -417,10 +461,10 @@ impl PyRobot {
                     }
                 }
                 "pd" => {
-                    let kp: [f64; 2] = part.get_item(1)?.extract()?;
-                    let kd: [f64; 2] = part.get_item(2)?.extract()?;
-                    let tt: PyReadonlyArrayDyn<f64> = part.get_item(3)?.extract()?;
-                    let rr: PyReadonlyArrayDyn<f64> = part.get_item(4)?.extract()?;
+                    let kp: [f64; 2] = part[1].extract()?;
+                    let kd: [f64; 2] = part[2].extract()?;
+                    let tt: PyReadonlyArrayDyn<f64> = part[3].extract()?;
+                    let rr: PyReadonlyArrayDyn<f64> = part[4].extract()?;
                     let tt = array(py, "PD reference t", &tt, &[-1])?;
                     let rr = array(py, "PD reference", &rr, &[tt.len() as isize, 4])?;
                     Controller::joint_pd(kp, kd, tt, rr).py_err(py)?
@@ -453,6 +497,21 @@ impl PyRobot {
                         Error::invalid("step", "finite and > 0 for rk4", max_step),
                     ));
                 }
+                // ceil(dt / step) steps per interval: refuse a count that would never end.
+                let steps: f64 = t
+                    .windows(2)
+                    .map(|w| ((w[1] - w[0]) / max_step).ceil().max(1.0))
+                    .sum();
+                if !(steps <= MAX_RK4_STEPS) {
+                    return Err(to_py(
+                        py,
+                        Error::invalid(
+                            "step",
+                            format!("large enough for at most {MAX_RK4_STEPS:.0e} RK4 steps over t"),
+                            format!("{max_step:e} s ({steps:.3e} steps over [{}, {}])", t[0], t[t.len() - 1]),
+                        ),
+                    ));
+                }
                 Method::Rk4 { step: max_step }
             }
             other => {
@@ -475,10 +534,10 @@ impl PyRobot {
         let nd = nd as usize;
         let d = PyDict::new(py);
         d.set_item("t", vec1(py, sim.t))?;
-        d.set_item("psi", vec2(py, sim.psi, nd))?;
-        d.set_item("dpsi", vec2(py, sim.dpsi, nd))?;
-        d.set_item("u", vec2(py, sim.u, 2))?;
-        d.set_item("y", vec2(py, sim.y, 2))?;
+        d.set_item("psi", vec2(py, sim.psi, nd)?)?;
+        d.set_item("dpsi", vec2(py, sim.dpsi, nd)?)?;
+        d.set_item("u", vec2(py, sim.u, 2)?)?;
+        d.set_item("y", vec2(py, sim.y, 2)?)?;
         d.set_item("steps", sim.stats.steps)?;
         d.set_item("rejected", sim.stats.rejected)?;
         d.set_item("evaluations", sim.stats.evaluations)?;
@@ -497,10 +556,10 @@ impl PyRobot {
         yf: Vec<f64>,
         tf: f64,
         coeffs: PyReadonlyArrayDyn<'py, f64>,
-        nodes: usize,
+        nodes: &Bound<'py, PyAny>,
         tol: f64,
-        max_iter: usize,
-        anderson: usize,
+        max_iter: &Bound<'py, PyAny>,
+        anderson: &Bound<'py, PyAny>,
         warm_rho: Option<PyReadonlyArrayDyn<'py, f64>>,
         warm_th0: Option<PyReadonlyArrayDyn<'py, f64>>,
         family: &str,
@@ -508,6 +567,12 @@ impl PyRobot {
         let (y0, yf) = (pair(py, "y0", y0)?, pair(py, "yf", yf)?);
         let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
         let traj = OutputFamily::new(family, y0, yf, tf, c).py_err(py)?;
+        let nodes = int_arg(py, "nodes", nodes, 16, MAX_NODES as i64)? as usize;
+        let max_iter = int_arg(py, "max_iter", max_iter, 1, 1_000_000)? as usize;
+        let anderson = int_arg(py, "anderson", anderson, 0, 50)? as usize;
+        self.same_robot(py, zd)?;
+        exponent_window(&zd.inner, tf).py_err(py)?;
+        nonlinear_grid(&zd.inner, tf, nodes).py_err(py)?;
         let warm = match (warm_rho, warm_th0) {
             (Some(r), Some(t)) => Some((
                 array(py, "warm_rho", &r, &[-1, -1])?,
@@ -532,10 +597,21 @@ impl PyRobot {
             .detach(|| {
                 let w = warm.as_ref().map(|(r, t)| (r.as_slice(), t.as_slice()));
                 traj.nonlinear_stable_inverse(robot, zd, &opt, w)
+                    .and_then(|sol| finite_samples(&sol.samples).map(|_| sol))
+            })
+            .map_err(|e| match e {
+                // Every input was finite: a NaN inside means the iteration ran away.
+                Error::NotFinite { what, found } => Error::NoConvergence {
+                    what: "nonlinear stable inversion".into(),
+                    detail: format!(
+                        "the iteration diverged ({what} became {found}); try a longer tf, a smaller maneuver or method='linear'"
+                    ),
+                },
+                other => other,
             })
             .py_err(py)?;
         let d = samples_dict(py, sol.samples, false)?;
-        d.set_item("rho", vec2(py, sol.rho, zd.n_q()))?;
+        d.set_item("rho", vec2(py, sol.rho, zd.n_q())?)?;
         d.set_item("th0", vec1(py, sol.th0))?;
         d.set_item("iterations", sol.iterations)?;
         d.set_item("history", vec1(py, sol.history))?;
@@ -548,6 +624,7 @@ impl PyRobot {
         let y_ref = pair(py, "y_ref", y_ref)?;
         Ok(PyZeroDynamics {
             inner: ZeroDynamics::new(&self.inner, y_ref).py_err(py)?,
+            params: self.inner.params.clone(),
         })
     }
 
@@ -572,13 +649,124 @@ impl PyRobot {
         let t = array(py, "t", &t, &[-1])?;
         let torque = TorqueModel::parse(torque).py_err(py)?;
         let traj = OutputFamily::new(family, y0, yf, tf, c).py_err(py)?;
+        self.same_robot(py, zd)?;
+        // Far outside the horizon every tail has decayed to exactly 0 in f64:
+        // evaluating there at the window's edge gives the same numbers without
+        // matrix exponentials of huge arguments (which never return).
+        let (lo, hi) = exponent_window(&zd.inner, tf).py_err(py)?;
+        let inside: Vec<f64> = t.iter().map(|&x| x.clamp(lo, hi)).collect();
         let robot = &self.inner;
         let zd = &zd.inner;
-        let s = py
-            .detach(|| traj.stable_inverse(robot, zd, &t, torque, derivatives))
+        let mut s = py
+            .detach(|| {
+                traj.stable_inverse(robot, zd, &inside, torque, derivatives)
+                    .and_then(|s| finite_samples(&s).map(|_| s))
+            })
+            .map_err(|e| match e {
+                // Every input was finite: a NaN inside is an overflow of the maneuver's scale.
+                Error::NotFinite { what, found } => Error::invalid(
+                    "the maneuver",
+                    "slow and small enough for the stable inverse to stay finite",
+                    format!("tf = {tf:e} s: {what} = {found}"),
+                ),
+                other => other,
+            })
             .py_err(py)?;
+        s.t = t;
         samples_dict(py, s, derivatives)
     }
+}
+
+/// Most RK4 steps one simulation may take (the adaptive method's default
+/// `max_steps` is of the same order).
+const MAX_RK4_STEPS: f64 = 2e6;
+/// Most grid nodes of the nonlinear inverse (about 4 kB each).
+const MAX_NODES: usize = 1_000_000;
+/// Largest `|J| t` a matrix exponential of the inverse may see: beyond ~1e30
+/// nalgebra's scaling-and-squaring overflows and never returns.
+const MAX_EXPONENT: f64 = 1e20;
+
+impl PyRobot {
+    fn same_robot(&self, py: Python<'_>, zd: &PyZeroDynamics) -> PyResult<()> {
+        if zd.params != self.inner.params {
+            return Err(to_py(
+                py,
+                Error::invalid("zero dynamics", "built from this robot", "zero dynamics of a robot with other parameters"),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The times within which the inverse's exponentials are evaluated, (lo, hi):
+/// 60 tail lengths past the horizon every tail is below 1e-360, i.e. exactly
+/// zero in f64 (the tails are submultiplicative: ||e^{J k T}|| <= ||e^{J T}||^k).
+/// Fails when tf itself is too long for the matrix exponential.
+fn exponent_window(zd: &ZeroDynamics, tf: f64) -> Result<(f64, f64), Error> {
+    let jn = zd.J_s.norm().max(zd.J_u.norm());
+    if !(jn * tf <= MAX_EXPONENT) {
+        return Err(Error::invalid(
+            "tf",
+            format!(
+                "at most {:.3e} s for these zero dynamics (|J| tf <= {MAX_EXPONENT:.0e}: beyond it the matrix exponentials overflow)",
+                MAX_EXPONENT / jn
+            ),
+            format!("{tf:e} s"),
+        ));
+    }
+    let (pre, post) = zd.tail_lengths(TAIL_DECAY);
+    Ok((-60.0 * pre, tf + 60.0 * post))
+}
+
+/// The nonlinear inverse's uniform grid (as `nonlinear_inversion::uniform_grid`
+/// builds it), checked before anything is allocated: not too many nodes, and
+/// each tail, if any, at least 3 steps long (a cubic stencil must fit in it).
+fn nonlinear_grid(zd: &ZeroDynamics, tf: f64, nodes: usize) -> Result<(), Error> {
+    let (pre, post) = zd.tail_lengths(TAIL_DECAY);
+    let span = pre + tf + post;
+    let m = ((nodes as f64 - 1.0) * tf / span).round().max(8.0);
+    let h = tf / m;
+    let (k_pre, k_post) = ((pre / h).ceil(), (post / h).ceil());
+    let n = k_pre + m + k_post + 1.0;
+    if !(n <= MAX_NODES as f64) {
+        return Err(Error::invalid(
+            "the nonlinear inverse's grid",
+            format!("at most {MAX_NODES} nodes (try method='linear', a longer tf or more damping)"),
+            format!("{n:.3e} nodes: step tf/m = {h:.3e} s over tails of {pre:.4} s and {post:.4} s (tf = {tf:e} s)"),
+        ));
+    }
+    for (name, k, len) in [("pre-actuation", k_pre, pre), ("post-actuation", k_post, post)] {
+        if k > 0.0 && k < 3.0 {
+            let need = (3.0 * span / len).ceil() + 1.0;
+            return Err(Error::invalid(
+                "nodes",
+                format!("at least {need:.0} for tf = {tf:e} s (the {name} tail of {len:.3} s needs 3 grid steps)"),
+                format!("{nodes}: a step tf/m of {h:.4} s gives it {k:.0}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Every signal of an inverse finite, or the first that is not.
+fn finite_samples(s: &InverseSamples) -> Result<(), Error> {
+    for (what, v) in [
+        ("q", &s.q),
+        ("dq", &s.dq),
+        ("ddq", &s.ddq),
+        ("v", &s.v),
+        ("dv", &s.dv),
+        ("ddv", &s.ddv),
+        ("psi", &s.psi),
+        ("dpsi", &s.dpsi),
+        ("ddpsi", &s.ddpsi),
+        ("u", &s.u),
+        ("du_dc", &s.du_dc),
+        ("dq_dc", &s.dq_dc),
+    ] {
+        crate::error::check_finite(what, v)?;
+    }
+    Ok(())
 }
 
 /// The signals of an inverse as a dict of numpy arrays.
@@ -590,26 +778,26 @@ fn samples_dict<'py>(
     let (nq, nd, nc) = (s.n_q, s.n_dof, s.n_c);
     let d = PyDict::new(py);
     d.set_item("t", vec1(py, s.t))?;
-    d.set_item("y_d", vec2(py, s.y_d, 2))?;
-    d.set_item("dy_d", vec2(py, s.dy_d, 2))?;
-    d.set_item("ddy_d", vec2(py, s.ddy_d, 2))?;
-    d.set_item("q", vec2(py, s.q, nq))?;
-    d.set_item("dq", vec2(py, s.dq, nq))?;
-    d.set_item("ddq", vec2(py, s.ddq, nq))?;
-    d.set_item("v", vec2(py, s.v, 3))?;
-    d.set_item("dv", vec2(py, s.dv, 3))?;
-    d.set_item("ddv", vec2(py, s.ddv, 3))?;
-    d.set_item("theta", vec2(py, s.theta, 2))?;
-    d.set_item("psi", vec2(py, s.psi, nd))?;
-    d.set_item("dpsi", vec2(py, s.dpsi, nd))?;
-    d.set_item("ddpsi", vec2(py, s.ddpsi, nd))?;
-    d.set_item("u", vec2(py, s.u, 2))?;
+    d.set_item("y_d", vec2(py, s.y_d, 2)?)?;
+    d.set_item("dy_d", vec2(py, s.dy_d, 2)?)?;
+    d.set_item("ddy_d", vec2(py, s.ddy_d, 2)?)?;
+    d.set_item("q", vec2(py, s.q, nq)?)?;
+    d.set_item("dq", vec2(py, s.dq, nq)?)?;
+    d.set_item("ddq", vec2(py, s.ddq, nq)?)?;
+    d.set_item("v", vec2(py, s.v, 3)?)?;
+    d.set_item("dv", vec2(py, s.dv, 3)?)?;
+    d.set_item("ddv", vec2(py, s.ddv, 3)?)?;
+    d.set_item("theta", vec2(py, s.theta, 2)?)?;
+    d.set_item("psi", vec2(py, s.psi, nd)?)?;
+    d.set_item("dpsi", vec2(py, s.dpsi, nd)?)?;
+    d.set_item("ddpsi", vec2(py, s.ddpsi, nd)?)?;
+    d.set_item("u", vec2(py, s.u, 2)?)?;
     d.set_item("horizon", (s.horizon.0, s.horizon.1))?;
     if derivatives {
-        d.set_item("dq_dc", vec3(py, s.dq_dc, nq, nc))?;
-        d.set_item("dv_dc", vec3(py, s.dv_dc, 3, nc))?;
-        d.set_item("ddv_dc", vec3(py, s.ddv_dc, 3, nc))?;
-        d.set_item("du_dc", vec3(py, s.du_dc, 2, nc))?;
+        d.set_item("dq_dc", vec3(py, s.dq_dc, nq, nc)?)?;
+        d.set_item("dv_dc", vec3(py, s.dv_dc, 3, nc)?)?;
+        d.set_item("ddv_dc", vec3(py, s.ddv_dc, 3, nc)?)?;
+        d.set_item("du_dc", vec3(py, s.du_dc, 2, nc)?)?;
     }
     Ok(d)
 }
@@ -618,6 +806,9 @@ fn samples_dict<'py>(
 #[pyclass(name = "ZeroDynamics", module = "flexspace_rs._core", frozen)]
 pub struct PyZeroDynamics {
     inner: ZeroDynamics,
+    /// The parameters of the robot it was built for (an inverse with another
+    /// robot would be silently wrong).
+    params: RobotParams,
 }
 
 #[pymethods]
@@ -651,7 +842,7 @@ impl PyZeroDynamics {
             ("S_q", &z.S_q),
             ("S_y", &z.S_y),
         ] {
-            d.set_item(name, mat(py, m))?;
+            d.set_item(name, mat(py, m)?)?;
         }
         Ok(d)
     }
@@ -667,7 +858,7 @@ impl PyZeroDynamics {
     }
 
     /// Eigenvalues of A as (re, im) rows.
-    fn eigenvalues<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+    fn eigenvalues<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         vec2(
             py,
             self.inner
@@ -679,8 +870,12 @@ impl PyZeroDynamics {
         )
     }
 
-    fn tail_lengths(&self, decay: f64) -> (f64, f64) {
-        self.inner.tail_lengths(decay)
+    fn tail_lengths(&self, py: Python<'_>, decay: f64) -> PyResult<(f64, f64)> {
+        // 1 / decay must stay finite: the tails are ln(1 / decay) / rate long.
+        if !(decay.is_finite() && (1e-300..1.0).contains(&decay)) {
+            return Err(to_py(py, Error::invalid("decay", "in [1e-300, 1)", format!("{decay:?}"))));
+        }
+        Ok(self.inner.tail_lengths(decay))
     }
 }
 
@@ -716,7 +911,19 @@ fn trajectory_samples<'py>(
         dy.extend_from_slice(&s.dy);
         ddy.extend_from_slice(&s.ddy);
     }
-    Ok((vec2(py, y, 2), vec2(py, dy, 2), vec2(py, ddy, 2)))
+    for (what, v) in [("y_d", &y), ("dy_d", &dy), ("ddy_d", &ddy)] {
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Err(to_py(
+                py,
+                Error::invalid(
+                    "the maneuver",
+                    "slow and small enough for the trajectory to stay finite",
+                    format!("tf = {tf:e} s: {what} at t = {} is {}", t[i / 2], v[i]),
+                ),
+            ));
+        }
+    }
+    Ok((vec2(py, y, 2)?, vec2(py, dy, 2)?, vec2(py, ddy, 2)?))
 }
 
 #[pymodule]
