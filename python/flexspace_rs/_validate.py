@@ -11,12 +11,23 @@ import numpy as np
 from .errors import InvalidParameterError
 
 
+#: numpy dtype kinds that convert to float64 without losing anything but precision:
+#: unsigned and signed integers, floats. Complex (the imaginary part would be
+#: dropped), bools, strings and objects are refused.
+_REAL_KINDS = "uif"
+
+
 def as_array(name: str, x: Any, shape: tuple[int | None, ...]) -> np.ndarray:
     """``x`` as a C-contiguous float64 array of ``shape`` (None: any length), all finite."""
     try:
-        a = np.ascontiguousarray(x, dtype=np.float64)
+        raw = np.asarray(x)
     except (TypeError, ValueError) as e:
         raise InvalidParameterError(f"{name} must be convertible to a float64 array of shape {_fmt(shape)}: {e}") from None
+    if raw.dtype.kind not in _REAL_KINDS:
+        raise InvalidParameterError(
+            f"{name} must be an array of real numbers of shape {_fmt(shape)}, got dtype {raw.dtype} ({_short(x)})"
+        )
+    a = np.ascontiguousarray(raw, dtype=np.float64)
     if a.ndim != len(shape) or any(s is not None and g != s for g, s in zip(a.shape, shape)):
         raise InvalidParameterError(f"{name} must have shape {_fmt(shape)}, got {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -25,18 +36,24 @@ def as_array(name: str, x: Any, shape: tuple[int | None, ...]) -> np.ndarray:
     return a
 
 
+def _short(x: Any) -> str:
+    r = repr(x)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
 def _fmt(shape: tuple[int | None, ...]) -> str:
     parts = ["n" if s is None else str(s) for s in shape]
     return "(" + ", ".join(parts) + ("," if len(parts) == 1 else "") + ")"
 
 
 def as_float(name: str, x: Any, *, positive: bool = False, nonnegative: bool = False) -> float:
-    if isinstance(x, bool):
-        raise InvalidParameterError(f"{name} must be a real number, got {x!r}")
+    # float() would also take True, "12" and numpy bools: refuse them.
+    if isinstance(x, (bool, np.bool_, str, bytes)) or (isinstance(x, np.ndarray) and x.dtype.kind not in _REAL_KINDS):
+        raise InvalidParameterError(f"{name} must be a real number, got {_short(x)}")
     try:
         v = float(x)
     except (TypeError, ValueError):
-        raise InvalidParameterError(f"{name} must be a real number, got {x!r}") from None
+        raise InvalidParameterError(f"{name} must be a real number, got {_short(x)}") from None
     if not math.isfinite(v):
         raise InvalidParameterError(f"{name} must be finite, got {v}")
     if positive and not v > 0:
@@ -62,6 +79,6 @@ def as_int(name: str, x: Any, lo: int, hi: int) -> int:
 
 
 def as_choice(name: str, x: Any, choices: tuple[str, ...]) -> str:
-    if x not in choices:
-        raise InvalidParameterError(f"{name} must be one of {', '.join(repr(c) for c in choices)}, got {x!r}")
+    if not isinstance(x, str) or x not in choices:
+        raise InvalidParameterError(f"{name} must be one of {', '.join(repr(c) for c in choices)}, got {_short(x)}")
     return x

@@ -17,6 +17,8 @@ from .trajectory import Trajectory
 TAIL_DECAY = _core.TAIL_DECAY
 #: |Re lambda| < HYPERBOLIC_TOL * |lambda|max makes the zero dynamics non-hyperbolic.
 HYPERBOLIC_TOL = _core.HYPERBOLIC_TOL
+#: Most grid nodes of the nonlinear inverse (about 4 kB each; the core refuses more).
+MAX_NODES = 1_000_000
 
 LinearizeAt = Union[str, Sequence[float]]
 
@@ -63,9 +65,10 @@ class ZeroDynamics:
 
     def tail_lengths(self, decay: float = TAIL_DECAY) -> tuple[float, float]:
         """(t_pre, t_post) [s]: where ||exp(-J_u t)|| and ||exp(J_s t)|| fall below ``decay``."""
-        if not 0 < decay < 1:
-            raise InvalidParameterError(f"decay must be in (0, 1), got {decay}")
-        return self._core.tail_lengths(float(decay))
+        decay = as_float("decay", decay)
+        if not 1e-300 <= decay < 1:
+            raise InvalidParameterError(f"decay must be in [1e-300, 1), got {decay}")
+        return self._core.tail_lengths(decay)
 
     def __repr__(self) -> str:
         return f"ZeroDynamics(y_ref={self.y_ref}, {self.n_stable} stable / {self.n_unstable} unstable)"
@@ -212,7 +215,11 @@ def stable_inverse(
     elif zero_dynamics.robot is not robot:
         raise InvalidParameterError("zero_dynamics was built for another robot")
     if method == "nonlinear":
+        if torque != "nonlinear":
+            raise InvalidParameterError("torque='linear' is for method='linear'; the nonlinear method always uses the nonlinear equations")
         return _nonlinear(robot, trajectory, t, zero_dynamics, derivatives, nodes, tol, max_iter, anderson, warm_start)
+    if warm_start is not None:
+        raise InvalidParameterError("warm_start is for method='nonlinear'; the linear inverse is in closed form")
     if t is None:
         t = default_times(zero_dynamics, trajectory.tf, as_int("n_samples", n_samples, 2, 10_000_000))
     t = as_array("t", np.atleast_1d(t), (None,))
@@ -228,7 +235,7 @@ def _nonlinear(robot, trajectory, t, zd, derivatives, nodes, tol, max_iter, ande
         raise InvalidParameterError("method='nonlinear' computes on its own uniform grid: pass nodes=N instead of t")
     if derivatives:
         raise InvalidParameterError("derivatives=True is for method='linear'; the planner differentiates the nonlinear inverse itself")
-    nodes = as_int("nodes", nodes, 16, 10_000_000)
+    nodes = as_int("nodes", nodes, 16, MAX_NODES)
     tol = as_float("tol", tol, positive=True)
     max_iter = as_int("max_iter", max_iter, 1, 100_000)
     anderson = as_int("anderson", anderson, 0, 50)

@@ -52,7 +52,8 @@ class FeedforwardTorque(Controller):
         object.__setattr__(self, "u", as_array("u", self.u, (t.size, 2)))
         _increasing("t", t)
         as_choice("interpolation", self.interpolation, ("linear", "cubic"))
-        breaks = tuple(float(b) for b in as_array("breaks", np.atleast_1d(np.asarray(self.breaks, dtype=float)), (None,)))
+        raw = () if self.breaks is None else self.breaks
+        breaks = tuple(float(b) for b in as_array("breaks", raw if isinstance(raw, (list, tuple, np.ndarray)) else [raw], (None,)))
         if breaks and self.interpolation != "cubic":
             raise InvalidParameterError("breaks are for interpolation='cubic'")
         object.__setattr__(self, "breaks", breaks)
@@ -108,6 +109,13 @@ class SumController(Controller):
 
     def _parts(self) -> list[tuple]:
         return [p for c in self.terms for p in c._parts()]
+
+
+def _max_step(x: Any) -> float:
+    """rk45's max_step: a number > 0, or inf for no limit."""
+    if isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_)) and x == np.inf:
+        return np.inf
+    return as_float("max_step", x, positive=True)
 
 
 def _increasing(name: str, t: np.ndarray) -> None:
@@ -290,12 +298,12 @@ class Robot:
             if step is None:
                 step = float(np.min(np.diff(t))) if t.size > 1 else 1.0
             h = as_float("step", step, positive=True)
+            if _max_step(max_step) != np.inf:
+                raise InvalidParameterError("max_step is for method='rk45'; rk4 takes a fixed step=")
         else:
             if step is not None:
                 raise InvalidParameterError("step is for method='rk4'; use max_step to limit rk45's steps")
-            h = float(max_step)
-            if not h > 0:
-                raise InvalidParameterError(f"max_step must be > 0, got {max_step}")
+            h = _max_step(max_step)
         ref = None if linearize_at is None else self._state("linearize_at", linearize_at)
         parts = [] if controller is None else controller._parts()
         d = self._core.simulate(t, psi0, dpsi0, parts, method, rtol, atol, h, ref)
