@@ -199,3 +199,21 @@ def test_peaks_are_refined_between_samples():
     tp, fp = refine_peaks(t, inner, f3, own)
     np.testing.assert_allclose(fp, 1.0, atol=1e-10)
     np.testing.assert_allclose(tp[:2], t_true + 0.037, atol=1e-5)
+
+
+def test_the_loop_needs_no_affine_groups(paper):
+    """The planner knows the inverse only through the provider: one that declares
+    nothing affine (as a nonlinear inverse would) reaches the same peak ratio."""
+    from flexspace_rs.planning.components import Components
+    from flexspace_rs.planning.fixed_tf import FixedTf
+    from flexspace_rs.planning.provider import LinearizedInverse
+    from flexspace_rs.planning.scp import minimize_peak
+
+    class Opaque(LinearizedInverse):
+        affine_groups = frozenset()
+
+    comps = Components.of(paper)
+    c0 = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    r = [minimize_peak(FixedTf(P(paper, 12.1), comps, 0.01, c0), c0) for P in (LinearizedInverse, Opaque)]
+    assert r[1].status == "converged"
+    assert r[1].r == pytest.approx(r[0].r, abs=1e-6)

@@ -67,7 +67,9 @@ class Components:
         return f"eps_{self.groups[k]}[{self.index[k]}] ({self.names[k]})"
 
     def columns_of(self, groups: tuple[str, ...]) -> np.ndarray:
-        return np.concatenate([self.columns[g] for g in GROUPS if g in groups])
+        """Column indices of ``groups``, in table order (empty for no groups)."""
+        cols = [self.columns[g] for g in GROUPS if g in groups]
+        return np.concatenate(cols) if cols else np.zeros(0, dtype=int)
 
     def stack(self, s: Signals) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """(columns (k,), values (m, k), jacobian (m, k, p) or None) of the groups present in s."""

@@ -107,13 +107,16 @@ class FixedTf:
         self.affine_groups = tuple(g for g in GROUPS if g in provider.affine_groups)
         self.other_groups = tuple(g for g in GROUPS if g not in provider.affine_groups)
         self.affine_cols = components.columns_of(self.affine_groups)
-        self.other_cols = components.columns_of(self.other_groups) if self.other_groups else np.zeros(0, dtype=int)
+        self.other_cols = components.columns_of(self.other_groups)
         self.affine = np.zeros(components.size, dtype=bool)
         self.affine[self.affine_cols] = True
         self.evaluations = 0  # calls of the inverse
         self.samples = 0  # time samples evaluated
         self.c_ref = np.asarray(c_ref, dtype=float).ravel()
-        cols, X, J = self._call(self.c_ref, self.grid, True, self.affine_groups)
+        if self.affine_groups:
+            cols, X, J = self._call(self.c_ref, self.grid, True, self.affine_groups)
+        else:  # an inverse with nothing affine: every group is re-evaluated
+            X, J = np.zeros((self.grid.size, 0)), np.zeros((self.grid.size, 0, self.p))
         self._X_ref, self._J_ref = X, J  # (m, k_aff), (m, k_aff, p)
 
     # ---------------------------------------------------------------- signals
@@ -133,6 +136,13 @@ class FixedTf:
         if not self.other_groups:
             return np.zeros((self.grid.size, 0))
         return self._call(c, self.grid, False, self.other_groups)[1]
+
+    def group_values(self, g: str, X_aff: np.ndarray, X_other: np.ndarray) -> np.ndarray:
+        """Group g's columns (m, k) out of dense affine and other values."""
+        cols = self.comps.columns[g]
+        if g in self.affine_groups:
+            return X_aff[:, np.searchsorted(self.affine_cols, cols)]
+        return X_other[:, np.searchsorted(self.other_cols, cols)]
 
     def evaluate(self, c: np.ndarray, t: np.ndarray, groups: tuple[str, ...], derivatives: bool = False):
         """(cols, values (L, k), jacobian (L, k, p) or None) of ``groups`` at times t."""

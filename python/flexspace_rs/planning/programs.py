@@ -89,20 +89,24 @@ def solve_minimax(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float)
     E = _sum_rows(p // 2)
     I = np.eye(p)
     g0 = h - G @ c_lin
-    # Rows: zero cone E c = 1; nonnegative cone: +-(G c + g0) - r <= 0, trust box.
-    A = np.block(
+    # Rows: zero cone E c = 1; nonnegative cone: +-(G c + g0) - r <= 0,
+    # the trust box, and r >= 0 (keeps the LP bounded with an empty working set).
+    e_r = np.zeros((1, n))
+    e_r[0, -1] = -1.0
+    A = np.vstack(
         [
-            [E, np.zeros((2, 1))],
-            [G, -np.ones((R, 1))],
-            [-G, -np.ones((R, 1))],
-            [I, np.zeros((p, 1))],
-            [-I, np.zeros((p, 1))],
+            np.hstack([E, np.zeros((2, 1))]),
+            np.hstack([G, -np.ones((R, 1))]),
+            np.hstack([-G, -np.ones((R, 1))]),
+            np.hstack([I, np.zeros((p, 1))]),
+            np.hstack([-I, np.zeros((p, 1))]),
+            e_r,
         ]
     )
-    b = np.concatenate([np.ones(2), -g0, g0, c_lin + delta, -(c_lin - delta)])
+    b = np.concatenate([np.ones(2), -g0, g0, c_lin + delta, -(c_lin - delta), [0.0]])
     q = np.zeros(n)
     q[-1] = 1.0
-    cones = [clarabel.ZeroConeT(2), clarabel.NonnegativeConeT(2 * R + 2 * p)]
+    cones = [clarabel.ZeroConeT(2), clarabel.NonnegativeConeT(2 * R + 2 * p + 1)]
     x, status, t = _solve(sp.csc_matrix((n, n)), q, A, b, cones)
     return Subproblem(c=project_sums(x[:p]), value=float(x[-1]), status=status, rows=A.shape[0], solve_time=t)
 

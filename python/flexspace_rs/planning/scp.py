@@ -167,8 +167,15 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
     c0 = np.asarray(c0, dtype=float).ravel()
     rows = Rows(prob.p)
     X0 = prob.affine_dense(c0)
-    _seed_rows(prob, rows, c0, opt.seed * float(np.max(np.abs(X0) / prob.comps.eps[prob.affine_cols])))
+    if prob.affine_cols.size:
+        _seed_rows(prob, rows, c0, opt.seed * float(np.max(np.abs(X0) / prob.comps.eps[prob.affine_cols])))
     c_lin, c_k, r_k, X_other_k = c0, None, np.inf, None
+    if prob.affine_cols.size == 0:
+        # Nothing exact to start the working set from: start at c0 itself.
+        X_other_k = prob.other_dense(c0)
+        s0 = prob.survey(c0, X_other_k, prob.other_cols, floor=0.0, derivatives=True)
+        c_k, r_k = c0, s0.r
+        prob.add_survey_rows(rows, c0, s0, s0.peak_ratio >= opt.keep * r_k, c0)
     delta = opt.delta0
     n_sub = n_rej = 0
     status = "iteration_limit"
@@ -201,9 +208,9 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
             trace.append((it, True, r_true, r_pred, delta, rows.size))
         else:
             n_rej += 1
-            if sv_other is not None:
-                prob.add_survey_rows(rows, c_lin, sv_other, sv_other.above(r_pred), sol.c)
-            delta = 0.5 * min(delta, step)
+            added = prob.add_survey_rows(rows, c_lin, sv_other, sv_other.above(r_pred), sol.c) if sv_other else 0
+            if not added:  # the model, not the working set, was wrong: shrink
+                delta = 0.5 * min(delta, step)
             trace.append((it, False, r_true, r_pred, delta, rows.size))
             if delta < opt.delta_min:
                 status = "trust_region_collapsed"
@@ -235,8 +242,7 @@ def trapezoid_weights(t: np.ndarray) -> np.ndarray:
 def energy(prob: FixedTf, X_aff: np.ndarray, X_other: np.ndarray, W_q: float, W_u: float) -> float:
     """J_e (4) by the trapezoid rule on the dense grid, from dense values at one c."""
     w = trapezoid_weights(prob.grid)
-    q = X_aff[:, np.searchsorted(prob.affine_cols, prob.comps.columns["q"])]
-    u = X_other[:, np.searchsorted(prob.other_cols, prob.comps.columns["u"])] if X_other.size else np.zeros((prob.grid.size, 2))
+    q, u = prob.group_values("q", X_aff, X_other), prob.group_values("u", X_aff, X_other)
     return float(w @ (W_q * np.linalg.norm(q, axis=1) + W_u * np.linalg.norm(u, axis=1)))
 
 
@@ -247,20 +253,25 @@ def minimize_energy(prob: FixedTf, c0: np.ndarray, W_q: float, W_u: float, opt: 
     idx, _ = _quadrature_indices(prob.grid.size, opt.quadrature_points)
     tq = prob.grid[idx]
     wq = trapezoid_weights(tq)
-    qcols = np.searchsorted(prob.affine_cols, prob.comps.columns["q"])
-    ucols = np.searchsorted(prob.other_cols, prob.comps.columns["u"])
+
+    def linearized(g: str, c_lin: np.ndarray, W: float) -> tuple[np.ndarray, np.ndarray]:
+        """Group g at the quadrature points: values (M, k) and Jacobians (M, k, p) at c_lin."""
+        k = prob.comps.columns[g].size
+        if W == 0:
+            return np.zeros((idx.size, k)), np.zeros((idx.size, k, prob.p))
+        if g in prob.affine_groups:
+            cols = np.searchsorted(prob.affine_cols, prob.comps.columns[g])
+            return prob.affine_dense(c_lin)[idx][:, cols], prob._J_ref[idx][:, cols, :]
+        _, V, J = prob.evaluate(c_lin, tq, (g,), derivatives=True)
+        return V, J
 
     def quadrature(c_lin: np.ndarray) -> Quadrature:
-        Xa = prob.affine_dense(c_lin)[idx][:, qcols]
-        Q = prob._J_ref[idx][:, qcols, :]
-        if W_u > 0:
-            _, U_val, U_jac = prob.evaluate(c_lin, tq, ("u",), derivatives=True)
-        else:
-            U_val, U_jac = np.zeros((idx.size, 2)), np.zeros((idx.size, 2, prob.p))
-        return Quadrature(wq, W_q, W_u, Xa, Q, U_val, U_jac)
+        (qv, qj), (uv, uj) = linearized("q", c_lin, W_q), linearized("u", c_lin, W_u)
+        return Quadrature(wq, W_q, W_u, qv, qj, uv, uj)
 
     def J_of(Xa: np.ndarray, Xo: np.ndarray) -> float:
-        return Quadrature(wq, W_q, W_u, None, None, None, None).value(Xa[idx][:, qcols], Xo[idx][:, ucols])
+        q, u = prob.group_values("q", Xa, Xo)[idx], prob.group_values("u", Xa, Xo)[idx]
+        return Quadrature(wq, W_q, W_u, None, None, None, None).value(q, u)
 
     c_k = np.asarray(c0, dtype=float).ravel()
     Xa_k, Xo_k = prob.affine_dense(c_k), prob.other_dense(c_k)
@@ -304,9 +315,9 @@ def minimize_energy(prob: FixedTf, c0: np.ndarray, W_q: float, W_u: float, opt: 
             trace.append((it, True, J_true, J_pred, delta, rows.size))
         else:
             n_rej += 1
-            if sv_other is not None:
-                prob.add_survey_rows(rows, c_k, sv_other, sv_other.above(level), sol.c)
-            delta = 0.5 * min(delta, step)
+            added = prob.add_survey_rows(rows, c_k, sv_other, sv_other.above(level), sol.c) if sv_other else 0
+            if not added:  # the model, not the working set, was wrong: shrink
+                delta = 0.5 * min(delta, step)
             trace.append((it, False, J_true, J_pred, delta, rows.size))
             if delta < opt.delta_min:
                 status = "trust_region_collapsed"
