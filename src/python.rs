@@ -12,7 +12,7 @@ use pyo3::types::{PyBool, PyDict};
 
 use crate::control::{Controller, Interpolation};
 use crate::dynamics::Robot;
-use crate::error::Error;
+use crate::error::{check_finite, Error};
 use crate::family::OutputFamily;
 use crate::integrate::Rk45Options;
 use crate::inversion::{InverseSamples, TorqueModel, TAIL_DECAY};
@@ -172,13 +172,32 @@ fn mat<'py>(py: Python<'py>, m: &DMatrix<f64>) -> PyResult<Bound<'py, PyArray2<f
     vec2(py, v, m.ncols())
 }
 
-fn pair(py: Python<'_>, what: &str, v: Vec<f64>) -> PyResult<[f64; 2]> {
+/// A sequence of real numbers. numpy would turn complex entries into floats
+/// with only a warning (a silently wrong answer): arrays of other than real
+/// dtypes are refused.
+fn real_vec(py: Python<'_>, what: &str, x: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
+    if let Ok(kind) = x.getattr("dtype").and_then(|d| d.getattr("kind")) {
+        let kind: String = kind.extract().unwrap_or_default();
+        if !matches!(kind.as_str(), "u" | "i" | "f") {
+            return Err(to_py(
+                py,
+                Error::invalid(what, "real numbers", format!("an array of dtype kind {kind:?}")),
+            ));
+        }
+    }
+    x.extract()
+}
+
+/// Two finite real numbers.
+fn pair(py: Python<'_>, what: &str, x: &Bound<'_, PyAny>) -> PyResult<[f64; 2]> {
+    let v = real_vec(py, what, x)?;
     if v.len() != 2 {
         return Err(to_py(
             py,
             Error::shape(what, "(2,)", format!("({},)", v.len())),
         ));
     }
+    check_finite(what, &v).py_err(py)?;
     Ok([v[0], v[1]])
 }
 
@@ -195,28 +214,28 @@ impl PyRobot {
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
-        link_length: [f64; 2],
-        link_density: [f64; 2],
-        link_EI: [f64; 2],
-        tip_mass: [f64; 2],
-        hub_inertia: [f64; 2],
+        link_length: Bound<'_, PyAny>,
+        link_density: Bound<'_, PyAny>,
+        link_EI: Bound<'_, PyAny>,
+        tip_mass: Bound<'_, PyAny>,
+        hub_inertia: Bound<'_, PyAny>,
         station_mass: f64,
         station_inertia: f64,
-        mount_offset: [f64; 2],
+        mount_offset: Bound<'_, PyAny>,
         n_modes: &Bound<'_, PyAny>,
         zeta: f64,
         root_convention: &str,
     ) -> PyResult<Self> {
         let n_modes = int_arg(py, "n_modes", n_modes, 1, crate::params::MAX_MODES as i64)?;
         let params = RobotParams {
-            link_length,
-            link_density,
-            link_EI,
-            tip_mass,
-            hub_inertia,
+            link_length: pair(py, "link_length", &link_length)?,
+            link_density: pair(py, "link_density", &link_density)?,
+            link_EI: pair(py, "link_EI", &link_EI)?,
+            tip_mass: pair(py, "tip_mass", &tip_mass)?,
+            hub_inertia: pair(py, "hub_inertia", &hub_inertia)?,
             station_mass,
             station_inertia,
-            mount_offset,
+            mount_offset: pair(py, "mount_offset", &mount_offset)?,
             n_modes: n_modes as usize,
             zeta,
             root_convention: RootConvention::parse(root_convention).py_err(py)?,
@@ -397,7 +416,7 @@ impl PyRobot {
     }
 
     /// `parts`: a list of `("feedforward", t, u)` and `("pd", kp, kd, t, ref)` tuples.
-    #[pyo3(signature = (t, psi0, dpsi0, parts, method, rtol, atol, max_step, linear_psi_ref=None))]
+    #[pyo3(signature = (t, psi0, dpsi0, parts, method, rtol, atol, max_step, linear_psi_ref=None, max_steps=None))]
     #[allow(clippy::too_many_arguments)]
     fn simulate<'py>(
         &self,
@@ -411,8 +430,13 @@ impl PyRobot {
         atol: f64,
         max_step: f64,
         linear_psi_ref: Option<PyReadonlyArrayDyn<'py, f64>>,
+        max_steps: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let nd = self.inner.n_dof() as isize;
+        let max_steps = match max_steps {
+            None => Rk45Options::default().max_steps,
+            Some(m) => int_arg(py, "max_steps", m, 1, 1_000_000_000)? as usize,
+        };
         let t = array(py, "t", &t, &[-1])?;
         let psi0 = array(py, "psi0", &psi0, &[nd])?;
         let dpsi0 = array(py, "dpsi0", &dpsi0, &[nd])?;
@@ -448,8 +472,8 @@ impl PyRobot {
                     let tt = array(py, "feed-forward t", &tt, &[-1])?;
                     let uu = array(py, "feed-forward u", &uu, &[tt.len() as isize, 2])?;
                     // Optional 4th item: the break times of a cubic table (None: linear).
-                    let breaks: Option<Vec<f64>> = match part.len() {
-                        n if n > 3 => part[3].extract()?,
+                    let breaks = match part.get(3) {
+                        Some(b) if !b.is_none() => Some(real_vec(py, "breaks", b)?),
                         _ => None,
                     };
                     match breaks {
@@ -461,8 +485,8 @@ impl PyRobot {
                     }
                 }
                 "pd" => {
-                    let kp: [f64; 2] = part[1].extract()?;
-                    let kd: [f64; 2] = part[2].extract()?;
+                    let kp = pair(py, "kp", &part[1])?;
+                    let kd = pair(py, "kd", &part[2])?;
                     let tt: PyReadonlyArrayDyn<f64> = part[3].extract()?;
                     let rr: PyReadonlyArrayDyn<f64> = part[4].extract()?;
                     let tt = array(py, "PD reference t", &tt, &[-1])?;
@@ -488,7 +512,7 @@ impl PyRobot {
                 rtol,
                 atol,
                 max_step,
-                ..Default::default()
+                max_steps,
             }),
             "rk4" => {
                 if !(max_step.is_finite() && max_step > 0.0) {
@@ -552,8 +576,8 @@ impl PyRobot {
         &self,
         py: Python<'py>,
         zd: &PyZeroDynamics,
-        y0: Vec<f64>,
-        yf: Vec<f64>,
+        y0: Bound<'py, PyAny>,
+        yf: Bound<'py, PyAny>,
         tf: f64,
         coeffs: PyReadonlyArrayDyn<'py, f64>,
         nodes: &Bound<'py, PyAny>,
@@ -564,7 +588,7 @@ impl PyRobot {
         warm_th0: Option<PyReadonlyArrayDyn<'py, f64>>,
         family: &str,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let (y0, yf) = (pair(py, "y0", y0)?, pair(py, "yf", yf)?);
+        let (y0, yf) = (pair(py, "y0", &y0)?, pair(py, "yf", &yf)?);
         let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
         let traj = OutputFamily::new(family, y0, yf, tf, c).py_err(py)?;
         let nodes = int_arg(py, "nodes", nodes, 16, MAX_NODES as i64)? as usize;
@@ -620,8 +644,8 @@ impl PyRobot {
         Ok(d)
     }
 
-    fn zero_dynamics(&self, py: Python<'_>, y_ref: Vec<f64>) -> PyResult<PyZeroDynamics> {
-        let y_ref = pair(py, "y_ref", y_ref)?;
+    fn zero_dynamics(&self, py: Python<'_>, y_ref: Bound<'_, PyAny>) -> PyResult<PyZeroDynamics> {
+        let y_ref = pair(py, "y_ref", &y_ref)?;
         Ok(PyZeroDynamics {
             inner: ZeroDynamics::new(&self.inner, y_ref).py_err(py)?,
             params: self.inner.params.clone(),
@@ -635,8 +659,8 @@ impl PyRobot {
         &self,
         py: Python<'py>,
         zd: &PyZeroDynamics,
-        y0: Vec<f64>,
-        yf: Vec<f64>,
+        y0: Bound<'py, PyAny>,
+        yf: Bound<'py, PyAny>,
         tf: f64,
         coeffs: PyReadonlyArrayDyn<'py, f64>,
         t: PyReadonlyArrayDyn<'py, f64>,
@@ -644,7 +668,7 @@ impl PyRobot {
         derivatives: bool,
         family: &str,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let (y0, yf) = (pair(py, "y0", y0)?, pair(py, "yf", yf)?);
+        let (y0, yf) = (pair(py, "y0", &y0)?, pair(py, "yf", &yf)?);
         let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
         let t = array(py, "t", &t, &[-1])?;
         let torque = TorqueModel::parse(torque).py_err(py)?;
@@ -885,8 +909,8 @@ impl PyZeroDynamics {
 #[pyo3(signature = (y0, yf, tf, coeffs, t, family="harmonic"))]
 fn trajectory_samples<'py>(
     py: Python<'py>,
-    y0: Vec<f64>,
-    yf: Vec<f64>,
+    y0: Bound<'py, PyAny>,
+    yf: Bound<'py, PyAny>,
     tf: f64,
     coeffs: PyReadonlyArrayDyn<'py, f64>,
     t: PyReadonlyArrayDyn<'py, f64>,
@@ -896,7 +920,7 @@ fn trajectory_samples<'py>(
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray2<f64>>,
 )> {
-    let (y0, yf) = (pair(py, "y0", y0)?, pair(py, "yf", yf)?);
+    let (y0, yf) = (pair(py, "y0", &y0)?, pair(py, "yf", &yf)?);
     let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
     let t = array(py, "t", &t, &[-1])?;
     let traj = OutputFamily::new(family, y0, yf, tf, c).py_err(py)?;

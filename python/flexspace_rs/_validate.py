@@ -29,7 +29,7 @@ def as_array(name: str, x: Any, shape: tuple[int | None, ...]) -> np.ndarray:
         )
     a = np.ascontiguousarray(raw, dtype=np.float64)
     if a.ndim != len(shape) or any(s is not None and g != s for g, s in zip(a.shape, shape)):
-        raise InvalidParameterError(f"{name} must have shape {_fmt(shape)}, got {a.shape}")
+        raise InvalidParameterError(f"{name} must have shape {_fmt(shape)}, got {raw.shape}")
     if not np.all(np.isfinite(a)):
         bad = np.argwhere(~np.isfinite(a))[0]
         raise InvalidParameterError(f"{name} must be finite, got {a[tuple(bad)]} at index {tuple(int(i) for i in bad)}")

@@ -208,6 +208,8 @@ def stable_inverse(
         raise InvalidParameterError(f"trajectory must be a flexspace_rs.Trajectory, got {type(trajectory).__name__}")
     torque = as_choice("torque", torque, ("nonlinear", "linear"))
     method = as_choice("method", method, ("linear", "nonlinear"))
+    if not isinstance(derivatives, (bool, np.bool_)):
+        raise InvalidParameterError(f"derivatives must be True or False, got {derivatives!r}"[:120])
     if zero_dynamics is None:
         zero_dynamics = ZeroDynamics(robot, reference_output(trajectory, linearize_at))
     elif not isinstance(zero_dynamics, ZeroDynamics):

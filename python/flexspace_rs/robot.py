@@ -9,7 +9,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import _core
-from ._validate import as_array, as_choice, as_float, as_pair
+from ._validate import as_array, as_choice, as_float, as_int, as_pair
 from .errors import InvalidParameterError
 from .params import RobotParams
 
@@ -272,6 +272,7 @@ class Robot:
         max_step: float = np.inf,
         step: float | None = None,
         linearize_at: Any | None = None,
+        max_steps: int = 1_000_000,
     ) -> Simulation:
         """Integrate the robot from (psi0, dpsi0) at t[0], sampled at the times t.
 
@@ -282,6 +283,8 @@ class Robot:
             method: "rk45" (adaptive Dormand-Prince 5(4), dense output) or
                 "rk4" (fixed step ``step``, default the smallest spacing of t).
             rtol, atol, max_step: error control of "rk45".
+            max_steps: most steps "rk45" may attempt before it gives up with an
+                IntegrationError (the time reached is in the message).
             linearize_at: None for the nonlinear equations (1), or a psi_ref
                 (n_dof,) to integrate M(psi_ref) psi'' + C psi' + K psi = B u.
         """
@@ -305,6 +308,7 @@ class Robot:
                 raise InvalidParameterError("step is for method='rk4'; use max_step to limit rk45's steps")
             h = _max_step(max_step)
         ref = None if linearize_at is None else self._state("linearize_at", linearize_at)
+        max_steps = as_int("max_steps", max_steps, 1, 1_000_000_000)
         parts = [] if controller is None else controller._parts()
-        d = self._core.simulate(t, psi0, dpsi0, parts, method, rtol, atol, h, ref)
+        d = self._core.simulate(t, psi0, dpsi0, parts, method, rtol, atol, h, ref, max_steps)
         return Simulation(**d)
