@@ -24,7 +24,7 @@ import numpy as np
 from ._validate import as_float, as_pair
 from .errors import InvalidParameterError
 from .inversion import StableInverse
-from .planning.grid import DEFAULT_SPACING, constraint_grid, subdivide
+from .planning.grid import DEFAULT_SPACING, dense_grid, subdivide
 from .planning.provider import inverse_provider, model_of
 from .planning.result import Plan
 from .robot import FeedforwardTorque, JointPD, Simulation
@@ -61,8 +61,7 @@ def _violations(peaks: dict[str, np.ndarray], scenario: Scenario) -> list[str]:
 
 
 def _fine_times(scenario: Scenario, tf: float, spacing: float) -> np.ndarray:
-    prov = inverse_provider(scenario, tf)
-    return subdivide(constraint_grid(prov.horizon, tf, spacing), 4)
+    return subdivide(dense_grid(inverse_provider(scenario, tf), spacing), 4)
 
 
 def _peaks_dict(p: dict[str, np.ndarray]) -> dict[str, list[float]]:
@@ -268,7 +267,7 @@ def nonlinear_check(plan: Plan, kp: Any = 0.0, kd: Any = 0.0, spacing: float = D
 
     t = _fine_times(sc, plan.tf, spacing)
     ref = stable_inverse(robot, plan.trajectory, t=t, torque=sc.torque, zero_dynamics=zd)
-    ctrl = FeedforwardTorque(ref.t, ref.u)
+    ctrl = FeedforwardTorque(ref.t, ref.u, interpolation="cubic", breaks=(0.0, plan.tf))
     if kp[0] > 0 or kp[1] > 0 or kd[0] > 0 or kd[1] > 0:
         ctrl = ctrl + JointPD(kp, kd, ref.t, ref.theta, ref.dpsi[:, 3:5])
     sim = robot.simulate(ref.t, ref.psi[0], ref.dpsi[0], controller=ctrl, rtol=rtol)

@@ -187,6 +187,21 @@ def test_constraint_grid_and_its_refinement():
     np.testing.assert_array_equal(f[::4], g)
 
 
+def test_long_slow_tails_are_sampled_by_their_modes():
+    from flexspace_rs.planning.grid import tail_offsets
+
+    # A fast mode (dies after ~70 s) and a slow one (alive for the whole 5000 s tail).
+    modes = np.array([-0.2 + 14j, -0.2 - 14j, -0.0025 + 1.0j, -0.0025 - 1.0j])
+    tau = tail_offsets(5000.0, 0.01, modes)
+    h = np.diff(tau)
+    assert tau[0] == 0.0 and tau[-1] == pytest.approx(5000.0)
+    assert h[tau[:-1] < 60].max() <= 2 * np.pi / (20 * 14) + 1e-12  # 20 samples per fast period
+    assert h[tau[:-1] > 100].max() <= 2 * np.pi / 20 + 1e-12  # 20 per slow period
+    assert tau.size < 30_000  # not 500,000 at the finest spacing
+    # A short fast tail (the paper's) stays at the finest spacing near its start.
+    assert np.diff(tail_offsets(1.5, 0.01, np.array([-33.6, -12.2 + 7.4j, -12.2 - 7.4j])))[:40].max() <= 0.01 + 1e-12
+
+
 def test_peaks_are_refined_between_samples():
     t = np.linspace(0, 10, 101)
     w, t_true = 1.3, np.array([2.0, 2.0 + np.pi / 1.3])  # |cos| maxima near samples, not on them

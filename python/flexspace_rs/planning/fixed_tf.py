@@ -15,7 +15,7 @@ import numpy as np
 
 from ..scenario import GROUPS
 from .components import Components
-from .grid import constraint_grid, local_peaks, refine_peaks
+from .grid import dense_grid, local_peaks, refine_peaks
 from .provider import LinearizedInverse
 
 
@@ -102,7 +102,7 @@ class FixedTf:
         self.provider = provider
         self.comps = components
         self.tf = provider.tf
-        self.grid = constraint_grid(provider.horizon, provider.tf, spacing)
+        self.grid = dense_grid(provider, spacing)
         self.p = 2 * provider.n_harmonics
         self.affine_groups = tuple(g for g in GROUPS if g in provider.affine_groups)
         self.other_groups = tuple(g for g in GROUPS if g not in provider.affine_groups)

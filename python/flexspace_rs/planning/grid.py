@@ -20,31 +20,87 @@ DEFAULT_SPACING = 0.01
 MAX_MIDDLE_INTERVALS = 3000
 
 
+#: Samples per period of the fastest tail mode still alive (the floor is ``spacing``).
+SAMPLES_PER_PERIOD = 20
+#: A tail mode is dead once decayed by this factor (ln(1e6) of its e-foldings).
+TAIL_E_FOLDINGS = math.log(1e6)
+
+
 def _segment(a: float, b: float, h: float, min_intervals: int = 4) -> np.ndarray:
+    if not b > a:
+        return np.array([a])
     n = max(min_intervals, math.ceil((b - a) / h - 1e-9))
     return np.linspace(a, b, n + 1)
 
 
-def constraint_grid(horizon: tuple[float, float], tf: float, spacing: float = DEFAULT_SPACING, edge: float = 2.0) -> np.ndarray:
+def tail_offsets(length: float, spacing: float, modes: np.ndarray | None) -> np.ndarray:
+    """Offsets 0 .. length [s] into a pre- or post-actuation tail, graded by its modes.
+
+    A tail is a free response of the linear zero dynamics, a sum of modes
+    e^(lambda tau). Mode k needs samples every 2 pi / (SAMPLES_PER_PERIOD |Im lambda_k|)
+    (or 1 / (4 |Re lambda_k|) if real) until it has decayed by 1e-6, at
+    tau = TAIL_E_FOLDINGS / |Re lambda_k|; never finer than ``spacing``. Short,
+    fast tails (the paper's: about 1.5 s) are sampled at ``spacing`` throughout;
+    long, slowly decaying ones get coarser as their fast modes die out.
+
+    Args:
+        modes: (k,) complex eigenvalues driving the tail (None: uniform ``spacing``).
+    """
+    if length <= 0:
+        return np.array([0.0])
+    if modes is None or np.size(modes) == 0:
+        return _segment(0.0, length, spacing)
+    lam = np.asarray(modes, dtype=complex)
+    rate = np.maximum(np.abs(lam.real), 1e-300)
+    alive_until = np.minimum(TAIL_E_FOLDINGS / rate, length)
+    freq = np.abs(lam.imag)
+    oscillates = freq > 1e-12 * np.abs(lam)
+    need = 1.0 / (4 * rate)
+    need[oscillates] = 2 * math.pi / (SAMPLES_PER_PERIOD * freq[oscillates])
+    cuts = np.unique(np.concatenate([[0.0, length], alive_until]))
+    parts = [np.array([0.0])]
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        alive = alive_until > a
+        h = max(spacing, float(need[alive].min())) if np.any(alive) else max(spacing, (b - a) / 8)
+        parts.append(_segment(a, b, h, min_intervals=1)[1:])
+    return np.concatenate(parts)
+
+
+def constraint_grid(
+    horizon: tuple[float, float],
+    tf: float,
+    spacing: float = DEFAULT_SPACING,
+    edge: float = 2.0,
+    tail_modes: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
     """The dense grid over the whole horizon [s], with 0 and tf among its samples.
 
     Args:
         horizon: (t_start, t_end) [s], t_start <= 0 < tf <= t_end.
         tf: maneuver time [s].
-        spacing: sample spacing [s] in the tails and within ``edge`` of 0 and tf.
+        spacing: sample spacing [s] within ``edge`` of 0 and tf, and the finest anywhere.
         edge: [s] width near 0 and tf kept at ``spacing`` (the fast tail modes act there).
+        tail_modes: (pre, post) eigenvalues driving each tail (see :func:`tail_offsets`);
+            None samples the tails at ``spacing``.
     """
     t0, t1 = horizon
     e = min(edge, tf / 3)
     h_mid = max(spacing, (tf - 2 * e) / MAX_MIDDLE_INTERVALS)
+    pre_modes, post_modes = tail_modes if tail_modes is not None else (None, None)
     parts = [
-        _segment(t0, 0.0, spacing),
+        (-tail_offsets(-t0, spacing, pre_modes))[::-1],
         _segment(0.0, e, spacing),
         _segment(e, tf - e, h_mid),
         _segment(tf - e, tf, spacing),
-        _segment(tf, t1, spacing),
+        tf + tail_offsets(t1 - tf, spacing, post_modes),
     ]
+    parts[0][-1] = 0.0  # not -0.0
     return np.concatenate([parts[0]] + [p[1:] for p in parts[1:]])
+
+
+def dense_grid(provider, spacing: float = DEFAULT_SPACING) -> np.ndarray:
+    """The constraint grid of a provider at its tf (its horizon and, if it has them, its tail modes)."""
+    return constraint_grid(provider.horizon, provider.tf, spacing, tail_modes=getattr(provider, "tail_modes", None))
 
 
 def subdivide(t: np.ndarray, factor: int = 4) -> np.ndarray:

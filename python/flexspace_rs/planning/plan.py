@@ -16,7 +16,7 @@ from ..errors import InfeasibleError, InvalidParameterError
 from ..scenario import GROUPS, Scenario
 from .components import Components
 from .fixed_tf import FixedTf
-from .grid import DEFAULT_SPACING, constraint_grid, subdivide
+from .grid import DEFAULT_SPACING, dense_grid, subdivide
 from .provider import inverse_provider, model_of
 from .result import BOUND_TOL, ActiveConstraint, Plan, TfEvaluation, Verification
 from .scp import LoopOptions, LoopResult, energy, minimize_energy, minimize_peak
@@ -104,7 +104,7 @@ def energy_cost(scenario: Scenario, tf: float, coeffs: np.ndarray, spacing: floa
     """J_e (4) [s] of a trajectory with the scenario's weights, by the trapezoid
     rule on the planner's dense grid over the whole horizon."""
     prov = inverse_provider(scenario, tf, inverse)
-    grid = constraint_grid(prov.horizon, tf, spacing)
+    grid = dense_grid(prov, spacing)
     s = prov.signals(np.ravel(coeffs), grid, groups=("q", "u"))
     w = np.zeros(grid.size)
     d = np.diff(grid)
@@ -115,7 +115,7 @@ def energy_cost(scenario: Scenario, tf: float, coeffs: np.ndarray, spacing: floa
 
 def _verify(scenario: Scenario, comps: Components, tf: float, c: np.ndarray, spacing: float, inverse: str):
     prov = inverse_provider(scenario, tf, inverse)
-    grid = constraint_grid(prov.horizon, tf, spacing)
+    grid = dense_grid(prov, spacing)
     inv = prov.inverse(c, grid)
     fine = prov.signals(c, subdivide(grid, 4))
     eps = scenario.bounds()

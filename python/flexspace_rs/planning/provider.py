@@ -66,6 +66,8 @@ class LinearizedInverse:
         tf: maneuver time [s].
         horizon: (t_start, t_end) [s]: -t_pre and tf + t_post, where the pre-
             and post-actuation tails have decayed to 1e-6 of their peak.
+        tail_modes: (unstable, stable) eigenvalues of A (8): the modes of the
+            pre-actuation tail (t < 0) and of the post-actuation tail (t > tf).
         n_harmonics: n of (5); coefficient arrays are (n, 2), flattened 2 n.
         affine_groups: the groups that are exactly affine in c at this tf.
     """
@@ -79,6 +81,8 @@ class LinearizedInverse:
         self.robot = self._m.robot
         self.zero_dynamics = self._m.zero_dynamics
         self.horizon = (-self._m.t_pre, self.tf + self._m.t_post)
+        ev = self.zero_dynamics.eigenvalues
+        self.tail_modes = (ev[ev.real > 0], ev[ev.real < 0])
         self.n_harmonics = scenario.n_harmonics
 
     def trajectory(self, c: np.ndarray) -> Trajectory:
