@@ -1,6 +1,7 @@
 """The ``flexspace`` command: argument parsing, progress, exit codes. No numerics here.
 
-Exit codes: 0 a plan was made; 2 the scenario is infeasible or the input is
+Exit codes: 0 a plan was made; 2 the scenario is infeasible, has zero
+dynamics that stable inversion cannot handle (not hyperbolic), or the input is
 bad (the message says which bound or which key, and why); 1 an unexpected
 internal error (``--debug`` shows its traceback).
 """
@@ -143,12 +144,15 @@ def _cmd_plan(args) -> int:  # noqa: ANN001
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``flexspace`` (and ``python -m flexspace_rs``)."""
     args = _parser().parse_args(argv)
-    from .errors import FlexspaceError, InfeasibleError, InvalidParameterError
+    from .errors import FlexspaceError, InfeasibleError, InvalidParameterError, NotHyperbolicError
 
     try:
         return _cmd_plan(args) if args.command == "plan" else _cmd_scenario(args)
     except InfeasibleError as e:
         print(f"flexspace: infeasible scenario: {e}", file=sys.stderr)
+        return EXIT_BAD
+    except NotHyperbolicError as e:
+        print(f"flexspace: this scenario cannot be planned by stable inversion: {e}", file=sys.stderr)
         return EXIT_BAD
     except InvalidParameterError as e:
         print(f"flexspace: bad input: {e}", file=sys.stderr)

@@ -140,14 +140,25 @@ def _save(fig, path: str) -> None:
             os.unlink(tmp)
 
 
+def _view(tf: float, horizon: tuple[float, float]) -> tuple[float, float]:
+    """The time window plotted: the whole horizon, unless a tail is longer than
+    max(2 s, tf / 4) (slowly decaying tails would squash the maneuver)."""
+    tail = max(2.0, tf / 4)
+    return max(horizon[0], -tail), min(horizon[1], tf + tail)
+
+
 def _phases(ax, tf: float, horizon: tuple[float, float], label: bool = False) -> None:
-    """Shade pre-actuation [t_start, 0] and post-actuation [tf, t_end]."""
-    ax.axvspan(horizon[0], 0.0, color="0.88", zorder=0, lw=0)
+    """Shade pre-actuation [t_start, 0] and post-actuation [tf, t_end]; show the view window."""
+    lo, hi = _view(tf, horizon)
+    if horizon[0] < 0:
+        ax.axvspan(horizon[0], 0.0, color="0.88", zorder=0, lw=0)
     ax.axvspan(tf, horizon[1], color="0.88", zorder=0, lw=0)
-    ax.set_xlim(horizon[0], horizon[1])
+    ax.set_xlim(lo, hi)
     if label:
-        ax.text(horizon[0] + 0.05, 1.01, "pre-actuation", transform=ax.get_xaxis_transform(), fontsize=7, va="bottom")
-        ax.text(tf + 0.05, 1.01, "post-actuation", transform=ax.get_xaxis_transform(), fontsize=7, va="bottom")
+        if horizon[0] < 0:
+            ax.text(lo + 0.05, 1.01, "pre-actuation", transform=ax.get_xaxis_transform(), fontsize=7, va="bottom")
+        more = f" (to t = {horizon[1]:.0f} s)" if hi < horizon[1] else ""
+        ax.text(tf + 0.05, 1.01, "post-actuation" + more, transform=ax.get_xaxis_transform(), fontsize=7, va="bottom")
 
 
 def _bounds(ax, eps: float, scale: float = 1.0) -> None:

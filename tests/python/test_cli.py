@@ -66,6 +66,16 @@ def test_infeasible_scenario_exits_2_and_names_the_bound(tmp_path, capsys):
     assert "Traceback" not in err
 
 
+def test_non_hyperbolic_zero_dynamics_exit_2(tmp_path, capsys):
+    import flexspace_rs as fs
+
+    scen = tmp_path / "tangent.toml"
+    Scenario.paper(robot=fs.RobotParams(root_convention="tangent", zeta=0.0)).save(scen)
+    assert main(["plan", str(scen), "--out", str(tmp_path / "o"), "--no-figures"]) == EXIT_BAD
+    err = capsys.readouterr().err
+    assert "cannot be planned by stable inversion" in err and "not hyperbolic" in err
+
+
 @pytest.mark.parametrize(
     "argv, words",
     [
