@@ -61,33 +61,31 @@ def summary_text(st: Study) -> str:
              f"{v.fine_points} (4x finer): {'passed' if v.passed else 'FAILED'}")
     L.append(f"  planned in {p.wall_time:.3f} s ({len(p.history)} tf evaluations)")
     L.append("")
-    L.append("Bounds, peak / bound (> 1 breaks it)      planned   cycloid   nonlinear")
+    L.append(f"{'Bounds, peak / bound (! breaks it)':<40s}{'planned':>10s}{'cycloid':>11s}{'nonlinear':>11s}")
     kpd = st.check.kp
     nl_note = "u* fed forward" if max(kpd) == 0 and max(st.check.kd) == 0 else f"u* + PD kp={kpd[0]:g} kd={st.check.kd[0]:g}"
     L.append(f"  (cycloid at the same tf; nonlinear: {nl_note}, model (1))")
     for k in range(comps.size):
         g, i = comps.groups[k], int(comps.index[k])
         vals = (p.peaks[g][i], st.cycloid.peaks[g][i], st.check.simulated[g][i])
-        cells = "".join(f"  {x:8.4f}{'!' if x > 1 else ' '}" for x in vals)
-        L.append(f"  {comps.names[k]:<5s} eps = {comps.eps[k]:<8.4g} {_unit(g, i):<6s}{cells}")
+        cells = "".join(f"{x:10.4f}{'!' if x > 1 else ' '}" for x in vals)
+        L.append(f"  {comps.names[k]:<5s} eps = {comps.eps[k]:<8.4g} {_unit(g, i):<17s}{cells}")
     L.append(f"  cycloid breaks: {', '.join(st.cycloid.violated) if st.cycloid.violated else 'nothing'}")
     L.append(f"  nonlinear check: max |q - q*| = {st.check.q_deviation:.3f} eps_q, tip error "
              f"{st.check.tip_error[0] * DEG:.3f} / {st.check.tip_error[1] * DEG:.3f} deg; bounds "
              f"{'hold' if st.check.holds else 'do NOT all hold'} on the nonlinear response")
     L.append("")
     t2 = st.table2
-    L.append(f"Table 2 (cycloid; L2 norms sqrt(int |x|^2 dt) up to t = tf + t_post)")
-    L.append("                          tf [s]   ||q||_2 [1e-3]   ||u||_2")
-    rows = [(t2, "")]
-    if st.table2_paper_tf is not None:
-        rows.append((st.table2_paper_tf, ""))
-    for t, _ in rows:
-        L.append(f"  stable inversion        {t.tf:7.3f}   {t.si_q * 1e3:10.2f}     {t.si_u:8.3f}")
-        L.append(f"  PD kp={t.kp[0]:g} kd={t.kd[0]:g}       {t.tf:7.3f}   {t.pd_q * 1e3:10.2f}     {t.pd_u:8.3f}"
-                 f"   (tip error {t.pd_tip_error[0] * DEG:.2f} / {t.pd_tip_error[1] * DEG:.2f} deg)")
+    L.append("Table 2 (cycloid; L2 norms sqrt(int |x|^2 dt) up to t = tf + t_post)")
+    L.append(f"  {'':<26s}{'tf [s]':>8s}{'||q||_2 [1e-3]':>17s}{'||u||_2':>10s}")
+    row = lambda name, tf, q, u, extra="": L.append(f"  {name:<26s}{tf:8.3f}{q * 1e3:17.2f}{u:10.3f}{extra}")  # noqa: E731
+    for t in [t2] + ([st.table2_paper_tf] if st.table2_paper_tf is not None else []):
+        row("stable inversion", t.tf, t.si_q, t.si_u)
+        row(f"PD kp={t.kp[0]:g} kd={t.kd[0]:g}", t.tf, t.pd_q, t.pd_u,
+            f"   (tip error {t.pd_tip_error[0] * DEG:.2f} / {t.pd_tip_error[1] * DEG:.2f} deg)")
     si, pd = PAPER_TABLE2["stable_inversion"], PAPER_TABLE2["pd"]
-    L.append(f"  paper, stable inversion {PAPER_TF:7.3f}   {si[0] * 1e3:10.2f}     {si[1]:8.3f}")
-    L.append(f"  paper, PD               {PAPER_TF:7.3f}   {pd[0] * 1e3:10.2f}     {pd[1]:8.3f}")
+    row("paper: stable inversion", PAPER_TF, si[0], si[1])
+    row("paper: PD", PAPER_TF, pd[0], pd[1])
     L.append(f"  stable inversion below PD in both norms: {'yes' if t2.si_below_pd else 'NO'}")
     return "\n".join(L) + "\n"
 
