@@ -25,7 +25,7 @@ from ..trajectory import Trajectory
 from ..errors import InvalidParameterError
 
 #: The inverses a provider can be built on.
-INVERSES = ("linear",)
+INVERSES = ("linear", "nonlinear")
 
 
 @dataclass(frozen=True)
@@ -116,19 +116,24 @@ class LinearizedInverse:
         )
 
 
-def inverse_provider(scenario: Scenario, tf: float, inverse: str = "linear") -> LinearizedInverse:
+def inverse_provider(scenario: Scenario, tf: float, inverse: str = "linear"):
     """The stable inverse of ``scenario`` at final time tf [s], as the planner uses it.
 
     Args:
         inverse: "linear", the paper's closed-form inverse of the zero dynamics
-            linearized at ``scenario.linearize_at``; the name is reserved for
-            other inverses behind the same interface.
+            linearized at ``scenario.linearize_at``, or "nonlinear", the exact
+            bounded solution of the nonlinear zero dynamics
+            (:class:`~flexspace_rs.planning.nonlinear_provider.NonlinearInverse`).
     """
     if inverse not in INVERSES:
         raise InvalidParameterError(
             f"inverse must be one of {', '.join(repr(i) for i in INVERSES)} (the closed-form stable inverse of the "
-            f"linearized zero dynamics), got {inverse!r}"
+            f"linearized zero dynamics, or the exact inverse of the nonlinear ones), got {inverse!r}"
         )
+    if inverse == "nonlinear":
+        from .nonlinear_provider import NonlinearInverse
+
+        return NonlinearInverse(scenario, tf)
     return LinearizedInverse(scenario, tf)
 
 

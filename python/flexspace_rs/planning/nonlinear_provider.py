@@ -1,0 +1,183 @@
+"""The nonlinear stable inverse behind the planner's narrow interface.
+
+Same calls as :class:`~flexspace_rs.planning.provider.LinearizedInverse`, but
+the signals are those of the exact bounded solution of the nonlinear zero
+dynamics (``stable_inverse(..., method="nonlinear")``), so that a plan's bounds
+hold on the nonlinear robot itself. Nothing is affine in the coefficients any
+more: every group is re-evaluated, and the derivatives with respect to the
+coefficients are forward differences along the directions that keep each
+column sum at 1, every perturbed solve warm-started from the base solution.
+
+Each solve lives on its own uniform grid (0 and tf on nodes); values at other
+times come from piecewise cubic Hermite interpolation (q with q', v with v',
+v' with v'') and cubic splines for u, never across the kinks at 0 and tf, so
+the interpolation is fourth-order accurate like the solve itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Iterable
+
+import numpy as np
+from scipy.interpolate import CubicHermiteSpline, CubicSpline
+
+from ..inversion import StableInverse, stable_inverse
+from ..scenario import GROUPS, Scenario
+from ..trajectory import Trajectory
+from .provider import Signals, model_of
+
+#: Step of the forward differences in the coefficients, and the tolerance of
+#: their solves: the truncation error is ~1e-4 relative and the solve noise
+#: 1e-9 / 1e-4 = 1e-5 relative, ample for the convex subproblems (whose
+#: iterates are accepted on exact values), and a warm-started solve at 1e-9
+#: takes a few iterations only.
+FD_STEP = 1e-4
+FD_TOL = 1e-9
+#: The derivative solves of a coefficient set are reused for any other set
+#: within this distance (max norm): the sequential convex loop's late steps are
+#: short, its values are always exact, and the trust region absorbs the
+#: tiny Jacobian error, so this saves most derivative solves near convergence.
+JACOBIAN_REUSE = 5e-3
+
+
+def constraint_free_directions(n: int) -> np.ndarray:
+    """(2 n, 2 (n - 1)) orthonormal directions in c.ravel() that keep both column sums."""
+    basis = []
+    for k in range(2):
+        # Differences e_i - e_{i+1} within column k, then orthonormalized.
+        for i in range(n - 1):
+            d = np.zeros((n, 2))
+            d[i, k], d[i + 1, k] = 1.0, -1.0
+            basis.append(d.ravel())
+    if not basis:
+        return np.zeros((2 * n, 0))
+    q, _ = np.linalg.qr(np.array(basis).T)
+    return q
+
+
+class _Pieces:
+    """Interpolation of one solve's signals that never crosses 0 or tf."""
+
+    def __init__(self, inv: StableInverse) -> None:
+        t, tf = inv.t, inv.trajectory.tf
+        k0 = int(np.argmin(np.abs(t)))
+        kf = int(np.argmin(np.abs(t - tf)))
+        self.cuts = [(0, k0), (k0, kf), (kf, t.size - 1)]
+        self.t, self.tf = t, tf
+        self.inv = inv
+        self._fits: dict[str, list] = {}
+
+    def _fit(self, name: str):
+        if name not in self._fits:
+            inv = self.inv
+            pairs = {
+                "q": ("q", "dq"),
+                "dq": ("dq", "ddq"),
+                "v": ("v", "dv"),
+                "dv": ("dv", "ddv"),
+                "psi": ("psi", "dpsi"),
+                "dpsi": ("dpsi", "ddpsi"),
+            }
+            fits = []
+            for a, b in self.cuts:
+                sl = slice(a, b + 1)
+                if name in pairs:
+                    x, dx = pairs[name]
+                    fits.append(CubicHermiteSpline(self.t[sl], getattr(inv, x)[sl], getattr(inv, dx)[sl], axis=0))
+                else:
+                    fits.append(CubicSpline(self.t[sl], getattr(inv, name)[sl], axis=0))
+            self._fits[name] = fits
+        return self._fits[name]
+
+    def __call__(self, name: str, t: np.ndarray) -> np.ndarray:
+        fits = self._fit(name)
+        piece = np.where(t < 0.0, 0, np.where(t <= self.tf, 1, 2))
+        out = np.empty((t.size,) + getattr(self.inv, name).shape[1:])
+        for p in range(3):
+            m = piece == p
+            if np.any(m):
+                out[m] = fits[p](t[m])
+        return out
+
+
+class NonlinearInverse:
+    """The nonlinear stable inverse at one final time tf (see the module doc).
+
+    Attributes:
+        tf, horizon, n_harmonics: as for the linearized provider.
+        affine_groups: empty: no group is affine in c.
+        nodes: grid nodes of each nonlinear solve.
+        solves: how many nonlinear solves this provider has run.
+    """
+
+    affine_groups: frozenset = frozenset()
+
+    def __init__(self, scenario: Scenario, tf: float, nodes: int = 1201) -> None:
+        self.scenario = scenario
+        self.tf = float(tf)
+        self.robot, self.zero_dynamics = model_of(scenario)
+        t_pre, t_post = self.zero_dynamics.tail_lengths()
+        self.horizon = (-t_pre, self.tf + t_post)
+        self.n_harmonics = scenario.n_harmonics
+        self.nodes = int(nodes)
+        self.solves = 0
+        self._cache: dict[bytes, _Pieces] = {}
+        self._warm: tuple[np.ndarray, np.ndarray] | None = None
+        self._dirs = constraint_free_directions(self.n_harmonics)
+        #: (c, base solve, perturbed solves) of the last derivative evaluation.
+        self._jac_ref: tuple[np.ndarray, _Pieces, list[_Pieces], float] | None = None
+
+    def trajectory(self, c: np.ndarray) -> Trajectory:
+        return Trajectory(self.scenario.y0, self.scenario.yf, self.tf, np.reshape(c, (self.n_harmonics, 2)))
+
+    def _solve(self, c: np.ndarray, warm=None, tol: float = 1e-11) -> _Pieces:
+        c = np.ascontiguousarray(np.reshape(c, -1), dtype=float)
+        key = c.tobytes()
+        if key not in self._cache:
+            inv = stable_inverse(
+                self.robot, self.trajectory(c), method="nonlinear", nodes=self.nodes, tol=tol,
+                zero_dynamics=self.zero_dynamics, warm_start=warm if warm is not None else self._warm,
+            )
+            self.solves += 1
+            if len(self._cache) > 64:
+                self._cache.clear()
+            self._cache[key] = _Pieces(inv)
+            if warm is None:
+                self._warm = inv.warm_start()
+        return self._cache[key]
+
+    def signals(self, c: np.ndarray, t: np.ndarray, derivatives: bool = False, groups: Iterable[str] = GROUPS) -> Signals:
+        """q, u, v, v' at times t (m,) [s] for coefficients c, with forward-difference
+        derivatives along the column-sum-preserving directions when asked."""
+        groups = tuple(groups)
+        t = np.asarray(t, dtype=float)
+        c = np.reshape(np.asarray(c, dtype=float), -1)
+        base = self._solve(c)
+        values = {g: base(g, t) for g in groups}
+        jac = {}
+        if derivatives:
+            ref = self._jac_ref
+            if ref is None or np.abs(ref[0] - c).max() > JACOBIAN_REUSE:
+                warm = base.inv.warm_start()
+                h = FD_STEP * max(1.0, float(np.abs(c).max()))
+                others = [self._solve(c + h * d, warm=warm, tol=FD_TOL) for d in self._dirs.T]
+                ref = self._jac_ref = (c.copy(), base, others, h)
+            _, rbase, others, h = ref
+            for g in groups:
+                r0 = rbase(g, t)
+                cols = [(o(g, t) - r0) / h for o in others]
+                D = np.stack(cols, axis=-1) if cols else np.zeros(values[g].shape + (0,))
+                # Directional derivatives D (m, k, p) along the orthonormal
+                # directions N: the Jacobian D N^T acts right on every feasible step.
+                jac[g] = D @ self._dirs.T
+        return Signals(t=t, values=values, jacobians=jac)
+
+    def inverse(self, c: np.ndarray, t: np.ndarray) -> StableInverse:
+        """The nonlinear stable inverse of c, interpolated to times t."""
+        base = self._solve(c)
+        t = np.asarray(t, dtype=float)
+        y, dy, ddy = base.inv.trajectory.sample(t)
+        names = ("q", "dq", "ddq", "v", "dv", "ddv", "theta", "psi", "dpsi", "ddpsi", "u")
+        fields = {name: base(name, t) for name in names}
+        return replace(base.inv, t=t, y_d=y, dy_d=dy, ddy_d=ddy, horizon=self.horizon, **fields)
