@@ -18,7 +18,15 @@
 //! The invariant subspaces of A come from the matrix sign function (scaled
 //! Newton iteration, LU only), which needs no eigenvectors and no Schur
 //! reordering: `P_s = (I - sign A) / 2` projects onto the stable subspace.
+//!
+//! `J_s` and `J_u` are then diagonalized once, `J = V diag(lambda) V^-1`, with
+//! each eigenvector the null vector of `J - lambda I` (complex SVD), so that
+//! the inverse's `e^{J t}` costs one complex exponential per eigenvalue
+//! (see [`Diagonalization`]); where the decomposition does not reproduce J to
+//! `1e-12` relative it is not used and `e^{J t}` falls back to Pade.
 #![allow(non_snake_case)]
+
+use std::sync::OnceLock;
 
 use nalgebra::{Complex, DMatrix, DVector};
 
@@ -71,6 +79,157 @@ pub struct ZeroDynamics {
     /// `S_q = -M_v1^-1 M_q1`, `S_y = -M_v1^-1 M_y1`.
     pub S_q: DMatrix<f64>,
     pub S_y: DMatrix<f64>,
+    /// `J_s = V diag(lambda) V^-1` and the same for `J_u`, when well conditioned.
+    pub diag_s: Option<Diagonalization>,
+    pub diag_u: Option<Diagonalization>,
+    /// `tail_lengths(TAIL_DECAY)`, computed on first use.
+    tails: OnceLock<(f64, f64)>,
+}
+
+/// Relative accuracy to which `V diag(lambda) V^-1` must reproduce J for the
+/// diagonalization to be used.
+pub const DIAGONALIZATION_TOL: f64 = 1e-12;
+
+/// `J = V diag(lambda) V^-1` for a real matrix with distinct eigenvalues.
+/// Complex eigenvalues come in conjugate pairs with conjugate eigenvectors, so
+/// every real function of J computed through it is real up to rounding.
+#[derive(Debug, Clone)]
+pub struct Diagonalization {
+    pub lambda: Vec<Complex<f64>>,
+    pub V: DMatrix<Complex<f64>>,
+    pub V_inv: DMatrix<Complex<f64>>,
+}
+
+impl Diagonalization {
+    /// Diagonalize `J` (n x n) or return None when its eigenvalues are not
+    /// distinct, or `||V diag(lambda) V^-1 - J||_F > DIAGONALIZATION_TOL ||J||_F`,
+    /// or V is too ill-conditioned (`||V||_F ||V^-1||_F > 1e6`; the paper's
+    /// `J_s`, `J_u` have about 50) for `e^{J t}` through it to keep 1e-10.
+    pub fn new(J: &DMatrix<f64>) -> Option<Self> {
+        if J.nrows() == 0 {
+            return None;
+        }
+        Self::with_eigenvalues(J, eigenvalues(J).ok()?)
+    }
+
+    /// [`Diagonalization::new`] with J's eigenvalues known (to rounding).
+    pub fn with_eigenvalues(J: &DMatrix<f64>, mut lam: Vec<Complex<f64>>) -> Option<Self> {
+        let n = J.nrows();
+        if n == 0 || lam.len() != n {
+            return None;
+        }
+        let scale = lam.iter().map(|z| z.norm()).fold(0.0, f64::max);
+        if !(scale > 0.0) {
+            return None;
+        }
+        // Exactly conjugate pairs, upper half-plane first.
+        for z in lam.iter_mut() {
+            if z.im.abs() <= 1e-12 * scale {
+                z.im = 0.0;
+            }
+        }
+        lam.sort_by(|a, b| a.re.total_cmp(&b.re).then(b.im.total_cmp(&a.im)));
+        let mut lambda = Vec::with_capacity(n);
+        let mut cols: Vec<DVector<Complex<f64>>> = Vec::with_capacity(n);
+        let Jc = J.map(|x| Complex::new(x, 0.0));
+        let mut i = 0;
+        while i < lam.len() {
+            let z = lam[i];
+            let v = null_vector(&Jc, z)?;
+            lambda.push(z);
+            cols.push(v.clone());
+            if z.im != 0.0 {
+                // Its conjugate must be next; it takes the conjugate vector.
+                let w = *lam.get(i + 1)?;
+                if (w - z.conj()).norm() > 1e-9 * scale {
+                    return None;
+                }
+                lambda.push(z.conj());
+                cols.push(v.map(|c| c.conj()));
+                i += 2;
+            } else {
+                i += 1;
+            }
+        }
+        for a in 0..n {
+            for b in a + 1..n {
+                if (lambda[a] - lambda[b]).norm() <= 1e-9 * scale {
+                    return None;
+                }
+            }
+        }
+        let V = DMatrix::from_columns(&cols);
+        let V_inv = V.clone().try_inverse()?;
+        if V.norm() * V_inv.norm() > 1e6 {
+            return None;
+        }
+        // Rayleigh refinement: the eigenvalues given may be A's, off by rounding.
+        let Jc_V = &Jc * &V;
+        for k in 0..n {
+            lambda[k] = V_inv.row(k).transpose().dot(&Jc_V.column(k));
+        }
+        for k in 1..n {
+            if lambda[k - 1].im > 0.0 && cols[k] == cols[k - 1].map(|c| c.conj()) {
+                lambda[k] = lambda[k - 1].conj();
+            }
+        }
+        for l in lambda.iter_mut() {
+            if l.im.abs() <= 1e-12 * scale {
+                l.im = 0.0;
+            }
+        }
+        let L = DMatrix::from_diagonal(&DVector::from_vec(lambda.clone()));
+        let back = (&V * L * &V_inv).map(|c| c.re);
+        if !((back - J).norm() <= DIAGONALIZATION_TOL * J.norm()) {
+            return None;
+        }
+        Some(Diagonalization { lambda, V, V_inv })
+    }
+
+    /// `e^{J t}`, real.
+    pub fn exp(&self, t: f64) -> DMatrix<f64> {
+        let n = self.lambda.len();
+        let mut out = DMatrix::zeros(n, n);
+        for (k, l) in self.lambda.iter().enumerate() {
+            let e = (l * t).exp();
+            for r in 0..n {
+                let a = self.V[(r, k)] * e;
+                for c in 0..n {
+                    out[(r, c)] += (a * self.V_inv[(k, c)]).re;
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Unit null vector of `J - z I` by inverse iteration: two solves with the
+/// shift `z (1 + 1e-10)` (so that no pivot is exactly zero) leave the other
+/// eigenvectors' share at `(1e-10 |z| / gap)^2`. The caller checks the result.
+fn null_vector(J: &DMatrix<Complex<f64>>, z: Complex<f64>) -> Option<DVector<Complex<f64>>> {
+    let n = J.nrows();
+    let mut m = J.clone();
+    let shift = z + z * 1e-10 + Complex::new(1e-300, 0.0);
+    for i in 0..n {
+        m[(i, i)] -= shift;
+    }
+    let lu = m.lu();
+    // A start with a share of every eigenvector.
+    let mut v = DVector::from_fn(n, |i, _| {
+        Complex::new(1.0 + 0.37 * i as f64, 0.11 * i as f64)
+    });
+    for _ in 0..2 {
+        v = lu.solve(&v)?;
+        let norm = v.norm();
+        if !(norm.is_finite() && norm > 0.0) {
+            return None;
+        }
+        v /= Complex::new(norm, 0.0);
+    }
+    // A fixed phase: the largest component real and positive.
+    let big = (0..n).max_by(|&a, &b| v[a].norm().total_cmp(&v[b].norm()))?;
+    let phase = v[big].conj() / v[big].norm();
+    Some(v.map(|c| c * phase))
 }
 
 fn inverse(what: &str, m: &DMatrix<f64>) -> Result<DMatrix<f64>> {
@@ -229,6 +388,15 @@ impl ZeroDynamics {
         let B_u = Bt.rows(n_s, n_u).into_owned();
         let S_q = -&Mv1_inv * &M_q1;
         let S_y = -&Mv1_inv * &M_y1;
+        // J_s and J_u have A's stable and unstable eigenvalues.
+        let diag_s = Diagonalization::with_eigenvalues(
+            &J_s,
+            eig.iter().copied().filter(|z| z.re < 0.0).collect(),
+        );
+        let diag_u = Diagonalization::with_eigenvalues(
+            &J_u,
+            eig.iter().copied().filter(|z| z.re > 0.0).collect(),
+        );
         debug_assert_eq!(TH0, 2);
         Ok(ZeroDynamics {
             y_ref,
@@ -257,6 +425,9 @@ impl ZeroDynamics {
             B_u,
             S_q,
             S_y,
+            diag_s,
+            diag_u,
+            tails: OnceLock::new(),
         })
     }
 
@@ -286,6 +457,14 @@ impl ZeroDynamics {
     /// `||e^{J_s t}||_2` have fallen below `decay` (and stay there): the
     /// pre- and post-actuation horizon.
     pub fn tail_lengths(&self, decay: f64) -> (f64, f64) {
+        // The planner asks for the default horizon on every evaluation.
+        if decay == crate::inversion::TAIL_DECAY {
+            return *self.tails.get_or_init(|| self.compute_tail_lengths(decay));
+        }
+        self.compute_tail_lengths(decay)
+    }
+
+    fn compute_tail_lengths(&self, decay: f64) -> (f64, f64) {
         let tail = |J: &DMatrix<f64>, sign: f64, rate: f64| -> f64 {
             if J.nrows() == 0 || !rate.is_finite() {
                 return 0.0;
@@ -309,5 +488,56 @@ impl ZeroDynamics {
     /// The station relation of Sec. 5 applied to `(q, y_d - y_d(0))`.
     pub fn station(&self, q: &DVector<f64>, dy: &DVector<f64>) -> DVector<f64> {
         &self.S_q * q + &self.S_y * dy
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::{RobotParams, RootConvention};
+
+    #[test]
+    fn diagonalizations_reproduce_the_exponentials() {
+        let deg = std::f64::consts::PI / 180.0;
+        for (zeta, conv) in [
+            (0.01, RootConvention::Chord),
+            (0.0, RootConvention::Chord),
+            (0.05, RootConvention::Tangent),
+        ] {
+            let robot = Robot::new(RobotParams {
+                zeta,
+                root_convention: conv,
+                ..Default::default()
+            })
+            .unwrap();
+            let zd = ZeroDynamics::new(&robot, [-2.5 * deg, 92.5 * deg]).unwrap();
+            // The inverse only needs the decaying directions: e^{J_s t}, e^{-J_u t}, t >= 0.
+            for (J, d, sign) in [(&zd.J_s, &zd.diag_s, 1.0), (&zd.J_u, &zd.diag_u, -1.0)] {
+                if J.nrows() == 0 {
+                    // The tangent convention is minimum-phase: no unstable part.
+                    assert!(d.is_none());
+                    continue;
+                }
+                let d = d.as_ref().expect("distinct, well-conditioned eigenvalues");
+                for t in [0.0, 0.01, 0.1, 0.4, 0.9, 2.5, 10.0].map(|t| sign * t) {
+                    let pade = (J * t).exp();
+                    let err = (d.exp(t) - &pade).norm();
+                    assert!(err < 1e-11 * (1.0 + pade.norm()), "{conv:?} t={t}: {err}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn defective_or_repeated_eigenvalues_are_refused() {
+        let jordan = DMatrix::from_row_slice(2, 2, &[-1.0, 1.0, 0.0, -1.0]);
+        assert!(Diagonalization::new(&jordan).is_none());
+        let repeated = DMatrix::from_row_slice(2, 2, &[-2.0, 0.0, 0.0, -2.0]);
+        assert!(Diagonalization::new(&repeated).is_none());
+        let nearly = DMatrix::from_row_slice(2, 2, &[-1.0, 1.0, 1e-14, -1.0]);
+        assert!(Diagonalization::new(&nearly).is_none());
+        let fine = DMatrix::from_row_slice(2, 2, &[-1.0, 2.0, -3.0, -1.5]);
+        let d = Diagonalization::new(&fine).unwrap();
+        assert!((d.exp(0.7) - (&fine * 0.7).exp()).norm() < 1e-14);
     }
 }
