@@ -5,6 +5,7 @@ times, pre- and post-actuation included (MODEL.md Sec. 7)."""
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -95,6 +96,88 @@ def _cycloid(n: int) -> np.ndarray:
     return c.ravel()
 
 
+def _initial_coeffs(scenario: Scenario, c: np.ndarray | None) -> np.ndarray:
+    n = scenario.n_harmonics
+    if c is None:
+        return _cycloid(n)
+    try:
+        a = np.array(c, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"initial_coeffs must be an ({n}, 2) array of numbers, got {c!r}") from None
+    if a.shape not in ((n, 2), (2 * n,)):
+        raise InvalidParameterError(f"initial_coeffs must have shape ({n}, 2) (n_harmonics = {n}), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise InvalidParameterError("initial_coeffs must be finite")
+    sums = a.reshape(n, 2).sum(axis=0)
+    if np.max(np.abs(sums - 1.0)) > 1e-6:
+        raise InvalidParameterError(f"initial_coeffs: each column must sum to 1 (sum_i c_ik = 1 of (5)), got sums {sums.tolist()}")
+    return a.ravel()
+
+
+def _initial_bracket(bracket: tuple[float, float], opt: PlannerOptions) -> tuple[float, float]:
+    try:
+        a, b = (as_float("initial_bracket", x) for x in bracket)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"initial_bracket must be a pair (tf_lo, tf_hi) [s], got {bracket!r}") from None
+    if not opt.tf_min <= a <= b <= opt.tf_max:
+        raise InvalidParameterError(
+            f"initial_bracket must have tf_min = {opt.tf_min:g} <= tf_lo <= tf_hi <= tf_max = {opt.tf_max:g} [s], got {bracket!r}"
+        )
+    return a, b
+
+
+def _warm_bracket(evaluate: Callable[[float, str], TfEvaluation], bracket: tuple[float, float],
+                  opt: PlannerOptions) -> tuple[float, float]:
+    """The start of a warm W = 0 search from a guessed bracket (a, b).
+
+    Evaluates b, then aims each next tf just past the root of r(tf) = 1 that
+    the scaling r ~ tf^-2 predicts from the last evaluation (the scaling the
+    cold search brackets with; two such steps land within ~1e-3 s), on the
+    side not yet known, until [infeasible, feasible] is narrower than tf_tol:
+    at most 8 evaluations (3 or 4 from a neighbour's bracket). Where r does not change with tf (the peak is a
+    bound that tf cannot move, e.g. the station's final angle), it halves or
+    doubles tf instead. Returns (tf_guess, tf_min) for
+    :func:`smallest_feasible_tf`, which stops at once when the bracket is
+    found and otherwise goes on as from a cold guess.
+    """
+    a, b = bracket
+    h = 0.45 * opt.tf_tol
+    seen = [evaluate(b, "warm")]
+
+    def ends():
+        hi = min((e for e in seen if e.feasible), key=lambda e: e.tf, default=None)
+        lo = max((e for e in seen if not e.feasible and (hi is None or e.tf < hi.tf)), key=lambda e: e.tf, default=None)
+        return hi, lo
+
+    for _ in range(7):
+        hi, lo = ends()
+        if hi is not None and lo is not None and hi.tf - lo.tf <= opt.tf_tol:
+            break
+        last, prev = seen[-1], seen[-2] if len(seen) > 1 else None
+        factor = math.sqrt(max(last.r, 1e-12))
+        if prev is not None and prev.tf != last.tf and abs(math.log(last.r / prev.r)) < 0.25 * abs(math.log(last.tf / prev.tf)):
+            factor = 0.5 if last.feasible else 2.0  # r does not move with tf: a bound tf cannot change is the peak
+        p = last.tf * min(2.0, max(0.5, factor))
+        if len(seen) == 1 and last.feasible and a < b and p >= a:
+            x = a  # the guessed bracket still holds the predicted root
+        elif hi is None:
+            x = p + h
+        elif lo is None:
+            x = p - h
+        else:
+            x = p + h if p - lo.tf < hi.tf - p else p - h
+            if not lo.tf < x < hi.tf:
+                x = 0.5 * (lo.tf + hi.tf)
+        x = min(opt.tf_max, max(opt.tf_min, x))
+        if any(e.tf == x for e in seen):
+            break
+        seen.append(evaluate(x, "warm"))
+    hi, lo = ends()
+    if hi is None:
+        return max(e.tf for e in seen), opt.tf_min
+    return hi.tf, lo.tf if lo is not None else opt.tf_min
+
+
 def _active(comps: Components, ratios: np.ndarray, times: np.ndarray) -> ActiveConstraint:
     k = int(np.argmax(ratios))
     return ActiveConstraint(comps.groups[k], int(comps.index[k]), comps.names[k], comps.label(k), float(ratios[k]), float(times[k]))
@@ -131,6 +214,8 @@ def plan(
     options: PlannerOptions | None = None,
     progress: Progress | None = None,
     inverse: str = "linear",
+    initial_coeffs: np.ndarray | None = None,
+    initial_bracket: tuple[float, float] | None = None,
 ) -> Plan:
     """Plan the fastest (W = 0) or cheapest (W > 0: min tf + J_e) maneuver of a scenario.
 
@@ -140,6 +225,15 @@ def plan(
         progress: called with every :class:`TfEvaluation` as the search runs.
         inverse: "linear" (the closed-form inverse of the linearized zero
             dynamics, the only one today).
+        initial_coeffs: (n, 2) coefficients of (5) to start the first
+            fixed-tf loop from instead of the cycloid (a warm start, e.g. a
+            neighbouring scenario's ``Plan.coeffs``; same n_harmonics).
+        initial_bracket: (tf_lo, tf_hi) [s], a guess of the W = 0 search's
+            final bracket [infeasible, feasible], e.g. a neighbouring
+            scenario's ``Plan.tf_bracket``: the search starts at tf_hi and
+            aims at tf* by the scaling r ~ tf^-2 (see :func:`_warm_bracket`)
+            instead of bracketing from ``options.tf_guess``. The answer is the
+            same to ``options.tf_tol``; only the number of evaluations differs.
 
     Returns:
         a :class:`Plan`.
@@ -156,6 +250,8 @@ def plan(
     if not isinstance(opt, PlannerOptions):
         raise InvalidParameterError(f"options must be a PlannerOptions, got {type(opt).__name__}")
     inverse_provider(scenario, 1.0, inverse)  # validates ``inverse`` early
+    c_start = _initial_coeffs(scenario, initial_coeffs)
+    bracket0 = None if initial_bracket is None else _initial_bracket(initial_bracket, opt)
     comps = Components.of(scenario)
     check_station_floor(scenario, comps)
     results: dict[float, tuple[TfEvaluation, LoopResult]] = {}
@@ -163,7 +259,7 @@ def plan(
 
     def warm_start(tf: float, want_feasible: bool) -> np.ndarray:
         cands = [(abs(t - tf), r.c) for t, (e, r) in results.items() if e.feasible or not want_feasible]
-        return min(cands, key=lambda x: x[0])[1] if cands else _cycloid(scenario.n_harmonics)
+        return min(cands, key=lambda x: x[0])[1] if cands else c_start
 
     def record(tf: float, phase: str, res: LoopResult) -> TfEvaluation:
         J = res.J_e if res.J_e is not None else 0.0
@@ -183,8 +279,12 @@ def plan(
         prob = FixedTf(inverse_provider(scenario, tf, inverse), comps, opt.spacing, c0)
         return record(tf, phase, minimize_peak(prob, c0, opt.loop))
 
+    def fastest_once(tf: float, phase: str) -> TfEvaluation:
+        return results[tf][0] if tf in results else fastest(tf, phase)
+
+    tf_guess, tf_floor = (opt.tf_guess, opt.tf_min) if bracket0 is None else _warm_bracket(fastest_once, bracket0, opt)
     hi, lo, status = smallest_feasible_tf(
-        fastest, opt.tf_guess, opt.tf_tol, opt.tf_max, opt.tf_min, opt.search, opt.max_evaluations
+        fastest_once, tf_guess, opt.tf_tol, opt.tf_max, tf_floor, opt.search, opt.max_evaluations
     )
     if hi is None:
         res = results[lo.tf][1]
