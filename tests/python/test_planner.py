@@ -142,7 +142,7 @@ def test_bad_arguments(paper):
     with pytest.raises(fs.InvalidParameterError, match="scenario must be a flexspace_rs.Scenario"):
         fs.plan("paper")
     with pytest.raises(fs.InvalidParameterError, match="inverse must be one of 'linear'"):
-        fs.plan(paper, inverse="nonlinear")
+        fs.plan(paper, inverse="quadratic")
     with pytest.raises(fs.InvalidParameterError, match="options must be a PlannerOptions"):
         fs.plan(paper, options={"tf_tol": 1e-3})
     with pytest.raises(fs.InvalidParameterError, match="tf_min must be < tf_max"):

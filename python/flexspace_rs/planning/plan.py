@@ -224,7 +224,8 @@ def plan(
         options: :class:`PlannerOptions` (grid, tolerances, search method).
         progress: called with every :class:`TfEvaluation` as the search runs.
         inverse: "linear" (the closed-form inverse of the linearized zero
-            dynamics, the only one today).
+            dynamics, the paper's) or "nonlinear" (the exact inverse of the
+            nonlinear zero dynamics; see :func:`inverse_provider`).
         initial_coeffs: (n, 2) coefficients of (5) to start the first
             fixed-tf loop from instead of the cycloid (a warm start, e.g. a
             neighbouring scenario's ``Plan.coeffs``; same n_harmonics).
