@@ -31,6 +31,7 @@ from .compare import (
     nonlinear_check,
     study,
 )
+from .studies import Outcome, PlanFailure, PlanSummary, plan_many
 
 __version__ = "0.1.0"
 
@@ -39,7 +40,10 @@ __all__ = [
     "CycloidComparison",
     "EnergyComparison",
     "NonlinearCheck",
+    "Outcome",
     "Plan",
+    "PlanFailure",
+    "PlanSummary",
     "PlannerOptions",
     "Scenario",
     "Study",
@@ -50,6 +54,7 @@ __all__ = [
     "energy_cost",
     "nonlinear_check",
     "plan",
+    "plan_many",
     "study",
     "ConvergenceError",
     "Controller",

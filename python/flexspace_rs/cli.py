@@ -78,7 +78,38 @@ def _parser() -> argparse.ArgumentParser:
     g = sc.add_mutually_exclusive_group(required=True)
     g.add_argument("--paper", action="store_true", help="the paper's case (MODEL.md Sec. 7)")
     g.add_argument("file", nargs="?", metavar="SCENARIO.toml", help="a scenario file to check and print")
+    _sweep_parser(sub)
     return p
+
+
+def _sweep_parser(sub) -> None:  # noqa: ANN001
+    from .sweep import FORMAT
+
+    epilog = f"""\
+examples:
+  flexspace sweep examples/sweep_targets.toml --out sweep-targets
+  flexspace sweep my_sweep.toml --workers 8        8 local processes (default: every core)
+  flexspace sweep my_sweep.toml --dask tcp://scheduler:8786
+
+Each finished point is appended to DIR/sweep.csv at once; run the same command
+again after an interruption and only the missing points are planned (--force
+starts over). Figures: DIR/sweep_tf.png (heat map or curve of tf*) and, when a
+weight is swept, DIR/sweep_pareto.png. Progress and the time left go to stderr,
+the summary to stdout. exit codes: 0 swept (points without a feasible tf are
+results, not errors), 2 bad input, 1 internal error.
+
+{FORMAT}"""
+    sw = sub.add_parser("sweep", help="plan a grid of scenarios: tf* over one or two swept quantities",
+                        description="Plan every point of a sweep (SWEEP.toml) and write its table and figures.",
+                        epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sw.add_argument("sweep", metavar="SWEEP.toml", help="the sweep: base scenario, one or two axes (format below)")
+    sw.add_argument("--out", default="sweep-out", metavar="DIR", help="output folder (default: sweep-out)")
+    sw.add_argument("--force", action="store_true", help="plan every point again (default: resume, keep finished points)")
+    sw.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: every core; 1: in this process)")
+    sw.add_argument("--dask", metavar="ADDRESS", help="plan on the Dask scheduler at ADDRESS (needs flexspace_rs[distributed])")
+    sw.add_argument("--no-figures", action="store_true", help="skip the PNG figures (the CSV is still written)")
+    sw.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    sw.add_argument("--max-points", type=int, help=argparse.SUPPRESS)  # plan at most N points (tests of resuming)
 
 
 def _progress(quiet: bool):
@@ -141,13 +172,43 @@ def _cmd_plan(args) -> int:  # noqa: ANN001
     return EXIT_OK
 
 
+def _cmd_sweep(args) -> int:  # noqa: ANN001
+    from . import sweep, sweep_report
+    from .errors import InvalidParameterError
+    from .studies import ProgressBar, dask_executor
+
+    spec = sweep.load_spec(args.sweep)
+    for opt, v in (("--workers", args.workers), ("--max-points", args.max_points)):
+        if v is not None and v < 1:
+            raise InvalidParameterError(f"{opt} must be >= 1, got {v}")
+    executor, client = dask_executor(args.dask) if args.dask else (None, None)
+    shape = " x ".join(str(n) for n in spec.shape)
+    where = f"Dask at {args.dask}" if args.dask else f"{args.workers or os.cpu_count()} local worker(s)"
+    _say(f"flexspace: sweep {spec.name!r}, {shape} points, on {where}, into {args.out} ...", args.quiet)
+    try:
+        result = sweep.run_sweep(spec, args.out, executor=executor, workers=args.workers, force=args.force,
+                                 max_points=args.max_points, progress=None if args.quiet else ProgressBar(label="points"))
+    except KeyboardInterrupt:
+        _say(f"flexspace: finished points are in {os.path.join(args.out, sweep.CSV_NAME)}; "
+             "run the same command again to plan the rest", False)
+        raise
+    finally:
+        if client is not None:
+            client.close()
+    sys.stdout.write(sweep_report.summary_text(result))
+    written = [] if args.no_figures else sweep_report.write_figures(args.out, result)
+    files = [result.csv_path] + [os.path.join(args.out, f.name) for f in written]
+    _say(f"flexspace: wrote {', '.join(files)}", args.quiet)
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``flexspace`` (and ``python -m flexspace_rs``)."""
     args = _parser().parse_args(argv)
     from .errors import FlexspaceError, InfeasibleError, InvalidParameterError, NotHyperbolicError
 
     try:
-        return _cmd_plan(args) if args.command == "plan" else _cmd_scenario(args)
+        return {"plan": _cmd_plan, "scenario": _cmd_scenario, "sweep": _cmd_sweep}[args.command](args)
     except InfeasibleError as e:
         print(f"flexspace: infeasible scenario: {e}", file=sys.stderr)
         return EXIT_BAD

@@ -1,0 +1,455 @@
+"""Many plans at once: :func:`plan_many` plans a list of scenarios on local
+processes (all cores by default) or on any :class:`concurrent.futures.Executor`,
+Dask distributed's ``Client.get_executor()`` included (the extra
+``flexspace_rs[distributed]``), and returns one :class:`Outcome` per scenario,
+in order. A scenario that fails is that item's failure; the batch goes on.
+
+What crosses the process boundary is plain data: the frozen :class:`Scenario`
+out and a compact :class:`PlanSummary` back (a :class:`Plan` holds the Rust
+core's objects, which do not pickle; plan one scenario again with
+:func:`flexspace_rs.plan` and ``initial_bracket=summary.tf_bracket`` to get the
+full Plan in two or three tf evaluations).
+
+Warm starts: with ``warm_start=True`` the list is cut into ``chains``
+contiguous runs that are planned in parallel, each item of a run starting
+from its predecessor's coefficients and tf bracket (``plan(...,
+initial_coeffs=, initial_bracket=)``). Neighbouring scenarios should then be
+neighbours in the list (the sweeps of :mod:`flexspace_rs.sweep` order their
+points so).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import inspect
+import math
+import multiprocessing
+import os
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence, TextIO, Union
+
+import numpy as np
+
+from .errors import FlexspaceError, InvalidParameterError
+from .planning import ActiveConstraint, Plan, plan
+from .scenario import GROUPS, Scenario
+
+
+@dataclass(frozen=True)
+class PlanSummary:
+    """The numbers of a :class:`Plan`, without its signals (picklable, small).
+
+    Attributes:
+        tf: maneuver time [s]; coeffs: (n, 2) coefficients of (5).
+        status: "optimal" or "evaluation_limit" (see :class:`Plan`).
+        active: the :class:`ActiveConstraint` the plan touches.
+        peaks: group -> (k,) each component's peak |x| / eps.
+        J_e: the energy term (4) [s]; objective: tf + J_e [s].
+        int_q, int_u: the unweighted integrals int |q|_2 dt [m s] and
+            int |u|_2 dt [N m s] on the plan's grid (J_e = W_q int_q + W_u int_u
+            up to the quadrature), the axes of a weights trade-off.
+        tf_bracket: (infeasible, feasible) tf [s] of the W = 0 search, or None.
+        verified: the bounds hold on the dense and the 4x finer grid.
+        evaluations: tf values tried; iterations: SCP iterations in all.
+        wall_time: [s] of the planning.
+    """
+
+    tf: float
+    coeffs: np.ndarray
+    status: str
+    active: ActiveConstraint
+    peaks: dict[str, np.ndarray]
+    J_e: float
+    objective: float
+    int_q: float
+    int_u: float
+    tf_bracket: tuple[float, float] | None
+    verified: bool
+    evaluations: int
+    iterations: int
+    wall_time: float
+
+    @classmethod
+    def of(cls, p: Plan) -> "PlanSummary":
+        inv = p.inverse
+        w = _trapezoid_weights(np.asarray(inv.t))
+        return cls(
+            tf=float(p.tf),
+            coeffs=np.array(p.coeffs, dtype=float),
+            status=p.status,
+            active=p.active,
+            peaks={g: np.array(p.peaks[g], dtype=float) for g in GROUPS},
+            J_e=float(p.J_e),
+            objective=float(p.objective),
+            int_q=float(w @ np.linalg.norm(inv.q, axis=1)),
+            int_u=float(w @ np.linalg.norm(inv.u, axis=1)),
+            tf_bracket=None if p.tf_bracket is None else (float(p.tf_bracket[0]), float(p.tf_bracket[1])),
+            verified=bool(p.verification.passed),
+            evaluations=len(p.history),
+            iterations=sum(e.iterations for e in p.history),
+            wall_time=float(p.wall_time),
+        )
+
+    @property
+    def margins(self) -> dict[str, np.ndarray]:
+        """group -> (k,) 1 - peak / bound (negative: violated)."""
+        return {g: 1.0 - v for g, v in self.peaks.items()}
+
+    @property
+    def max_ratio(self) -> float:
+        return max(float(v.max()) for v in self.peaks.values())
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every number as plain Python (for JSON)."""
+        return {
+            "tf": self.tf, "coeffs": self.coeffs.tolist(), "status": self.status, "active": self.active.to_dict(),
+            "peaks": {g: v.tolist() for g, v in self.peaks.items()}, "J_e": self.J_e, "objective": self.objective,
+            "int_q": self.int_q, "int_u": self.int_u,
+            "tf_bracket": list(self.tf_bracket) if self.tf_bracket else None, "verified": self.verified,
+            "evaluations": self.evaluations, "iterations": self.iterations, "wall_time": self.wall_time,
+        }
+
+
+@dataclass(frozen=True)
+class PlanFailure:
+    """Why one scenario of a batch has no plan: the exception's type name and message."""
+
+    type: str
+    message: str
+
+    @property
+    def deterministic(self) -> bool:
+        """True for the library's own errors (infeasible, bad input, ...), which
+        planning again would repeat; False for the others (a worker lost, ...)."""
+        return self.type in _LIBRARY_ERRORS
+
+    def __str__(self) -> str:
+        return f"{self.type}: {self.message}"
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """One item of :func:`plan_many`: its scenario and either a plan or an error.
+
+    Attributes:
+        index: position in the list given to :func:`plan_many`.
+        scenario: the :class:`Scenario`.
+        plan: a :class:`PlanSummary`, or None if the planning failed.
+        error: a :class:`PlanFailure`, or None if it succeeded.
+        warm: True if it started from a neighbour's plan.
+        wall_time: [s] spent on it where it ran.
+    """
+
+    index: int
+    scenario: Scenario
+    plan: PlanSummary | None
+    error: PlanFailure | None
+    warm: bool = False
+    wall_time: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+def _library_errors() -> frozenset[str]:
+    from . import errors
+
+    return frozenset(n for n in errors.__all__ if isinstance(getattr(errors, n), type))
+
+
+_LIBRARY_ERRORS = _library_errors()
+
+#: What ``progress`` may be: True (a bar on stderr), False/None, or a callable
+#: ``(done, total, outcome)``.
+ProgressArg = Union[bool, None, Callable[[int, int, Outcome], None]]
+
+
+# ------------------------------------------------------------------ worker
+
+
+def _trapezoid_weights(t: np.ndarray) -> np.ndarray:
+    w = np.zeros(t.size)
+    d = np.diff(t)
+    w[:-1] += d / 2
+    w[1:] += d / 2
+    return w
+
+
+def warm_kwargs(scenario: Scenario, seed: PlanSummary | Plan | None) -> dict[str, Any]:
+    """The :func:`plan` keyword arguments that start ``scenario`` from a
+    neighbour's plan: its tf bracket, and its coefficients when the number of
+    harmonics agrees. Empty without a seed."""
+    if seed is None:
+        return {}
+    kw: dict[str, Any] = {"initial_bracket": seed.tf_bracket if seed.tf_bracket else (seed.tf, seed.tf)}
+    if np.shape(seed.coeffs) == (scenario.n_harmonics, 2):
+        kw["initial_coeffs"] = np.asarray(seed.coeffs)
+    return kw
+
+
+def plan_one(scenario: Scenario, plan_kwargs: dict[str, Any], seed: PlanSummary | None = None):
+    """Plan one scenario where it runs (a worker process, a Dask worker or here).
+
+    Returns (PlanSummary or None, PlanFailure or None, wall time [s]); never
+    raises for a failed plan.
+    """
+    t0 = time.perf_counter()
+    try:
+        kw = dict(plan_kwargs)
+        if seed is not None and isinstance(scenario, Scenario):
+            kw.update(warm_kwargs(scenario, seed))
+        return PlanSummary.of(plan(scenario, **kw)), None, time.perf_counter() - t0
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as e:  # noqa: BLE001 (a pyo3 PanicException is a BaseException)
+        return None, PlanFailure(type(e).__name__, str(e)), time.perf_counter() - t0
+
+
+# --------------------------------------------------------------- executors
+
+
+def local_executor(workers: int | None = None) -> cf.ProcessPoolExecutor:
+    """A pool of ``workers`` local processes (default: every core).
+
+    The processes come from a fork server that has imported flexspace_rs once
+    (quick to start, and safe when the caller runs threads, e.g. a Dask client).
+    """
+    n = (os.cpu_count() or 1) if workers is None else workers
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    if "forkserver" in methods:
+        ctx.set_forkserver_preload(["flexspace_rs.studies", "scipy.optimize"])  # what a first plan imports
+    return cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx)
+
+
+def executor_width(executor: cf.Executor | None, workers: int | None = None) -> int:
+    """How many plans ``executor`` runs at once (its workers; Dask: its threads)."""
+    if executor is None:
+        return workers or os.cpu_count() or 1
+    n = getattr(executor, "_max_workers", None)
+    if isinstance(n, int) and n > 0:
+        return n
+    client = getattr(executor, "_client", None)  # distributed.cfexecutor.ClientExecutor
+    if client is not None:
+        try:
+            return max(1, sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values()))
+        except Exception:  # noqa: BLE001
+            pass
+    return os.cpu_count() or 1
+
+
+class _Serial:
+    """Runs each task at once, here (workers=1: no processes, no pickling)."""
+
+    def submit(self, fn: Callable, *args: Any) -> cf.Future:
+        f: cf.Future = cf.Future()
+        try:
+            f.set_result(fn(*args))
+        except BaseException as e:  # noqa: BLE001
+            f.set_exception(e)
+        return f
+
+
+# ------------------------------------------------------------------- batch
+
+
+def plan_many(
+    scenarios: Sequence[Scenario],
+    executor: cf.Executor | None = None,
+    progress: ProgressArg = True,
+    *,
+    workers: int | None = None,
+    warm_start: bool = False,
+    chains: int | None = None,
+    seeds: Sequence[PlanSummary | None] | None = None,
+    on_outcome: Callable[[Outcome], None] | None = None,
+    **plan_kwargs: Any,
+) -> list[Outcome]:
+    """Plan every scenario; one :class:`Outcome` per scenario, in order.
+
+    Args:
+        scenarios: the :class:`Scenario` list.
+        executor: where to plan: None (default) for ``workers`` local
+            processes, or any :class:`concurrent.futures.Executor`, e.g. a
+            ``ThreadPoolExecutor`` or Dask's ``Client(...).get_executor()``
+            (left running for the caller to close).
+        progress: True for a bar with the time left on stderr, False for
+            none, or a callable ``(done, total, outcome)``.
+        workers: local processes when ``executor`` is None (default: every
+            core); 1 plans in this process, one after the other.
+        warm_start: start each scenario from the previous one's plan (see the
+            module doc); the list is then planned as ``chains`` parallel runs
+            (default: as many as the executor has workers).
+        seeds: optional, one per scenario: a plan to warm-start it from when
+            its predecessor gives none (a resumed sweep's finished neighbours).
+        on_outcome: called here with each outcome as it completes (any order).
+        **plan_kwargs: passed to :func:`flexspace_rs.plan` (``options``,
+            ``inverse``; not ``progress``).
+
+    Returns:
+        list of :class:`Outcome`, ``outcomes[i]`` for ``scenarios[i]``; a
+        failure (infeasible scenario, bad input, lost worker) is that item's
+        ``error`` and never stops the batch.
+
+    Raises:
+        InvalidParameterError: bad arguments of plan_many itself or unknown
+            plan keyword arguments (rather than one failure per item).
+    """
+    scenarios = list(scenarios)
+    n = len(scenarios)
+    _check_plan_kwargs(plan_kwargs, warm_start)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise InvalidParameterError(f"workers must be a positive integer, got {workers!r}")
+    if executor is not None and not callable(getattr(executor, "submit", None)):
+        raise InvalidParameterError(f"executor must be a concurrent.futures.Executor, got {type(executor).__name__}")
+    if seeds is not None and len(seeds) != n:
+        raise InvalidParameterError(f"seeds must have one entry per scenario ({n}), got {len(seeds)}")
+    report = _progress_function(progress, n)
+    n_local = min(n, workers or os.cpu_count() or 1)
+    own = executor is None and n_local > 1
+    ex: Any = local_executor(n_local) if own else (_Serial() if executor is None else executor)
+    width = 1 if isinstance(ex, _Serial) else executor_width(ex, n_local if own else None)
+    if warm_start:
+        k = max(1, min(n, chains if chains is not None else width))
+        bounds = np.linspace(0, n, k + 1).round().astype(int)
+        runs = [list(range(bounds[j], bounds[j + 1])) for j in range(k)]
+    else:
+        runs = [[i] for i in range(n)]
+    out: list[Outcome | None] = [None] * n
+    try:
+        _schedule(ex, scenarios, runs, seeds, plan_kwargs, out, report, on_outcome)
+    except BaseException:
+        if own:
+            ex.shutdown(wait=False, cancel_futures=True)
+            own = False
+        raise
+    finally:
+        if own:
+            ex.shutdown(wait=True)
+    return [o for o in out if o is not None]
+
+
+def _check_plan_kwargs(kw: dict[str, Any], warm_start: bool) -> None:
+    try:
+        inspect.signature(plan).bind(None, **kw)
+    except TypeError as e:
+        raise InvalidParameterError(f"plan_many: bad keyword argument for plan(): {e}") from None
+    if warm_start and ({"initial_coeffs", "initial_bracket"} & kw.keys()):
+        raise InvalidParameterError("warm_start=True sets initial_coeffs and initial_bracket itself; do not pass them")
+
+
+def _schedule(ex, scenarios, runs, seeds, plan_kwargs, out, report, on_outcome) -> None:
+    """Keep the head of every run in flight; a finished item submits its run's next."""
+    pending: dict[cf.Future, tuple[int, int, Any]] = {}  # future -> (run, position, seed used)
+    done = 0
+
+    def submit(run: int, pos: int, seed: PlanSummary | None) -> None:
+        i = runs[run][pos]
+        if seed is None and seeds is not None:
+            seed = seeds[i]
+        f = ex.submit(plan_one, scenarios[i], plan_kwargs, seed)
+        pending[f] = (run, pos, seed)
+
+    for r in range(len(runs)):
+        if runs[r]:
+            submit(r, 0, None)
+    while pending:
+        finished, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
+        for f in finished:
+            run, pos, seed = pending.pop(f)
+            i = runs[run][pos]
+            try:
+                summary, failure, wall = f.result()
+            except (KeyboardInterrupt, SystemExit):
+                raise
+            except BaseException as e:  # noqa: BLE001 (the executor lost the task: a failure of this item)
+                summary, failure, wall = None, PlanFailure(type(e).__name__, str(e) or repr(e)), 0.0
+            o = Outcome(i, scenarios[i], summary, failure, seed is not None, wall)
+            out[i] = o
+            done += 1
+            if on_outcome is not None:
+                on_outcome(o)
+            if report is not None:
+                report(done, len(out), o)
+            if pos + 1 < len(runs[run]):
+                submit(run, pos + 1, summary if summary is not None else seed)  # a failure passes its seed on
+
+
+def dask_executor(address: str | None = None):
+    """(executor, client) on a Dask distributed cluster: the scheduler at
+    ``address`` ("tcp://host:8786"), or a new local cluster when None. Close
+    the client when done. Needs the extra ``flexspace_rs[distributed]``."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise InvalidParameterError(
+            "Dask distributed is not installed: pip install \"flexspace_rs[distributed]\" (or \"dask[distributed]\")"
+        ) from None
+    try:
+        client = Client(address) if address else Client(processes=True)
+    except (OSError, TimeoutError, ValueError) as e:
+        raise InvalidParameterError(f"cannot reach the Dask scheduler at {address!r}: {e}") from None
+    return client.get_executor(), client
+
+
+# ---------------------------------------------------------------- progress
+
+
+def _progress_function(progress: ProgressArg, total: int):
+    if progress is True:
+        return ProgressBar()
+    if progress is False or progress is None:
+        return None
+    if callable(progress):
+        return progress
+    raise InvalidParameterError(f"progress must be True, False or a callable (done, total, outcome), got {progress!r}")
+
+
+class ProgressBar:
+    """A one-line bar with plans per second and the time left, on stderr.
+
+    On a terminal the line is redrawn in place; otherwise a line is printed
+    every 5% of the points (and for the last).
+    """
+
+    def __init__(self, file: TextIO | None = None, label: str = "planned", start: float | None = None):
+        self.label = label
+        self.file = sys.stderr if file is None else file
+        self.t0 = time.perf_counter() if start is None else start
+        self.failed = 0
+        self.tty = bool(getattr(self.file, "isatty", lambda: False)())
+
+    def __call__(self, done: int, total: int, outcome: Outcome | None = None) -> None:
+        if outcome is not None and not outcome.ok:
+            self.failed += 1
+        if not self.tty and done % max(1, math.ceil(total / 20)) and done != total:
+            return
+        line = self.line(done, total)
+        if self.tty:
+            self.file.write("\r" + line + ("\n" if done == total else ""))
+        else:
+            self.file.write(line + "\n")
+        self.file.flush()
+
+    def line(self, done: int, total: int) -> str:
+        dt = time.perf_counter() - self.t0
+        width = 24
+        fill = int(round(width * done / total)) if total else width
+        rate = done / dt if dt > 0 else 0.0
+        left = (total - done) / rate if rate > 0 else math.nan
+        fail = f", {self.failed} failed" if self.failed else ""
+        eta = "done" if done == total else (f"{_fmt_time(left)} left" if math.isfinite(left) else "")
+        return (f"  [{'#' * fill}{'.' * (width - fill)}] {done}/{total} {self.label}{fail}  "
+                f"{rate:.2f} plans/s  {_fmt_time(dt)} elapsed  {eta}")
+
+
+def _fmt_time(s: float) -> str:
+    s = int(round(s))
+    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else (f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s")
+
+
+__all__ = ["Outcome", "PlanFailure", "PlanSummary", "ProgressBar", "dask_executor", "local_executor", "plan_many",
+           "plan_one", "warm_kwargs"]
