@@ -33,6 +33,7 @@ examples:
   flexspace plan my.toml --out results    a scenario from a TOML file
   flexspace plan --harmonics 5 --no-figures --json plan.json
   flexspace scenario --paper > my.toml    start a scenario file from the paper's
+  flexspace plan --inverse both           the paper's plan next to one that holds on the nonlinear robot
 
 units: SI (m, kg, s, N m); angles in radians in Python, in degrees in TOML
 files (keys ending in _deg, _deg_s). Bounds are component-wise, |x(t)| <= eps.
@@ -72,6 +73,10 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--spacing", type=float, default=0.01, metavar="S",
                     help="dense-grid spacing [s] for the bounds (default: 0.01; peaks are refined between samples)")
     pl.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    pl.add_argument("--inverse", choices=("linear", "nonlinear", "both"), default="linear",
+                    help="linear: the paper's closed-form inverse of the linearized zero dynamics (default); "
+                         "nonlinear: the exact inverse of the nonlinear zero dynamics, so that the bounds hold "
+                         "on the nonlinear robot (slower, ~10 s); both: plan with each and compare them side by side")
 
     sc = sub.add_parser("scenario", help="print a scenario as TOML", epilog=_SCENARIO_EPILOG,
                         formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -156,16 +161,35 @@ def _cmd_plan(args) -> int:  # noqa: ANN001
     json_path = args.json or os.path.join(out, "plan.json")
     source = "the paper's case" if args.scenario is None else args.scenario
     _say(f"flexspace: planning {source} (n = {s.n_harmonics}) ...", args.quiet)
-    p = plan(s, options=options, progress=_progress(args.quiet))
-    _say(f"flexspace: tf* = {p.tf:.4f} s in {p.wall_time:.2f} s; comparing (cycloid, Table 2, nonlinear check) ...", args.quiet)
     kp, kd = args.pd if args.pd else (compare.PD_KP, compare.PD_KD)
-    st = compare.study(p, kp, kd, args.check_pd[0], args.check_pd[1])
+    studies = {}
+    for inverse in (("linear", "nonlinear") if args.inverse == "both" else (args.inverse,)):
+        seed = studies.get("linear")
+        if inverse == "nonlinear" and seed is None:
+            _say("flexspace: the linear plan first, to start the nonlinear search from it ...", args.quiet)
+            seed_plan = plan(s, options=options)
+        else:
+            seed_plan = None if seed is None else seed.plan
+        opts = options if seed_plan is None else PlannerOptions(search=args.search, spacing=args.spacing, tf_guess=seed_plan.tf)
+        _say(f"flexspace: planning with the {inverse} inverse ...", args.quiet)
+        p = plan(s, options=opts, progress=_progress(args.quiet), inverse=inverse,
+                 initial_coeffs=None if seed_plan is None else seed_plan.coeffs)
+        _say(f"flexspace: tf* = {p.tf:.4f} s in {p.wall_time:.2f} s; comparing (cycloid, Table 2, nonlinear check) ...", args.quiet)
+        studies[inverse] = compare.study(p, kp, kd, args.check_pd[0], args.check_pd[1])
+    st = studies[args.inverse] if args.inverse != "both" else studies["linear"]
     text = report.summary_text(st)
+    if args.inverse == "both":
+        text += report.inverse_comparison_text(studies["linear"], studies["nonlinear"])
     sys.stdout.write(text)
     t0 = time.perf_counter()
     try:
         report.write_json(json_path, st)
         paths = report.write_report(out, st, figures=not args.no_figures)
+        if args.inverse == "both":
+            report.write_json(os.path.join(out, "plan_nonlinear.json"), studies["nonlinear"])
+            paths.append(os.path.join(out, "plan_nonlinear.json"))
+            if not args.no_figures:
+                paths.append(report.write_inverse_comparison(out, studies["linear"], studies["nonlinear"]))
     except OSError as e:
         raise InvalidParameterError(f"cannot write the outputs: {e}") from None
     _say(f"flexspace: wrote {json_path} and {len(paths)} files in {out} ({time.perf_counter() - t0:.1f} s)", args.quiet)

@@ -265,8 +265,15 @@ def nonlinear_check(plan: Plan, kp: Any = 0.0, kd: Any = 0.0, spacing: float = D
     robot, zd = model_of(sc)
     from .inversion import stable_inverse
 
-    t = _fine_times(sc, plan.tf, spacing)
-    ref = stable_inverse(robot, plan.trajectory, t=t, torque=sc.torque, zero_dynamics=zd)
+    if plan.inverse.method == "nonlinear":
+        # The plan promises the nonlinear inverse: fly its own torque, on its
+        # own uniform grid (0 and tf are nodes), about as fine as the spacing.
+        pre, post = zd.tail_lengths()
+        nodes = int(min(20001, max(2001, (pre + plan.tf + post) / spacing)))
+        ref = stable_inverse(robot, plan.trajectory, method="nonlinear", nodes=nodes, zero_dynamics=zd)
+    else:
+        t = _fine_times(sc, plan.tf, spacing)
+        ref = stable_inverse(robot, plan.trajectory, t=t, torque=sc.torque, zero_dynamics=zd)
     ctrl = FeedforwardTorque(ref.t, ref.u, interpolation="cubic", breaks=(0.0, plan.tf))
     if kp[0] > 0 or kp[1] > 0 or kd[0] > 0 or kd[1] > 0:
         ctrl = ctrl + JointPD(kp, kd, ref.t, ref.theta, ref.dpsi[:, 3:5])

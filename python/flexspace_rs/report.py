@@ -383,3 +383,56 @@ def write_report(out_dir: str, st: Study, figures: bool = True) -> list[str]:
     md = os.path.join(out_dir, "report.md")
     write_text_atomic(md, report_markdown(st, figs))
     return [os.path.join(out_dir, f.name) for f in figs] + [md]
+
+
+# ------------------------------------------------- linear vs nonlinear inverse
+
+
+def inverse_comparison_text(linear: Study, nonlinear: Study) -> str:
+    """The linear (paper's) and the nonlinear plan side by side: tf*, and every
+    bound's peak as planned and as flown on the nonlinear model."""
+    comps = Components.of(linear.plan.scenario)
+    lines = [
+        "",
+        "Linear (paper's) vs nonlinear stable inversion, peak / bound (> 1 breaks it)",
+        f"  tf* [s]                      linear {linear.plan.tf:9.4f}          nonlinear {nonlinear.plan.tf:9.4f}",
+        f"  {'':18s} {'planned':>10s} {'flown':>10s}      {'planned':>10s} {'flown':>10s}",
+    ]
+    for g in ("q", "u", "v", "dv"):
+        for i, k in enumerate(comps.columns[g]):
+            row = []
+            for st in (linear, nonlinear):
+                pl, fl = st.check.planned[g][i], st.check.simulated[g][i]
+                row.append(f"{pl:10.4f} {fl:10.4f}{'!' if fl > 1 + 1e-6 else ' '}")
+            lines.append(f"  {comps.names[k]:18s} {row[0]}     {row[1]}")
+    for name, st in (("linear", linear), ("nonlinear", nonlinear)):
+        e = st.check.tip_error
+        lines.append(f"  {name:9s} inverse flown open loop: tip error {e[0]:.2e} / {e[1]:.2e} rad, max |q - q*| = {st.check.q_deviation:.2e} eps_q")
+    return "\n".join(lines) + "\n"
+
+
+def write_inverse_comparison(out_dir: str, linear: Study, nonlinear: Study) -> str:
+    """A figure of q against its bound for both plans, planned and flown; returns its path."""
+    plt = _plt()
+    sc = linear.plan.scenario
+    comps = Components.of(sc)
+    fig, axs = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    for ax, st, name in ((axs[0], linear, "linear inverse (paper)"), (axs[1], nonlinear, "nonlinear inverse")):
+        sim, ref = st.check.simulation, st.check.reference
+        for i, k in enumerate(comps.columns["q"]):
+            if i % 2:
+                continue
+            (ln,) = ax.plot(ref.t, ref.q[:, i], lw=1.2, label=f"{comps.names[k]} planned")
+            ax.plot(sim.t, sim.q[:, i], lw=1.0, ls="--", color=ln.get_color(), label=f"{comps.names[k]} flown (nonlinear model)")
+        _bounds(ax, sc.eps_q[0])
+        _phases(ax, st.plan.tf, ref.horizon, label=ax is axs[0])
+        ax.set_ylabel("q [m]")
+        ax.set_title(f"{name}: tf* = {st.plan.tf:.3f} s", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left", ncol=2)
+    axs[1].set_xlabel("t [s]")
+    fig.suptitle("What the plan promises and what the nonlinear robot does")
+    fig.tight_layout()
+    path = os.path.join(out_dir, "linear_vs_nonlinear.png")
+    _save(fig, path)
+    return path
