@@ -21,6 +21,10 @@ import numpy as np
 from ._validate import as_array, as_choice, as_float, as_int, as_pair
 from .errors import InvalidParameterError
 from .params import RobotParams
+from .trajectory import FAMILIES, MIN_SPLINE_SIZE
+
+#: Largest spline family a scenario takes.
+MAX_SPLINE_SIZE = 60
 
 LinearizeAt = Union[str, tuple[float, float]]
 
@@ -43,10 +47,15 @@ class Scenario:
         eps_dv: (3,) bounds on the station rates dx0 [m/s], dy0 [m/s], dth0 [rad/s].
         W_q: weight of int |q(t)|_2 dt in J_e (4) [1/(m s)], >= 0.
         W_u: weight of int |u(t)|_2 dt in J_e (4) [1/(N m s)], >= 0.
-        n_harmonics: n of the trajectory family (5), 1..12.
+        n_harmonics: number of basis functions per output of the trajectory
+            family (both families; also :attr:`size`): the harmonics n of (5),
+            1..12, or the B-splines of the "spline" family, 7..60.
         linearize_at: where the zero dynamics are linearized: "midpoint"
             (default), "start", "end" or a pair of tip angles [rad].
         torque: "nonlinear" (u* from the theta rows of (1)) or "linear" (of M_ref).
+        family: the output family, linear in its coefficients: "harmonic" (the
+            paper's (5), default) or "spline" (clamped quintic B-splines); see
+            :mod:`flexspace_rs.trajectory`.
 
     Every bound holds component-wise at all times, pre- and post-actuation
     included (the paper's infinity norms).
@@ -64,6 +73,7 @@ class Scenario:
     n_harmonics: int = 3
     linearize_at: LinearizeAt = "midpoint"
     torque: str = field(default="nonlinear")
+    family: str = "harmonic"
 
     def __post_init__(self) -> None:
         put = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen)
@@ -80,7 +90,11 @@ class Scenario:
         put("eps_dv", _positive_vector("eps_dv", self.eps_dv, 3, "(dx0, dy0, dth0)"))
         put("W_q", as_float("W_q", self.W_q, nonnegative=True))
         put("W_u", as_float("W_u", self.W_u, nonnegative=True))
-        put("n_harmonics", as_int("n_harmonics", self.n_harmonics, 1, 12))
+        put("family", as_choice("family", self.family, FAMILIES))
+        if self.family == "harmonic":
+            put("n_harmonics", as_int("n_harmonics", self.n_harmonics, 1, 12))
+        else:
+            put("n_harmonics", as_int("n_harmonics", self.n_harmonics, MIN_SPLINE_SIZE, MAX_SPLINE_SIZE))
         if isinstance(self.linearize_at, str):
             as_choice("linearize_at", self.linearize_at, ("midpoint", "start", "end"))
         else:
@@ -113,6 +127,11 @@ class Scenario:
     def weighted(self) -> bool:
         """True when J_e (4) is part of the cost (W_q > 0 or W_u > 0)."""
         return self.W_q > 0 or self.W_u > 0
+
+    @property
+    def size(self) -> int:
+        """Number of basis functions per output of the trajectory family (= n_harmonics)."""
+        return self.n_harmonics
 
     @property
     def delta(self) -> np.ndarray:
@@ -237,7 +256,8 @@ _WEIGHTS = {
 }
 
 _PLANNER = {
-    "n_harmonics": "harmonics per tip angle in the trajectory family (5)",
+    "family": '"harmonic" (the paper\'s (5)) or "spline" (clamped quintic B-splines)',
+    "n_harmonics": "basis functions per tip angle in the trajectory family",
     "linearize_at": '"midpoint", "start", "end" or [y1_deg, y2_deg]',
     "torque": '"nonlinear" or "linear" torque of the stable inverse',
 }
@@ -276,6 +296,7 @@ def _to_toml(s: Scenario) -> str:
         },
         "weights": {"W_q": s.W_q, "W_u": s.W_u},
         "planner": {
+            "family": s.family,
             "n_harmonics": s.n_harmonics,
             "linearize_at": s.linearize_at if isinstance(s.linearize_at, str) else _deg(s.linearize_at),
             "torque": s.torque,
@@ -349,6 +370,7 @@ def _from_toml(text: str, source: str) -> Scenario:
         W_q=number("weights.W_q", get("weights", "W_q", 0.0)),
         W_u=number("weights.W_u", get("weights", "W_u", 0.0)),
         n_harmonics=get("planner", "n_harmonics", 3),
+        family=get("planner", "family", "harmonic"),
         linearize_at=get("planner", "linearize_at", "midpoint"),
         torque=get("planner", "torque", "nonlinear"),
     )
@@ -371,6 +393,7 @@ _FIELD_KEYS = {
     "W_q": "weights.W_q",
     "W_u": "weights.W_u",
     "n_harmonics": "planner.n_harmonics",
+    "family": "planner.family",
     "linearize_at": "planner.linearize_at",
     "torque": "planner.torque",
 }

@@ -104,6 +104,8 @@ class FixedTf:
         self.tf = provider.tf
         self.grid = dense_grid(provider, spacing)
         self.p = 2 * provider.n_harmonics
+        #: (A, b): the family's rest-to-rest equalities A c = b on c (p,).
+        self.eq = provider.constraints
         self.affine_groups = tuple(g for g in GROUPS if g in provider.affine_groups)
         self.other_groups = tuple(g for g in GROUPS if g not in provider.affine_groups)
         self.affine_cols = components.columns_of(self.affine_groups)

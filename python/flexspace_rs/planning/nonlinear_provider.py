@@ -5,8 +5,9 @@ the signals are those of the exact bounded solution of the nonlinear zero
 dynamics (``stable_inverse(..., method="nonlinear")``), so that a plan's bounds
 hold on the nonlinear robot itself. Nothing is affine in the coefficients any
 more: every group is re-evaluated, and the derivatives with respect to the
-coefficients are forward differences along the directions that keep each
-column sum at 1, every perturbed solve warm-started from the base solution.
+coefficients are forward differences along an orthonormal basis of the
+directions that keep the family's rest-to-rest equalities A c = b (the null
+space of A: column sums for harmonics, fixed end entries for splines), every perturbed solve warm-started from the base solution.
 
 Each solve lives on its own uniform grid (0 and tf on nodes); values at other
 times come from piecewise cubic Hermite interpolation (q with q', v with v',
@@ -21,11 +22,12 @@ from typing import Iterable
 
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
+from scipy.linalg import null_space
 
 from ..inversion import StableInverse, stable_inverse
 from ..scenario import GROUPS, Scenario
-from ..trajectory import Trajectory
-from .provider import Signals, model_of
+from ..trajectory import Trajectory, rest_to_rest_constraints
+from .provider import Signals, family_constraints, family_trajectory, model_of
 
 #: Step of the forward differences in the coefficients, and the tolerance of
 #: their solves: the truncation error is ~1e-4 relative and the solve noise
@@ -41,19 +43,12 @@ FD_TOL = 1e-9
 JACOBIAN_REUSE = 5e-3
 
 
-def constraint_free_directions(n: int) -> np.ndarray:
-    """(2 n, 2 (n - 1)) orthonormal directions in c.ravel() that keep both column sums."""
-    basis = []
-    for k in range(2):
-        # Differences e_i - e_{i+1} within column k, then orthonormalized.
-        for i in range(n - 1):
-            d = np.zeros((n, 2))
-            d[i, k], d[i + 1, k] = 1.0, -1.0
-            basis.append(d.ravel())
-    if not basis:
-        return np.zeros((2 * n, 0))
-    q, _ = np.linalg.qr(np.array(basis).T)
-    return q
+def constraint_free_directions(n: int, family: str = "harmonic") -> np.ndarray:
+    """(2 n, 2 n - rank A) orthonormal directions in c.ravel() that keep the
+    family's rest-to-rest equalities A c = b: a basis of the null space of A
+    (harmonics: 2 (n - 1), both column sums kept; splines: 2 (n - 6))."""
+    A, _ = rest_to_rest_constraints(family, n)
+    return null_space(A)
 
 
 class _Pieces:
@@ -105,7 +100,7 @@ class NonlinearInverse:
     """The nonlinear stable inverse at one final time tf (see the module doc).
 
     Attributes:
-        tf, horizon, n_harmonics: as for the linearized provider.
+        tf, horizon, n_harmonics, family, constraints: as for the linearized provider.
         affine_groups: empty: no group is affine in c.
         nodes: grid nodes of each nonlinear solve.
         solves: how many nonlinear solves this provider has run.
@@ -120,16 +115,18 @@ class NonlinearInverse:
         t_pre, t_post = self.zero_dynamics.tail_lengths()
         self.horizon = (-t_pre, self.tf + t_post)
         self.n_harmonics = scenario.n_harmonics
+        self.family = scenario.family
+        self.constraints = family_constraints(scenario)
         self.nodes = int(nodes)
         self.solves = 0
         self._cache: dict[bytes, _Pieces] = {}
         self._warm: tuple[np.ndarray, np.ndarray] | None = None
-        self._dirs = constraint_free_directions(self.n_harmonics)
+        self._dirs = constraint_free_directions(self.n_harmonics, self.family)
         #: (c, base solve, perturbed solves) of the last derivative evaluation.
         self._jac_ref: tuple[np.ndarray, _Pieces, list[_Pieces], float] | None = None
 
     def trajectory(self, c: np.ndarray) -> Trajectory:
-        return Trajectory(self.scenario.y0, self.scenario.yf, self.tf, np.reshape(c, (self.n_harmonics, 2)))
+        return family_trajectory(self.scenario, self.tf, c)
 
     def _solve(self, c: np.ndarray, warm=None, tol: float = 1e-11) -> _Pieces:
         c = np.ascontiguousarray(np.reshape(c, -1), dtype=float)
@@ -149,7 +146,7 @@ class NonlinearInverse:
 
     def signals(self, c: np.ndarray, t: np.ndarray, derivatives: bool = False, groups: Iterable[str] = GROUPS) -> Signals:
         """q, u, v, v' at times t (m,) [s] for coefficients c, with forward-difference
-        derivatives along the column-sum-preserving directions when asked."""
+        derivatives along the directions that keep A c = b when asked."""
         groups = tuple(groups)
         t = np.asarray(t, dtype=float)
         c = np.reshape(np.asarray(c, dtype=float), -1)

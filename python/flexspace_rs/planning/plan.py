@@ -18,7 +18,8 @@ from ..scenario import GROUPS, Scenario
 from .components import Components
 from .fixed_tf import FixedTf
 from .grid import DEFAULT_SPACING, dense_grid, subdivide
-from .provider import inverse_provider, model_of
+from ..trajectory import Trajectory
+from .provider import family_constraints, inverse_provider, model_of
 from .result import BOUND_TOL, ActiveConstraint, Plan, TfEvaluation, Verification
 from .scp import LoopOptions, LoopResult, energy, minimize_energy, minimize_peak
 from .search import minimize_objective, smallest_feasible_tf
@@ -96,10 +97,18 @@ def _cycloid(n: int) -> np.ndarray:
     return c.ravel()
 
 
+def initial_guess(scenario: Scenario, tf: float = 1.0) -> np.ndarray:
+    """(2 n,) the cold start of the scenario's family: the cycloid (harmonics) or
+    the spline ramp of :meth:`Trajectory.spline` (the Greville abscissae)."""
+    if scenario.family == "spline":
+        return Trajectory.spline(scenario.y0, scenario.yf, tf, scenario.n_harmonics).coeffs.ravel().copy()
+    return _cycloid(scenario.n_harmonics)
+
+
 def _initial_coeffs(scenario: Scenario, c: np.ndarray | None) -> np.ndarray:
     n = scenario.n_harmonics
     if c is None:
-        return _cycloid(n)
+        return initial_guess(scenario)
     try:
         a = np.array(c, dtype=float)
     except (TypeError, ValueError):
@@ -108,10 +117,21 @@ def _initial_coeffs(scenario: Scenario, c: np.ndarray | None) -> np.ndarray:
         raise InvalidParameterError(f"initial_coeffs must have shape ({n}, 2) (n_harmonics = {n}), got {a.shape}")
     if not np.all(np.isfinite(a)):
         raise InvalidParameterError("initial_coeffs must be finite")
-    sums = a.reshape(n, 2).sum(axis=0)
-    if np.max(np.abs(sums - 1.0)) > 1e-6:
-        raise InvalidParameterError(f"initial_coeffs: each column must sum to 1 (sum_i c_ik = 1 of (5)), got sums {sums.tolist()}")
-    return a.ravel()
+    A, b = family_constraints(scenario)
+    if scenario.family == "harmonic":
+        sums = a.reshape(n, 2).sum(axis=0)
+        if np.max(np.abs(sums - 1.0)) > 1e-6:
+            raise InvalidParameterError(f"initial_coeffs: each column must sum to 1 (sum_i c_ik = 1 of (5)), got sums {sums.tolist()}")
+    else:
+        bad = np.flatnonzero(np.abs(A @ a.ravel() - b) > 1e-6)
+        if bad.size:
+            j, k = divmod(int(np.flatnonzero(A[bad[0]])[0]), 2)
+            raise InvalidParameterError(
+                f"initial_coeffs[{j}, {k}] must be {b[bad[0]]:g} (a spline's first three coefficients are 0 and its last "
+                f"three 1: rest to rest), got {a.reshape(n, 2)[j, k]:.12g}"
+            )
+    # Exactly onto A c = b (the trajectory checks it to 1e-9).
+    return a.ravel() + A.T @ np.linalg.solve(A @ A.T, b - A @ a.ravel())
 
 
 def _initial_bracket(bracket: tuple[float, float], opt: PlannerOptions) -> tuple[float, float]:
@@ -226,9 +246,11 @@ def plan(
         inverse: "linear" (the closed-form inverse of the linearized zero
             dynamics, the paper's) or "nonlinear" (the exact inverse of the
             nonlinear zero dynamics; see :func:`inverse_provider`).
-        initial_coeffs: (n, 2) coefficients of (5) to start the first
-            fixed-tf loop from instead of the cycloid (a warm start, e.g. a
-            neighbouring scenario's ``Plan.coeffs``; same n_harmonics).
+        initial_coeffs: (n, 2) coefficients of the scenario's family to
+            start the first fixed-tf loop from instead of the cycloid
+            (harmonics) or the spline ramp (a warm start, e.g. a neighbouring
+            scenario's ``Plan.coeffs``; same family and n_harmonics; they must
+            satisfy the family's rest-to-rest equalities A c = b to 1e-6).
         initial_bracket: (tf_lo, tf_hi) [s], a guess of the W = 0 search's
             final bracket [infeasible, feasible], e.g. a neighbouring
             scenario's ``Plan.tf_bracket``: the search starts at tf_hi and
@@ -292,7 +314,7 @@ def plan(
         k = int(np.argmax(res.ratios))
         raise InfeasibleError(
             f"no maneuver time up to tf_max = {opt.tf_max:g} s satisfies the bounds: at tf = {lo.tf:.6g} s the best "
-            f"trajectory of the family (n = {scenario.n_harmonics}) still puts {comps.label(k)} at "
+            f"trajectory of the family ({scenario.family}, n = {scenario.n_harmonics}) still puts {comps.label(k)} at "
             f"{res.ratios[k]:.4f} of its bound (peak at t = {res.times[k]:.3f} s). Loosen that bound or raise tf_max."
         )
     bracket = (lo.tf, hi.tf) if lo is not None else None

@@ -1,8 +1,10 @@
 """The convex subproblems of the sequential convex loop, solved by clarabel.
 
 Every subproblem lives in the flattened coefficients c (2 n,), linearized
-around a point c_lin, with the rest-to-rest equalities sum_i c_ik = 1 of (5)
-and a box trust region |c - c_lin|_inf <= delta. The constraint rows are the
+around a point c_lin, with the trajectory family's rest-to-rest equalities
+A c = b (:func:`flexspace_rs.trajectory.rest_to_rest_constraints`: the column
+sums sum_i c_ik = 1 of (5) for harmonics, the six fixed end entries per output
+for splines; the harmonic ones by default) and a box trust region |c - c_lin|_inf <= delta. The constraint rows are the
 working-set samples, already divided by their bounds: row i says
 ``|h_i + G_i (c - c_lin)| <= level``.
 
@@ -53,6 +55,9 @@ def _settings() -> clarabel.DefaultSettings:
     return s
 
 
+Equalities = tuple[np.ndarray, np.ndarray]
+
+
 def _sum_rows(n_harmonics: int) -> np.ndarray:
     """E (2, 2 n): E c = (sum_i c_i1, sum_i c_i2), the rest-to-rest equalities of (5)."""
     E = np.zeros((2, 2 * n_harmonics))
@@ -61,11 +66,29 @@ def _sum_rows(n_harmonics: int) -> np.ndarray:
     return E
 
 
+def _equalities(p: int, eq: Equalities | None) -> Equalities:
+    """(A, b) of the rest-to-rest equalities on c (p,): ``eq`` or the harmonic column sums."""
+    if eq is None:
+        return _sum_rows(p // 2), np.ones(2)
+    A, b = np.asarray(eq[0], dtype=float), np.asarray(eq[1], dtype=float)
+    if A.ndim != 2 or A.shape[1] != p or b.shape != (A.shape[0],):
+        raise ValueError(f"equalities (A, b) must be (m, {p}) and (m,), got {A.shape} and {b.shape}")
+    return A, b
+
+
+def project(c: np.ndarray, eq: Equalities | None = None) -> np.ndarray:
+    """c (2 n,) moved (by at most the solver's tolerance) onto A c = b exactly, by
+    the least-norm correction c + A^T (A A^T)^-1 (b - A c) (harmonic sums by default)."""
+    c = np.array(c, dtype=float).ravel()
+    A, b = _equalities(c.size, eq)
+    if A.shape[0] == 0:
+        return c
+    return c + A.T @ np.linalg.solve(A @ A.T, b - A @ c)
+
+
 def project_sums(c: np.ndarray) -> np.ndarray:
     """c (2 n,) moved (by at most the solver's tolerance) onto sum_i c_ik = 1 exactly."""
-    c = np.array(c, dtype=float).reshape(-1, 2)
-    c += (1.0 - c.sum(axis=0)) / c.shape[0]
-    return c.ravel()
+    return project(c)
 
 
 def _solve(P, q, A, b, cones) -> tuple[np.ndarray, str, float]:
@@ -77,16 +100,18 @@ def _solve(P, q, A, b, cones) -> tuple[np.ndarray, str, float]:
     return np.asarray(sol.x), status, float(sol.solve_time)
 
 
-def solve_minimax(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float) -> Subproblem:
-    """min r over (c, r) s.t. |h_i + G_i (c - c_lin)| <= r, E c = 1, |c - c_lin| <= delta.
+def solve_minimax(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float, eq: Equalities | None = None) -> Subproblem:
+    """min r over (c, r) s.t. |h_i + G_i (c - c_lin)| <= r, E c = e, |c - c_lin| <= delta.
 
     Args:
         G: (R, p) row gradients, h: (R,) row values at c_lin (both divided by the bounds).
         c_lin: (p,) linearization point; delta: trust-region half-width.
+        eq: (E, e), the rest-to-rest equalities E c = e (default: the harmonic column sums).
     """
     R, p = G.shape
     n = p + 1
-    E = _sum_rows(p // 2)
+    E, e = _equalities(p, eq)
+    m = E.shape[0]
     I = np.eye(p)
     g0 = h - G @ c_lin
     # Rows: zero cone E c = 1; nonnegative cone: +-(G c + g0) - r <= 0,
@@ -95,7 +120,7 @@ def solve_minimax(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float)
     e_r[0, -1] = -1.0
     A = np.vstack(
         [
-            np.hstack([E, np.zeros((2, 1))]),
+            np.hstack([E, np.zeros((m, 1))]),
             np.hstack([G, -np.ones((R, 1))]),
             np.hstack([-G, -np.ones((R, 1))]),
             np.hstack([I, np.zeros((p, 1))]),
@@ -103,12 +128,12 @@ def solve_minimax(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float)
             e_r,
         ]
     )
-    b = np.concatenate([np.ones(2), -g0, g0, c_lin + delta, -(c_lin - delta), [0.0]])
+    b = np.concatenate([e, -g0, g0, c_lin + delta, -(c_lin - delta), [0.0]])
     q = np.zeros(n)
     q[-1] = 1.0
-    cones = [clarabel.ZeroConeT(2), clarabel.NonnegativeConeT(2 * R + 2 * p + 1)]
+    cones = [clarabel.ZeroConeT(m), clarabel.NonnegativeConeT(2 * R + 2 * p + 1)]
     x, status, t = _solve(sp.csc_matrix((n, n)), q, A, b, cones)
-    return Subproblem(c=project_sums(x[:p]), value=float(x[-1]), status=status, rows=A.shape[0], solve_time=t)
+    return Subproblem(c=project(x[:p], (E, e)), value=float(x[-1]), status=status, rows=A.shape[0], solve_time=t)
 
 
 @dataclass(frozen=True)
@@ -135,8 +160,9 @@ class Quadrature:
         return float(self.w @ (self.W_q * np.linalg.norm(q, axis=1) + self.W_u * np.linalg.norm(u, axis=1)))
 
 
-def solve_energy(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float, quad: Quadrature, level: float = 1.0) -> Subproblem:
-    """min J_e(c) (linearized, by quadrature) s.t. |h_i + G_i (c - c_lin)| <= level, E c = 1, trust box.
+def solve_energy(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float, quad: Quadrature, level: float = 1.0,
+                 eq: Equalities | None = None) -> Subproblem:
+    """min J_e(c) (linearized, by quadrature) s.t. |h_i + G_i (c - c_lin)| <= level, E c = e, trust box.
 
     Variables x = (c (p), s (M) if W_q > 0, z (M) if W_u > 0), with the epigraph
     cones (s_j, q_j(c)) and (z_j, u_j(c)) of Eq. (4).
@@ -146,21 +172,22 @@ def solve_energy(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float, 
     parts = [("q", quad.W_q, quad.q, quad.Q), ("u", quad.W_u, quad.u, quad.U)]
     parts = [pt for pt in parts if pt[1] > 0]
     n = p + M * len(parts)
-    E = _sum_rows(p // 2)
+    E, e = _equalities(p, eq)
+    m = E.shape[0]
     I = np.eye(p)
     g0 = h - G @ c_lin
     Z = lambda r: np.zeros((r, n - p))  # noqa: E731
     A_lin = np.vstack(
         [
-            np.hstack([E, Z(2)]),
+            np.hstack([E, Z(m)]),
             np.hstack([G, Z(R)]),
             np.hstack([-G, Z(R)]),
             np.hstack([I, Z(p)]),
             np.hstack([-I, Z(p)]),
         ]
     )
-    b_lin = np.concatenate([np.ones(2), level - g0, level + g0, c_lin + delta, -(c_lin - delta)])
-    cones = [clarabel.ZeroConeT(2), clarabel.NonnegativeConeT(2 * R + 2 * p)]
+    b_lin = np.concatenate([e, level - g0, level + g0, c_lin + delta, -(c_lin - delta)])
+    cones = [clarabel.ZeroConeT(m), clarabel.NonnegativeConeT(2 * R + 2 * p)]
     blocks, rhs = [A_lin], [b_lin]
     q = np.zeros(n)
     for k, (_, W, val, jac) in enumerate(parts):
@@ -182,4 +209,4 @@ def solve_energy(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float, 
         rhs.append(b)
     A_all = sp.vstack([sp.csc_matrix(blocks[0])] + blocks[1:]).tocsc()
     x, status, t = _solve(sp.csc_matrix((n, n)), q, A_all, np.concatenate(rhs), cones)
-    return Subproblem(c=project_sums(x[:p]), value=float(q @ x), status=status, rows=A_all.shape[0], solve_time=t)
+    return Subproblem(c=project(x[:p], (E, e)), value=float(q @ x), status=status, rows=A_all.shape[0], solve_time=t)

@@ -21,7 +21,7 @@ import numpy as np
 from ..inversion import StableInverse, ZeroDynamics, stable_inverse
 from ..robot import Robot
 from ..scenario import GROUPS, Scenario
-from ..trajectory import Trajectory
+from ..trajectory import Trajectory, rest_to_rest_constraints
 from ..errors import InvalidParameterError
 
 #: The inverses a provider can be built on.
@@ -68,7 +68,10 @@ class LinearizedInverse:
             and post-actuation tails have decayed to 1e-6 of their peak.
         tail_modes: (unstable, stable) eigenvalues of A (8): the modes of the
             pre-actuation tail (t < 0) and of the post-actuation tail (t > tf).
-        n_harmonics: n of (5); coefficient arrays are (n, 2), flattened 2 n.
+        n_harmonics: basis functions per output of the scenario's family;
+            coefficient arrays are (n, 2), flattened 2 n.
+        family: the output family ("harmonic" or "spline").
+        constraints: (A, b), the family's rest-to-rest equalities A c.ravel() = b.
         affine_groups: the groups that are exactly affine in c at this tf.
     """
 
@@ -84,10 +87,12 @@ class LinearizedInverse:
         ev = self.zero_dynamics.eigenvalues
         self.tail_modes = (ev[ev.real > 0], ev[ev.real < 0])
         self.n_harmonics = scenario.n_harmonics
+        self.family = scenario.family
+        self.constraints = family_constraints(scenario)
 
     def trajectory(self, c: np.ndarray) -> Trajectory:
-        """The trajectory (5) of coefficients c (n, 2) at this tf."""
-        return Trajectory(self.scenario.y0, self.scenario.yf, self.tf, np.reshape(c, (self.n_harmonics, 2)))
+        """The trajectory of the scenario's family with coefficients c (n, 2) at this tf."""
+        return family_trajectory(self.scenario, self.tf, c)
 
     def signals(
         self, c: np.ndarray, t: np.ndarray, derivatives: bool = False, groups: Iterable[str] = GROUPS
@@ -114,6 +119,16 @@ class LinearizedInverse:
         return stable_inverse(
             self.robot, self.trajectory(c), t=t, torque=self.scenario.torque, zero_dynamics=self.zero_dynamics
         )
+
+
+def family_constraints(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(A, b): the rest-to-rest equalities A c.ravel() = b of the scenario's family."""
+    return rest_to_rest_constraints(scenario.family, scenario.n_harmonics)
+
+
+def family_trajectory(scenario: Scenario, tf: float, c: np.ndarray) -> Trajectory:
+    """The trajectory of the scenario's family with coefficients c ((n, 2) or (2 n,)) at tf [s]."""
+    return Trajectory(scenario.y0, scenario.yf, tf, np.reshape(c, (scenario.n_harmonics, 2)), scenario.family)
 
 
 def inverse_provider(scenario: Scenario, tf: float, inverse: str = "linear"):

@@ -182,7 +182,7 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
     trace = []
     it = 0
     for it in range(1, opt.max_iterations + 1):
-        sol, sv_aff, n = _exchange(prob, rows, c_lin, lambda: solve_minimax(rows.G, rows.h, c_lin, delta),
+        sol, sv_aff, n = _exchange(prob, rows, c_lin, lambda: solve_minimax(rows.G, rows.h, c_lin, delta, prob.eq),
                                    lambda s: s.value, opt)
         n_sub += n
         r_pred = sol.value
@@ -288,7 +288,7 @@ def minimize_energy(prob: FixedTf, c0: np.ndarray, W_q: float, W_u: float, opt: 
     trace = []
     it = 0
     for it in range(1, opt.max_iterations + 1):
-        sol, sv_aff, n = _exchange(prob, rows, c_k, lambda: solve_energy(rows.G, rows.h, c_k, delta, quad, level),
+        sol, sv_aff, n = _exchange(prob, rows, c_k, lambda: solve_energy(rows.G, rows.h, c_k, delta, quad, level, prob.eq),
                                    lambda s: level, opt)
         n_sub += n
         J_pred = sol.value
