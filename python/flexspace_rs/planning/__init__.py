@@ -10,8 +10,10 @@ The pipeline, one module each:
 - :mod:`.scp`: the sequential convex loop at fixed tf.
 - :mod:`.search`: the searches over tf.
 - :mod:`.result`, :mod:`.plan`: ``plan(scenario) -> Plan``.
+- :mod:`.continuation`: ``plan_family_sweep``: growing family sizes, warm-started.
 """
 
+from .continuation import FamilyStep, FamilySweep, lift_coeffs, plan_family_sweep
 from .plan import PlannerOptions, energy_cost, plan, station_floor
 from .provider import inverse_provider
 from .result import BOUND_TOL, ActiveConstraint, Plan, TfEvaluation, Verification
@@ -20,6 +22,8 @@ from .scp import LoopOptions
 __all__ = [
     "BOUND_TOL",
     "ActiveConstraint",
+    "FamilyStep",
+    "FamilySweep",
     "LoopOptions",
     "Plan",
     "PlannerOptions",
@@ -27,6 +31,8 @@ __all__ = [
     "Verification",
     "energy_cost",
     "inverse_provider",
+    "lift_coeffs",
     "plan",
+    "plan_family_sweep",
     "station_floor",
 ]
