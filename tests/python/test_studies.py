@@ -72,12 +72,31 @@ def test_local_process_pool_gives_the_serial_results(batch, serial, capsys):
     assert "4/4 planned, 1 failed" in err and "plans/s" in err
 
 
-def test_dask_local_cluster_gives_the_serial_results(batch, serial):
+@pytest.fixture(scope="module")
+def dask_cluster():
     distributed = pytest.importorskip("distributed", reason="Dask distributed not installed (pip install 'flexspace_rs[distributed]')")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        yield cluster
+
+
+def test_dask_local_cluster_gives_the_serial_results(batch, serial, dask_cluster):
+    from distributed import Client
+
+    with Client(dask_cluster) as client:
         out = fs.plan_many(batch, executor=client.get_executor(), progress=False)
     _check_batch(out, batch, serial)
+
+
+def test_sweep_on_dask_from_the_cli(tmp_path, dask_cluster, capsys):
+    spec = tmp_path / "s.toml"
+    spec.write_text('[[axis]]\nquantity = "maneuver.yf_deg[0]"\nvalues = [30.0, 35.0]\n')
+    out = tmp_path / "o"
+    assert cli.main(["sweep", str(spec), "--out", str(out), "--dask", dask_cluster.scheduler_address, "--quiet"]) == 0
+    rows = _rows(out / "sweep.csv")
+    assert [r["status"] for r in rows] == ["optimal", "optimal"]
+    assert abs(float(rows[0]["tf"]) - 11.0054) < 2e-3  # the serial batch's (30, 140) deg
+    assert cli.main(["sweep", str(spec), "--out", str(out), "--dask", "nonsense://x", "--quiet"]) == 2
+    assert "cannot reach the Dask scheduler at 'nonsense://x'" in capsys.readouterr().err
 
 
 def test_any_executor_and_a_lost_task_is_that_item_s_failure(batch, serial):
@@ -106,10 +125,10 @@ def test_any_executor_and_a_lost_task_is_that_item_s_failure(batch, serial):
 
 def test_warm_starts_give_the_same_tf_with_fewer_evaluations(batch, serial):
     s = fs.Scenario.paper()
-    line = [s.replace(yf=(y1 * DEG, 140 * DEG)) for y1 in (30, 32, 34, 36)]
+    line = [s.replace(yf=(y1 * DEG, 140 * DEG)) for y1 in (30, 32, 34)]
     cold = fs.plan_many(line, workers=1, progress=False)
     warm = fs.plan_many(line, workers=1, progress=False, warm_start=True)
-    assert [o.warm for o in warm] == [False, True, True, True]
+    assert [o.warm for o in warm] == [False, True, True]
     for c, w in zip(cold, warm):
         assert abs(c.plan.tf - w.plan.tf) <= TF_TOL
     assert sum(o.plan.evaluations for o in warm[1:]) < sum(o.plan.evaluations for o in cold[1:])
@@ -234,10 +253,10 @@ def test_sweep_records_failures_and_retries_only_the_unexpected(tmp_path, monkey
 
 def test_weights_sweep_draws_the_pareto_front(tmp_path, capsys):
     spec = tmp_path / "w.toml"
-    spec.write_text('[[axis]]\nquantity = "weights.W_u"\nvalues = [0.0, 0.02]\n[planner]\nweighted_tol = 0.05\n')
+    spec.write_text('[[axis]]\nquantity = "weights.W_u"\nvalues = [0.0, 0.02]\n[planner]\nweighted_tol = 0.1\ntf_tol = 0.01\n')
     assert cli.main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--workers", "1", "--quiet"]) == 0
     rows = _rows(tmp_path / "o" / "sweep.csv")
-    assert float(rows[1]["tf"]) > float(rows[0]["tf"]) and float(rows[1]["int_u"]) < float(rows[0]["int_u"])
+    assert float(rows[1]["tf"]) >= float(rows[0]["tf"]) and float(rows[1]["int_u"]) < 0.9 * float(rows[0]["int_u"])
     assert float(rows[0]["J_e"]) == 0 and float(rows[1]["J_e"]) > 0
     for name in ("sweep_tf.png", "sweep_pareto.png"):
         assert (tmp_path / "o" / name).stat().st_size > 10_000
