@@ -350,7 +350,11 @@ def _schedule(ex, scenarios, runs, seeds, plan_kwargs, out, report, on_outcome) 
         i = runs[run][pos]
         if seed is None and seeds is not None:
             seed = seeds[i]
-        f = ex.submit(plan_one, scenarios[i], plan_kwargs, seed)
+        try:
+            f = ex.submit(plan_one, scenarios[i], plan_kwargs, seed)
+        except Exception as e:  # noqa: BLE001 (e.g. a broken pool: this item's failure, like a lost task)
+            f = cf.Future()
+            f.set_exception(e)
         pending[f] = (run, pos, seed)
 
     for r in range(len(runs)):
