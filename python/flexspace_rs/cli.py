@@ -32,6 +32,7 @@ examples:
   flexspace plan                          the paper's case (tf* about 12.05 s)
   flexspace plan my.toml --out results    a scenario from a TOML file
   flexspace plan --harmonics 5 --no-figures --json plan.json
+  flexspace plan --family spline --size 14   the paper's case with 14 quintic B-splines per tip angle
   flexspace scenario --paper > my.toml    start a scenario file from the paper's
   flexspace plan --inverse both           the paper's plan next to one that holds on the nonlinear robot
 
@@ -61,7 +62,11 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("scenario", nargs="?", metavar="SCENARIO.toml",
                     help="scenario file (default: the paper's case, `flexspace scenario --paper`)")
     pl.add_argument("--out", default="plan-out", metavar="DIR", help="output folder (default: plan-out)")
-    pl.add_argument("--harmonics", type=int, metavar="N", help="harmonics per tip angle n (default: the scenario's, 3)")
+    pl.add_argument("--family", choices=("harmonic", "spline"),
+                    help="output family: the paper's harmonics (5) or clamped quintic B-splines (default: the scenario's, harmonic)")
+    pl.add_argument("--size", type=int, metavar="N",
+                    help=f"basis functions per tip angle (default: the scenario's, 3; {_DEFAULT_SPLINE_SIZE} when switching to splines)")
+    pl.add_argument("--harmonics", type=int, metavar="N", help="alias of --size for the harmonic family")
     pl.add_argument("--json", metavar="FILE", help="where to write every number as JSON (default: DIR/plan.json)")
     pl.add_argument("--no-figures", action="store_true", help="skip the PNG figures (report.md and JSON still written)")
     pl.add_argument("--pd", nargs=2, type=float, metavar=("KP", "KD"),
@@ -143,6 +148,29 @@ def _cmd_scenario(args) -> int:  # noqa: ANN001
     return EXIT_OK
 
 
+#: Size of the spline family when --family spline switches a harmonic scenario without --size.
+_DEFAULT_SPLINE_SIZE = 10
+
+
+def _family_of(s, args):  # noqa: ANN001, ANN202
+    """The scenario with --family / --size / --harmonics applied."""
+    from .errors import InvalidParameterError
+
+    family = args.family or s.family
+    size = args.size
+    if args.harmonics is not None:
+        if family != "harmonic":
+            raise InvalidParameterError("--harmonics sets the size of the harmonic family; use --size N with --family spline")
+        if size is not None and size != args.harmonics:
+            raise InvalidParameterError(f"--harmonics {args.harmonics} and --size {size} disagree (--harmonics is an alias of --size)")
+        size = args.harmonics
+    if size is None:
+        size = s.n_harmonics if family == s.family else (_DEFAULT_SPLINE_SIZE if family == "spline" else 3)
+    if (family, size) == (s.family, s.n_harmonics):
+        return s
+    return s.replace(family=family, n_harmonics=size)
+
+
 def _cmd_plan(args) -> int:  # noqa: ANN001
     from . import compare, report
     from .errors import InvalidParameterError
@@ -150,8 +178,7 @@ def _cmd_plan(args) -> int:  # noqa: ANN001
     from .scenario import Scenario
 
     s = Scenario.paper() if args.scenario is None else Scenario.load(args.scenario)
-    if args.harmonics is not None:
-        s = s.replace(n_harmonics=args.harmonics)
+    s = _family_of(s, args)
     options = PlannerOptions(search=args.search, spacing=args.spacing)
     out = args.out
     try:
@@ -160,7 +187,7 @@ def _cmd_plan(args) -> int:  # noqa: ANN001
         raise InvalidParameterError(f"--out: cannot create folder {out!r}: {e.strerror}") from None
     json_path = args.json or os.path.join(out, "plan.json")
     source = "the paper's case" if args.scenario is None else args.scenario
-    _say(f"flexspace: planning {source} (n = {s.n_harmonics}) ...", args.quiet)
+    _say(f"flexspace: planning {source} ({s.family} family, n = {s.n_harmonics}) ...", args.quiet)
     kp, kd = args.pd if args.pd else (compare.PD_KP, compare.PD_KD)
     studies = {}
     for inverse in (("linear", "nonlinear") if args.inverse == "both" else (args.inverse,)):

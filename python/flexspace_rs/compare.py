@@ -332,6 +332,7 @@ def scenario_dict(s: Scenario) -> dict[str, Any]:
     return {
         "robot": s.robot.to_dict(), "y0": list(s.y0), "yf": list(s.yf), "eps_q": list(s.eps_q),
         "eps_u": list(s.eps_u), "eps_v": list(s.eps_v), "eps_dv": list(s.eps_dv), "W_q": s.W_q, "W_u": s.W_u,
+        "family": s.family,
         "n_harmonics": s.n_harmonics,
         "linearize_at": s.linearize_at if isinstance(s.linearize_at, str) else list(s.linearize_at),
         "torque": s.torque,

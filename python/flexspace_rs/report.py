@@ -40,7 +40,7 @@ def summary_text(st: Study) -> str:
     pre, post = -p.inverse.horizon[0], p.inverse.horizon[1] - p.tf
     L = []
     w = "W = 0 (fastest)" if not sc.weighted else f"W_q = {sc.W_q:g}, W_u = {sc.W_u:g} (min tf + J_e)"
-    L.append(f"Plan: n = {sc.n_harmonics} harmonics, {w}, linearized at the {sc.linearize_at if isinstance(sc.linearize_at, str) else 'given tip angles'}; status {p.status}")
+    L.append(f"Plan: n = {sc.n_harmonics} {'harmonics' if sc.family == 'harmonic' else 'quintic B-splines'}, {w}, linearized at the {sc.linearize_at if isinstance(sc.linearize_at, str) else 'given tip angles'}; status {p.status}")
     line = f"  tf* = {p.tf:.4f} s"
     if p.tf_bracket:
         line += f"   (W = 0 bracket {p.tf_bracket[0]:.4f} .. {p.tf_bracket[1]:.4f} s)"
