@@ -6,8 +6,10 @@ without warm starts, on the 4 x 4 target sweep of examples/sweep_targets.toml.
 Each configuration plans the sweep's points (in its serpentine order, repeated
 --repeat times) --rounds times and keeps the fastest round; the wall time
 includes starting the worker processes. Prints a markdown table for
-BENCHMARKS.md ("Studies"): plans per second, tf evaluations and SCP iterations
-per plan, and the largest difference in tf* from the cold serial run.
+BENCHMARKS.md ("Studies"): plans per second of wall time, CPU time per plan
+(measured in the worker: what a plan costs whatever else the machine runs),
+tf evaluations and SCP iterations per plan, and the largest difference in tf*
+from the cold serial run.
 """
 
 from __future__ import annotations
@@ -61,14 +63,14 @@ def main() -> None:
             tf = np.array([o.plan.tf if o.ok else np.nan for o in out])
             if reference is None:
                 reference = tf
-            rows.append((workers, warm, len(out), len(ok), wall, len(out) / wall,
+            rows.append((workers, warm, len(out), len(ok), wall, len(out) / wall, np.mean([o.cpu_time for o in ok]),
                          np.mean([o.plan.evaluations for o in ok]), np.mean([o.plan.iterations for o in ok]),
                          float(np.nanmax(np.abs(tf - reference)))))
             print(f"  workers {workers} warm {warm}: {len(out) / wall:.2f} plans/s", file=sys.stderr)
-    print("| workers | warm starts | plans (planned) | wall [s] | plans/s | tf evaluations / plan | SCP iterations / plan | max abs tf* - cold serial [s] |")
-    print("|---|---|---|---|---|---|---|---|")
-    for w, warm, n, n_ok, wall, rate, ev, it, d in rows:
-        print(f"| {w} | {'yes' if warm else 'no'} | {n} ({n_ok}) | {wall:.2f} | {rate:.2f} | {ev:.2f} | {it:.1f} | {d:.1e} |")
+    print("| workers | warm starts | plans (planned) | wall [s] | plans/s | CPU s / plan | tf evaluations / plan | SCP iterations / plan | max abs tf* - cold serial [s] |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for w, warm, n, n_ok, wall, rate, cpu, ev, it, d in rows:
+        print(f"| {w} | {'yes' if warm else 'no'} | {n} ({n_ok}) | {wall:.2f} | {rate:.2f} | {cpu:.3f} | {ev:.2f} | {it:.1f} | {d:.1e} |")
 
 
 if __name__ == "__main__":  # the worker processes import this file: keep the work under the guard

@@ -139,7 +139,8 @@ class Outcome:
         plan: a :class:`PlanSummary`, or None if the planning failed.
         error: a :class:`PlanFailure`, or None if it succeeded.
         warm: True if it started from a neighbour's plan.
-        wall_time: [s] spent on it where it ran.
+        wall_time: [s] spent on it where it ran; cpu_time: [s] of CPU there
+            (what the plan cost, whatever else the machine was doing).
     """
 
     index: int
@@ -148,6 +149,7 @@ class Outcome:
     error: PlanFailure | None
     warm: bool = False
     wall_time: float = 0.0
+    cpu_time: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -193,19 +195,20 @@ def warm_kwargs(scenario: Scenario, seed: PlanSummary | Plan | None) -> dict[str
 def plan_one(scenario: Scenario, plan_kwargs: dict[str, Any], seed: PlanSummary | None = None):
     """Plan one scenario where it runs (a worker process, a Dask worker or here).
 
-    Returns (PlanSummary or None, PlanFailure or None, wall time [s]); never
-    raises for a failed plan.
+    Returns (PlanSummary or None, PlanFailure or None, wall time [s], CPU time
+    [s] of this thread); never raises for a failed plan.
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     try:
         kw = dict(plan_kwargs)
         if seed is not None and isinstance(scenario, Scenario):
             kw.update(warm_kwargs(scenario, seed))
-        return PlanSummary.of(plan(scenario, **kw)), None, time.perf_counter() - t0
+        summary = PlanSummary.of(plan(scenario, **kw))
+        return summary, None, time.perf_counter() - t0, time.thread_time() - c0
     except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException as e:  # noqa: BLE001 (a pyo3 PanicException is a BaseException)
-        return None, PlanFailure(type(e).__name__, str(e)), time.perf_counter() - t0
+        return None, PlanFailure(type(e).__name__, str(e)), time.perf_counter() - t0, time.thread_time() - c0
 
 
 # --------------------------------------------------------------- executors
@@ -366,12 +369,12 @@ def _schedule(ex, scenarios, runs, seeds, plan_kwargs, out, report, on_outcome) 
             run, pos, seed = pending.pop(f)
             i = runs[run][pos]
             try:
-                summary, failure, wall = f.result()
+                summary, failure, wall, cpu = f.result()
             except (KeyboardInterrupt, SystemExit):
                 raise
             except BaseException as e:  # noqa: BLE001 (the executor lost the task: a failure of this item)
-                summary, failure, wall = None, PlanFailure(type(e).__name__, str(e) or repr(e)), 0.0
-            o = Outcome(i, scenarios[i], summary, failure, seed is not None, wall)
+                summary, failure, wall, cpu = None, PlanFailure(type(e).__name__, str(e) or repr(e)), 0.0, 0.0
+            o = Outcome(i, scenarios[i], summary, failure, seed is not None, wall, cpu)
             out[i] = o
             done += 1
             if on_outcome is not None:

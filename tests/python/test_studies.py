@@ -55,6 +55,7 @@ def test_serial_results_match_plan(batch, serial):
     assert s.verified and s.max_ratio <= 1 + 1e-6
     assert s.tf_bracket == p.tf_bracket
     assert s.int_u > 0 and s.int_q > 0
+    assert 0 < serial[3].cpu_time <= serial[3].wall_time * 1.05 + 0.01
 
 
 def test_summaries_and_scenarios_pickle(serial):
