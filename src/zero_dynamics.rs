@@ -20,7 +20,7 @@
 //! reordering: `P_s = (I - sign A) / 2` projects onto the stable subspace.
 //!
 //! `J_s` and `J_u` are then diagonalized once, `J = V diag(lambda) V^-1`, with
-//! each eigenvector the null vector of `J - lambda I` (complex SVD), so that
+//! each eigenvector the null vector of `J - lambda I` (inverse iteration), so that
 //! the inverse's `e^{J t}` costs one complex exponential per eigenvalue
 //! (see [`Diagonalization`]); where the decomposition does not reproduce J to
 //! `1e-12` relative it is not used and `e^{J t}` falls back to Pade.
