@@ -182,13 +182,17 @@ def _trapezoid_weights(t: np.ndarray) -> np.ndarray:
 
 def warm_kwargs(scenario: Scenario, seed: PlanSummary | Plan | None) -> dict[str, Any]:
     """The :func:`plan` keyword arguments that start ``scenario`` from a
-    neighbour's plan: its tf bracket, and its coefficients when the number of
-    harmonics agrees. Empty without a seed."""
+    neighbour's plan: its tf bracket, and its coefficients when the family
+    size agrees (harmonics of a smaller size padded with zero rows: the same
+    trajectory). Empty without a seed."""
     if seed is None:
         return {}
     kw: dict[str, Any] = {"initial_bracket": seed.tf_bracket if seed.tf_bracket else (seed.tf, seed.tf)}
-    if np.shape(seed.coeffs) == (scenario.n_harmonics, 2):
-        kw["initial_coeffs"] = np.asarray(seed.coeffs)
+    c, n = np.asarray(seed.coeffs, dtype=float), scenario.n_harmonics
+    if c.shape == (n, 2):
+        kw["initial_coeffs"] = c
+    elif getattr(scenario, "family", "harmonic") == "harmonic" and c.ndim == 2 and c.shape[1] == 2 and c.shape[0] < n:
+        kw["initial_coeffs"] = np.vstack([c, np.zeros((n - c.shape[0], 2))])
     return kw
 
 
@@ -200,10 +204,14 @@ def plan_one(scenario: Scenario, plan_kwargs: dict[str, Any], seed: PlanSummary 
     """
     t0, c0 = time.perf_counter(), time.thread_time()
     try:
-        kw = dict(plan_kwargs)
-        if seed is not None and isinstance(scenario, Scenario):
-            kw.update(warm_kwargs(scenario, seed))
-        summary = PlanSummary.of(plan(scenario, **kw))
+        warm = warm_kwargs(scenario, seed) if seed is not None and isinstance(scenario, Scenario) else {}
+        try:
+            p = plan(scenario, **plan_kwargs, **warm)
+        except InvalidParameterError as e:
+            if not (warm and str(e).startswith("initial_")):
+                raise
+            p = plan(scenario, **plan_kwargs)  # the neighbour's plan does not fit this scenario's family: cold
+        summary = PlanSummary.of(p)
         return summary, None, time.perf_counter() - t0, time.thread_time() - c0
     except (KeyboardInterrupt, SystemExit):
         raise

@@ -133,6 +133,11 @@ def test_warm_starts_give_the_same_tf_with_fewer_evaluations(batch, serial):
     for c, w in zip(cold, warm):
         assert abs(c.plan.tf - w.plan.tf) <= TF_TOL
     assert sum(o.plan.evaluations for o in warm[1:]) < sum(o.plan.evaluations for o in cold[1:])
+    # A larger harmonic family starts from the same trajectory (zero rows added); a smaller one from the bracket only.
+    kw = studies.warm_kwargs(s.replace(n_harmonics=4), serial[3].plan)
+    assert kw["initial_bracket"] == serial[3].plan.tf_bracket and kw["initial_coeffs"].shape == (4, 2)
+    assert np.array_equal(kw["initial_coeffs"][:3], serial[3].plan.coeffs) and not kw["initial_coeffs"][3].any()
+    assert set(studies.warm_kwargs(s.replace(n_harmonics=2), serial[3].plan)) == {"initial_bracket"}
     # The same scenario again from its own bracket: two evaluations.
     p = fs.plan(s, initial_bracket=serial[3].plan.tf_bracket, initial_coeffs=serial[3].plan.coeffs)
     assert abs(p.tf - serial[3].plan.tf) <= TF_TOL and len(p.history) <= 3
