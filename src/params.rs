@@ -36,7 +36,7 @@ impl RootConvention {
 /// Highest number of assumed modes per link that is supported.
 pub const MAX_MODES: usize = 6;
 
-/// Range of every derived physical quantity (SI units) the model computes with;
+/// Range of the derived physical quantities (SI units) the model computes with;
 /// see [`RobotParams::validate`]. Far beyond any real robot, far inside f64.
 pub const SCALE_RANGE: (f64, f64) = (1e-100, 1e100);
 
@@ -131,21 +131,31 @@ impl RobotParams {
 
     /// The derived quantities the dynamics are built from (link masses and
     /// moments, modal stiffness, damping and frequencies, the station's
-    /// inertia about the arm) must lie within `SCALE_RANGE`: beyond it products
-    /// in the mass matrix and the zero dynamics overflow or underflow, and
-    /// would surface as NaN far from their cause.
+    /// inertia about the arm) must not exceed `SCALE_RANGE.1`, and the modal
+    /// stiffness and frequencies (which the zero dynamics divide by and
+    /// split by) must not fall below `SCALE_RANGE.0`: beyond that, products in
+    /// the mass matrix and the zero dynamics overflow or underflow and would
+    /// surface as NaN far from their cause. Masses and inertias may be as
+    /// small as they like (a vanishing hub is a hub of zero inertia).
     fn check_scales(&self) -> Result<()> {
         let (lo, hi) = SCALE_RANGE;
-        let check = |what: String, from: String, v: f64| -> Result<()> {
+        let within = |what: String, from: String, v: f64, lo: f64| -> Result<()> {
             if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                let range = if lo > 0.0 {
+                    format!("within {lo:.0e}..{hi:.0e}")
+                } else {
+                    format!("at most {hi:.0e}")
+                };
                 return Err(Error::invalid(
                     format!("{what} (from {from})"),
-                    format!("within {lo:.0e}..{hi:.0e} for the model to be computable"),
+                    format!("{range} for the model to be computable"),
                     format!("{v:.3e}"),
                 ));
             }
             Ok(())
         };
+        let check = |what: String, from: String, v: f64| within(what, from, v, 0.0);
+        let check_both = |what: String, from: String, v: f64| within(what, from, v, lo);
         // Largest clamped-free root in use, (2 n - 1) pi / 2 to 1e-3 (mode 1: 1.875).
         let z_max = ((2 * self.n_modes - 1) as f64 * std::f64::consts::FRAC_PI_2).max(1.875);
         let z_min = 1.875_f64;
@@ -168,9 +178,9 @@ impl RobotParams {
             let src = format!("link_EI[{k}], link_length[{k}], link_density[{k}]");
             for (j, z) in [(1, z_min), (self.n_modes, z_max)] {
                 let stiff = ei * (z / l).powi(4) * l;
-                check(format!("modal stiffness EI b^4 l of link {} mode {j}", k + 1), src.clone(), stiff)?;
+                check_both(format!("modal stiffness EI b^4 l of link {} mode {j}", k + 1), src.clone(), stiff)?;
                 let w = (stiff / (rho * l)).sqrt();
-                check(format!("beam frequency of link {} mode {j} [rad/s]", k + 1), src.clone(), w)?;
+                check_both(format!("beam frequency of link {} mode {j} [rad/s]", k + 1), src.clone(), w)?;
                 if self.zeta > 0.0 {
                     check(
                         format!("modal damping of link {} mode {j}", k + 1),
@@ -179,19 +189,15 @@ impl RobotParams {
                     )?;
                 }
             }
-            if self.hub_inertia[k] > 0.0 {
-                check(format!("hub_inertia[{k}]"), "itself".into(), self.hub_inertia[k])?;
-            }
+            check(format!("hub_inertia[{k}]"), "itself".into(), self.hub_inertia[k])?;
         }
         check("station_mass".into(), "itself".into(), self.station_mass)?;
         check("station_inertia".into(), "itself".into(), self.station_inertia)?;
-        if reach > 0.0 {
-            check(
-                "inertia of the whole robot about the station's centre".into(),
-                "the masses, link_length and mount_offset".into(),
-                self.total_mass() * reach * reach + self.station_inertia,
-            )?;
-        }
+        check(
+            "inertia of the whole robot about the station's centre".into(),
+            "the masses, link_length and mount_offset".into(),
+            self.total_mass() * reach * reach + self.station_inertia,
+        )?;
         Ok(())
     }
 

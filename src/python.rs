@@ -169,7 +169,10 @@ fn mat<'py>(py: Python<'py>, m: &DMatrix<f64>) -> PyResult<Bound<'py, PyArray2<f
             v.push(m[(r, c)]);
         }
     }
-    vec2(py, v, m.ncols())
+    // Shape from the matrix itself: an 8 x 0 basis stays (8, 0), not (0, 0).
+    Array2::from_shape_vec((m.nrows(), m.ncols()), v)
+        .map(|a| a.into_pyarray(py))
+        .map_err(|_| internal(format!("a {} x {} matrix", m.nrows(), m.ncols())))
 }
 
 /// A sequence of real numbers. numpy would turn complex entries into floats
@@ -646,8 +649,10 @@ impl PyRobot {
 
     fn zero_dynamics(&self, py: Python<'_>, y_ref: Bound<'_, PyAny>) -> PyResult<PyZeroDynamics> {
         let y_ref = pair(py, "y_ref", &y_ref)?;
+        let inner = ZeroDynamics::new(&self.inner, y_ref).py_err(py)?;
+        check_invariant(&inner).py_err(py)?;
         Ok(PyZeroDynamics {
-            inner: ZeroDynamics::new(&self.inner, y_ref).py_err(py)?,
+            inner,
             params: self.inner.params.clone(),
         })
     }
@@ -740,6 +745,33 @@ fn exponent_window(zd: &ZeroDynamics, tf: f64) -> Result<(f64, f64), Error> {
     }
     let (pre, post) = zd.tail_lengths(TAIL_DECAY);
     Ok((-60.0 * pre, tf + 60.0 * post))
+}
+
+/// Largest `|A X - X J| / |A|` (entrywise) accepted for the invariant bases.
+const INVARIANCE_TOL: f64 = 1e-8;
+
+/// The bases X_s, X_u really span invariant subspaces of A: `A X = X J`.
+/// (nalgebra's SVD of the projector can return a singular vector off by 1e-2,
+/// which made the inverse silently wrong; until the split is made robust this
+/// turns it into a ConvergenceError.)
+fn check_invariant(zd: &ZeroDynamics) -> Result<(), Error> {
+    let scale = zd.A.amax();
+    for (name, X, J) in [("stable", &zd.X_s, &zd.J_s), ("unstable", &zd.X_u, &zd.J_u)] {
+        if X.ncols() == 0 {
+            continue;
+        }
+        let r = (&zd.A * X - X * J).amax();
+        if !(r <= INVARIANCE_TOL * scale) {
+            return Err(Error::NoConvergence {
+                what: format!("the {name} invariant subspace of the zero dynamics"),
+                detail: format!(
+                    "|A X - X J| = {r:.3e} is {:.1e} of |A| (at most {INVARIANCE_TOL:.0e}): the basis is inaccurate",
+                    r / scale
+                ),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// The nonlinear inverse's uniform grid (as `nonlinear_inversion::uniform_grid`

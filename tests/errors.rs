@@ -135,6 +135,14 @@ fn parameters_whose_derived_quantities_overflow_are_refused_by_name() {
             link_length: [1e-6, 1e-6],
             ..Default::default()
         },
+        // Vanishing inertias and damping are fine: nothing divides by them alone.
+        RobotParams {
+            hub_inertia: [1e-200, 0.0],
+            tip_mass: [0.0, 1e-300],
+            station_inertia: 1e-200,
+            zeta: 1e-300,
+            ..Default::default()
+        },
     ] {
         Robot::new(p).unwrap();
     }

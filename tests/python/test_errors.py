@@ -323,7 +323,7 @@ def test_the_nonlinear_grid_is_checked_before_it_is_built(robot, zd):
 
 def test_a_diverging_nonlinear_iteration_is_a_convergence_error(robot, zd):
     with pytest.raises(fs.ConvergenceError, match=r"nonlinear stable inversion did not converge: the iteration diverged"):
-        fs.stable_inverse(robot, fs.Trajectory.cycloidal(Y0, YF, 0.5), method="nonlinear", zero_dynamics=zd)
+        fs.stable_inverse(robot, fs.Trajectory.cycloidal(Y0, YF, 0.1), method="nonlinear", zero_dynamics=zd)
     with pytest.raises(fs.ConvergenceError, match=r"relative residual .* after 1 iterations"):
         fs.stable_inverse(robot, fs.Trajectory.cycloidal(Y0, YF, 12.24), method="nonlinear", zero_dynamics=zd,
                           nodes=200, max_iter=1, tol=1e-15)
@@ -470,3 +470,21 @@ def test_a_zero_maneuver_gives_zero_motion_not_nan(robot, method):
     np.testing.assert_array_equal(inv.y_d, np.tile(Y0, (inv.t.size, 1)))
     if method == "linear":
         assert np.all(np.isfinite(inv.du_dc)) and np.all(inv.dq_dc == 0.0)
+
+
+def test_an_inaccurate_invariant_subspace_is_an_error_not_a_wrong_inverse():
+    # Found by test_properties: nalgebra's SVD of the unstable projector of this
+    # robot returned a singular vector off by 7e-3 rad, so X_u was not invariant
+    # (A X_u - X_u J_u = 2.3) and every inverse built on it silently wrong.
+    p = fs.RobotParams(link_length=(1.0, 8.0), link_density=(1.0, 1.0), link_EI=(10.0, 10.0), tip_mass=(0.0, 0.0),
+                       hub_inertia=(1.0, 1.0), station_mass=100.0, station_inertia=100.0, mount_offset=(0.0, 0.0),
+                       n_modes=2, zeta=0.0625)
+    robot = fs.Robot(p)
+    try:
+        zd = robot.zero_dynamics((0.3, 1.2))
+    except fs.ConvergenceError as e:
+        assert "invariant subspace of the zero dynamics did not converge" in str(e)
+        return
+    scale = np.abs(zd.A).max()
+    for X, J in ((zd.X_s, zd.J_s), (zd.X_u, zd.J_u)):
+        assert np.abs(zd.A @ X - X @ J).max() <= 1e-8 * scale
