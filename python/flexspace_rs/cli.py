@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
+import tempfile
 import time
 from typing import Sequence
 
@@ -39,8 +41,9 @@ examples:
 units: SI (m, kg, s, N m); angles in radians in Python, in degrees in TOML
 files (keys ending in _deg, _deg_s). Bounds are component-wise, |x(t)| <= eps.
 
-outputs (in --out, default ./plan-out): report.md, PNG figures, plan.json
-(every number). Progress goes to stderr, the summary to stdout.
+outputs (in --out, default ./plan-out; an existing non-empty folder is kept
+unless --force): report.md, PNG figures, plan.json (every number), written
+into a staging folder and moved into place only when complete. Progress goes to stderr, the summary to stdout.
 exit codes: 0 planned, 2 infeasible scenario or bad input, 1 internal error.
 """
 
@@ -78,6 +81,7 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--spacing", type=float, default=0.01, metavar="S",
                     help="dense-grid spacing [s] for the bounds (default: 0.01; peaks are refined between samples)")
     pl.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    pl.add_argument("--force", action="store_true", help="replace the contents of an existing, non-empty --out folder")
     pl.add_argument("--inverse", choices=("linear", "nonlinear", "both"), default="linear",
                     help="linear: the paper's closed-form inverse of the linearized zero dynamics (default); "
                          "nonlinear: the exact inverse of the nonlinear zero dynamics, so that the bounds hold "
@@ -172,20 +176,40 @@ def _family_of(s, args):  # noqa: ANN001, ANN202
 
 
 def _cmd_plan(args) -> int:  # noqa: ANN001
-    from . import compare, report
     from .errors import InvalidParameterError
-    from .planning import PlannerOptions, plan
+    from .planning import PlannerOptions
     from .scenario import Scenario
 
     s = Scenario.paper() if args.scenario is None else Scenario.load(args.scenario)
     s = _family_of(s, args)
     options = PlannerOptions(search=args.search, spacing=args.spacing)
-    out = args.out
+    out = os.path.abspath(args.out)
+    if os.path.isdir(out) and os.listdir(out) and not args.force:
+        raise InvalidParameterError(
+            f"--out: the folder {args.out!r} exists and is not empty; pass --force to replace its contents, or choose another --out"
+        )
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise InvalidParameterError(f"--out: {args.out!r} exists and is not a folder")
+    parent = os.path.dirname(out)
     try:
-        os.makedirs(out, exist_ok=True)
+        os.makedirs(parent, exist_ok=True)
+        # Everything is written into a staging folder beside --out and renamed
+        # into place at the end: an interrupted run leaves no half report.
+        stage = tempfile.mkdtemp(prefix=f".{os.path.basename(out)}.partial-", dir=parent)
     except OSError as e:
-        raise InvalidParameterError(f"--out: cannot create folder {out!r}: {e.strerror}") from None
-    json_path = args.json or os.path.join(out, "plan.json")
+        raise InvalidParameterError(f"--out: cannot create folder {args.out!r}: {e.strerror}") from None
+    try:
+        return _plan_into(args, s, options, out, stage)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
+    from . import compare, report
+    from .errors import InvalidParameterError
+    from .planning import PlannerOptions, plan
+
+    json_path = args.json or os.path.join(stage, "plan.json")
     source = "the paper's case" if args.scenario is None else args.scenario
     _say(f"flexspace: planning {source} ({s.family} family, n = {s.n_harmonics}) ...", args.quiet)
     kp, kd = args.pd if args.pd else (compare.PD_KP, compare.PD_KD)
@@ -211,16 +235,31 @@ def _cmd_plan(args) -> int:  # noqa: ANN001
     t0 = time.perf_counter()
     try:
         report.write_json(json_path, st)
-        paths = report.write_report(out, st, figures=not args.no_figures)
+        paths = report.write_report(stage, st, figures=not args.no_figures)
         if args.inverse == "both":
-            report.write_json(os.path.join(out, "plan_nonlinear.json"), studies["nonlinear"])
-            paths.append(os.path.join(out, "plan_nonlinear.json"))
+            report.write_json(os.path.join(stage, "plan_nonlinear.json"), studies["nonlinear"])
+            paths.append(os.path.join(stage, "plan_nonlinear.json"))
             if not args.no_figures:
-                paths.append(report.write_inverse_comparison(out, studies["linear"], studies["nonlinear"]))
+                paths.append(report.write_inverse_comparison(stage, studies["linear"], studies["nonlinear"]))
+        _replace_folder(stage, out)
     except OSError as e:
         raise InvalidParameterError(f"cannot write the outputs: {e}") from None
-    _say(f"flexspace: wrote {json_path} and {len(paths)} files in {out} ({time.perf_counter() - t0:.1f} s)", args.quiet)
+    shown = args.json or os.path.join(args.out, "plan.json")
+    _say(f"flexspace: wrote {shown} and {len(paths)} files in {args.out} ({time.perf_counter() - t0:.1f} s)", args.quiet)
     return EXIT_OK
+
+
+def _replace_folder(stage: str, out: str) -> None:
+    """Move the finished staging folder to ``out``, replacing a previous one
+    (only ever with --force, checked before planning)."""
+    old = None
+    if os.path.exists(out):
+        old = tempfile.mkdtemp(prefix=f".{os.path.basename(out)}.old-", dir=os.path.dirname(out))
+        os.rmdir(old)
+        os.rename(out, old)
+    os.rename(stage, out)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def _cmd_sweep(args) -> int:  # noqa: ANN001

@@ -137,9 +137,10 @@ def test_an_interrupted_plan_leaves_a_previous_run_untouched(tmp_path, capsys, m
     out.mkdir()
     (out / "plan.json").write_text('{"previous": true}')
     monkeypatch.setattr(fs.planning, "plan", _interrupt)
-    assert main(["plan", "--out", str(out), "--no-figures", "--quiet"]) == INTERRUPTED
+    assert main(["plan", "--out", str(out), "--no-figures", "--quiet", "--force"]) == INTERRUPTED
     assert json.loads((out / "plan.json").read_text()) == {"previous": True}
     assert sorted(os.listdir(out)) == ["plan.json"]
+    assert sorted(os.listdir(tmp_path)) == ["o"]  # no staging folder left behind
 
 
 @pytest.fixture(scope="module")
@@ -153,29 +154,25 @@ def test_an_interruption_between_outputs_leaves_no_temporary_file(tmp_path, caps
     monkeypatch.setattr(report, "write_report", _interrupt)
     out = tmp_path / "o"
     assert main(["plan", quick_scenario, "--out", str(out), "--no-figures", "--quiet"]) == INTERRUPTED
-    names = os.listdir(out)
+    names = os.listdir(out) if out.exists() else []
     assert not [n for n in names if n.startswith(".tmp-")], names
+    assert not [n for n in os.listdir(tmp_path) if ".partial-" in n]
     for n in names:  # whatever is there is whole
         if n.endswith(".json"):
             json.loads((out / n).read_text())
 
 
-@pytest.mark.xfail(reason="cli.py (issue 4) writes plan.json before report.md into the final folder: an interruption "
-                          "between them leaves a new plan.json beside an old report.md; it needs a staging folder "
-                          "renamed into place (or a completion marker)", strict=False)
 def test_an_interruption_between_outputs_never_mixes_two_runs(tmp_path, capsys, monkeypatch, quick_scenario):
     out = tmp_path / "o"
     out.mkdir()
     (out / "report.md").write_text("# report of a previous run\n")
     (out / "plan.json").write_text('{"previous": true}')
     monkeypatch.setattr(report, "write_report", _interrupt)
-    assert main(["plan", quick_scenario, "--out", str(out), "--no-figures", "--quiet"]) == INTERRUPTED
+    assert main(["plan", quick_scenario, "--out", str(out), "--no-figures", "--quiet", "--force"]) == INTERRUPTED
     old = json.loads((out / "plan.json").read_text()) == {"previous": True}
     assert old, "plan.json is the new run's while report.md is the previous run's"
 
 
-@pytest.mark.xfail(reason="cli.py (issue 4) has no --force for `plan`: it writes into an existing --out folder "
-                          "(os.makedirs(exist_ok=True)) and replaces a previous run's files", strict=False)
 def test_an_existing_output_folder_is_not_clobbered_without_force(tmp_path, capsys, quick_scenario):
     out = tmp_path / "o"
     out.mkdir()
