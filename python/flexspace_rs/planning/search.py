@@ -14,9 +14,9 @@ W > 0: the minimum of F(tf) = tf + J_e*(tf) over tf >= tf*_0 (the W = 0
 optimum, below which nothing is feasible), with J_e*(tf) the smallest J_e at tf
 (:func:`scp.minimize_energy`). The search brackets a minimum by expanding
 steps from tf*_0 (5% of tf*_0, growing by the golden ratio until F rises), then
-shrinks the bracket by successive parabolic interpolation safeguarded by
-golden-section steps (Brent's minimization) to ``tol``; the answer is the best
-tf evaluated.
+shrinks the bracket by golden-section search to ``tol`` (the objective has a
+kink where the bound limiting J_e*(tf) lets go, so parabolic steps mislead);
+the answer is the best tf evaluated.
 It finds the global minimum when F is unimodal on the bracket (tf increases
 linearly while J_e*(tf) decreases, the usual shape).
 """
@@ -140,9 +140,9 @@ def minimize_objective(
 ) -> tuple[Evaluation, str]:
     """The tf >= tf_lo with the smallest objective tf + J_e*(tf) (see the module doc).
 
-    Bracketing by growing steps, then successive parabolic interpolation
-    through the best three points, safeguarded by golden-section steps
-    (Brent's minimization), until the bracket is narrower than 2 tol.
+    Bracketing by growing steps, then golden-section search until the bracket
+    is narrower than 2 tol. (Parabolic steps would mislead: the objective has
+    a kink where the bound that limits J_e*(tf) lets go.)
     """
     seen: list[Evaluation] = []
 
@@ -174,15 +174,8 @@ def minimize_objective(
         if len(seen) >= max_evaluations:
             status = "evaluation_limit"
             break
-        x = None
-        if a < b < c and all(map(math.isfinite, (fa, fb, fc))):
-            p = (b - a) ** 2 * (fb - fc) - (b - c) ** 2 * (fb - fa)
-            q = 2 * ((b - a) * (fb - fc) - (b - c) * (fb - fa))
-            if q != 0:
-                x = b - p / q
-        if x is None or not (a + tol / 2 <= x <= c - tol / 2) or abs(x - b) < tol / 2:
-            # Golden-section step into the larger side.
-            x = b + (1 - 1 / GOLDEN) * (c - b) if c - b >= b - a else b - (1 - 1 / GOLDEN) * (b - a)
+        # Golden-section step into the larger side of the bracket.
+        x = b + (1 - 1 / GOLDEN) * (c - b) if c - b >= b - a else b - (1 - 1 / GOLDEN) * (b - a)
         fx = F(x)
         if fx < fb:
             if x < b:
