@@ -4,9 +4,11 @@
 //!
 //! The data flow one way: [`params`] -> [`modes`] -> [`dynamics`] ->
 //! [`zero_dynamics`] -> [`inversion`], with [`integrate`], [`control`] and
-//! [`simulate`] on the side to verify by simulation. [`python`] is the pyo3
+//! [`simulate`] on the side to verify by simulation; [`batch`] runs many
+//! simulations or inversions across the cores. [`python`] is the pyo3
 //! boundary and nothing here depends on it.
 
+pub mod batch;
 pub mod control;
 pub mod dual;
 pub mod dynamics;

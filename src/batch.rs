@@ -1,0 +1,183 @@
+//! Many simulations or many stable inverses in one call, in parallel across
+//! the cores (rayon). Every item is computed by exactly the single call
+//! ([`simulate`], [`StableInverse::evaluate`]), so a batch equals the loop of
+//! single calls bit for bit; only the order in which items run changes. The
+//! first failing item (by index, not by finishing order) is the error.
+
+use rayon::prelude::*;
+
+use crate::control::Controller;
+use crate::dynamics::Robot;
+use crate::error::{Error, Result};
+use crate::inversion::{InverseSamples, StableInverse, TorqueModel};
+use crate::simulate::{simulate, Method, Model, Trajectory};
+use crate::trajectory::Harmonic;
+use crate::zero_dynamics::ZeroDynamics;
+
+/// The first error by item index, or all the results.
+fn first_error<T>(results: Vec<Result<T>>) -> Result<Vec<T>> {
+    results.into_iter().collect()
+}
+
+/// Simulations from the initial states `psi0`, `dpsi0` (row-major, `n x n_dof`
+/// each), sampled at the shared times `t`; `controllers` holds one law for
+/// every state or a single law they all share.
+pub fn simulate_many(
+    robot: &Robot,
+    t: &[f64],
+    psi0: &[f64],
+    dpsi0: &[f64],
+    controllers: &[Controller],
+    model: &Model,
+    method: &Method,
+) -> Result<Vec<Trajectory>> {
+    let nd = robot.n_dof();
+    if psi0.len() % nd != 0 || dpsi0.len() != psi0.len() {
+        return Err(Error::shape(
+            "psi0 and dpsi0",
+            format!("(n, {nd}) each"),
+            format!("{} and {} entries", psi0.len(), dpsi0.len()),
+        ));
+    }
+    let n = psi0.len() / nd;
+    if !(controllers.len() == 1 || controllers.len() == n) {
+        return Err(Error::shape(
+            "controllers",
+            format!("1 or {n} (one per initial state)"),
+            format!("{}", controllers.len()),
+        ));
+    }
+    let results: Vec<Result<Trajectory>> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let c = &controllers[if controllers.len() == 1 { 0 } else { i }];
+            simulate(
+                robot,
+                t,
+                &psi0[i * nd..(i + 1) * nd],
+                &dpsi0[i * nd..(i + 1) * nd],
+                c,
+                model,
+                method,
+            )
+        })
+        .collect();
+    first_error(results)
+}
+
+/// The stable inverse of each trajectory with its zero dynamics, sampled at the
+/// shared times `t`, with coefficient derivatives when `derivatives` is set.
+pub fn stable_inverse_many(
+    robot: &Robot,
+    items: &[(&ZeroDynamics, Harmonic)],
+    torque: TorqueModel,
+    t: &[f64],
+    derivatives: bool,
+) -> Result<Vec<InverseSamples>> {
+    let results: Vec<Result<InverseSamples>> = items
+        .par_iter()
+        .map(|(zd, traj)| {
+            StableInverse::new(robot, zd, traj.clone(), torque)?.evaluate(t, derivatives)
+        })
+        .collect();
+    first_error(results)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integrate::Rk45Options;
+    use crate::params::RobotParams;
+
+    const DEG: f64 = std::f64::consts::PI / 180.0;
+
+    #[test]
+    fn batches_equal_the_loop_of_single_calls() {
+        let robot = Robot::new(RobotParams::default()).unwrap();
+        let nd = robot.n_dof();
+        let t: Vec<f64> = (0..=20).map(|i| i as f64 * 0.05).collect();
+        let (mut psi0, mut dpsi0) = (vec![], vec![]);
+        for i in 0..5 {
+            let mut p = vec![0.0; nd];
+            p[3] = -0.8 + 0.1 * i as f64;
+            p[4] = 1.5;
+            p[5] = 0.01 * i as f64;
+            psi0.extend_from_slice(&p);
+            let mut d = vec![0.0; nd];
+            d[3] = 0.2;
+            dpsi0.extend_from_slice(&d);
+        }
+        let method = Method::Rk45(Rk45Options::default());
+        let many = simulate_many(
+            &robot,
+            &t,
+            &psi0,
+            &dpsi0,
+            &[Controller::Zero],
+            &Model::Nonlinear,
+            &method,
+        )
+        .unwrap();
+        for (i, sim) in many.iter().enumerate() {
+            let one = simulate(
+                &robot,
+                &t,
+                &psi0[i * nd..(i + 1) * nd],
+                &dpsi0[i * nd..(i + 1) * nd],
+                &Controller::Zero,
+                &Model::Nonlinear,
+                &method,
+            )
+            .unwrap();
+            assert_eq!(sim.psi, one.psi);
+            assert_eq!(sim.stats, one.stats);
+        }
+        let (y0, yf) = ([-45.0 * DEG, 45.0 * DEG], [40.0 * DEG, 140.0 * DEG]);
+        let zd = ZeroDynamics::new(&robot, [-2.5 * DEG, 92.5 * DEG]).unwrap();
+        let items: Vec<(&ZeroDynamics, Harmonic)> = [10.0, 11.5, 13.0]
+            .iter()
+            .map(|&tf| (&zd, Harmonic::cycloidal(y0, yf, tf, 3).unwrap()))
+            .collect();
+        let ts: Vec<f64> = (0..50).map(|i| -2.0 + 0.35 * i as f64).collect();
+        let inv = stable_inverse_many(&robot, &items, TorqueModel::Nonlinear, &ts, true).unwrap();
+        for ((zd, traj), s) in items.iter().zip(&inv) {
+            let one = StableInverse::new(&robot, zd, traj.clone(), TorqueModel::Nonlinear)
+                .unwrap()
+                .evaluate(&ts, true)
+                .unwrap();
+            assert_eq!(s.u, one.u);
+            assert_eq!(s.du_dc, one.du_dc);
+        }
+    }
+
+    #[test]
+    fn the_first_failing_item_is_the_error() {
+        let robot = Robot::new(RobotParams::default()).unwrap();
+        let nd = robot.n_dof();
+        let mut psi0 = vec![0.0; 3 * nd];
+        psi0[2 * nd + 4] = f64::NAN;
+        psi0[nd + 3] = f64::INFINITY;
+        let e = simulate_many(
+            &robot,
+            &[0.0, 1.0],
+            &psi0,
+            &vec![0.0; 3 * nd],
+            &[Controller::Zero],
+            &Model::Nonlinear,
+            &Method::Rk4 { step: 0.1 },
+        )
+        .unwrap_err();
+        assert_eq!(e.to_string(), "psi0[3] must be finite, got inf");
+        let e = simulate_many(
+            &robot,
+            &[0.0, 1.0],
+            &psi0[..nd],
+            &vec![0.0; nd],
+            &[Controller::Zero, Controller::Zero],
+            &Model::Nonlinear,
+            &Method::Rk4 { step: 0.1 },
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("controllers"), "{e}");
+    }
+}
