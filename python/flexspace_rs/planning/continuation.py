@@ -101,6 +101,8 @@ def lift_coeffs(prev: Plan, size: int) -> np.ndarray:
     n = traj.size
     if size < n:
         raise InvalidParameterError(f"can only lift to a larger family, got size {size} < {n}")
+    if size == n:
+        return np.array(traj.coeffs)
     if traj.family == "harmonic":
         c = np.zeros((size, 2))
         c[:n] = traj.coeffs
@@ -124,7 +126,8 @@ def plan_family_sweep(
 ) -> FamilySweep:
     """Plan ``scenario`` for each family size in ``sizes`` (strictly increasing),
     each warm-started from the previous plan (coefficients lifted by
-    :func:`lift_coeffs`, the previous tf bracket as the first bracket).
+    :func:`lift_coeffs`, the previous tf bracket as the first bracket). With
+    the nonlinear inverse the first size starts from its linear plan.
 
     Args:
         scenario: the problem; its ``family`` unless ``family`` is given.
@@ -154,15 +157,20 @@ def plan_family_sweep(
     for n in ns:
         sc = scenario.replace(family=fam, n_harmonics=n)
         kw = {}
-        if warm and prev is not None:
-            kw["initial_coeffs"] = lift_coeffs(prev, n)
-            a, b = prev.tf_bracket if prev.tf_bracket is not None else (prev.tf, prev.tf)
-            kw["initial_bracket"] = (max(opt.tf_min, a), min(opt.tf_max, b))
         t0 = time.perf_counter()
+        seed = prev if warm else None
+        if seed is None and inverse != "linear":
+            # The nonlinear inverse starts from the linear plan (a cold nonlinear
+            # search may ask for trajectories the nonlinear inverse cannot follow).
+            seed = plan(sc, options=opt)
+        if seed is not None:
+            kw["initial_coeffs"] = lift_coeffs(seed, n)
+            a, b = seed.tf_bracket if seed.tf_bracket is not None else (seed.tf, seed.tf)
+            kw["initial_bracket"] = (max(opt.tf_min, a), min(opt.tf_max, b))
         p = plan(sc, options=opt, inverse=inverse, **kw)
         step = FamilyStep(
             size=n, tf=p.tf, wall_time=time.perf_counter() - t0, iterations=sum(e.iterations for e in p.history),
-            evaluations=len(p.history), verified=bool(p.verification.passed), warm=bool(kw), plan=p,
+            evaluations=len(p.history), verified=bool(p.verification.passed), warm=prev is not None and warm, plan=p,
         )
         steps.append(step)
         if progress is not None:
