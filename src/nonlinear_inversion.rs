@@ -311,12 +311,23 @@ impl Anderson {
             }
         }
         self.last = Some((x.clone(), f.clone()));
+        let finite = |v: &DVector<f64>| v.iter().all(|a| a.is_finite());
+        if !finite(&f) || !self.df.iter().all(finite) || !self.dx.iter().all(finite) {
+            // A diverging iterate: forget the history (an SVD of inf never ends).
+            self.dx.clear();
+            self.df.clear();
+            self.last = None;
+            return gx;
+        }
         if self.df.is_empty() {
             return gx;
         }
         let F = DMatrix::from_columns(&self.df);
-        // gamma = argmin |f - F gamma| (least squares by SVD, tolerant of rank loss).
-        let svd = F.clone().svd(true, true);
+        // gamma = argmin |f - F gamma| (least squares by SVD, tolerant of rank
+        // loss), with a bounded number of sweeps.
+        let Some(svd) = nalgebra::linalg::SVD::try_new(F, true, true, 1e-15, 500) else {
+            return gx;
+        };
         let gamma = match svd.solve(&f, 1e-12 * svd.singular_values.max()) {
             Ok(g) => g,
             Err(_) => return gx,
@@ -514,7 +525,10 @@ pub fn nonlinear_stable_inverse_of(
         let e = evaluate(&x)?;
         let rel = e.res_v.max(e.res_q) / e.scale.max(1e-300);
         history.push(rel);
-        if !rel.is_finite() {
+        // Diverging: the residual is far above the elastic forces, or it grew
+        // by orders of magnitude from the best iterate so far.
+        let best = history.iter().cloned().fold(f64::INFINITY, f64::min);
+        if !rel.is_finite() || rel > 1e3 || (iterations > 3 && rel > 1e6 * best) {
             return Err(Error::NoConvergence {
                 what: "nonlinear stable inversion".into(),
                 detail: format!("the iteration diverged after {iterations} steps (try a longer tf or a smaller maneuver)"),

@@ -281,23 +281,24 @@ pub fn matrix_sign(a: &DMatrix<f64>) -> Result<DMatrix<f64>> {
     })
 }
 
-/// Orthonormal basis of the range of a projector: left singular vectors with
-/// singular value > 1/2 (an oblique projector's are 0 or >= 1).
+/// Orthonormal basis of the range of a projector: the first `rank` columns of
+/// Q in a column-pivoted QR of it. (nalgebra's SVD returned a singular vector
+/// 7e-3 off for one physical robot; pivoted QR reproduces the subspace to
+/// rounding, and the caller checks `A X = X J` anyway.)
 fn range_basis(p: &DMatrix<f64>, rank: usize) -> Result<DMatrix<f64>> {
-    let svd = p.clone().svd(true, false);
-    let u = svd.u.ok_or_else(|| Error::Singular {
-        what: "projector SVD".into(),
-    })?;
-    let mut idx: Vec<usize> = (0..svd.singular_values.len()).collect();
-    idx.sort_by(|&i, &j| svd.singular_values[j].total_cmp(&svd.singular_values[i]));
-    let found = svd.singular_values.iter().filter(|&&s| s > 0.5).count();
+    let n = p.nrows();
+    let qr = p.clone().col_piv_qr();
+    let r = qr.r();
+    let diag: Vec<f64> = (0..n.min(p.ncols())).map(|i| r[(i, i)].abs()).collect();
+    let top = diag.iter().cloned().fold(0.0, f64::max);
+    let found = diag.iter().filter(|&&d| d > 1e-6 * top).count();
     if found != rank {
         return Err(Error::NoConvergence {
             what: "invariant subspace".into(),
             detail: format!("projector has rank {found}, eigenvalue count says {rank}"),
         });
     }
-    Ok(DMatrix::from_fn(p.nrows(), rank, |r, c| u[(r, idx[c])]))
+    Ok(qr.q().columns(0, rank).into_owned())
 }
 
 impl ZeroDynamics {

@@ -472,19 +472,20 @@ def test_a_zero_maneuver_gives_zero_motion_not_nan(robot, method):
         assert np.all(np.isfinite(inv.du_dc)) and np.all(inv.dq_dc == 0.0)
 
 
-def test_an_inaccurate_invariant_subspace_is_an_error_not_a_wrong_inverse():
+def test_the_invariant_subspaces_of_a_hard_robot_are_accurate():
     # Found by test_properties: nalgebra's SVD of the unstable projector of this
     # robot returned a singular vector off by 7e-3 rad, so X_u was not invariant
-    # (A X_u - X_u J_u = 2.3) and every inverse built on it silently wrong.
+    # (A X_u - X_u J_u = 2.3) and every inverse built on it silently wrong. The
+    # bases now come from a column-pivoted QR of the projectors; the boundary
+    # still refuses an inaccurate basis with a ConvergenceError.
+    from scipy.linalg import schur
+
     p = fs.RobotParams(link_length=(1.0, 8.0), link_density=(1.0, 1.0), link_EI=(10.0, 10.0), tip_mass=(0.0, 0.0),
                        hub_inertia=(1.0, 1.0), station_mass=100.0, station_inertia=100.0, mount_offset=(0.0, 0.0),
                        n_modes=2, zeta=0.0625)
-    robot = fs.Robot(p)
-    try:
-        zd = robot.zero_dynamics((0.3, 1.2))
-    except fs.ConvergenceError as e:
-        assert "invariant subspace of the zero dynamics did not converge" in str(e)
-        return
+    zd = fs.Robot(p).zero_dynamics((0.3, 1.2))
     scale = np.abs(zd.A).max()
-    for X, J in ((zd.X_s, zd.J_s), (zd.X_u, zd.J_u)):
-        assert np.abs(zd.A @ X - X @ J).max() <= 1e-8 * scale
+    for X, J, sort in ((zd.X_s, zd.J_s, "lhp"), (zd.X_u, zd.J_u, "rhp")):
+        assert np.abs(zd.A @ X - X @ J).max() <= 1e-10 * scale
+        _, Z, k = schur(zd.A, output="real", sort=sort)
+        np.testing.assert_allclose(Z[:, :k] @ Z[:, :k].T, X @ X.T, atol=1e-9)

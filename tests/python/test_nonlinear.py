@@ -114,3 +114,12 @@ def test_non_convergence_is_a_clear_error(robot, cycloid):
         fs.stable_inverse(robot, cycloid, method="nonlinear", t=[0.0, 1.0])
     with pytest.raises(fs.InvalidParameterError, match="warm_start"):
         fs.stable_inverse(robot, cycloid, method="nonlinear", warm_start=(np.zeros((5, 4)), np.zeros(5)))
+
+
+@pytest.mark.parametrize("tf", [0.5, 3.0])
+def test_a_diverging_iteration_stops_with_a_clear_error_not_a_hang(robot, tf):
+    # Far too fast for the nonlinear zero dynamics: the iteration diverges; it
+    # must say so promptly (an SVD of an infinite history used to loop forever).
+    tr = fs.Trajectory.cycloidal(Y0, YF, tf, 3)
+    with pytest.raises(fs.ConvergenceError, match="diverged"):
+        fs.stable_inverse(robot, tr, method="nonlinear", nodes=1201)
