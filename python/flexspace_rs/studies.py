@@ -32,7 +32,7 @@ from typing import Any, Callable, Sequence, TextIO, Union
 
 import numpy as np
 
-from .errors import FlexspaceError, InvalidParameterError
+from .errors import InvalidParameterError
 from .planning import ActiveConstraint, Plan, plan
 from .scenario import GROUPS, Scenario
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import flexspace_rs as fs
-from conftest import DEG, Y0, YF
+from conftest import Y0, YF
 
 
 def random_state(rng, n_dof, q_scale=0.3):

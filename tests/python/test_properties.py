@@ -4,7 +4,7 @@ physical invariants hold for every draw, not only for the paper's robot."""
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import flexspace_rs as fs

@@ -179,14 +179,14 @@ def minimize_objective(
         fx = F(x)
         if fx < fb:
             if x < b:
-                c, fc = b, fb
+                c = b
             else:
-                a, fa = b, fb
+                a = b
             b, fb = x, fx
         elif x < b:
-            a, fa = x, fx
+            a = x
         else:
-            c, fc = x, fx
+            c = x
     feasible = [e for e in seen if e.feasible]
     if not feasible:
         raise ConvergenceError(f"no feasible evaluation in the weighted search from tf = {tf_lo:.6g} s")
