@@ -168,7 +168,7 @@ def minimize_objective(
             break
     k = min(range(len(xs)), key=lambda i: fs[i])
     a, b, c = xs[max(k - 1, 0)], xs[k], xs[min(k + 1, len(xs) - 1)]
-    fa, fb, fc = fs[max(k - 1, 0)], fs[k], fs[min(k + 1, len(xs) - 1)]
+    fb = fs[k]
     status = "optimal"
     while c - a > 2 * tol:
         if len(seen) >= max_evaluations:
