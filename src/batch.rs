@@ -19,6 +19,16 @@ fn first_error<T>(results: Vec<Result<T>>) -> Result<Vec<T>> {
     results.into_iter().collect()
 }
 
+/// `f` on every item, in parallel; the results in item order, or the first
+/// error by item index. The building block of the batches (and of the Python
+/// boundary's batch calls, whose items carry their own checks).
+pub fn map_parallel<T: Sync, R: Send>(
+    items: &[T],
+    f: impl Fn(&T) -> Result<R> + Sync + Send,
+) -> Result<Vec<R>> {
+    first_error(items.par_iter().map(f).collect())
+}
+
 /// Simulations from the initial states `psi0`, `dpsi0` (row-major, `n x n_dof`
 /// each), sampled at the shared times `t`; `controllers` holds one law for
 /// every state or a single law they all share.
@@ -47,22 +57,19 @@ pub fn simulate_many(
             format!("{}", controllers.len()),
         ));
     }
-    let results: Vec<Result<Trajectory>> = (0..n)
-        .into_par_iter()
-        .map(|i| {
-            let c = &controllers[if controllers.len() == 1 { 0 } else { i }];
-            simulate(
-                robot,
-                t,
-                &psi0[i * nd..(i + 1) * nd],
-                &dpsi0[i * nd..(i + 1) * nd],
-                c,
-                model,
-                method,
-            )
-        })
-        .collect();
-    first_error(results)
+    let items: Vec<usize> = (0..n).collect();
+    map_parallel(&items, |&i| {
+        let c = &controllers[if controllers.len() == 1 { 0 } else { i }];
+        simulate(
+            robot,
+            t,
+            &psi0[i * nd..(i + 1) * nd],
+            &dpsi0[i * nd..(i + 1) * nd],
+            c,
+            model,
+            method,
+        )
+    })
 }
 
 /// The stable inverse of each trajectory with its zero dynamics, sampled at the
@@ -74,13 +81,9 @@ pub fn stable_inverse_many(
     t: &[f64],
     derivatives: bool,
 ) -> Result<Vec<InverseSamples>> {
-    let results: Vec<Result<InverseSamples>> = items
-        .par_iter()
-        .map(|(zd, traj)| {
-            StableInverse::new(robot, zd, traj.clone(), torque)?.evaluate(t, derivatives)
-        })
-        .collect();
-    first_error(results)
+    map_parallel(items, |(zd, traj)| {
+        StableInverse::new(robot, zd, traj.clone(), torque)?.evaluate(t, derivatives)
+    })
 }
 
 #[cfg(test)]
