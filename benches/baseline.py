@@ -10,7 +10,8 @@ Routes chosen deliberately different from an analytic Jacobian expansion:
 
 * every mass element (station point, link Gauss-Legendre nodes, tip masses) is
   placed by :func:`position`-style kinematics and its Jacobian ``dr/dpsi`` is
-  obtained by complex-step differentiation (exact to rounding);
+  written out analytically, vectorized over the points (checked against
+  complex-step differentiation of the positions, :func:`_jacobians_complex_step`);
 * ``M = sum m_p J_p^T J_p + I0 + hub terms`` is summed over those points;
 * ``H`` is ``sum m_p J_p^T a_p`` with ``a_p`` the velocity-quadratic acceleration of
   each point written out by hand (:func:`bias_forces`), checked against the
@@ -204,8 +205,74 @@ def position(p: Params, psi, link: int, x):
 _CS_H = 1e-30
 
 
+def _state(p: Params, psi, dpsi=None):
+    """Every mass point (station, link nodes, tip masses) at psi (..., n), in one pass.
+
+    Returns positions (..., P, 2), Jacobians J (..., n, P, 2) = d r_p / d psi_i and,
+    when dpsi is given, the velocity-quadratic accelerations (..., P, 2) (r_p'' at
+    psi'' = 0). A point at arc coordinate x of link k sits at r = root + x e + w n
+    (e = e(a_k), n = n(a_k), w = phi(x) . q_k) and, with de/da = n, dn/da = -e,
+
+        dr/dpsi = d root/dpsi + (x n - w e) (da_k/dpsi)^T + n phi(x)^T S_k,
+        r''|_{psi''=0} = root''|_{psi''=0} - a_k'^2 (x e + w n) - 2 a_k' w' e,
+
+    where the root is joint 1 (r0 + R(th0) (d, h)) for link 1 and link 1's tip for
+    link 2. Hubs rotate with the roots: a_k = g_k . psi with constant g_k.
+    """
+    mesh, _, _ = _mesh(p)
+    nm, n = p.n_modes, p.n
+    g = _hub_gradients(p)
+    batch = psi.shape[:-1]
+    d, h = p.mount_offset
+    c0, s0 = np.cos(psi[..., 2]), np.sin(psi[..., 2])
+    rel0 = np.stack([c0 * d - s0 * h, s0 * d + c0 * h], -1)      # R(th0) (d, h)
+    root = psi[..., 0:2] + rel0
+    Jroot = np.zeros(batch + (n, 2))
+    Jroot[..., 0, 0] = Jroot[..., 1, 1] = 1.0
+    Jroot[..., 2, 0], Jroot[..., 2, 1] = -rel0[..., 1], rel0[..., 0]
+    a = psi @ g.T                                                # (..., 2)
+    pts = [psi[..., None, 0:2]]
+    Js = [np.broadcast_to(np.eye(n)[:, None, :2], batch + (n, 1, 2))]
+    if dpsi is not None:
+        da = dpsi @ g.T
+        acc_root = -(dpsi[..., 2] ** 2)[..., None] * rel0
+        accs = [np.zeros(batch + (1, 2))]
+    for k in range(2):
+        xs, _, phis = mesh[k + 1]
+        qs = slice(5 + k * nm, 5 + (k + 1) * nm)
+        ca, sa = np.cos(a[..., k]), np.sin(a[..., k])
+        e = np.stack([-sa, ca], -1)
+        nr = np.stack([-ca, -sa], -1)
+        w = psi[..., qs] @ phis                                  # (..., P_k)
+        rel = xs[:, None] * e[..., None, :] + w[..., :, None] * nr[..., None, :]
+        u = xs[:, None] * nr[..., None, :] - w[..., :, None] * e[..., None, :]
+        J = Jroot[..., :, None, :] + g[k][:, None, None] * u[..., None, :, :]
+        J[..., qs, :, :] += phis[:, :, None] * nr[..., None, None, :]
+        r = root[..., None, :] + rel
+        pts.append(r)
+        Js.append(J)
+        root, Jroot = r[..., -1, :], J[..., :, -1, :]
+        if dpsi is not None:
+            dk = da[..., k]
+            dw = dpsi[..., qs] @ phis
+            acc = (acc_root[..., None, :] - (dk ** 2)[..., None, None] * rel
+                   - 2.0 * (dk[..., None] * dw)[..., None] * e[..., None, :])
+            accs.append(acc)
+            acc_root = acc[..., -1, :]
+    out = (np.concatenate(pts, axis=-2), np.concatenate(Js, axis=-2))
+    return out + (np.concatenate(accs, axis=-2),) if dpsi is not None else out
+
+
 def _jacobians(p: Params, psi):
-    """(positions (...,P,2), J (...,n,P,2) = d r_p / d psi_i, hub gradients (2, n))."""
+    """(positions (...,P,2), J (...,n,P,2) = d r_p / d psi_i, hub gradients (2, n)),
+    analytic (:func:`_state`)."""
+    pts, J = _state(p, np.asarray(psi, float))
+    return pts, J, _hub_gradients(p)
+
+
+def _jacobians_complex_step(p: Params, psi):
+    """The same as :func:`_jacobians` by complex-step differentiation of the
+    positions (exact to rounding; n times the kinematics). A self-check."""
     psi = np.asarray(psi, float)
     pts = _all_points(p, psi[..., None, :] + 1j * _CS_H * np.eye(p.n))
     return pts[..., 0, :, :].real, pts.imag / _CS_H, _hub_gradients(p)
@@ -242,49 +309,26 @@ def mass_matrix(p: Params, psi) -> np.ndarray:
     """Mass matrix M(psi), psi (..., n) -> (..., n, n), SPD.
 
     M = sum_p m_p J_p^T J_p (station point, rho w_g at GL nodes, tip masses)
-        + I0 e_th0 e_th0^T + sum_k I_bk (da_k/dpsi)(da_k/dpsi)^T, J by complex step.
+        + I0 e_th0 e_th0^T + sum_k I_bk (da_k/dpsi)(da_k/dpsi)^T, J analytic.
     """
     return _assemble(p, _jacobians(p, psi)[1])
-
-
-def _quadratic_accel(p: Params, psi, dpsi, pts, g):
-    """Acceleration of every mass point at psi'' = 0 (velocity-quadratic part), (..., P, 2)."""
-    mesh, _, _ = _mesh(p)
-    nm = p.n_modes
-    a1, a2 = hub_angles(p, psi)
-    da1, da2 = dpsi @ g[0], dpsi @ g[1]
-    acc0 = np.zeros(pts.shape[:-2] + (1, 2))
-    rel0 = _mount(p, psi[..., 2])
-    accj = -(dpsi[..., 2] ** 2)[..., None] * rel0        # joint 1: -th0'^2 R(th0) p
-    out, i0 = [acc0], 1
-    for k, a, da in ((1, a1, da1), (2, a2, da2)):
-        xs, _, phis = mesh[k]
-        r = pts[..., i0:i0 + len(xs), :]
-        root = pts[..., 0, :] + rel0 if k == 1 else pts[..., i0 - 1, :]
-        dw = dpsi[..., 5 + (k - 1) * nm: 5 + k * nm] @ phis
-        # r'' = rJ'' - a'^2 (x e + w n) - 2 a' w' e
-        acc = accj[..., None, :] - (da ** 2)[..., None, None] * (r - root[..., None, :]) \
-            - 2.0 * (da[..., None] * dw)[..., None] * _e(a)[..., None, :]
-        out.append(acc)
-        accj, i0 = acc[..., -1, :], i0 + len(xs)
-    return np.concatenate(out, axis=-2)
 
 
 def bias_forces(p: Params, psi, dpsi) -> np.ndarray:
     """Centrifugal/Coriolis vector H(psi, dpsi), (..., n) -> (..., n).
 
     Exact route: H = sum_p m_p J_p^T a_p with a_p = r_p'' at psi'' = 0 written by hand
-    (hubs contribute nothing: their rates are linear in psi' with constant coefficients).
+    (:func:`_state`; hubs contribute nothing: their rates are linear in psi' with
+    constant coefficients).
     Agrees with :func:`bias_forces_christoffel` to ~1e-11 relative.
     """
     return mass_and_bias(p, psi, dpsi)[1]
 
 
 def mass_and_bias(p: Params, psi, dpsi):
-    """(M (...,n,n), H (...,n)) sharing one complex-step Jacobian evaluation."""
-    psi, dpsi = np.asarray(psi, float), np.asarray(dpsi, float)
-    pts, J, g = _jacobians(p, psi)
-    return _assemble(p, J, _quadratic_accel(p, psi, dpsi, pts, g))
+    """(M (...,n,n), H (...,n)) sharing one Jacobian evaluation."""
+    _, J, acc = _state(p, np.asarray(psi, float), np.asarray(dpsi, float))
+    return _assemble(p, J, acc)
 
 
 def bias_forces_christoffel(p: Params, psi, dpsi, h: float = 1e-3) -> np.ndarray:
@@ -505,25 +549,45 @@ def inverse_modes_closed_form(zd: dict, t, tf: float, c):
     """q*, dq*, ddq* (each (nt, 2nm)) from the paper's closed form for q~1, q~2 (Sec. 3).
 
     Piecewise: pre-actuation X_u e^{J_uf s} q~2(0), actuation X_s q~1 + X_u q~2,
-    post-actuation X_s e^{J_sf (s-1)} q~1(1); batched scipy.linalg.expm.
+    post-actuation X_s e^{J_sf (s-1)} q~1(1); the exponentials of all samples at
+    once through the eigendecomposition of J (:func:`_expm_many`).
     """
+    q, dq, ddq = inverse_modes_closed_form_batch(zd, t, tf, np.asarray(c, float).reshape(1, -1, 2))
+    return q[0], dq[0], ddq[0]
+
+
+def _expm_many(J, s):
+    """e^{J s_i} for every s_i (nt,), (nt, m, m), by one eigendecomposition of J
+    (scipy.linalg.expm on a stack of small matrices costs ~1 ms per matrix)."""
+    lam, V = np.linalg.eig(J)
+    return ((V * np.exp(np.multiply.outer(s, lam))[:, None, :]) @ np.linalg.inv(V)).real
+
+
+def inverse_modes_closed_form_batch(zd: dict, t, tf: float, cs):
+    """:func:`inverse_modes_closed_form` for a batch of coefficient sets cs (B, nh, 2)
+    sharing the matrix exponentials: q*, dq*, ddq* each (B, nt, 2nm)."""
     t = np.atleast_1d(np.asarray(t, float))
+    cs = np.asarray(cs, float)
+    nb, nh = cs.shape[0], cs.shape[1]
     s = t / tf
-    Ci, w = _forcing(c, zd["yf"] - zd["y0"])
+    dY = zd["yf"] - zd["y0"]
+    w = 2 * np.pi * np.arange(1, nh + 1)
+    Ci = dY * cs * w[:, None]                                   # (B, nh, 2)
     nq = zd["A"].shape[0] // 2
 
     def qtilde(J, Bm, ss, stable):
         Jf, Bf = tf * J, Bm / tf
         m = Jf.shape[0]
         if m == 0:
-            return np.zeros((len(ss), 0))
-        E = linalg.expm((ss if stable else ss - 1.0)[:, None, None] * Jf)     # (nt, m, m)
-        out = np.zeros((len(ss), m))
-        for wi, C in zip(w, Ci):
+            return np.zeros((len(ss), 0, nb))
+        E = _expm_many(Jf, ss if stable else ss - 1.0)                      # (nt, m, m)
+        out = np.zeros((len(ss), m, nb))
+        for i, wi in enumerate(w):
             P = np.linalg.inv(np.eye(m) + Jf @ Jf / wi ** 2)
-            a = (E @ (Bf @ C)) / wi - np.cos(wi * ss)[:, None] * (Bf @ C) / wi \
-                - np.sin(wi * ss)[:, None] * (Jf @ Bf @ C) / wi ** 2
-            out += a @ P.T
+            BC = Bf @ Ci[:, i, :].T                                 # (m, B)
+            a = (E @ BC) / wi - np.cos(wi * ss)[:, None, None] * BC / wi \
+                - np.sin(wi * ss)[:, None, None] * (Jf @ BC) / wi ** 2
+            out += P @ a
         return out
 
     sc = np.clip(s, 0.0, 1.0)
@@ -533,13 +597,38 @@ def inverse_modes_closed_form(zd: dict, t, tf: float, c):
     q1[pre] = 0.0
     q2[post] = 0.0
     if q2.shape[1] and pre.any():
-        q2[pre] = np.einsum("tij,tj->ti", linalg.expm(s[pre, None, None] * tf * zd["J_u"]), q2[pre])
+        q2[pre] = _expm_many(tf * zd["J_u"], s[pre]) @ q2[pre]
     if q1.shape[1] and post.any():
-        q1[post] = np.einsum("tij,tj->ti", linalg.expm((s[post] - 1)[:, None, None] * tf * zd["J_s"]), q1[post])
-    qbar = q1 @ zd["X_s"].T + q2 @ zd["X_u"].T
-    ddy = trajectory(t, tf, c, zd["y0"], zd["yf"])[2]
+        q1[post] = _expm_many(tf * zd["J_s"], s[post] - 1) @ q1[post]
+    qbar = np.einsum("ij,tjb->bti", zd["X_s"], q1) + np.einsum("ij,tjb->bti", zd["X_u"], q2)
+    ddy = np.stack([trajectory(t, tf, c, zd["y0"], zd["yf"])[2] for c in cs])     # (B, nt, 2)
     dqbar = qbar @ zd["A"].T + ddy @ zd["B_z"].T
-    return qbar[:, :nq], qbar[:, nq:], dqbar[:, nq:]
+    return qbar[..., :nq], qbar[..., nq:], dqbar[..., nq:]
+
+
+def _psi_star(zd: dict, t, tf: float, c, q, dq, ddq) -> dict:
+    """Station from momentum and joints from theta = TY y - G q (Sec. 5-6), given q*."""
+    y, dy, ddy = trajectory(t, tf, c, zd["y0"], zd["yf"])
+    Mv1i = np.linalg.inv(zd["M_v1"])
+    v = -(q @ zd["M_q1"].T + (y - zd["y0"]) @ zd["M_y1"].T) @ Mv1i.T
+    dv = -(dq @ zd["M_q1"].T + dy @ zd["M_y1"].T) @ Mv1i.T
+    ddv = -(ddq @ zd["M_q1"].T + ddy @ zd["M_y1"].T) @ Mv1i.T
+    G = zd["G"]
+    th, dth, ddth = y @ TY.T - q @ G.T, dy @ TY.T - dq @ G.T, ddy @ TY.T - ddq @ G.T
+    psi, dpsi, ddpsi = (np.hstack(z) for z in ((v, th, q), (dv, dth, dq), (ddv, ddth, ddq)))
+    return dict(t=t, y=y, dy=dy, ddy=ddy, q=q, dq=dq, ddq=ddq, v=v, dv=dv, ddv=ddv, theta=th,
+                dtheta=dth, ddtheta=ddth, psi=psi, dpsi=dpsi, ddpsi=ddpsi)
+
+
+def _torque(p: Params, zd: dict, psi, dpsi, ddpsi, torque: str, chunk: int = 256):
+    """u* (15): theta rows of M(psi) psi'' + H(psi, psi') (or of M_ref psi''), (nt, 2)."""
+    if torque == "linear":
+        return ddpsi @ zd["M_ref"][3:5].T
+    u = np.empty((len(psi), 2))
+    for i in range(0, len(psi), chunk):
+        M, H = mass_and_bias(p, psi[i:i + chunk], dpsi[i:i + chunk])
+        u[i:i + chunk] = (np.einsum("tij,tj->ti", M, ddpsi[i:i + chunk]) + H)[:, 3:5]
+    return u
 
 
 def stable_inverse(p: Params, t, tf: float, c, zd: dict | None = None, method="quadrature",
@@ -554,24 +643,41 @@ def stable_inverse(p: Params, t, tf: float, c, zd: dict | None = None, method="q
     zd = zero_dynamics(p) if zd is None else zd
     t = np.atleast_1d(np.asarray(t, float))
     f = inverse_modes_quadrature if method == "quadrature" else inverse_modes_closed_form
-    q, dq, ddq = f(zd, t, tf, c)
-    y, dy, ddy = trajectory(t, tf, c, zd["y0"], zd["yf"])
-    Mv1i = np.linalg.inv(zd["M_v1"])
-    v = -(q @ zd["M_q1"].T + (y - zd["y0"]) @ zd["M_y1"].T) @ Mv1i.T
-    dv = -(dq @ zd["M_q1"].T + dy @ zd["M_y1"].T) @ Mv1i.T
-    ddv = -(ddq @ zd["M_q1"].T + ddy @ zd["M_y1"].T) @ Mv1i.T
-    G = zd["G"]
-    th, dth, ddth = y @ TY.T - q @ G.T, dy @ TY.T - dq @ G.T, ddy @ TY.T - ddq @ G.T
-    psi, dpsi, ddpsi = (np.hstack(z) for z in ((v, th, q), (dv, dth, dq), (ddv, ddth, ddq)))
-    if torque == "linear":
-        u = ddpsi @ zd["M_ref"][3:5].T
-    else:
-        u = np.empty((len(t), 2))
-        for i in range(0, len(t), chunk):
-            M, H = mass_and_bias(p, psi[i:i + chunk], dpsi[i:i + chunk])
-            u[i:i + chunk] = (np.einsum("tij,tj->ti", M, ddpsi[i:i + chunk]) + H)[:, 3:5]
-    return dict(t=t, y=y, dy=dy, ddy=ddy, q=q, dq=dq, ddq=ddq, v=v, dv=dv, ddv=ddv, theta=th,
-                dtheta=dth, ddtheta=ddth, psi=psi, dpsi=dpsi, ddpsi=ddpsi, u=u)
+    r = _psi_star(zd, t, tf, c, *f(zd, t, tf, c))
+    r["u"] = _torque(p, zd, r["psi"], r["dpsi"], r["ddpsi"], torque, chunk)
+    return r
+
+
+def stable_inverse_derivatives(p: Params, t, tf: float, c, zd: dict | None = None,
+                               torque="nonlinear", h=1e-6, chunk=256) -> dict:
+    """The closed-form stable inverse and its derivatives with respect to c.ravel()
+    (index 2 i + k for c[i, k]), as a planner needs them.
+
+    q*, v*, v*' are affine in c at fixed tf, so their derivatives are the responses
+    to unit coefficient vectors: one batched closed-form pass computes them with the
+    values, sharing the matrix exponentials. u* (15) is not affine and is differenced
+    centrally in c (step h), moving psi* along those exact directions, all perturbed
+    states in one batched torque evaluation. Adds dq_dc, dv_dc, ddv_dc (derivative of
+    v'), du_dc, each (nt, k, 2 nh), to the dict of :func:`stable_inverse`.
+    """
+    zd = zero_dynamics(p) if zd is None else zd
+    t = np.atleast_1d(np.asarray(t, float))
+    c = np.asarray(c, float).reshape(-1, 2)
+    nc = c.size
+    basis = np.eye(nc).reshape(nc, -1, 2)
+    Q, dQ, ddQ = inverse_modes_closed_form_batch(zd, t, tf, np.concatenate([c[None], basis]))
+    r = _psi_star(zd, t, tf, c, Q[0], dQ[0], ddQ[0])
+    z0 = np.zeros_like(c)
+    off = _psi_star(zd, t, tf, z0, 0 * Q[0], 0 * Q[0], 0 * Q[0])   # the part not proportional to c
+    cols = [_psi_star(zd, t, tf, basis[j], Q[j + 1], dQ[j + 1], ddQ[j + 1]) for j in range(nc)]
+    d = {k: np.stack([cj[k] - off[k] for cj in cols], axis=-1) for k in ("q", "v", "dv", "psi", "dpsi", "ddpsi")}
+    r["u"] = _torque(p, zd, r["psi"], r["dpsi"], r["ddpsi"], torque, chunk)
+    sh = np.concatenate([h * np.eye(nc), -h * np.eye(nc)])          # (2 nc, nc)
+    pert = [(r[k][None] + np.einsum("jc,tic->jti", sh, d[k])).reshape(-1, p.n) for k in ("psi", "dpsi", "ddpsi")]
+    u = _torque(p, zd, *pert, torque, chunk).reshape(2 * nc, len(t), 2)
+    r["du_dc"] = np.moveaxis((u[:nc] - u[nc:]) / (2 * h), 0, -1)
+    r["dq_dc"], r["dv_dc"], r["ddv_dc"] = d["q"], d["v"], d["dv"]
+    return r
 
 
 def horizon(zd: dict, tf: float, tol: float = 1e-6):
