@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import ConvergenceError
 from .fixed_tf import FixedTf, Rows, Survey
 from .grid import local_peaks
 from .programs import Quadrature, solve_energy, solve_minimax
@@ -190,12 +191,25 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
             status = "converged"
             trace.append((it, None, r_k, r_pred, delta, rows.size))
             break
-        X_other = prob.other_dense(sol.c)
-        sv_other = None
-        if prob.other_cols.size:
-            sv_other = prob.survey(sol.c, X_other, prob.other_cols, floor=opt.keep * r_pred, derivatives=True)
-        r_true = max(sv_aff.r, sv_other.r if sv_other else 0.0)
         step = float(np.max(np.abs(sol.c - c_lin)))
+        try:
+            X_other = prob.other_dense(sol.c)
+            sv_other = None
+            if prob.other_cols.size:
+                sv_other = prob.survey(sol.c, X_other, prob.other_cols, floor=opt.keep * r_pred, derivatives=True)
+        except ConvergenceError:
+            # An inverse that cannot follow the step's trajectory (the nonlinear
+            # one, far from the last iterate): reject the step and shrink.
+            if c_k is None:
+                raise
+            n_rej += 1
+            delta = 0.5 * min(delta, step)
+            trace.append((it, False, np.inf, r_pred, delta, rows.size))
+            if delta < opt.delta_min:
+                status = "trust_region_collapsed"
+                break
+            continue
+        r_true = max(sv_aff.r, sv_other.r if sv_other else 0.0)
         if c_k is None or r_k - r_true >= opt.eta * (r_k - r_pred):
             rho = 1.0 if c_k is None else (r_k - r_true) / max(r_k - r_pred, 1e-300)
             prob.relinearize(rows, c_lin, sol.c)
