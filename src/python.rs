@@ -4,7 +4,7 @@
 #![allow(non_snake_case)]
 
 use nalgebra::DMatrix;
-use numpy::ndarray::{Array1, Array2, Array3};
+use numpy::ndarray::{Array1, Array2, Array3, ArrayD, IxDyn};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -18,6 +18,7 @@ use crate::integrate::Rk45Options;
 use crate::inversion::{InverseSamples, TorqueModel, TAIL_DECAY};
 use crate::nonlinear_inversion::NonlinearOptions;
 use crate::params::{RobotParams, RootConvention};
+use crate::batch::map_parallel;
 use crate::simulate::{simulate, Method, Model};
 use crate::zero_dynamics::ZeroDynamics;
 
@@ -443,111 +444,8 @@ impl PyRobot {
         let t = array(py, "t", &t, &[-1])?;
         let psi0 = array(py, "psi0", &psi0, &[nd])?;
         let dpsi0 = array(py, "dpsi0", &dpsi0, &[nd])?;
-        let mut laws = Vec::new();
-        for part in parts {
-            let form = "a tuple (\"feedforward\", t, u[, breaks]) or (\"pd\", kp, kd, t, ref)";
-            let part: Vec<Bound<'py, PyAny>> = match part.extract() {
-                Ok(items) if !part.is_instance_of::<pyo3::types::PyString>() => items,
-                _ => {
-                    let got = part.get_type().name().map(|n| n.to_string()).unwrap_or_default();
-                    return Err(to_py(py, Error::invalid("controller part", form, got)));
-                }
-            };
-            let kind: String = match part.first().map(|k| k.extract()) {
-                Some(Ok(k)) => k,
-                _ => return Err(to_py(py, Error::invalid("controller part", form, format!("{} items without a name", part.len())))),
-            };
-            let n_items = match kind.as_str() {
-                "feedforward" => 3..=4,
-                "pd" => 5..=5,
-                _ => 0..=usize::MAX,
-            };
-            if !n_items.contains(&part.len()) {
-                return Err(to_py(
-                    py,
-                    Error::invalid(format!("controller part {kind:?}"), form, format!("{} items", part.len())),
-                ));
-            }
-            let law = match kind.as_str() {
-                "feedforward" => {
-                    let tt: PyReadonlyArrayDyn<f64> = part[1].extract()?;
-                    let uu: PyReadonlyArrayDyn<f64> = part[2].extract()?;
-                    let tt = array(py, "feed-forward t", &tt, &[-1])?;
-                    let uu = array(py, "feed-forward u", &uu, &[tt.len() as isize, 2])?;
-                    // Optional 4th item: the break times of a cubic table (None: linear).
-                    let breaks = match part.get(3) {
-                        Some(b) if !b.is_none() => Some(real_vec(py, "breaks", b)?),
-                        _ => None,
-                    };
-                    match breaks {
-                        None => Controller::feedforward(tt, uu).py_err(py)?,
-                        Some(b) => {
-                            Controller::feedforward_with(tt, uu, Interpolation::Cubic { breaks: b })
-                                .py_err(py)?
-                        }
-                    }
-                }
-                "pd" => {
-                    let kp = pair(py, "kp", &part[1])?;
-                    let kd = pair(py, "kd", &part[2])?;
-                    let tt: PyReadonlyArrayDyn<f64> = part[3].extract()?;
-                    let rr: PyReadonlyArrayDyn<f64> = part[4].extract()?;
-                    let tt = array(py, "PD reference t", &tt, &[-1])?;
-                    let rr = array(py, "PD reference", &rr, &[tt.len() as isize, 4])?;
-                    Controller::joint_pd(kp, kd, tt, rr).py_err(py)?
-                }
-                other => {
-                    return Err(to_py(
-                        py,
-                        Error::invalid("controller part", "\"feedforward\" or \"pd\"", other),
-                    ))
-                }
-            };
-            laws.push(law);
-        }
-        let controller = match laws.len() {
-            0 => Controller::Zero,
-            1 => laws.pop().unwrap(),
-            _ => Controller::Sum(laws),
-        };
-        let method = match method {
-            "rk45" => Method::Rk45(Rk45Options {
-                rtol,
-                atol,
-                max_step,
-                max_steps,
-            }),
-            "rk4" => {
-                if !(max_step.is_finite() && max_step > 0.0) {
-                    return Err(to_py(
-                        py,
-                        Error::invalid("step", "finite and > 0 for rk4", max_step),
-                    ));
-                }
-                // ceil(dt / step) steps per interval: refuse a count that would never end.
-                let steps: f64 = t
-                    .windows(2)
-                    .map(|w| ((w[1] - w[0]) / max_step).ceil().max(1.0))
-                    .sum();
-                if !(steps <= MAX_RK4_STEPS) {
-                    return Err(to_py(
-                        py,
-                        Error::invalid(
-                            "step",
-                            format!("large enough for at most {MAX_RK4_STEPS:.0e} RK4 steps over t"),
-                            format!("{max_step:e} s ({steps:.3e} steps over [{}, {}])", t[0], t[t.len() - 1]),
-                        ),
-                    ));
-                }
-                Method::Rk4 { step: max_step }
-            }
-            other => {
-                return Err(to_py(
-                    py,
-                    Error::invalid("method", "\"rk45\" or \"rk4\"", format!("{other:?}")),
-                ))
-            }
-        };
+        let (controller, method) =
+            controller_and_method(py, parts, method, rtol, atol, max_step, max_steps, &t)?;
         let model = match linear_psi_ref {
             None => Model::Nonlinear,
             Some(p) => Model::Linear {
@@ -647,6 +545,145 @@ impl PyRobot {
         Ok(d)
     }
 
+    /// Simulations from the initial states `psi0`, `dpsi0` ((n, n_dof) each) in
+    /// parallel, sampled at the shared times `t`; `parts` holds one controller
+    /// (a parts list as for `simulate`) shared by all, or one per state.
+    /// Returns a dict of stacked arrays: psi, dpsi (n, m, n_dof), u, y (n, m, 2),
+    /// steps, rejected, evaluations (n,).
+    #[pyo3(signature = (t, psi0, dpsi0, parts, method, rtol, atol, max_step, linear_psi_ref=None, max_steps=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn simulate_many<'py>(
+        &self,
+        py: Python<'py>,
+        t: PyReadonlyArrayDyn<'py, f64>,
+        psi0: PyReadonlyArrayDyn<'py, f64>,
+        dpsi0: PyReadonlyArrayDyn<'py, f64>,
+        parts: Vec<Vec<Bound<'py, PyAny>>>,
+        method: &str,
+        rtol: f64,
+        atol: f64,
+        max_step: f64,
+        linear_psi_ref: Option<PyReadonlyArrayDyn<'py, f64>>,
+        max_steps: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let nd = self.inner.n_dof();
+        let max_steps = match max_steps {
+            None => Rk45Options::default().max_steps,
+            Some(m) => int_arg(py, "max_steps", m, 1, 1_000_000_000)? as usize,
+        };
+        let t = array(py, "t", &t, &[-1])?;
+        let psi0 = array(py, "psi0", &psi0, &[-1, nd as isize])?;
+        let n = psi0.len() / nd;
+        let dpsi0 = array(py, "dpsi0", &dpsi0, &[n as isize, nd as isize])?;
+        if !(parts.len() == 1 || parts.len() == n) {
+            return Err(to_py(
+                py,
+                Error::shape("controllers", format!("1 or {n} (one per initial state)"), format!("{}", parts.len())),
+            ));
+        }
+        let mut laws = Vec::with_capacity(parts.len());
+        let mut the_method = None;
+        for p in parts {
+            let (c, m) = controller_and_method(py, p, method, rtol, atol, max_step, max_steps, &t)?;
+            laws.push(c);
+            the_method = Some(m);
+        }
+        let method = the_method.expect("at least one controller");
+        let model = match linear_psi_ref {
+            None => Model::Nonlinear,
+            Some(p) => Model::Linear {
+                psi_ref: array(py, "psi_ref", &p, &[nd as isize])?,
+            },
+        };
+        let robot = &self.inner;
+        let sims = py
+            .detach(|| crate::batch::simulate_many(robot, &t, &psi0, &dpsi0, &laws, &model, &method))
+            .py_err(py)?;
+        let m = t.len();
+        let cat = |f: &dyn Fn(&crate::simulate::Trajectory) -> &Vec<f64>| -> Vec<f64> {
+            sims.iter().flat_map(|s| f(s).iter().copied()).collect()
+        };
+        let d = PyDict::new(py);
+        d.set_item("t", vec1(py, t.clone()))?;
+        d.set_item("psi", arrayd(py, cat(&|s| &s.psi), &[n, m, nd])?)?;
+        d.set_item("dpsi", arrayd(py, cat(&|s| &s.dpsi), &[n, m, nd])?)?;
+        d.set_item("u", arrayd(py, cat(&|s| &s.u), &[n, m, 2])?)?;
+        d.set_item("y", arrayd(py, cat(&|s| &s.y), &[n, m, 2])?)?;
+        let count = |f: &dyn Fn(&crate::integrate::Stats) -> usize| -> Vec<i64> {
+            sims.iter().map(|s| f(&s.stats) as i64).collect()
+        };
+        d.set_item("steps", Array1::from_vec(count(&|s| s.steps)).into_pyarray(py))?;
+        d.set_item("rejected", Array1::from_vec(count(&|s| s.rejected)).into_pyarray(py))?;
+        d.set_item("evaluations", Array1::from_vec(count(&|s| s.evaluations)).into_pyarray(py))?;
+        Ok(d)
+    }
+
+    /// Stable inverses of n trajectories of one family in parallel, sampled at
+    /// the shared times `t`: trajectory i has `y0s[i]`, `yfs[i]` (n, 2), `tfs[i]`
+    /// (n,), `coeffs[i]` (n, k, 2) and is inverted on `zds[i]` (or on `zds[0]`
+    /// for all). Returns a dict of the arrays of `stable_inverse` stacked along
+    /// a leading axis of length n, and horizon (n, 2).
+    #[pyo3(signature = (zds, y0s, yfs, tfs, coeffs, t, torque, derivatives, family))]
+    #[allow(clippy::too_many_arguments)]
+    fn stable_inverse_many<'py>(
+        &self,
+        py: Python<'py>,
+        zds: Vec<PyRef<'py, PyZeroDynamics>>,
+        y0s: PyReadonlyArrayDyn<'py, f64>,
+        yfs: PyReadonlyArrayDyn<'py, f64>,
+        tfs: PyReadonlyArrayDyn<'py, f64>,
+        coeffs: PyReadonlyArrayDyn<'py, f64>,
+        t: PyReadonlyArrayDyn<'py, f64>,
+        torque: &str,
+        derivatives: bool,
+        family: &str,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let tfs = array(py, "tfs", &tfs, &[-1])?;
+        let n = tfs.len();
+        let y0s = array(py, "y0s", &y0s, &[n as isize, 2])?;
+        let yfs = array(py, "yfs", &yfs, &[n as isize, 2])?;
+        let c = array(py, "coeffs", &coeffs, &[n as isize, -1, 2])?;
+        let t = array(py, "t", &t, &[-1])?;
+        let torque = TorqueModel::parse(torque).py_err(py)?;
+        if !(zds.len() == 1 || zds.len() == n) {
+            return Err(to_py(
+                py,
+                Error::shape("zero dynamics", format!("1 or {n} (one per trajectory)"), format!("{}", zds.len())),
+            ));
+        }
+        let width = if n == 0 { 0 } else { c.len() / n };
+        let mut items = Vec::with_capacity(n);
+        for i in 0..n {
+            let zd = &zds[if zds.len() == 1 { 0 } else { i }];
+            self.same_robot(py, zd)?;
+            let y0 = [y0s[2 * i], y0s[2 * i + 1]];
+            let yf = [yfs[2 * i], yfs[2 * i + 1]];
+            let traj = OutputFamily::new(family, y0, yf, tfs[i], c[i * width..(i + 1) * width].to_vec()).py_err(py)?;
+            // As in stable_inverse: exponentials only within the window where tails are not exactly 0.
+            let (lo, hi) = exponent_window(&zd.inner, tfs[i]).py_err(py)?;
+            let inside: Vec<f64> = t.iter().map(|&x| x.clamp(lo, hi)).collect();
+            items.push((&zd.inner, traj, inside, tfs[i]));
+        }
+        let robot = &self.inner;
+        let all = py
+            .detach(|| {
+                map_parallel(&items, |(zd, traj, inside, tf)| {
+                    traj.stable_inverse(robot, zd, inside, torque, derivatives)
+                        .and_then(|s| finite_samples(&s).map(|_| s))
+                        .map_err(|e| match e {
+                            Error::NotFinite { what, found } => Error::invalid(
+                                "the maneuver",
+                                "slow and small enough for the stable inverse to stay finite",
+                                format!("tf = {tf:e} s: {what} = {found}"),
+                            ),
+                            other => other,
+                        })
+                })
+            })
+            .py_err(py)?;
+        stacked_samples_dict(py, all, t, derivatives)
+    }
+
     fn zero_dynamics(&self, py: Python<'_>, y_ref: Bound<'_, PyAny>) -> PyResult<PyZeroDynamics> {
         let y_ref = pair(py, "y_ref", &y_ref)?;
         let inner = ZeroDynamics::new(&self.inner, y_ref).py_err(py)?;
@@ -704,6 +741,181 @@ impl PyRobot {
         s.t = t;
         samples_dict(py, s, derivatives)
     }
+}
+
+/// The torque law of a simulate call's `parts` (`("feedforward", t, u[, breaks])`
+/// and `("pd", kp, kd, t, ref)` tuples, summed) and its integration method.
+#[allow(clippy::too_many_arguments)]
+fn controller_and_method<'py>(
+    py: Python<'py>,
+    parts: Vec<Bound<'py, PyAny>>,
+    method: &str,
+    rtol: f64,
+    atol: f64,
+    max_step: f64,
+    max_steps: usize,
+    t: &[f64],
+) -> PyResult<(Controller, Method)> {
+    let mut laws = Vec::new();
+    for part in parts {
+        let form = "a tuple (\"feedforward\", t, u[, breaks]) or (\"pd\", kp, kd, t, ref)";
+        let part: Vec<Bound<'py, PyAny>> = match part.extract() {
+            Ok(items) if !part.is_instance_of::<pyo3::types::PyString>() => items,
+            _ => {
+                let got = part.get_type().name().map(|n| n.to_string()).unwrap_or_default();
+                return Err(to_py(py, Error::invalid("controller part", form, got)));
+            }
+        };
+        let kind: String = match part.first().map(|k| k.extract()) {
+            Some(Ok(k)) => k,
+            _ => return Err(to_py(py, Error::invalid("controller part", form, format!("{} items without a name", part.len())))),
+        };
+        let n_items = match kind.as_str() {
+            "feedforward" => 3..=4,
+            "pd" => 5..=5,
+            _ => 0..=usize::MAX,
+        };
+        if !n_items.contains(&part.len()) {
+            return Err(to_py(
+                py,
+                Error::invalid(format!("controller part {kind:?}"), form, format!("{} items", part.len())),
+            ));
+        }
+        let law = match kind.as_str() {
+            "feedforward" => {
+                let tt: PyReadonlyArrayDyn<f64> = part[1].extract()?;
+                let uu: PyReadonlyArrayDyn<f64> = part[2].extract()?;
+                let tt = array(py, "feed-forward t", &tt, &[-1])?;
+                let uu = array(py, "feed-forward u", &uu, &[tt.len() as isize, 2])?;
+                // Optional 4th item: the break times of a cubic table (None: linear).
+                let breaks = match part.get(3) {
+                    Some(b) if !b.is_none() => Some(real_vec(py, "breaks", b)?),
+                    _ => None,
+                };
+                match breaks {
+                    None => Controller::feedforward(tt, uu).py_err(py)?,
+                    Some(b) => {
+                        Controller::feedforward_with(tt, uu, Interpolation::Cubic { breaks: b })
+                            .py_err(py)?
+                    }
+                }
+            }
+            "pd" => {
+                let kp = pair(py, "kp", &part[1])?;
+                let kd = pair(py, "kd", &part[2])?;
+                let tt: PyReadonlyArrayDyn<f64> = part[3].extract()?;
+                let rr: PyReadonlyArrayDyn<f64> = part[4].extract()?;
+                let tt = array(py, "PD reference t", &tt, &[-1])?;
+                let rr = array(py, "PD reference", &rr, &[tt.len() as isize, 4])?;
+                Controller::joint_pd(kp, kd, tt, rr).py_err(py)?
+            }
+            other => {
+                return Err(to_py(
+                    py,
+                    Error::invalid("controller part", "\"feedforward\" or \"pd\"", other),
+                ))
+            }
+        };
+        laws.push(law);
+    }
+    let controller = match laws.len() {
+        0 => Controller::Zero,
+        1 => laws.pop().unwrap(),
+        _ => Controller::Sum(laws),
+    };
+    let method = match method {
+        "rk45" => Method::Rk45(Rk45Options {
+            rtol,
+            atol,
+            max_step,
+            max_steps,
+        }),
+        "rk4" => {
+            if !(max_step.is_finite() && max_step > 0.0) {
+                return Err(to_py(
+                    py,
+                    Error::invalid("step", "finite and > 0 for rk4", max_step),
+                ));
+            }
+            // ceil(dt / step) steps per interval: refuse a count that would never end.
+            let steps: f64 = t
+                .windows(2)
+                .map(|w| ((w[1] - w[0]) / max_step).ceil().max(1.0))
+                .sum();
+            if !(steps <= MAX_RK4_STEPS) {
+                return Err(to_py(
+                    py,
+                    Error::invalid(
+                        "step",
+                        format!("large enough for at most {MAX_RK4_STEPS:.0e} RK4 steps over t"),
+                        format!("{max_step:e} s ({steps:.3e} steps over [{}, {}])", t[0], t[t.len() - 1]),
+                    ),
+                ));
+            }
+            Method::Rk4 { step: max_step }
+        }
+        other => {
+            return Err(to_py(
+                py,
+                Error::invalid("method", "\"rk45\" or \"rk4\"", format!("{other:?}")),
+            ))
+        }
+    };
+    Ok((controller, method))
+}
+
+/// A float64 array of the given shape from a row-major buffer.
+fn arrayd<'py>(py: Python<'py>, v: Vec<f64>, shape: &[usize]) -> PyResult<Bound<'py, numpy::PyArrayDyn<f64>>> {
+    let n = v.len();
+    ArrayD::from_shape_vec(IxDyn(shape), v)
+        .map(|a| a.into_pyarray(py))
+        .map_err(|_| internal(format!("{n} values do not fill an array of shape {shape:?}")))
+}
+
+/// `samples_dict` of many inverses, each array stacked along a leading axis.
+fn stacked_samples_dict<'py>(
+    py: Python<'py>,
+    all: Vec<InverseSamples>,
+    t: Vec<f64>,
+    derivatives: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let n = all.len();
+    let m = t.len();
+    let (nq, nd, nc) = all.first().map(|s| (s.n_q, s.n_dof, s.n_c)).unwrap_or((0, 0, 0));
+    let d = PyDict::new(py);
+    d.set_item("t", vec1(py, t))?;
+    let cat = |f: &dyn Fn(&InverseSamples) -> &Vec<f64>| -> Vec<f64> { all.iter().flat_map(|s| f(s).iter().copied()).collect() };
+    for (name, f, w) in [
+        ("y_d", (|s| &s.y_d) as fn(&InverseSamples) -> &Vec<f64>, 2),
+        ("dy_d", |s| &s.dy_d, 2),
+        ("ddy_d", |s| &s.ddy_d, 2),
+        ("q", |s| &s.q, nq),
+        ("dq", |s| &s.dq, nq),
+        ("ddq", |s| &s.ddq, nq),
+        ("v", |s| &s.v, 3),
+        ("dv", |s| &s.dv, 3),
+        ("ddv", |s| &s.ddv, 3),
+        ("theta", |s| &s.theta, 2),
+        ("psi", |s| &s.psi, nd),
+        ("dpsi", |s| &s.dpsi, nd),
+        ("ddpsi", |s| &s.ddpsi, nd),
+        ("u", |s| &s.u, 2),
+    ] {
+        d.set_item(name, arrayd(py, cat(&f), &[n, m, w])?)?;
+    }
+    let horizon: Vec<f64> = all.iter().flat_map(|s| [s.horizon.0, s.horizon.1]).collect();
+    d.set_item("horizon", arrayd(py, horizon, &[n, 2])?)?;
+    if derivatives {
+        for (name, f, w) in [
+            ("dq_dc", (|s| &s.dq_dc) as fn(&InverseSamples) -> &Vec<f64>, nq),
+            ("dv_dc", |s| &s.dv_dc, 3),
+            ("ddv_dc", |s| &s.ddv_dc, 3),
+            ("du_dc", |s| &s.du_dc, 2),
+        ] {
+            d.set_item(name, arrayd(py, cat(&f), &[n, m, w, nc])?)?;
+        }
+    }
+    Ok(d)
 }
 
 /// Most RK4 steps one simulation may take (the adaptive method's default

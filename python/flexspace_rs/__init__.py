@@ -15,7 +15,7 @@ from .errors import (
     NotHyperbolicError,
     SingularMatrixError,
 )
-from .inversion import StableInverse, ZeroDynamics, stable_inverse
+from .inversion import StableInverse, StableInverseBatch, ZeroDynamics, stable_inverse, stable_inverse_many
 from .params import RobotParams
 from .robot import Controller, FeedforwardTorque, JointPD, Robot, Simulation
 from .trajectory import Trajectory
@@ -70,7 +70,9 @@ __all__ = [
     "Simulation",
     "SingularMatrixError",
     "StableInverse",
+    "StableInverseBatch",
     "Trajectory",
     "ZeroDynamics",
     "stable_inverse",
+    "stable_inverse_many",
 ]

@@ -254,3 +254,119 @@ def _nonlinear(robot, trajectory, t, zd, derivatives, nodes, tol, max_iter, ande
         trajectory.family,
     )
     return StableInverse(trajectory=trajectory, zero_dynamics=zd, torque="nonlinear", method="nonlinear", **d)
+
+
+_BATCH_ARRAYS = ("t y_d dy_d ddy_d q dq ddq v dv ddv theta psi dpsi ddpsi u").split()
+_BATCH_DERIVATIVES = ("dq_dc", "dv_dc", "ddv_dc", "du_dc")
+
+
+@dataclass(frozen=True)
+class StableInverseBatch:
+    """Stable inverses of n trajectories at the same times ``t`` (m,): every
+    array of :class:`StableInverse` with a leading axis of length n (``t`` is
+    shared), ``horizon`` (n, 2). ``batch[i]`` is trajectory i's
+    :class:`StableInverse`."""
+
+    t: np.ndarray
+    y_d: np.ndarray
+    dy_d: np.ndarray
+    ddy_d: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    v: np.ndarray
+    dv: np.ndarray
+    ddv: np.ndarray
+    theta: np.ndarray
+    psi: np.ndarray
+    dpsi: np.ndarray
+    ddpsi: np.ndarray
+    u: np.ndarray
+    horizon: np.ndarray
+    trajectories: tuple[Trajectory, ...]
+    zero_dynamics: tuple[ZeroDynamics, ...]
+    torque: str
+    dq_dc: np.ndarray | None = None
+    dv_dc: np.ndarray | None = None
+    ddv_dc: np.ndarray | None = None
+    du_dc: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.trajectories)
+
+    def __getitem__(self, i: int) -> StableInverse:
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"batch index {i} out of range for {len(self)} trajectories")
+        arrays = {k: self.t if k == "t" else getattr(self, k)[i] for k in _BATCH_ARRAYS}
+        derivs = {k: None if getattr(self, k) is None else getattr(self, k)[i] for k in _BATCH_DERIVATIVES}
+        return StableInverse(horizon=tuple(float(x) for x in self.horizon[i]), trajectory=self.trajectories[i],
+                             zero_dynamics=self.zero_dynamics[i], torque=self.torque, **arrays, **derivs)
+
+
+def stable_inverse_many(
+    robot: Any,
+    trajectories: Sequence[Trajectory],
+    t: Any = None,
+    linearize_at: LinearizeAt = "midpoint",
+    torque: str = "nonlinear",
+    derivatives: bool = False,
+    zero_dynamics: ZeroDynamics | None = None,
+    n_samples: int = 2001,
+) -> StableInverseBatch:
+    """:func:`stable_inverse` (the closed form) of many trajectories in one call,
+    in parallel across the cores with the GIL released; exactly the loop of
+    single calls, stacked.
+
+    Args:
+        trajectories: n :class:`Trajectory` of one family with the same number
+            of coefficients (for example other coefficients or other tf).
+        t: (m,) times [s] shared by all; default ``n_samples`` points over the
+            union of their horizons.
+        zero_dynamics: one ZeroDynamics for all; default, each trajectory's
+            own at ``linearize_at`` (built once per distinct reference).
+        linearize_at, torque, derivatives, n_samples: as for :func:`stable_inverse`.
+    """
+    from .robot import Robot
+
+    if not isinstance(robot, Robot):
+        raise InvalidParameterError(f"robot must be a flexspace_rs.Robot, got {type(robot).__name__}")
+    trajectories = tuple(trajectories) if isinstance(trajectories, (list, tuple)) else (trajectories,)
+    if not trajectories or not all(isinstance(tr, Trajectory) for tr in trajectories):
+        raise InvalidParameterError("trajectories must be a non-empty sequence of flexspace_rs.Trajectory")
+    first = trajectories[0]
+    for i, tr in enumerate(trajectories):
+        if tr.family != first.family or tr.coeffs.shape != first.coeffs.shape:
+            raise InvalidParameterError(
+                f"trajectories must share one family and coefficient shape to be stacked: trajectory {i} is "
+                f"{tr.family} {tr.coeffs.shape}, trajectory 0 {first.family} {first.coeffs.shape}"
+            )
+    torque = as_choice("torque", torque, ("nonlinear", "linear"))
+    if not isinstance(derivatives, (bool, np.bool_)):
+        raise InvalidParameterError(f"derivatives must be True or False, got {derivatives!r}"[:120])
+    if zero_dynamics is None:
+        built: dict[tuple[float, float], ZeroDynamics] = {}
+        zds = []
+        for tr in trajectories:
+            y_ref = reference_output(tr, linearize_at)
+            if y_ref not in built:
+                built[y_ref] = ZeroDynamics(robot, y_ref)
+            zds.append(built[y_ref])
+    elif not isinstance(zero_dynamics, ZeroDynamics):
+        raise InvalidParameterError(f"zero_dynamics must be a ZeroDynamics or None, got {type(zero_dynamics).__name__}")
+    elif zero_dynamics.robot is not robot:
+        raise InvalidParameterError("zero_dynamics was built for another robot")
+    else:
+        zds = [zero_dynamics] * len(trajectories)
+    if t is None:
+        n = as_int("n_samples", n_samples, 2, 10_000_000)
+        pre = max(zd.tail_lengths()[0] for zd in zds)
+        end = max(tr.tf + zd.tail_lengths()[1] for tr, zd in zip(trajectories, zds))
+        t = np.linspace(-pre, end, n)
+    t = as_array("t", np.atleast_1d(t), (None,))
+    d = robot._core.stable_inverse_many(
+        [zd._core for zd in zds],
+        np.array([tr.y0 for tr in trajectories]), np.array([tr.yf for tr in trajectories]),
+        np.array([tr.tf for tr in trajectories]), np.ascontiguousarray([tr.coeffs for tr in trajectories]),
+        t, torque, bool(derivatives), first.family,
+    )
+    return StableInverseBatch(trajectories=trajectories, zero_dynamics=tuple(zds), torque=torque, **d)

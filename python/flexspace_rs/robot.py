@@ -118,6 +118,11 @@ def _max_step(x: Any) -> float:
     return as_float("max_step", x, positive=True)
 
 
+def _check_controller(controller: Any) -> None:
+    if controller is not None and not isinstance(controller, Controller):
+        raise InvalidParameterError(f"controller must be a FeedforwardTorque, JointPD, their sum or None, got {type(controller).__name__}")
+
+
 def _increasing(name: str, t: np.ndarray) -> None:
     if t.size == 0:
         raise InvalidParameterError(f"{name} must have at least one time, got an empty array")
@@ -133,6 +138,9 @@ class Simulation:
     Attributes:
         t: (m,) [s]; psi, dpsi: (m, n_dof) [m, rad]; u: (m, 2) [N m];
         y: (m, 2) tip angles [rad]; steps, rejected, evaluations: integrator counters.
+
+    From :meth:`Robot.simulate_many` every array but t has a leading axis over
+    the initial states, (n, m, ...), and the counters are (n,) arrays.
     """
 
     t: np.ndarray
@@ -146,15 +154,15 @@ class Simulation:
 
     @property
     def q(self) -> np.ndarray:
-        return self.psi[:, 5:]
+        return self.psi[..., 5:]
 
     @property
     def v(self) -> np.ndarray:
-        return self.psi[:, :3]
+        return self.psi[..., :3]
 
     @property
     def theta(self) -> np.ndarray:
-        return self.psi[:, 3:5]
+        return self.psi[..., 3:5]
 
 
 class Robot:
@@ -292,8 +300,58 @@ class Robot:
         _increasing("t", t)
         psi0 = self._state("psi0", psi0)
         dpsi0 = np.zeros(self.n_dof) if dpsi0 is None else self._state("dpsi0", dpsi0)
-        if controller is not None and not isinstance(controller, Controller):
-            raise InvalidParameterError(f"controller must be a FeedforwardTorque, JointPD, their sum or None, got {type(controller).__name__}")
+        _check_controller(controller)
+        method, rtol, atol, h, ref, max_steps = self._integration(t, method, rtol, atol, max_step, step, linearize_at, max_steps)
+        parts = [] if controller is None else controller._parts()
+        d = self._core.simulate(t, psi0, dpsi0, parts, method, rtol, atol, h, ref, max_steps)
+        return Simulation(**d)
+
+    def simulate_many(
+        self,
+        t: Any,
+        psi0: Any,
+        dpsi0: Any | None = None,
+        controller: Controller | Sequence[Controller] | None = None,
+        method: str = "rk45",
+        rtol: float = 1e-8,
+        atol: float = 1e-10,
+        max_step: float = np.inf,
+        step: float | None = None,
+        linearize_at: Any | None = None,
+        max_steps: int = 1_000_000,
+    ) -> Simulation:
+        """:meth:`simulate` from many initial states in one call, in parallel
+        across the cores (the GIL released): exactly the loop of single calls.
+
+        Args:
+            psi0, dpsi0: (n, n_dof) initial states; dpsi0 defaults to rest.
+            controller: None (zero torque), one law for every state, or a
+                sequence of n laws, one per state.
+            t and the rest: as for :meth:`simulate`, shared by all.
+
+        Returns:
+            A :class:`Simulation` whose arrays have a leading axis of length n.
+        """
+        t = as_array("t", t, (None,))
+        _increasing("t", t)
+        psi0 = as_array("psi0", psi0, (None, self.n_dof))
+        n = psi0.shape[0]
+        if n == 0:
+            raise InvalidParameterError(f"psi0 must have shape (n, {self.n_dof}) with n >= 1, got (0, {self.n_dof})")
+        dpsi0 = np.zeros_like(psi0) if dpsi0 is None else as_array("dpsi0", dpsi0, (n, self.n_dof))
+        laws = list(controller) if isinstance(controller, (list, tuple)) else [controller]
+        if len(laws) not in (1, n):
+            raise InvalidParameterError(f"controller must be one law or a sequence of {n} (one per initial state), got {len(laws)}")
+        for law in laws:
+            _check_controller(law)
+        method, rtol, atol, h, ref, max_steps = self._integration(t, method, rtol, atol, max_step, step, linearize_at, max_steps)
+        parts = [[] if law is None else law._parts() for law in laws]
+        d = self._core.simulate_many(t, psi0, dpsi0, parts, method, rtol, atol, h, ref, max_steps)
+        return Simulation(**d)
+
+    def _integration(self, t, method, rtol, atol, max_step, step, linearize_at, max_steps):
+        """The checked integration options of simulate and simulate_many:
+        (method, rtol, atol, step or max_step, psi_ref or None, max_steps)."""
         method = as_choice("method", method, ("rk45", "rk4"))
         rtol = as_float("rtol", rtol, positive=True)
         atol = as_float("atol", atol, positive=True)
@@ -309,6 +367,4 @@ class Robot:
             h = _max_step(max_step)
         ref = None if linearize_at is None else self._state("linearize_at", linearize_at)
         max_steps = as_int("max_steps", max_steps, 1, 1_000_000_000)
-        parts = [] if controller is None else controller._parts()
-        d = self._core.simulate(t, psi0, dpsi0, parts, method, rtol, atol, h, ref, max_steps)
-        return Simulation(**d)
+        return method, rtol, atol, h, ref, max_steps
