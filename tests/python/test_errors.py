@@ -456,7 +456,7 @@ def test_very_long_tf_nonlinear_with_enough_nodes(robot, zd):
 
 
 def test_very_short_tf_nonlinear_says_why_it_cannot(robot, zd):
-    with pytest.raises(fs.ConvergenceError, match=r"the iteration diverged .* try a longer tf"):
+    with pytest.raises(fs.ConvergenceError, match=r"the iteration diverged .*try a longer tf"):
         fs.stable_inverse(robot, fs.Trajectory.cycloidal(Y0, YF, 1e-3), method="nonlinear", zero_dynamics=zd)
 
 

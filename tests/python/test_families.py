@@ -47,12 +47,15 @@ def test_spline_inverse_derivatives_and_output(robot):
     np.testing.assert_allclose(base.psi @ robot.output_matrix().T, base.y_d, atol=1e-13)
     # q is linear in c: the derivative columns rebuild it.
     np.testing.assert_allclose(base.dq_dc @ tr.coeffs.ravel(), base.q, atol=1e-13)
+    # Central differences with h = 1e-4: truncation ~h^2 ~ 1e-8 relative, while
+    # h = 1e-6 would be dominated by the span integrals' rounding (~1e-13 / h).
+    h = 1e-4
     d = np.zeros_like(tr.coeffs)
-    d[4, 0], d[5, 1] = 1e-6, -1e-6
+    d[4, 0], d[5, 1] = h, -h
     p = fs.stable_inverse(robot, tr.with_coeffs(tr.coeffs + d), t=t, zero_dynamics=zd)
     m = fs.stable_inverse(robot, tr.with_coeffs(tr.coeffs - d), t=t, zero_dynamics=zd)
     for name, grad in (("q", base.dq_dc), ("v", base.dv_dc), ("u", base.du_dc)):
-        np.testing.assert_allclose(grad @ (d.ravel() / 1e-6), (getattr(p, name) - getattr(m, name)) / 2e-6, rtol=1e-6, atol=1e-8)
+        np.testing.assert_allclose(grad @ (d.ravel() / h), (getattr(p, name) - getattr(m, name)) / (2 * h), rtol=1e-6, atol=1e-8)
 
 
 def test_nonlinear_inverse_works_for_splines(robot):
