@@ -65,40 +65,50 @@ pub const TH2: usize = 4;
 /// Largest number of generalized coordinates, `5 + 2 MAX_MODES`.
 pub const MAX_DOF: usize = 5 + 2 * MAX_MODES;
 
-/// Runs `$body` with `$N` (modes per link) and `$D` (`5 + 2 N` coordinates) as
+/// Runs `$body` with `$N` (modes per link), `$D` (`5 + 2 N` coordinates) and
+/// optionally `$E` (`5 + N`, where link 2's coordinates begin) as
 /// constants, so that every loop of the kernels has compile-time bounds and
 /// every buffer its exact size on the stack. `n_modes` is validated to 1..=6.
 macro_rules! with_sizes {
     ($n:expr, |$N:ident, $D:ident| $body:expr) => {
+        with_sizes!($n, |$N, $D, _E| $body)
+    };
+    ($n:expr, |$N:ident, $D:ident, $E:ident| $body:expr) => {
         match $n {
             1 => {
                 const $N: usize = 1;
                 const $D: usize = 7;
+                const $E: usize = 6;
                 $body
             }
             2 => {
                 const $N: usize = 2;
                 const $D: usize = 9;
+                const $E: usize = 7;
                 $body
             }
             3 => {
                 const $N: usize = 3;
                 const $D: usize = 11;
+                const $E: usize = 8;
                 $body
             }
             4 => {
                 const $N: usize = 4;
                 const $D: usize = 13;
+                const $E: usize = 9;
                 $body
             }
             5 => {
                 const $N: usize = 5;
                 const $D: usize = 15;
+                const $E: usize = 10;
                 $body
             }
             _ => {
                 const $N: usize = 6;
                 const $D: usize = 17;
+                const $E: usize = 11;
                 $body
             }
         }
@@ -635,7 +645,10 @@ impl Robot {
     /// each term over the few coordinates it touches, plus the station's `m0`, `I0`.
     /// Every entry is summed in the same order as its mirror, so M is exactly symmetric.
     #[inline(always)]
-    fn mass_matrix_buf<const N: usize, const D: usize>(&self, kin: &Kin<f64, N>) -> [[f64; D]; D] {
+    fn mass_matrix_buf<const N: usize, const D: usize, const E: usize>(
+        &self,
+        kin: &Kin<f64, N>,
+    ) -> [[f64; D]; D] {
         let pr = &self.params;
         let mut m = [[0.0; D]; D];
         m[X0][X0] = pr.station_mass;
@@ -655,69 +668,80 @@ impl Robot {
         for j in 0..N {
             jr[1][5 + j] = kin.links[0].n.scalef(self.tip_1[j]);
         }
-        let tangent = self.tip_slope_1.is_some();
-        for k in 0..2 {
-            let (li, K, J) = (&self.links[k], &kin.links[k], &jr[k]);
-            let c = &self.root_angle_gradient[k];
-            // Where J_r, c and S_k are nonzero.
-            let jr_end = if k == 0 { TH0 + 1 } else { 5 + N };
-            let c_end = match (k, tangent) {
-                (0, _) => TH1 + 1,
-                (_, false) => TH2 + 1,
-                (_, true) => 5 + N,
-            };
-            let (q0, q_end) = (li.q0, li.q0 + N);
-            let w_end = jr_end.max(q_end);
-            let s = K.n.scalef(li.m1) - K.e.scale(K.mu_q);
-            let aa = li.m2 + K.q_phi_q + pr.hub_inertia[k];
-            let mut w = [0.0; D];
-            let mut h = [0.0; D];
-            for i in 0..jr_end {
-                w[i] = J[i].dot(s);
-                h[i] = J[i].dot(K.n);
-            }
-            for j in 0..N {
-                w[q0 + j] += li.chi[j];
-            }
-            for i in 0..jr_end {
-                for j in 0..jr_end {
-                    m[i][j] += li.m * J[i].dot(J[j]);
-                }
-            }
-            for i in TH0..c_end {
-                for j in 0..w_end {
-                    let t = c[i] * w[j];
-                    m[i][j] += t;
-                    m[j][i] += t;
-                }
-            }
-            for i in 0..jr_end {
-                for j in 0..N {
-                    let t = h[i] * li.mu[j];
-                    m[i][q0 + j] += t;
-                    m[q0 + j][i] += t;
-                }
-            }
-            for i in TH0..c_end {
-                for j in TH0..c_end {
-                    m[i][j] += aa * (c[i] * c[j]);
-                }
-            }
-            for i in 0..N {
-                for j in 0..N {
-                    m[q0 + i][q0 + j] += li.phi[i * MAX_MODES + j];
-                }
+        // Link 1's J_r touches x0, y0, th0 and c1 th0, th1; link 2's J_r and c2
+        // touch at most x0 .. th2 and q1 (E = 5 + N). Constant bounds: unrolled loops.
+        self.add_link_mass::<N, D, 3, 4, E, 5>(&mut m, 0, &jr[0], &kin.links[0]);
+        self.add_link_mass::<N, D, E, E, D, E>(&mut m, 1, &jr[1], &kin.links[1]);
+        m
+    }
+
+    /// One link's `L^T M_red L` (see [`Robot::mass_matrix_buf`]) added to `m`:
+    /// `J_r` nonzero in columns `..JR`, `c_k` in `TH0..CE`, `w` in `..W`, `q_k` at `Q0..`.
+    #[inline(always)]
+    fn add_link_mass<
+        const N: usize,
+        const D: usize,
+        const JR: usize,
+        const CE: usize,
+        const W: usize,
+        const Q0: usize,
+    >(
+        &self,
+        m: &mut [[f64; D]; D],
+        k: usize,
+        J: &[V2<f64>; D],
+        K: &LinkKin<f64, N>,
+    ) {
+        let li = &self.links[k];
+        let c = &self.root_angle_gradient[k];
+        let s = K.n.scalef(li.m1) - K.e.scale(K.mu_q);
+        let aa = li.m2 + K.q_phi_q + self.params.hub_inertia[k];
+        let mut w = [0.0; D];
+        let mut h = [0.0; D];
+        for i in 0..JR {
+            w[i] = J[i].dot(s);
+            h[i] = J[i].dot(K.n);
+        }
+        for j in 0..N {
+            w[Q0 + j] += li.chi[j];
+        }
+        for i in 0..JR {
+            for j in 0..JR {
+                m[i][j] += li.m * J[i].dot(J[j]);
             }
         }
-        m
+        for i in TH0..CE {
+            for j in 0..W {
+                let t = c[i] * w[j];
+                m[i][j] += t;
+                m[j][i] += t;
+            }
+        }
+        for i in 0..JR {
+            for j in 0..N {
+                let t = h[i] * li.mu[j];
+                m[i][Q0 + j] += t;
+                m[Q0 + j][i] += t;
+            }
+        }
+        for i in TH0..CE {
+            for j in TH0..CE {
+                m[i][j] += aa * (c[i] * c[j]);
+            }
+        }
+        for i in 0..N {
+            for j in 0..N {
+                m[Q0 + i][Q0 + j] += li.phi[i * MAX_MODES + j];
+            }
+        }
     }
 
     /// Inertia matrix `M(psi)` of (1), symmetric positive definite. psi: (n_dof,) [m, rad].
     pub fn mass_matrix(&self, psi: &[f64]) -> Result<DMatrix<f64>> {
         self.check_state(psi, None)?;
         let nd = self.n_dof;
-        Ok(with_sizes!(self.n_modes, |N, D| {
-            let m = self.mass_matrix_buf::<N, D>(&self.kinematics::<f64, N>(psi));
+        Ok(with_sizes!(self.n_modes, |N, D, E| {
+            let m = self.mass_matrix_buf::<N, D, E>(&self.kinematics::<f64, N>(psi));
             DMatrix::from_fn(nd, nd, |i, j| m[i][j])
         }))
     }
@@ -785,8 +809,8 @@ impl Robot {
         u: [f64; 2],
         out: &mut [f64],
     ) -> Result<()> {
-        let ok = with_sizes!(self.n_modes, |N, D| self
-            .forward_dynamics::<N, D>(psi, dpsi, u, out));
+        let ok = with_sizes!(self.n_modes, |N, D, E| self
+            .forward_dynamics::<N, D, E>(psi, dpsi, u, out));
         if ok {
             Ok(())
         } else {
@@ -797,7 +821,7 @@ impl Robot {
     }
 
     #[inline(always)]
-    fn forward_dynamics<const N: usize, const D: usize>(
+    fn forward_dynamics<const N: usize, const D: usize, const E: usize>(
         &self,
         psi: &[f64],
         dpsi: &[f64],
@@ -805,7 +829,7 @@ impl Robot {
         out: &mut [f64],
     ) -> bool {
         let kin = self.kinematics::<f64, N>(psi);
-        let mut m = self.mass_matrix_buf::<N, D>(&kin);
+        let mut m = self.mass_matrix_buf::<N, D, E>(&kin);
         let mut f = [0.0; D];
         self.inertial_forces(&kin, Some(dpsi), None, &mut f);
         for i in 0..D {

@@ -263,39 +263,47 @@ pub fn dopri5<F: OdeRhs>(
         let (k3, rest) = rest.split_at_mut(1);
         let (k4, rest) = rest.split_at_mut(1);
         let (k5, k6) = rest.split_at_mut(1);
+        // Slices of the exact length, so that the loops below need no bounds checks.
         let (k0, k1, k2, k3, k4, k5, k6) = (
-            &k0[0], &mut k1[0], &mut k2[0], &mut k3[0], &mut k4[0], &mut k5[0], &mut k6[0],
+            &k0[0][..n],
+            &mut k1[0][..n],
+            &mut k2[0][..n],
+            &mut k3[0][..n],
+            &mut k4[0][..n],
+            &mut k5[0][..n],
+            &mut k6[0][..n],
         );
-        f.rhs(t + C2 * h, &ys, k1)?;
+        let (yv, ysv, y1v) = (&y[..n], &mut ys[..n], &mut y1[..n]);
+        f.rhs(t + C2 * h, ysv, k1)?;
         for i in 0..n {
-            ys[i] = y[i] + h * (A31 * k0[i] + A32 * k1[i]);
+            ysv[i] = yv[i] + h * (A31 * k0[i] + A32 * k1[i]);
         }
-        f.rhs(t + C3 * h, &ys, k2)?;
+        f.rhs(t + C3 * h, ysv, k2)?;
         for i in 0..n {
-            ys[i] = y[i] + h * (A41 * k0[i] + A42 * k1[i] + A43 * k2[i]);
+            ysv[i] = yv[i] + h * (A41 * k0[i] + A42 * k1[i] + A43 * k2[i]);
         }
-        f.rhs(t + C4 * h, &ys, k3)?;
+        f.rhs(t + C4 * h, ysv, k3)?;
         for i in 0..n {
-            ys[i] = y[i] + h * (A51 * k0[i] + A52 * k1[i] + A53 * k2[i] + A54 * k3[i]);
+            ysv[i] = yv[i] + h * (A51 * k0[i] + A52 * k1[i] + A53 * k2[i] + A54 * k3[i]);
         }
-        f.rhs(t + C5 * h, &ys, k4)?;
+        f.rhs(t + C5 * h, ysv, k4)?;
         for i in 0..n {
-            ys[i] =
-                y[i] + h * (A61 * k0[i] + A62 * k1[i] + A63 * k2[i] + A64 * k3[i] + A65 * k4[i]);
+            ysv[i] =
+                yv[i] + h * (A61 * k0[i] + A62 * k1[i] + A63 * k2[i] + A64 * k3[i] + A65 * k4[i]);
         }
         let t_new = if last { t_end } else { t + h };
-        f.rhs(t_new, &ys, k5)?;
+        f.rhs(t_new, ysv, k5)?;
         for i in 0..n {
-            y1[i] =
-                y[i] + h * (A71 * k0[i] + A73 * k2[i] + A74 * k3[i] + A75 * k4[i] + A76 * k5[i]);
+            y1v[i] =
+                yv[i] + h * (A71 * k0[i] + A73 * k2[i] + A74 * k3[i] + A75 * k4[i] + A76 * k5[i]);
         }
-        f.rhs(t_new, &y1, k6)?;
+        f.rhs(t_new, y1v, k6)?;
         stats.evaluations += 6;
         let mut err = 0.0;
         for i in 0..n {
             let e =
                 h * (E1 * k0[i] + E3 * k2[i] + E4 * k3[i] + E5 * k4[i] + E6 * k5[i] + E7 * k6[i]);
-            let sc = opt.atol + opt.rtol * y[i].abs().max(y1[i].abs());
+            let sc = opt.atol + opt.rtol * yv[i].abs().max(y1v[i].abs());
             err += (e / sc) * (e / sc);
         }
         let err = (err / n as f64).sqrt();
@@ -312,8 +320,9 @@ pub fn dopri5<F: OdeRhs>(
         if err <= 1.0 {
             fac_old = err.max(1e-4);
             stats.steps += 1;
-            // Dense output coefficients for this step.
-            for i in 0..n {
+            // Dense output coefficients for this step, when a sample falls in it.
+            let wanted = next_out < t_out.len() && (t_out[next_out] <= t_new || last);
+            for i in 0..if wanted { n } else { 0 } {
                 let dy = y1[i] - y[i];
                 let bspl = h * k0[i] - dy;
                 rc[0][i] = y[i];
