@@ -601,7 +601,7 @@ impl PyRobot {
             .py_err(py)?;
         let m = t.len();
         let cat = |f: &dyn Fn(&crate::simulate::Trajectory) -> &Vec<f64>| -> Vec<f64> {
-            sims.iter().flat_map(|s| f(s).iter().copied()).collect()
+            concat(sims.iter().map(|s| f(s).as_slice()))
         };
         let d = PyDict::new(py);
         d.set_item("t", vec1(py, t.clone()))?;
@@ -872,6 +872,15 @@ fn arrayd<'py>(py: Python<'py>, v: Vec<f64>, shape: &[usize]) -> PyResult<Bound<
         .map_err(|_| internal(format!("{n} values do not fill an array of shape {shape:?}")))
 }
 
+/// The slices one after the other, copied once (memcpy per slice).
+fn concat<'a>(parts: impl Iterator<Item = &'a [f64]> + Clone) -> Vec<f64> {
+    let mut v = Vec::with_capacity(parts.clone().map(|p| p.len()).sum());
+    for p in parts {
+        v.extend_from_slice(p);
+    }
+    v
+}
+
 /// `samples_dict` of many inverses, each array stacked along a leading axis.
 fn stacked_samples_dict<'py>(
     py: Python<'py>,
@@ -884,7 +893,7 @@ fn stacked_samples_dict<'py>(
     let (nq, nd, nc) = all.first().map(|s| (s.n_q, s.n_dof, s.n_c)).unwrap_or((0, 0, 0));
     let d = PyDict::new(py);
     d.set_item("t", vec1(py, t))?;
-    let cat = |f: &dyn Fn(&InverseSamples) -> &Vec<f64>| -> Vec<f64> { all.iter().flat_map(|s| f(s).iter().copied()).collect() };
+    let cat = |f: &dyn Fn(&InverseSamples) -> &Vec<f64>| -> Vec<f64> { concat(all.iter().map(|s| f(s).as_slice())) };
     for (name, f, w) in [
         ("y_d", (|s| &s.y_d) as fn(&InverseSamples) -> &Vec<f64>, 2),
         ("dy_d", |s| &s.dy_d, 2),
