@@ -9,6 +9,7 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use flexspace_rs::batch::{simulate_many, stable_inverse_many};
 use flexspace_rs::control::Controller;
 use flexspace_rs::integrate::{rk4, Rk45Options};
 use flexspace_rs::inversion::{StableInverse, TorqueModel};
@@ -138,6 +139,84 @@ fn inversion(c: &mut Criterion) {
     g.finish();
 }
 
+/// The batches against the loops of single calls (the speed-up on this machine's cores).
+fn batches(c: &mut Criterion) {
+    let robot = Robot::new(RobotParams::default()).unwrap();
+    let (psi, dpsi) = lively();
+    let n = 16;
+    let (mut psi0, mut dpsi0) = (Vec::new(), Vec::new());
+    for i in 0..n {
+        let mut p = psi.clone();
+        p[5] += 0.002 * i as f64;
+        psi0.extend_from_slice(&p);
+        dpsi0.extend_from_slice(&dpsi);
+    }
+    let nd = robot.n_dof();
+    let t: Vec<f64> = (0..=50).map(|i| i as f64 * 0.1).collect();
+    let method = Method::Rk45(Rk45Options::default());
+    let ctrl = [Controller::Zero];
+    let mut g = c.benchmark_group("batch_16_simulations_5s");
+    g.sample_size(10);
+    g.bench_function("loop", |b| {
+        b.iter(|| {
+            for i in 0..n {
+                black_box(
+                    simulate(
+                        &robot,
+                        &t,
+                        &psi0[i * nd..(i + 1) * nd],
+                        &dpsi0[i * nd..(i + 1) * nd],
+                        &ctrl[0],
+                        &Model::Nonlinear,
+                        &method,
+                    )
+                    .unwrap(),
+                );
+            }
+        })
+    });
+    g.bench_function("simulate_many", |b| {
+        b.iter(|| {
+            black_box(
+                simulate_many(&robot, &t, &psi0, &dpsi0, &ctrl, &Model::Nonlinear, &method)
+                    .unwrap(),
+            )
+        })
+    });
+    g.finish();
+    let mid = [(Y0[0] + YF[0]) / 2.0, (Y0[1] + YF[1]) / 2.0];
+    let zd = ZeroDynamics::new(&robot, mid).unwrap();
+    let c0 = vec![[0.9, 1.2], [0.25, -0.35], [-0.15, 0.15]];
+    let items: Vec<(&ZeroDynamics, Harmonic)> = (0..n)
+        .map(|i| {
+            (
+                &zd,
+                Harmonic::new(Y0, YF, 10.0 + 0.25 * i as f64, c0.clone()).unwrap(),
+            )
+        })
+        .collect();
+    let ts: Vec<f64> = (0..2000).map(|i| -1.5 + 17.0 * i as f64 / 1999.0).collect();
+    let mut g = c.benchmark_group("batch_16_inverses_2000_derivatives");
+    g.sample_size(10);
+    g.bench_function("loop", |b| {
+        b.iter(|| {
+            for (z, tr) in &items {
+                let inv =
+                    StableInverse::new(&robot, z, tr.clone(), TorqueModel::Nonlinear).unwrap();
+                black_box(inv.evaluate(&ts, true).unwrap());
+            }
+        })
+    });
+    g.bench_function("stable_inverse_many", |b| {
+        b.iter(|| {
+            black_box(
+                stable_inverse_many(&robot, &items, TorqueModel::Nonlinear, &ts, true).unwrap(),
+            )
+        })
+    });
+    g.finish();
+}
+
 fn config() -> Criterion {
     Criterion::default()
         .warm_up_time(Duration::from_millis(500))
@@ -147,6 +226,6 @@ fn config() -> Criterion {
 criterion_group! {
     name = kernels;
     config = config();
-    targets = dynamics, integration, inversion
+    targets = dynamics, integration, inversion, batches
 }
 criterion_main!(kernels);
