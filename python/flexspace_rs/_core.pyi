@@ -1,0 +1,132 @@
+"""Type stubs of the compiled Rust core (src/python.rs). Use the public API in
+flexspace_rs instead: these are its thin, unvalidated building blocks.
+
+Arrays are float64, SI units, radians; psi = (x0, y0, th0, th1, th2, q11..q1n, q21..q2n).
+"""
+
+from typing import Any, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+HYPERBOLIC_TOL: float
+TAIL_DECAY: float
+
+class ZeroDynamics:
+    """The linearized zero dynamics (6)-(10) at rest at tip angles y_ref."""
+
+    @property
+    def y_ref(self) -> tuple[float, float]: ...
+    @property
+    def psi_ref(self) -> Array: ...
+    def matrices(self) -> dict[str, Array]: ...
+    def eigenvalues(self) -> Array: ...  # (2 nq, 2): (re, im) rows
+    def tail_lengths(self, decay: float) -> tuple[float, float]: ...
+
+class Robot:
+    """The robot's nonlinear dynamics (1)."""
+
+    def __init__(
+        self,
+        link_length: Sequence[float],
+        link_density: Sequence[float],
+        link_EI: Sequence[float],
+        tip_mass: Sequence[float],
+        hub_inertia: Sequence[float],
+        station_mass: float,
+        station_inertia: float,
+        mount_offset: Sequence[float],
+        n_modes: int,
+        zeta: float,
+        root_convention: str,
+    ) -> None: ...
+    @property
+    def n_dof(self) -> int: ...
+    def mass_matrix(self, psi: Array) -> Array: ...  # (n_dof, n_dof)
+    def bias_forces(self, psi: Array, dpsi: Array) -> Array: ...  # (n_dof,)
+    def inverse_dynamics(self, psi: Array, dpsi: Array, ddpsi: Array) -> Array: ...
+    def accelerations(self, psi: Array, dpsi: Array, u: Array) -> Array: ...
+    def damping_matrix(self) -> Array: ...
+    def stiffness_matrix(self) -> Array: ...
+    def input_matrix(self) -> Array: ...  # (n_dof, 2)
+    def output_matrix(self) -> Array: ...  # (2, n_dof)
+    def output(self, psi: Array) -> Array: ...  # (2,)
+    def kinetic_energy(self, psi: Array, dpsi: Array) -> float: ...
+    def potential_energy(self, psi: Array) -> float: ...
+    def linear_momentum(self, psi: Array, dpsi: Array) -> Array: ...  # (2,)
+    def angular_momentum(self, psi: Array, dpsi: Array) -> float: ...
+    def center_of_mass(self, psi: Array) -> Array: ...  # (2,)
+    def free_vibration_frequencies(self, psi: Array) -> Array: ...  # [rad/s]
+    def beam_frequencies(self) -> Array: ...  # [rad/s]
+    def simulate(
+        self,
+        t: Array,
+        psi0: Array,
+        dpsi0: Array,
+        parts: list[tuple[Any, ...]],
+        method: str,
+        rtol: float,
+        atol: float,
+        max_step: float,
+        linear_psi_ref: Array | None = None,
+        max_steps: int | None = None,
+    ) -> dict[str, Any]: ...  # t, psi, dpsi, u, y, steps, rejected, evaluations
+    def simulate_many(
+        self,
+        t: Array,
+        psi0: Array,
+        dpsi0: Array,
+        parts: list[list[tuple[Any, ...]]],
+        method: str,
+        rtol: float,
+        atol: float,
+        max_step: float,
+        linear_psi_ref: Array | None = None,
+        max_steps: int | None = None,
+    ) -> dict[str, Any]: ...
+    def zero_dynamics(self, y_ref: Sequence[float]) -> ZeroDynamics: ...
+    def stable_inverse(
+        self,
+        zd: ZeroDynamics,
+        y0: Sequence[float],
+        yf: Sequence[float],
+        tf: float,
+        coeffs: Array,
+        t: Array,
+        torque: str,
+        derivatives: bool,
+        family: str = "harmonic",
+    ) -> dict[str, Any]: ...
+    def stable_inverse_many(
+        self,
+        zds: list[ZeroDynamics],
+        y0s: Array,
+        yfs: Array,
+        tfs: Array,
+        coeffs: Array,
+        t: Array,
+        torque: str,
+        derivatives: bool,
+        family: str,
+    ) -> dict[str, Any]: ...
+    def nonlinear_stable_inverse(
+        self,
+        zd: ZeroDynamics,
+        y0: Sequence[float],
+        yf: Sequence[float],
+        tf: float,
+        coeffs: Array,
+        nodes: int,
+        tol: float,
+        max_iter: int,
+        anderson: int,
+        warm_rho: Array | None = None,
+        warm_th0: Array | None = None,
+        family: str = "harmonic",
+    ) -> dict[str, Any]: ...
+
+def trajectory_samples(
+    y0: Sequence[float], yf: Sequence[float], tf: float, coeffs: Array, t: Array, family: str = "harmonic"
+) -> tuple[Array, Array, Array]: ...
