@@ -643,14 +643,15 @@ impl Robot {
     /// ```
     ///
     /// each term over the few coordinates it touches, plus the station's `m0`, `I0`.
-    /// Every entry is summed in the same order as its mirror, so M is exactly symmetric.
+    /// Only the lower triangle (`j <= i`) is written, which is all the solve
+    /// reads; [`Robot::mass_matrix`] mirrors it, so M is exactly symmetric.
     #[inline(always)]
-    fn mass_matrix_buf<const N: usize, const D: usize, const E: usize>(
+    fn mass_matrix_lower<const N: usize, const D: usize, const E: usize>(
         &self,
         kin: &Kin<f64, N>,
-    ) -> [[f64; D]; D] {
+        m: &mut [[f64; D]; D],
+    ) {
         let pr = &self.params;
-        let mut m = [[0.0; D]; D];
         m[X0][X0] = pr.station_mass;
         m[Y0][Y0] = pr.station_mass;
         m[TH0][TH0] = pr.station_inertia;
@@ -670,13 +671,14 @@ impl Robot {
         }
         // Link 1's J_r touches x0, y0, th0 and c1 th0, th1; link 2's J_r and c2
         // touch at most x0 .. th2 and q1 (E = 5 + N). Constant bounds: unrolled loops.
-        self.add_link_mass::<N, D, 3, 4, E, 5>(&mut m, 0, &jr[0], &kin.links[0]);
-        self.add_link_mass::<N, D, E, E, D, E>(&mut m, 1, &jr[1], &kin.links[1]);
-        m
+        self.add_link_mass::<N, D, 3, 4, E, 5>(m, 0, &jr[0], &kin.links[0]);
+        self.add_link_mass::<N, D, E, E, D, E>(m, 1, &jr[1], &kin.links[1]);
     }
 
-    /// One link's `L^T M_red L` (see [`Robot::mass_matrix_buf`]) added to `m`:
-    /// `J_r` nonzero in columns `..JR`, `c_k` in `TH0..CE`, `w` in `..W`, `q_k` at `Q0..`.
+    /// One link's `L^T M_red L` (see [`Robot::mass_matrix_lower`]) added to the
+    /// lower triangle of `m`: `J_r` nonzero in columns `..JR`, `c_k` in `TH0..CE`,
+    /// `w` in `..W`, `q_k` at `Q0..` (`Q0 >= JR`). The loops have constant bounds and
+    /// unroll, so the `j <= i` tests vanish at compile time.
     #[inline(always)]
     fn add_link_mass<
         const N: usize,
@@ -707,30 +709,39 @@ impl Robot {
         }
         for i in 0..JR {
             for j in 0..JR {
-                m[i][j] += li.m * J[i].dot(J[j]);
+                if j <= i {
+                    m[i][j] += li.m * J[i].dot(J[j]);
+                }
             }
         }
+        // c w^T + w c^T: each product c_i w_j lands on entry (i, j) and its
+        // mirror, i.e. once on the lower one, twice on the diagonal.
         for i in TH0..CE {
             for j in 0..W {
                 let t = c[i] * w[j];
-                m[i][j] += t;
-                m[j][i] += t;
+                if j < i {
+                    m[i][j] += t;
+                } else if j > i {
+                    m[j][i] += t;
+                } else {
+                    m[i][i] += t + t;
+                }
             }
         }
         for i in 0..JR {
             for j in 0..N {
-                let t = h[i] * li.mu[j];
-                m[i][Q0 + j] += t;
-                m[Q0 + j][i] += t;
+                m[Q0 + j][i] += h[i] * li.mu[j];
             }
         }
         for i in TH0..CE {
             for j in TH0..CE {
-                m[i][j] += aa * (c[i] * c[j]);
+                if j <= i {
+                    m[i][j] += aa * (c[i] * c[j]);
+                }
             }
         }
         for i in 0..N {
-            for j in 0..N {
+            for j in 0..=i {
                 m[Q0 + i][Q0 + j] += li.phi[i * MAX_MODES + j];
             }
         }
@@ -741,8 +752,9 @@ impl Robot {
         self.check_state(psi, None)?;
         let nd = self.n_dof;
         Ok(with_sizes!(self.n_modes, |N, D, E| {
-            let m = self.mass_matrix_buf::<N, D, E>(&self.kinematics::<f64, N>(psi));
-            DMatrix::from_fn(nd, nd, |i, j| m[i][j])
+            let mut m = [[0.0; D]; D];
+            self.mass_matrix_lower::<N, D, E>(&self.kinematics::<f64, N>(psi), &mut m);
+            DMatrix::from_fn(nd, nd, |i, j| if j <= i { m[i][j] } else { m[j][i] })
         }))
     }
 
@@ -829,7 +841,8 @@ impl Robot {
         out: &mut [f64],
     ) -> bool {
         let kin = self.kinematics::<f64, N>(psi);
-        let mut m = self.mass_matrix_buf::<N, D, E>(&kin);
+        let mut m = [[0.0; D]; D];
+        self.mass_matrix_lower::<N, D, E>(&kin, &mut m);
         let mut f = [0.0; D];
         self.inertial_forces(&kin, Some(dpsi), None, &mut f);
         for i in 0..D {
