@@ -893,37 +893,40 @@ fn stacked_samples_dict<'py>(
     let (nq, nd, nc) = all.first().map(|s| (s.n_q, s.n_dof, s.n_c)).unwrap_or((0, 0, 0));
     let d = PyDict::new(py);
     d.set_item("t", vec1(py, t))?;
-    let cat = |f: &dyn Fn(&InverseSamples) -> &Vec<f64>| -> Vec<f64> { concat(all.iter().map(|s| f(s).as_slice())) };
-    for (name, f, w) in [
-        ("y_d", (|s| &s.y_d) as fn(&InverseSamples) -> &Vec<f64>, 2),
-        ("dy_d", |s| &s.dy_d, 2),
-        ("ddy_d", |s| &s.ddy_d, 2),
-        ("q", |s| &s.q, nq),
-        ("dq", |s| &s.dq, nq),
-        ("ddq", |s| &s.ddq, nq),
-        ("v", |s| &s.v, 3),
-        ("dv", |s| &s.dv, 3),
-        ("ddv", |s| &s.ddv, 3),
-        ("theta", |s| &s.theta, 2),
-        ("psi", |s| &s.psi, nd),
-        ("dpsi", |s| &s.dpsi, nd),
-        ("ddpsi", |s| &s.ddpsi, nd),
-        ("u", |s| &s.u, 2),
-    ] {
-        d.set_item(name, arrayd(py, cat(&f), &[n, m, w])?)?;
+    type Field = fn(&InverseSamples) -> &Vec<f64>;
+    let mut fields: Vec<(&str, Field, Vec<usize>)> = vec![
+        ("y_d", |s| &s.y_d, vec![n, m, 2]),
+        ("dy_d", |s| &s.dy_d, vec![n, m, 2]),
+        ("ddy_d", |s| &s.ddy_d, vec![n, m, 2]),
+        ("q", |s| &s.q, vec![n, m, nq]),
+        ("dq", |s| &s.dq, vec![n, m, nq]),
+        ("ddq", |s| &s.ddq, vec![n, m, nq]),
+        ("v", |s| &s.v, vec![n, m, 3]),
+        ("dv", |s| &s.dv, vec![n, m, 3]),
+        ("ddv", |s| &s.ddv, vec![n, m, 3]),
+        ("theta", |s| &s.theta, vec![n, m, 2]),
+        ("psi", |s| &s.psi, vec![n, m, nd]),
+        ("dpsi", |s| &s.dpsi, vec![n, m, nd]),
+        ("ddpsi", |s| &s.ddpsi, vec![n, m, nd]),
+        ("u", |s| &s.u, vec![n, m, 2]),
+    ];
+    if derivatives {
+        fields.extend([
+            ("dq_dc", (|s| &s.dq_dc) as Field, vec![n, m, nq, nc]),
+            ("dv_dc", |s| &s.dv_dc, vec![n, m, 3, nc]),
+            ("ddv_dc", |s| &s.ddv_dc, vec![n, m, 3, nc]),
+            ("du_dc", |s| &s.du_dc, vec![n, m, 2, nc]),
+        ]);
+    }
+    // The copies (and the first touch of their pages) in parallel too, field by field.
+    let stacked = py
+        .detach(|| map_parallel(&fields, |(_, f, _)| Ok(concat(all.iter().map(|s| f(s).as_slice())))))
+        .py_err(py)?;
+    for ((name, _, shape), v) in fields.iter().zip(stacked) {
+        d.set_item(*name, arrayd(py, v, shape)?)?;
     }
     let horizon: Vec<f64> = all.iter().flat_map(|s| [s.horizon.0, s.horizon.1]).collect();
     d.set_item("horizon", arrayd(py, horizon, &[n, 2])?)?;
-    if derivatives {
-        for (name, f, w) in [
-            ("dq_dc", (|s| &s.dq_dc) as fn(&InverseSamples) -> &Vec<f64>, nq),
-            ("dv_dc", |s| &s.dv_dc, 3),
-            ("ddv_dc", |s| &s.ddv_dc, 3),
-            ("du_dc", |s| &s.du_dc, 2),
-        ] {
-            d.set_item(name, arrayd(py, cat(&f), &[n, m, w, nc])?)?;
-        }
-    }
     Ok(d)
 }
 
