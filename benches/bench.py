@@ -152,13 +152,14 @@ class BaselineInverse:
     def inverse(self, c, t):
         r = bl.stable_inverse(self.p, np.asarray(t, float), self.tf, np.reshape(c, (-1, 2)), self.zd, method="closed",
                               torque=self.scenario.torque)
-        return types.SimpleNamespace(horizon=self.horizon, **r)
+        return types.SimpleNamespace(horizon=self.horizon, trajectory=self.trajectory(c), **r)
 
 
 def baseline_plan(scenario):
     """flexspace_rs.plan with every inverse evaluation done by the baseline."""
-    from flexspace_rs.planning import plan as plan_module
+    import importlib
 
+    plan_module = importlib.import_module("flexspace_rs.planning.plan")  # the module, not the function
     cache = {}
     real = plan_module.inverse_provider
     plan_module.inverse_provider = lambda sc, tf, inverse="linear": BaselineInverse(sc, tf, cache)
