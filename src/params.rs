@@ -178,9 +178,17 @@ impl RobotParams {
             let src = format!("link_EI[{k}], link_length[{k}], link_density[{k}]");
             for (j, z) in [(1, z_min), (self.n_modes, z_max)] {
                 let stiff = ei * (z / l).powi(4) * l;
-                check_both(format!("modal stiffness EI b^4 l of link {} mode {j}", k + 1), src.clone(), stiff)?;
+                check_both(
+                    format!("modal stiffness EI b^4 l of link {} mode {j}", k + 1),
+                    src.clone(),
+                    stiff,
+                )?;
                 let w = (stiff / (rho * l)).sqrt();
-                check_both(format!("beam frequency of link {} mode {j} [rad/s]", k + 1), src.clone(), w)?;
+                check_both(
+                    format!("beam frequency of link {} mode {j} [rad/s]", k + 1),
+                    src.clone(),
+                    w,
+                )?;
                 if self.zeta > 0.0 {
                     check(
                         format!("modal damping of link {} mode {j}", k + 1),
@@ -189,10 +197,18 @@ impl RobotParams {
                     )?;
                 }
             }
-            check(format!("hub_inertia[{k}]"), "itself".into(), self.hub_inertia[k])?;
+            check(
+                format!("hub_inertia[{k}]"),
+                "itself".into(),
+                self.hub_inertia[k],
+            )?;
         }
         check("station_mass".into(), "itself".into(), self.station_mass)?;
-        check("station_inertia".into(), "itself".into(), self.station_inertia)?;
+        check(
+            "station_inertia".into(),
+            "itself".into(),
+            self.station_inertia,
+        )?;
         check(
             "inertia of the whole robot about the station's centre".into(),
             "the masses, link_length and mount_offset".into(),

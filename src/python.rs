@@ -10,6 +10,7 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict};
 
+use crate::batch::map_parallel;
 use crate::control::{Controller, Interpolation};
 use crate::dynamics::Robot;
 use crate::error::{check_finite, Error};
@@ -18,7 +19,6 @@ use crate::integrate::Rk45Options;
 use crate::inversion::{InverseSamples, TorqueModel, TAIL_DECAY};
 use crate::nonlinear_inversion::NonlinearOptions;
 use crate::params::{RobotParams, RootConvention};
-use crate::batch::map_parallel;
 use crate::simulate::{simulate, Method, Model};
 use crate::zero_dynamics::ZeroDynamics;
 
@@ -109,7 +109,9 @@ fn vec1<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
 
 /// A broken invariant of the core (never an input's fault): an error, not a panic.
 fn internal(what: String) -> PyErr {
-    PyRuntimeError::new_err(format!("flexspace_rs internal error: {what} (please report it)"))
+    PyRuntimeError::new_err(format!(
+        "flexspace_rs internal error: {what} (please report it)"
+    ))
 }
 
 fn vec2<'py>(py: Python<'py>, v: Vec<f64>, cols: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
@@ -136,7 +138,11 @@ fn vec3<'py>(
 /// too large for i64) is an InvalidParameterError, not an OverflowError.
 fn int_arg(py: Python<'_>, what: &str, x: &Bound<'_, PyAny>, lo: i64, hi: i64) -> PyResult<i64> {
     let range = format!("an integer in {lo}..={hi}");
-    let got = || x.repr().map(|r| r.to_string()).unwrap_or_else(|_| "?".into());
+    let got = || {
+        x.repr()
+            .map(|r| r.to_string())
+            .unwrap_or_else(|_| "?".into())
+    };
     match x.extract::<i64>() {
         Ok(v) if !x.is_instance_of::<PyBool>() && (lo..=hi).contains(&v) => Ok(v),
         _ => Err(to_py(py, Error::invalid(what, range, got()))),
@@ -156,7 +162,10 @@ fn checked<T: AsRef<[f64]>>(py: Python<'_>, func: &str, out: T, inputs: &[&[f64]
             Error::invalid(
                 "the state",
                 format!("small enough for {func} to be finite in double precision"),
-                format!("entries up to {big:e} ({func} entry {i} = {})", out.as_ref()[i]),
+                format!(
+                    "entries up to {big:e} ({func} entry {i} = {})",
+                    out.as_ref()[i]
+                ),
             ),
         ));
     }
@@ -185,7 +194,11 @@ fn real_vec(py: Python<'_>, what: &str, x: &Bound<'_, PyAny>) -> PyResult<Vec<f6
         if !matches!(kind.as_str(), "u" | "i" | "f") {
             return Err(to_py(
                 py,
-                Error::invalid(what, "real numbers", format!("an array of dtype kind {kind:?}")),
+                Error::invalid(
+                    what,
+                    "real numbers",
+                    format!("an array of dtype kind {kind:?}"),
+                ),
             ));
         }
     }
@@ -278,7 +291,10 @@ impl PyRobot {
             array(py, "dpsi", &dpsi, &[nd])?,
         );
         let h = self.inner.bias_forces(&psi, &dpsi).py_err(py)?;
-        Ok(vec1(py, checked(py, "bias_forces", h.as_slice().to_vec(), &[&psi, &dpsi])?))
+        Ok(vec1(
+            py,
+            checked(py, "bias_forces", h.as_slice().to_vec(), &[&psi, &dpsi])?,
+        ))
     }
 
     fn inverse_dynamics<'py>(
@@ -292,8 +308,16 @@ impl PyRobot {
         let psi = array(py, "psi", &psi, &[nd])?;
         let dpsi = array(py, "dpsi", &dpsi, &[nd])?;
         let ddpsi = array(py, "ddpsi", &ddpsi, &[nd])?;
-        let f = self.inner.inverse_dynamics(&psi, &dpsi, &ddpsi).py_err(py)?;
-        let f = checked(py, "inverse_dynamics", f.as_slice().to_vec(), &[&psi, &dpsi, &ddpsi])?;
+        let f = self
+            .inner
+            .inverse_dynamics(&psi, &dpsi, &ddpsi)
+            .py_err(py)?;
+        let f = checked(
+            py,
+            "inverse_dynamics",
+            f.as_slice().to_vec(),
+            &[&psi, &dpsi, &ddpsi],
+        )?;
         Ok(vec1(py, f))
     }
 
@@ -309,7 +333,15 @@ impl PyRobot {
         let dpsi = array(py, "dpsi", &dpsi, &[nd])?;
         let u = array(py, "u", &u, &[2])?;
         let a = self.inner.accelerations(&psi, &dpsi, &u).py_err(py)?;
-        Ok(vec1(py, checked(py, "accelerations", a.as_slice().to_vec(), &[&psi, &dpsi, &u])?))
+        Ok(vec1(
+            py,
+            checked(
+                py,
+                "accelerations",
+                a.as_slice().to_vec(),
+                &[&psi, &dpsi, &u],
+            )?,
+        ))
     }
 
     fn damping_matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
@@ -372,7 +404,13 @@ impl PyRobot {
         );
         Ok(vec1(
             py,
-            checked(py, "linear_momentum", self.inner.linear_momentum(&psi, &dpsi).py_err(py)?, &[&psi, &dpsi])?.to_vec(),
+            checked(
+                py,
+                "linear_momentum",
+                self.inner.linear_momentum(&psi, &dpsi).py_err(py)?,
+                &[&psi, &dpsi],
+            )?
+            .to_vec(),
         ))
     }
 
@@ -399,7 +437,13 @@ impl PyRobot {
         let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
         Ok(vec1(
             py,
-            checked(py, "center_of_mass", self.inner.center_of_mass(&psi).py_err(py)?, &[&psi])?.to_vec(),
+            checked(
+                py,
+                "center_of_mass",
+                self.inner.center_of_mass(&psi).py_err(py)?,
+                &[&psi],
+            )?
+            .to_vec(),
         ))
     }
 
@@ -411,7 +455,12 @@ impl PyRobot {
         let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
         Ok(vec1(
             py,
-            checked(py, "free_vibration_frequencies", self.inner.free_vibration_frequencies(&psi).py_err(py)?, &[&psi])?,
+            checked(
+                py,
+                "free_vibration_frequencies",
+                self.inner.free_vibration_frequencies(&psi).py_err(py)?,
+                &[&psi],
+            )?,
         ))
     }
 
@@ -578,7 +627,11 @@ impl PyRobot {
         if !(parts.len() == 1 || parts.len() == n) {
             return Err(to_py(
                 py,
-                Error::shape("controllers", format!("1 or {n} (one per initial state)"), format!("{}", parts.len())),
+                Error::shape(
+                    "controllers",
+                    format!("1 or {n} (one per initial state)"),
+                    format!("{}", parts.len()),
+                ),
             ));
         }
         let mut laws = Vec::with_capacity(parts.len());
@@ -597,7 +650,9 @@ impl PyRobot {
         };
         let robot = &self.inner;
         let sims = py
-            .detach(|| crate::batch::simulate_many(robot, &t, &psi0, &dpsi0, &laws, &model, &method))
+            .detach(|| {
+                crate::batch::simulate_many(robot, &t, &psi0, &dpsi0, &laws, &model, &method)
+            })
             .py_err(py)?;
         let m = t.len();
         let cat = |f: &dyn Fn(&crate::simulate::Trajectory) -> &Vec<f64>| -> Vec<f64> {
@@ -612,9 +667,18 @@ impl PyRobot {
         let count = |f: &dyn Fn(&crate::integrate::Stats) -> usize| -> Vec<i64> {
             sims.iter().map(|s| f(&s.stats) as i64).collect()
         };
-        d.set_item("steps", Array1::from_vec(count(&|s| s.steps)).into_pyarray(py))?;
-        d.set_item("rejected", Array1::from_vec(count(&|s| s.rejected)).into_pyarray(py))?;
-        d.set_item("evaluations", Array1::from_vec(count(&|s| s.evaluations)).into_pyarray(py))?;
+        d.set_item(
+            "steps",
+            Array1::from_vec(count(&|s| s.steps)).into_pyarray(py),
+        )?;
+        d.set_item(
+            "rejected",
+            Array1::from_vec(count(&|s| s.rejected)).into_pyarray(py),
+        )?;
+        d.set_item(
+            "evaluations",
+            Array1::from_vec(count(&|s| s.evaluations)).into_pyarray(py),
+        )?;
         Ok(d)
     }
 
@@ -648,7 +712,11 @@ impl PyRobot {
         if !(zds.len() == 1 || zds.len() == n) {
             return Err(to_py(
                 py,
-                Error::shape("zero dynamics", format!("1 or {n} (one per trajectory)"), format!("{}", zds.len())),
+                Error::shape(
+                    "zero dynamics",
+                    format!("1 or {n} (one per trajectory)"),
+                    format!("{}", zds.len()),
+                ),
             ));
         }
         let width = if n == 0 { 0 } else { c.len() / n };
@@ -658,7 +726,14 @@ impl PyRobot {
             self.same_robot(py, zd)?;
             let y0 = [y0s[2 * i], y0s[2 * i + 1]];
             let yf = [yfs[2 * i], yfs[2 * i + 1]];
-            let traj = OutputFamily::new(family, y0, yf, tfs[i], c[i * width..(i + 1) * width].to_vec()).py_err(py)?;
+            let traj = OutputFamily::new(
+                family,
+                y0,
+                yf,
+                tfs[i],
+                c[i * width..(i + 1) * width].to_vec(),
+            )
+            .py_err(py)?;
             // As in stable_inverse: exponentials only within the window where tails are not exactly 0.
             let (lo, hi) = exponent_window(&zd.inner, tfs[i]).py_err(py)?;
             let inside: Vec<f64> = t.iter().map(|&x| x.clamp(lo, hi)).collect();
@@ -762,13 +837,26 @@ fn controller_and_method<'py>(
         let part: Vec<Bound<'py, PyAny>> = match part.extract() {
             Ok(items) if !part.is_instance_of::<pyo3::types::PyString>() => items,
             _ => {
-                let got = part.get_type().name().map(|n| n.to_string()).unwrap_or_default();
+                let got = part
+                    .get_type()
+                    .name()
+                    .map(|n| n.to_string())
+                    .unwrap_or_default();
                 return Err(to_py(py, Error::invalid("controller part", form, got)));
             }
         };
         let kind: String = match part.first().map(|k| k.extract()) {
             Some(Ok(k)) => k,
-            _ => return Err(to_py(py, Error::invalid("controller part", form, format!("{} items without a name", part.len())))),
+            _ => {
+                return Err(to_py(
+                    py,
+                    Error::invalid(
+                        "controller part",
+                        form,
+                        format!("{} items without a name", part.len()),
+                    ),
+                ))
+            }
         };
         let n_items = match kind.as_str() {
             "feedforward" => 3..=4,
@@ -778,7 +866,11 @@ fn controller_and_method<'py>(
         if !n_items.contains(&part.len()) {
             return Err(to_py(
                 py,
-                Error::invalid(format!("controller part {kind:?}"), form, format!("{} items", part.len())),
+                Error::invalid(
+                    format!("controller part {kind:?}"),
+                    form,
+                    format!("{} items", part.len()),
+                ),
             ));
         }
         let law = match kind.as_str() {
@@ -848,7 +940,11 @@ fn controller_and_method<'py>(
                     Error::invalid(
                         "step",
                         format!("large enough for at most {MAX_RK4_STEPS:.0e} RK4 steps over t"),
-                        format!("{max_step:e} s ({steps:.3e} steps over [{}, {}])", t[0], t[t.len() - 1]),
+                        format!(
+                            "{max_step:e} s ({steps:.3e} steps over [{}, {}])",
+                            t[0],
+                            t[t.len() - 1]
+                        ),
                     ),
                 ));
             }
@@ -865,11 +961,19 @@ fn controller_and_method<'py>(
 }
 
 /// A float64 array of the given shape from a row-major buffer.
-fn arrayd<'py>(py: Python<'py>, v: Vec<f64>, shape: &[usize]) -> PyResult<Bound<'py, numpy::PyArrayDyn<f64>>> {
+fn arrayd<'py>(
+    py: Python<'py>,
+    v: Vec<f64>,
+    shape: &[usize],
+) -> PyResult<Bound<'py, numpy::PyArrayDyn<f64>>> {
     let n = v.len();
     ArrayD::from_shape_vec(IxDyn(shape), v)
         .map(|a| a.into_pyarray(py))
-        .map_err(|_| internal(format!("{n} values do not fill an array of shape {shape:?}")))
+        .map_err(|_| {
+            internal(format!(
+                "{n} values do not fill an array of shape {shape:?}"
+            ))
+        })
 }
 
 /// The slices one after the other, copied once (memcpy per slice).
@@ -890,7 +994,10 @@ fn stacked_samples_dict<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let n = all.len();
     let m = t.len();
-    let (nq, nd, nc) = all.first().map(|s| (s.n_q, s.n_dof, s.n_c)).unwrap_or((0, 0, 0));
+    let (nq, nd, nc) = all
+        .first()
+        .map(|s| (s.n_q, s.n_dof, s.n_c))
+        .unwrap_or((0, 0, 0));
     let d = PyDict::new(py);
     d.set_item("t", vec1(py, t))?;
     type Field = fn(&InverseSamples) -> &Vec<f64>;
@@ -920,12 +1027,19 @@ fn stacked_samples_dict<'py>(
     }
     // The copies (and the first touch of their pages) in parallel too, field by field.
     let stacked = py
-        .detach(|| map_parallel(&fields, |(_, f, _)| Ok(concat(all.iter().map(|s| f(s).as_slice())))))
+        .detach(|| {
+            map_parallel(&fields, |(_, f, _)| {
+                Ok(concat(all.iter().map(|s| f(s).as_slice())))
+            })
+        })
         .py_err(py)?;
     for ((name, _, shape), v) in fields.iter().zip(stacked) {
         d.set_item(*name, arrayd(py, v, shape)?)?;
     }
-    let horizon: Vec<f64> = all.iter().flat_map(|s| [s.horizon.0, s.horizon.1]).collect();
+    let horizon: Vec<f64> = all
+        .iter()
+        .flat_map(|s| [s.horizon.0, s.horizon.1])
+        .collect();
     d.set_item("horizon", arrayd(py, horizon, &[n, 2])?)?;
     Ok(d)
 }
@@ -944,7 +1058,11 @@ impl PyRobot {
         if zd.params != self.inner.params {
             return Err(to_py(
                 py,
-                Error::invalid("zero dynamics", "built from this robot", "zero dynamics of a robot with other parameters"),
+                Error::invalid(
+                    "zero dynamics",
+                    "built from this robot",
+                    "zero dynamics of a robot with other parameters",
+                ),
             ));
         }
         Ok(())
@@ -1015,7 +1133,10 @@ fn nonlinear_grid(zd: &ZeroDynamics, tf: f64, nodes: usize) -> Result<(), Error>
             format!("{n:.3e} nodes: step tf/m = {h:.3e} s over tails of {pre:.4} s and {post:.4} s (tf = {tf:e} s)"),
         ));
     }
-    for (name, k, len) in [("pre-actuation", k_pre, pre), ("post-actuation", k_post, post)] {
+    for (name, k, len) in [
+        ("pre-actuation", k_pre, pre),
+        ("post-actuation", k_post, post),
+    ] {
         if k > 0.0 && k < 3.0 {
             let need = (3.0 * span / len).ceil() + 1.0;
             return Err(Error::invalid(
@@ -1153,7 +1274,10 @@ impl PyZeroDynamics {
     fn tail_lengths(&self, py: Python<'_>, decay: f64) -> PyResult<(f64, f64)> {
         // 1 / decay must stay finite: the tails are ln(1 / decay) / rate long.
         if !(decay.is_finite() && (1e-300..1.0).contains(&decay)) {
-            return Err(to_py(py, Error::invalid("decay", "in [1e-300, 1)", format!("{decay:?}"))));
+            return Err(to_py(
+                py,
+                Error::invalid("decay", "in [1e-300, 1)", format!("{decay:?}")),
+            ));
         }
         Ok(self.inner.tail_lengths(decay))
     }

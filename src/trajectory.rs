@@ -81,8 +81,13 @@ impl Harmonic {
         if !(fine(dmax) && fine(dmax / self.tf) && fine(peak)) {
             return Err(Error::invalid(
                 "the maneuver's peak acceleration |yf - y0| (1 + sum_i |c_ik| 2 pi i) / tf^2",
-                format!("finite and <= {MAX_SCALE:.0e} rad/s^2 (a longer tf or a smaller maneuver)"),
-                format!("{peak:.3e} (tf = {:e} s, |yf - y0| = {dmax:e} rad)", self.tf),
+                format!(
+                    "finite and <= {MAX_SCALE:.0e} rad/s^2 (a longer tf or a smaller maneuver)"
+                ),
+                format!(
+                    "{peak:.3e} (tf = {:e} s, |yf - y0| = {dmax:e} rad)",
+                    self.tf
+                ),
             ));
         }
         Ok(())

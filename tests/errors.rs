@@ -58,43 +58,57 @@ fn invalid_parameter_says_what_was_expected_and_what_came() {
     assert_eq!(m, "zeta must be finite and >= 0, got -0.5");
 
     let (_, m) = msg(RootConvention::parse("elbow"));
-    assert_eq!(m, "root_convention must be \"chord\" or \"tangent\", got \"elbow\"");
+    assert_eq!(
+        m,
+        "root_convention must be \"chord\" or \"tangent\", got \"elbow\""
+    );
     let (_, m) = msg(TorqueModel::parse("cubic"));
-    assert_eq!(m, "torque must be \"nonlinear\" or \"linear\", got \"cubic\"");
+    assert_eq!(
+        m,
+        "torque must be \"nonlinear\" or \"linear\", got \"cubic\""
+    );
 
     let (_, m) = msg(Harmonic::new(Y0, YF, 0.0, vec![[1.0, 1.0]]));
     assert_eq!(m, "tf must be finite and > 0, got 0");
     let (_, m) = msg(Harmonic::new(Y0, YF, 10.0, vec![[0.5, 1.0], [0.4, 0.0]]));
-    assert!(m.starts_with("coeffs[:, 0] must be a column summing to 1"), "{m}");
+    assert!(
+        m.starts_with("coeffs[:, 0] must be a column summing to 1"),
+        "{m}"
+    );
     assert!(m.contains("got a sum of 0.9"), "{m}");
 
-    let (_, m) = msg(
-        Rk45Options {
-            rtol: 2.0,
-            ..Default::default()
-        }
-        .validate(),
-    );
+    let (_, m) = msg(Rk45Options {
+        rtol: 2.0,
+        ..Default::default()
+    }
+    .validate());
     assert_eq!(m, "rtol must be in (0, 1), got 2");
-    let (_, m) = msg(
-        NonlinearOptions {
-            nodes: 3,
-            ..Default::default()
-        }
-        .validate(),
-    );
+    let (_, m) = msg(NonlinearOptions {
+        nodes: 3,
+        ..Default::default()
+    }
+    .validate());
     assert_eq!(m, "nodes must be >= 16, got 3");
 
-    let (_, m) = msg(Controller::joint_pd([-1.0, 0.0], [0.0, 0.0], vec![0.0], vec![0.0; 4]));
+    let (_, m) = msg(Controller::joint_pd(
+        [-1.0, 0.0],
+        [0.0, 0.0],
+        vec![0.0],
+        vec![0.0; 4],
+    ));
     assert_eq!(m, "kp[0] must be finite and >= 0, got -1");
     let (_, m) = msg(Table::new("u", vec![0.0, 1.0, 1.0], vec![0.0; 3], 1));
-    assert_eq!(m, "u times must be strictly increasing, got t[2] = 1 after 1");
-    let (_, m) = msg(
-        Table::new("u", vec![0.0, 1.0, 2.0, 3.0], vec![0.0; 4], 1)
-            .unwrap()
-            .with_interpolation(Interpolation::Cubic { breaks: vec![1.5] }),
+    assert_eq!(
+        m,
+        "u times must be strictly increasing, got t[2] = 1 after 1"
     );
-    assert_eq!(m, "breaks must be times that are among the table's times, got 1.5");
+    let (_, m) = msg(Table::new("u", vec![0.0, 1.0, 2.0, 3.0], vec![0.0; 4], 1)
+        .unwrap()
+        .with_interpolation(Interpolation::Cubic { breaks: vec![1.5] }));
+    assert_eq!(
+        m,
+        "breaks must be times that are among the table's times, got 1.5"
+    );
 }
 
 #[test]
@@ -107,7 +121,10 @@ fn parameters_whose_derived_quantities_overflow_are_refused_by_name() {
         ..Default::default()
     }));
     assert!(is_invalid(&e));
-    assert!(m.starts_with("modal stiffness EI b^4 l of link 1 mode 1 (from link_EI[0]"), "{m}");
+    assert!(
+        m.starts_with("modal stiffness EI b^4 l of link 1 mode 1 (from link_EI[0]"),
+        "{m}"
+    );
     assert!(m.contains("must be within 1e-100..1e100"), "{m}");
     // A vanishing density makes the beam frequency overflow.
     let (_, m) = msg(Robot::new(RobotParams {
@@ -154,7 +171,12 @@ fn a_maneuver_too_fast_for_f64_is_refused() {
     assert!(is_invalid(&e));
     assert!(m.starts_with("the maneuver's peak acceleration"), "{m}");
     assert!(m.contains("tf = 1e-100 s"), "{m}");
-    let (_, m) = msg(Harmonic::new([-1e308, 0.0], [1e308, 0.0], 10.0, vec![[1.0, 1.0]]));
+    let (_, m) = msg(Harmonic::new(
+        [-1e308, 0.0],
+        [1e308, 0.0],
+        10.0,
+        vec![[1.0, 1.0]],
+    ));
     assert!(m.contains("|yf - y0| = inf"), "{m}");
     // Short but representable: fine.
     Harmonic::new(Y0, YF, 1e-9, vec![[1.0, 1.0]]).unwrap();
@@ -173,7 +195,10 @@ fn dimension_mismatch_gives_both_shapes() {
     let (_, m) = msg(Harmonic::new(Y0, YF, 10.0, vec![]));
     assert_eq!(m, "coeffs must have shape (n, 2) with n >= 1, got (0, 2)");
     let (_, m) = msg(Controller::feedforward(vec![0.0, 1.0], vec![0.0; 3]));
-    assert_eq!(m, "feed-forward torque values must have shape (2, 2), got 3 entries");
+    assert_eq!(
+        m,
+        "feed-forward torque values must have shape (2, 2), got 3 entries"
+    );
     let (_, m) = msg(simulate(
         &robot,
         &[0.0, 1.0],
@@ -202,17 +227,28 @@ fn dimension_mismatch_gives_both_shapes() {
     .unwrap();
     let zd = ZeroDynamics::new(&other, [0.0, 1.0]).unwrap();
     let traj = Harmonic::cycloidal(Y0, YF, 10.0, 1).unwrap();
-    let (e, m) = msg(StableInverse::new(&robot, &zd, traj.clone(), TorqueModel::Linear).map(|_| ()));
+    let (e, m) =
+        msg(StableInverse::new(&robot, &zd, traj.clone(), TorqueModel::Linear).map(|_| ()));
     assert!(matches!(e, Error::DimensionMismatch { .. }));
-    assert!(m.contains("4 elastic coordinates") && m.contains("got 6"), "{m}");
+    assert!(
+        m.contains("4 elastic coordinates") && m.contains("got 6"),
+        "{m}"
+    );
     // A warm start from another grid.
     let zd = ZeroDynamics::new(&robot, [0.0, 1.0]).unwrap();
     let opt = NonlinearOptions {
         nodes: 64,
         ..Default::default()
     };
-    let (_, m) = msg(nonlinear_stable_inverse(&robot, &zd, &traj, &opt, Some((&[0.0; 4], &[0.0; 1]))).map(|_| ()));
-    assert!(m.starts_with("warm_start (from a solve on the same grid) must have shape rho ("), "{m}");
+    let (_, m) =
+        msg(
+            nonlinear_stable_inverse(&robot, &zd, &traj, &opt, Some((&[0.0; 4], &[0.0; 1])))
+                .map(|_| ()),
+        );
+    assert!(
+        m.starts_with("warm_start (from a solve on the same grid) must have shape rho ("),
+        "{m}"
+    );
     assert!(m.ends_with("got 4 and 1 entries"), "{m}");
 }
 
@@ -269,7 +305,10 @@ fn not_hyperbolic_names_the_eigenvalue_also_for_tiny_damping() {
             }
             other => panic!("unexpected {other}"),
         }
-        assert!(m.starts_with("zero dynamics are not hyperbolic: eigenvalue "), "{m}");
+        assert!(
+            m.starts_with("zero dynamics are not hyperbolic: eigenvalue "),
+            "{m}"
+        );
         assert!(m.contains("add damping or use the chord convention"), "{m}");
     }
     // A little more damping: a valid (all-stable) split, never a hang.
@@ -308,7 +347,10 @@ fn no_convergence_gives_the_residual_reached() {
     };
     let (e, m) = msg(nonlinear_stable_inverse(&robot, &zd, &traj, &opt, None).map(|_| ()));
     assert!(matches!(e, Error::NoConvergence { .. }));
-    assert!(m.starts_with("nonlinear stable inversion did not converge: relative residual "), "{m}");
+    assert!(
+        m.starts_with("nonlinear stable inversion did not converge: relative residual "),
+        "{m}"
+    );
     assert!(m.ends_with("after 1 iterations (tolerance 1.0e-15)"), "{m}");
 }
 
@@ -323,7 +365,15 @@ fn integration_failures_give_the_time() {
         max_steps: 20,
         ..Default::default()
     };
-    let (e, m) = msg(simulate(&robot, &t, &rest, &rest, &ff, &Model::Nonlinear, &Method::Rk45(opt)));
+    let (e, m) = msg(simulate(
+        &robot,
+        &t,
+        &rest,
+        &rest,
+        &ff,
+        &Model::Nonlinear,
+        &Method::Rk45(opt),
+    ));
     match e {
         Error::Integration { t, .. } => assert!(t > 0.0 && t < 2.0, "t = {t}"),
         other => panic!("unexpected {other}"),
@@ -344,7 +394,15 @@ fn integration_failures_give_the_time() {
     assert!(m.starts_with("integration failed at t = 0: "), "{m}");
     // A torque of 1e12 N m with a fixed step: the state blows up, reported with its time.
     let big = Controller::feedforward(vec![0.0, 2.0], vec![1e12; 4]).unwrap();
-    let (e, m) = msg(simulate(&robot, &t, &rest, &rest, &big, &Model::Nonlinear, &Method::Rk4 { step: 0.1 }));
+    let (e, m) = msg(simulate(
+        &robot,
+        &t,
+        &rest,
+        &rest,
+        &big,
+        &Model::Nonlinear,
+        &Method::Rk4 { step: 0.1 },
+    ));
     match e {
         Error::Integration { t, .. } => assert!(t > 0.0 && t <= 2.0, "t = {t}"),
         other => panic!("unexpected {other}"),
