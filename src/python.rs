@@ -224,6 +224,22 @@ pub struct PyRobot {
     inner: Robot,
 }
 
+impl PyRobot {
+    /// `psi`, `dpsi` as (n_dof,) vectors, shapes and finiteness checked.
+    fn state(
+        &self,
+        py: Python<'_>,
+        psi: &PyReadonlyArrayDyn<'_, f64>,
+        dpsi: &PyReadonlyArrayDyn<'_, f64>,
+    ) -> PyResult<(Vec<f64>, Vec<f64>)> {
+        let nd = self.inner.n_dof() as isize;
+        Ok((
+            array(py, "psi", psi, &[nd])?,
+            array(py, "dpsi", dpsi, &[nd])?,
+        ))
+    }
+}
+
 #[pymethods]
 impl PyRobot {
     #[new]
@@ -285,11 +301,7 @@ impl PyRobot {
         psi: PyReadonlyArrayDyn<'py, f64>,
         dpsi: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let nd = self.inner.n_dof() as isize;
-        let (psi, dpsi) = (
-            array(py, "psi", &psi, &[nd])?,
-            array(py, "dpsi", &dpsi, &[nd])?,
-        );
+        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
         let h = self.inner.bias_forces(&psi, &dpsi).py_err(py)?;
         Ok(vec1(
             py,
@@ -304,10 +316,8 @@ impl PyRobot {
         dpsi: PyReadonlyArrayDyn<'py, f64>,
         ddpsi: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let nd = self.inner.n_dof() as isize;
-        let psi = array(py, "psi", &psi, &[nd])?;
-        let dpsi = array(py, "dpsi", &dpsi, &[nd])?;
-        let ddpsi = array(py, "ddpsi", &ddpsi, &[nd])?;
+        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
+        let ddpsi = array(py, "ddpsi", &ddpsi, &[self.inner.n_dof() as isize])?;
         let f = self
             .inner
             .inverse_dynamics(&psi, &dpsi, &ddpsi)
@@ -328,9 +338,7 @@ impl PyRobot {
         dpsi: PyReadonlyArrayDyn<'py, f64>,
         u: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let nd = self.inner.n_dof() as isize;
-        let psi = array(py, "psi", &psi, &[nd])?;
-        let dpsi = array(py, "dpsi", &dpsi, &[nd])?;
+        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
         let u = array(py, "u", &u, &[2])?;
         let a = self.inner.accelerations(&psi, &dpsi, &u).py_err(py)?;
         Ok(vec1(
@@ -376,11 +384,7 @@ impl PyRobot {
         psi: PyReadonlyArrayDyn<'_, f64>,
         dpsi: PyReadonlyArrayDyn<'_, f64>,
     ) -> PyResult<f64> {
-        let nd = self.inner.n_dof() as isize;
-        let (psi, dpsi) = (
-            array(py, "psi", &psi, &[nd])?,
-            array(py, "dpsi", &dpsi, &[nd])?,
-        );
+        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
         let e = self.inner.kinetic_energy(&psi, &dpsi).py_err(py)?;
         Ok(checked(py, "kinetic_energy", [e], &[&psi, &dpsi])?[0])
     }
@@ -397,11 +401,7 @@ impl PyRobot {
         psi: PyReadonlyArrayDyn<'py, f64>,
         dpsi: PyReadonlyArrayDyn<'py, f64>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let nd = self.inner.n_dof() as isize;
-        let (psi, dpsi) = (
-            array(py, "psi", &psi, &[nd])?,
-            array(py, "dpsi", &dpsi, &[nd])?,
-        );
+        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
         Ok(vec1(
             py,
             checked(
@@ -420,11 +420,7 @@ impl PyRobot {
         psi: PyReadonlyArrayDyn<'_, f64>,
         dpsi: PyReadonlyArrayDyn<'_, f64>,
     ) -> PyResult<f64> {
-        let nd = self.inner.n_dof() as isize;
-        let (psi, dpsi) = (
-            array(py, "psi", &psi, &[nd])?,
-            array(py, "dpsi", &dpsi, &[nd])?,
-        );
+        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
         let h = self.inner.angular_momentum(&psi, &dpsi).py_err(py)?;
         Ok(checked(py, "angular_momentum", [h], &[&psi, &dpsi])?[0])
     }
