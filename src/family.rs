@@ -9,10 +9,14 @@
 //! (per output). The desired acceleration is a cubic on every knot span, so
 //! (11)-(12) integrate exactly span by span:
 //! `int_0^w e^{J (w - s)} s^m ds = m! K_m(w)`, all `K_m` from one augmented
-//! matrix exponential (Van Loan, see `nonlinear_inversion`).
+//! matrix exponential (Van Loan, see `nonlinear_inversion`). When `J_s` and
+//! `J_u` diagonalize (the paper's do) every time costs scalars only: through
+//! the eigenvectors `K_m(a) = V diag(a^{m+1} phi_{m+1}(lambda a)) V^-1`, with
+//! `phi_k(x) = sum_i x^i / (i + k)!` ([`phi`]), instead of two augmented
+//! matrix exponentials per time.
 #![allow(non_snake_case)]
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{Complex, DMatrix, DVector};
 
 use crate::dynamics::Robot;
 use crate::error::{check_finite, Error, Result};
@@ -193,6 +197,45 @@ pub struct SplineInverse<'a> {
     z_u: Vec<DMatrix<f64>>,
     B_s: DMatrix<f64>,
     B_u: DMatrix<f64>,
+    /// The same recursion in the eigenvectors of `J_s`, `J_u` (when they diagonalize).
+    modal: Option<[ModalPart; 2]>,
+}
+
+/// One part (stable or unstable) of the spline inverse in eigen-coordinates:
+/// `z = V w`, `J = V diag(lambda) V^-1`.
+struct ModalPart {
+    /// Eigenvalues of the integrated matrix: `J_s` forward, `-J_u` backward in time.
+    lambda: Vec<Complex<f64>>,
+    V: DMatrix<Complex<f64>>,
+    /// `V^-1 B` (n x 2).
+    W: DMatrix<Complex<f64>>,
+    /// `V^-1 z` at every knot (n x 2N).
+    z: Vec<DMatrix<Complex<f64>>>,
+}
+
+/// `phi_k(x) = sum_i x^i / (i + k)! = (e^x - sum_{i<k} x^i / i!) / x^k`: with
+/// it `int_0^a e^{lambda (a - s)} s^m / m! ds = a^{m+1} phi_{m+1}(lambda a)`.
+/// The series where the closed form would cancel (|x| < 2), else the closed form.
+pub fn phi(k: usize, x: Complex<f64>) -> Complex<f64> {
+    let fact = |n: usize| (1..=n).map(|i| i as f64).product::<f64>();
+    if x.norm() < 2.0 {
+        // Terms fall like 2^i / (i + k)!: 30 of them reach rounding.
+        let mut term = Complex::new(1.0 / fact(k), 0.0);
+        let mut sum = term;
+        for i in 1..30 {
+            term = term * x / (i + k) as f64;
+            sum += term;
+        }
+        sum
+    } else {
+        let mut poly = Complex::new(0.0, 0.0);
+        let mut term = Complex::new(1.0, 0.0);
+        for i in 0..k {
+            poly += term;
+            term = term * x / (i + 1) as f64;
+        }
+        (x.exp() - poly) / x.powu(k as u32)
+    }
 }
 
 impl<'a> SplineInverse<'a> {
@@ -220,6 +263,7 @@ impl<'a> SplineInverse<'a> {
             z_u: vec![],
             B_s,
             B_u,
+            modal: None,
         };
         let nc = 2 * inv.basis.n_basis;
         let (Es, Ks) = polynomial_step(&zd.J_s, w);
@@ -238,7 +282,72 @@ impl<'a> SplineInverse<'a> {
         }
         back.reverse();
         inv.z_u = back;
+        inv.modal = inv.modal_parts();
         Ok(inv)
+    }
+
+    /// The knot states and input maps in eigen-coordinates, when both parts diagonalize.
+    fn modal_parts(&self) -> Option<[ModalPart; 2]> {
+        let (ds, du) = (self.zd.diag_s.as_ref()?, self.zd.diag_u.as_ref()?);
+        let cplx = |m: &DMatrix<f64>| m.map(|x| Complex::new(x, 0.0));
+        let part = |d: &crate::zero_dynamics::Diagonalization,
+                    sign: f64,
+                    B: &DMatrix<f64>,
+                    z: &[DMatrix<f64>]| ModalPart {
+            lambda: d.lambda.iter().map(|l| l * sign).collect(),
+            V: d.V.clone(),
+            W: &d.V_inv * cplx(B),
+            z: z.iter().map(|zk| &d.V_inv * cplx(zk)).collect(),
+        };
+        Some([
+            part(ds, 1.0, &self.B_s, &self.z_s),
+            part(du, -1.0, &self.B_u, &self.z_u),
+        ])
+    }
+
+    /// One part's state at offset `a` into span l from the knot state `z0`:
+    /// `Re V (diag(e^{lambda a}) z0 + sign F)`, F the forced response of the
+    /// span's acceleration cubics (reversed for the backward part).
+    fn modal_state(
+        &self,
+        p: &ModalPart,
+        knot: usize,
+        l: usize,
+        a: f64,
+        reversed: bool,
+    ) -> DMatrix<f64> {
+        let n = p.lambda.len();
+        let nb = self.basis.n_basis;
+        let spans = self.basis.spans() as f64;
+        let fact = [1.0, 1.0, 2.0, 6.0];
+        // K_m(a) per eigenvalue, m = 0..=3.
+        let K: Vec<[Complex<f64>; 4]> = p
+            .lambda
+            .iter()
+            .map(|&l| std::array::from_fn(|m| phi(m + 1, l * a) * a.powi(m as i32 + 1)))
+            .collect();
+        let mut w = DMatrix::from_fn(n, 2 * nb, |i, c| {
+            p.z[knot][(i, c)] * (p.lambda[i] * a).exp()
+        });
+        let sign = if reversed { -1.0 } else { 1.0 };
+        for j in 0..nb {
+            let mut poly = self.basis.acceleration_poly(l, j);
+            if reversed {
+                poly = reverse_poly(poly, 1.0 / spans);
+            }
+            if poly.iter().all(|&x| x == 0.0) {
+                continue;
+            }
+            for i in 0..n {
+                let g: Complex<f64> = (0..4)
+                    .map(|m| K[i][m] * (poly[m] * fact[m] / self.tf.powi(m as i32 + 2)))
+                    .sum();
+                for k in 0..2 {
+                    w[(i, 2 * j + k)] += g * p.W[(i, k)] * (sign * self.dy[k]);
+                }
+            }
+        }
+        (&p.V * w).map(|x| x.re)
     }
 
     /// `sum_m a_m m! K_m B` per coefficient for span l (or a part of it: the
@@ -274,6 +383,39 @@ impl<'a> SplineInverse<'a> {
 
     /// `(q~1, q~2)` at time t as maps of the flat coefficients.
     pub fn decoupled_columns(&self, t: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+        let Some([ps, pu]) = &self.modal else {
+            return self.decoupled_columns_expm(t);
+        };
+        let spans = self.basis.spans();
+        let w = self.tf / spans as f64;
+        let nc = 2 * self.basis.n_basis;
+        let free = |p: &ModalPart, knot: usize, dt: f64| {
+            let e = DMatrix::from_fn(p.lambda.len(), nc, |i, c| {
+                p.z[knot][(i, c)] * (p.lambda[i] * dt).exp()
+            });
+            (&p.V * e).map(|x| x.re)
+        };
+        if t <= 0.0 {
+            // Backward from 0 with -J_u: e^{J_u t} = e^{(-J_u) (-t)}.
+            return (DMatrix::zeros(ps.lambda.len(), nc), free(pu, 0, -t));
+        }
+        if t >= self.tf {
+            return (
+                free(ps, spans, t - self.tf),
+                DMatrix::zeros(pu.lambda.len(), nc),
+            );
+        }
+        let l = ((t / w).floor() as usize).min(spans - 1);
+        let (a, b) = (t - l as f64 * w, (l + 1) as f64 * w - t);
+        (
+            self.modal_state(ps, l, l, a, false),
+            self.modal_state(pu, l + 1, l, b, true),
+        )
+    }
+
+    /// [`SplineInverse::decoupled_columns`] by augmented matrix exponentials
+    /// (any J_s, J_u; the reference for the modal path).
+    pub fn decoupled_columns_expm(&self, t: f64) -> (DMatrix<f64>, DMatrix<f64>) {
         let zd = self.zd;
         let spans = self.basis.spans();
         let w = self.tf / spans as f64;

@@ -142,3 +142,60 @@ fn spline_inverse_matches_quadrature_of_11_12() {
         );
     }
 }
+
+#[test]
+fn phi_series_and_closed_form_agree_across_their_switch() {
+    use flexspace_rs::family::phi;
+    use nalgebra::Complex;
+    // phi_k(x) = int_0^1 e^{x (1 - s)} s^(k-1) / (k-1)! ds, by Gauss-Legendre.
+    let (gx, gw) = flexspace_rs::modes::gauss_legendre(40);
+    for k in 1..=4 {
+        for x in [
+            Complex::new(1.999, 0.0),
+            Complex::new(2.001, 0.0),
+            Complex::new(-1.5, 1.3),
+            Complex::new(-0.9, -1.9),
+            Complex::new(-6.0, 4.0),
+            Complex::new(1e-9, 0.0),
+        ] {
+            let fact = (1..k).map(|i| i as f64).product::<f64>();
+            let want: Complex<f64> = gx
+                .iter()
+                .zip(&gw)
+                .map(|(xi, wi)| {
+                    let s = 0.5 * (xi + 1.0);
+                    (x * (1.0 - s)).exp() * (s.powi(k as i32 - 1) / fact * 0.5 * wi)
+                })
+                .sum();
+            let got = phi(k, x);
+            assert!(
+                (got - want).norm() < 1e-14 * want.norm().max(1e-300),
+                "phi_{k}({x}) = {got} vs {want}"
+            );
+        }
+    }
+}
+
+#[test]
+fn modal_and_exponential_paths_agree() {
+    let robot = Robot::new(RobotParams::default()).unwrap();
+    let zd = ZeroDynamics::new(&robot, [(Y0[0] + YF[0]) / 2.0, (Y0[1] + YF[1]) / 2.0]).unwrap();
+    assert!(
+        zd.diag_s.is_some() && zd.diag_u.is_some(),
+        "the paper's J_s, J_u diagonalize"
+    );
+    for n in [7, 12, 30] {
+        let inv = SplineInverse::new(&zd, BSplineBasis::new(n).unwrap(), Y0, YF, 9.7).unwrap();
+        for i in 0..=60 {
+            let t = -2.0 + 14.0 * i as f64 / 60.0;
+            let (a, b) = inv.decoupled_columns(t);
+            let (ea, eb) = inv.decoupled_columns_expm(t);
+            let scale = 1.0 + ea.amax().max(eb.amax());
+            let err = (&a - &ea).amax().max((&b - &eb).amax());
+            assert!(
+                err < 1e-12 * scale,
+                "n = {n}, t = {t}: {err:.3e} (scale {scale:.3e})"
+            );
+        }
+    }
+}
