@@ -25,7 +25,8 @@ use crate::inversion::{
     TAIL_DECAY,
 };
 use crate::nonlinear_inversion::{
-    nonlinear_stable_inverse, nonlinear_stable_inverse_of, NonlinearOptions, NonlinearSolution,
+    nonlinear_stable_inverse_of, nonlinear_stable_inverse_with_tangents, NonlinearOptions,
+    NonlinearSolution,
 };
 use crate::trajectory::{Harmonic, OutputSample};
 use crate::zero_dynamics::ZeroDynamics;
@@ -690,9 +691,20 @@ impl OutputFamily {
         zd: &ZeroDynamics,
         opt: &NonlinearOptions,
         warm: Option<(&[f64], &[f64])>,
+        directions: Option<&DMatrix<f64>>,
     ) -> Result<NonlinearSolution> {
+        let run = |fam: &dyn FamilyColumns, c: DVector<f64>| match directions {
+            None => nonlinear_stable_inverse_of(robot, zd, fam, &c, opt, warm),
+            Some(d) => nonlinear_stable_inverse_with_tangents(robot, zd, fam, &c, opt, warm, d),
+        };
         match self {
-            OutputFamily::Harmonic(h) => nonlinear_stable_inverse(robot, zd, h, opt, warm),
+            OutputFamily::Harmonic(h) => {
+                let inv = StableInverse::new(robot, zd, h.clone(), TorqueModel::Linear)?;
+                run(
+                    &inv,
+                    DVector::from_iterator(2 * h.n_harmonics(), h.coeffs.iter().flatten().copied()),
+                )
+            }
             OutputFamily::Spline {
                 basis,
                 y0,
@@ -701,14 +713,7 @@ impl OutputFamily {
                 coeffs,
             } => {
                 let inv = SplineInverse::new(zd, basis.clone(), *y0, *yf, *tf)?;
-                nonlinear_stable_inverse_of(
-                    robot,
-                    zd,
-                    &inv,
-                    &DVector::from_column_slice(coeffs),
-                    opt,
-                    warm,
-                )
+                run(&inv, DVector::from_column_slice(coeffs))
             }
         }
     }

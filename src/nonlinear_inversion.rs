@@ -28,7 +28,10 @@
 //! holds at every node; the reported residual is their largest violation.
 #![allow(non_snake_case)]
 
+use std::ops::AddAssign;
+
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 
 use crate::dynamics::{Robot, TH0};
 use crate::error::{Error, Result};
@@ -87,14 +90,17 @@ impl NonlinearOptions {
 /// The nonlinear stable inverse on its grid, with how it converged.
 #[derive(Debug, Clone)]
 pub struct NonlinearSolution {
-    /// Signals at the grid nodes (`t`), same layout as the linear inverse; no
-    /// coefficient derivatives.
+    /// Signals at the grid nodes (`t`), same layout as the linear inverse; the
+    /// coefficient derivatives (along the directions, `n_c` of them) only from
+    /// [`nonlinear_stable_inverse_with_tangents`].
     pub samples: InverseSamples,
     /// The converged remainder rho (nodes x n_q, row-major) and station angle,
     /// to warm-start a neighbouring solve on the same grid.
     pub rho: Vec<f64>,
     pub th0: Vec<f64>,
     pub iterations: usize,
+    /// Most iterations any direction's tangent took (0 without tangents).
+    pub tangent_iterations: usize,
     /// Relative residual after each iteration.
     pub history: Vec<f64>,
     /// Largest |v row| and |q row| of (1) at the nodes [N, N m].
@@ -322,16 +328,41 @@ impl Anderson {
         if self.df.is_empty() {
             return gx;
         }
-        let F = DMatrix::from_columns(&self.df);
-        // gamma = argmin |f - F gamma| (least squares by SVD, tolerant of rank
-        // loss), with a bounded number of sweeps.
-        let Some(svd) = nalgebra::linalg::SVD::try_new(F, true, true, 1e-15, 500) else {
+        // gamma = argmin |f - F gamma| by modified Gram-Schmidt on the few
+        // columns of F (O(len m^2), dropping columns that add nothing new).
+        let m = self.df.len();
+        let mut Q: Vec<DVector<f64>> = Vec::with_capacity(m);
+        let mut R = DMatrix::zeros(m, m);
+        let mut kept = Vec::with_capacity(m);
+        let big = self.df.iter().map(|c| c.norm()).fold(0.0, f64::max);
+        for (i, col) in self.df.iter().enumerate() {
+            let mut v = col.clone();
+            for (r, q) in Q.iter().enumerate() {
+                let d = q.dot(&v);
+                R[(r, i)] = d;
+                v.axpy(-d, q, 1.0);
+            }
+            let norm = v.norm();
+            if !(norm > 1e-12 * big) {
+                continue;
+            }
+            R[(Q.len(), i)] = norm;
+            Q.push(v / norm);
+            kept.push(i);
+        }
+        if kept.is_empty() {
             return gx;
-        };
-        let gamma = match svd.solve(&f, 1e-12 * svd.singular_values.max()) {
-            Ok(g) => g,
-            Err(_) => return gx,
-        };
+        }
+        // R restricted to the kept columns is upper triangular: back-substitute.
+        let rhs: Vec<f64> = Q.iter().map(|q| q.dot(&f)).collect();
+        let mut gamma = vec![0.0; m];
+        for r in (0..kept.len()).rev() {
+            let mut acc = rhs[r];
+            for c in r + 1..kept.len() {
+                acc -= R[(r, kept[c])] * gamma[kept[c]];
+            }
+            gamma[kept[r]] = acc / R[(r, kept[r])];
+        }
         let mut next = gx;
         for (i, g) in gamma.iter().enumerate() {
             next -= (&self.dx[i] + &self.df[i]) * *g;
@@ -367,6 +398,180 @@ pub fn nonlinear_stable_inverse_of(
     opt: &NonlinearOptions,
     warm: Option<(&[f64], &[f64])>,
 ) -> Result<NonlinearSolution> {
+    solve(robot, zd, fam, c, opt, warm, None)
+}
+
+/// [`nonlinear_stable_inverse_of`] with the directional derivatives of its
+/// signals along the columns of `directions` (n_c x p) in the flat
+/// coefficients: `samples.n_c = p` and `dq_dc`, `dv_dc`, `ddv_dc`, `du_dc` hold
+/// them (same layout as the linear inverse's coefficient derivatives).
+///
+/// They are the exact tangent of the fixed point `x = g(x, c)` (not a
+/// difference of solves): `dx = g_x dx + g_c d`, solved by the same Anderson
+/// iteration, with `g_x` assembled from each node's Jacobian of the nonlinear
+/// map (central differences of the node's few inputs, ~1e-9 relative) and the
+/// grid operator, and `g_c` from the family's exact linear columns.
+pub fn nonlinear_stable_inverse_with_tangents(
+    robot: &Robot,
+    zd: &ZeroDynamics,
+    fam: &dyn FamilyColumns,
+    c: &DVector<f64>,
+    opt: &NonlinearOptions,
+    warm: Option<(&[f64], &[f64])>,
+    directions: &DMatrix<f64>,
+) -> Result<NonlinearSolution> {
+    if directions.nrows() != fam.n_c() {
+        return Err(Error::shape(
+            "directions",
+            format!("({}, p)", fam.n_c()),
+            format!("({}, {})", directions.nrows(), directions.ncols()),
+        ));
+    }
+    crate::error::check_finite("directions", directions.as_slice())?;
+    solve(robot, zd, fam, c, opt, warm, Some(directions))
+}
+
+/// Relative change of the tangent iteration at which it stops (the node
+/// Jacobians are good to ~1e-9; the planner needs far less).
+pub const TANGENT_TOL: f64 = 1e-8;
+
+/// The map of one node: from its zero-dynamics state, station angle and
+/// output, `w = [q, q', q'' (n_q each), th0, y, y', y'' (2 each)]`, to psi,
+/// psi', psi'' (station from the vanishing momenta), the reduced remainder rho
+/// and the residual of the v and q rows of (1).
+struct NodeMap<'a> {
+    robot: &'a Robot,
+    zd: &'a ZeroDynamics,
+    /// `M_v2 M_v1^-1`.
+    elim: DMatrix<f64>,
+    /// Where the centre of mass stays.
+    c_target: [f64; 2],
+}
+
+struct NodeOut {
+    psi: Vec<f64>,
+    dpsi: Vec<f64>,
+    ddpsi: Vec<f64>,
+    rho: DVector<f64>,
+    res_v: f64,
+    res_q: f64,
+    scale: f64,
+}
+
+impl NodeMap<'_> {
+    fn inputs(&self) -> usize {
+        3 * self.zd.n_q() + 7
+    }
+
+    fn eval(&self, w: &[f64]) -> Result<NodeOut> {
+        let (robot, zd) = (self.robot, self.zd);
+        let nq = zd.n_q();
+        let nd = robot.n_dof();
+        let v = |a: usize, len: usize| DVector::from_column_slice(&w[a..a + len]);
+        let (q, dq, ddq) = (v(0, nq), v(nq, nq), v(2 * nq, nq));
+        let th0 = w[3 * nq];
+        let (y, dy, ddy) = (v(3 * nq + 1, 2), v(3 * nq + 3, 2), v(3 * nq + 5, 2));
+        let th = &zd.T_y * &y - &zd.G * &q;
+        let dth = &zd.T_y * &dy - &zd.G * &dq;
+        let ddth = &zd.T_y * &ddy - &zd.G * &ddq;
+        let mut psi = vec![0.0; nd];
+        psi[TH0] = th0;
+        psi[3..5].copy_from_slice(th.as_slice());
+        psi[5..].copy_from_slice(q.as_slice());
+        let c = robot.center_of_mass(&psi)?;
+        psi[0] = self.c_target[0] - c[0];
+        psi[1] = self.c_target[1] - c[1];
+        let M = robot.mass_matrix(&psi)?;
+        let Mvv_lu = M.view((0, 0), (3, 3)).into_owned().lu();
+        let Mvr = M.view((0, 3), (3, nd - 3)).into_owned();
+        let singular = || Error::Singular {
+            what: "station block of M".into(),
+        };
+        let mut rest_d = DVector::zeros(nd - 3);
+        rest_d.rows_mut(0, 2).copy_from(&dth);
+        rest_d.rows_mut(2, nq).copy_from(&dq);
+        // Momentum: M_v psi' = 0.
+        let dv = -Mvv_lu.solve(&(&Mvr * &rest_d)).ok_or_else(singular)?;
+        let mut dpsi = vec![0.0; nd];
+        dpsi[..3].copy_from_slice(dv.as_slice());
+        dpsi[3..5].copy_from_slice(dth.as_slice());
+        dpsi[5..].copy_from_slice(dq.as_slice());
+        let H = robot.bias_forces(&psi, &dpsi)?;
+        let mut rest_dd = DVector::zeros(nd - 3);
+        rest_dd.rows_mut(0, 2).copy_from(&ddth);
+        rest_dd.rows_mut(2, nq).copy_from(&ddq);
+        // The v rows of (1): M_vv v'' = -(M_v,rest psi''_rest + H_v).
+        let ddv = -Mvv_lu
+            .solve(&(&Mvr * &rest_dd + H.rows(0, 3)))
+            .ok_or_else(singular)?;
+        let mut ddpsi = vec![0.0; nd];
+        ddpsi[..3].copy_from_slice(ddv.as_slice());
+        ddpsi[3..5].copy_from_slice(ddth.as_slice());
+        ddpsi[5..].copy_from_slice(ddq.as_slice());
+        let (p, d, dd) = (
+            DVector::from_column_slice(&psi),
+            DVector::from_column_slice(&dpsi),
+            DVector::from_column_slice(&ddpsi),
+        );
+        let R = (&M - &zd.M_ref) * &dd + &H;
+        let rho = R.rows(5, nq) - &self.elim * R.rows(0, 3);
+        // Residual of the v and q rows of (1) at this node.
+        let K = robot.stiffness_matrix();
+        let full = &M * &dd + &H + robot.damping_matrix() * &d + K * &p;
+        Ok(NodeOut {
+            res_v: full.rows(0, 3).amax(),
+            res_q: full.rows(5, nq).amax(),
+            scale: (K * &p).amax(),
+            psi,
+            dpsi,
+            ddpsi,
+            rho,
+        })
+    }
+
+    /// What the tangents follow, `[rho (n_q), th0', v, v', v'' (3 each), u (2)]`.
+    fn tangent_outputs(&self, w: &[f64]) -> Result<Vec<f64>> {
+        let o = self.eval(w)?;
+        let mut out = o.rho.as_slice().to_vec();
+        out.push(o.dpsi[TH0]);
+        out.extend_from_slice(&o.psi[..3]);
+        out.extend_from_slice(&o.dpsi[..3]);
+        out.extend_from_slice(&o.ddpsi[..3]);
+        let f = self.robot.inverse_dynamics(&o.psi, &o.dpsi, &o.ddpsi)?;
+        out.extend_from_slice(&[f[3], f[4]]);
+        Ok(out)
+    }
+
+    /// Central-difference Jacobian of [`NodeMap::tangent_outputs`] at w, steps `h`.
+    fn jacobian(&self, w: &[f64], h: &[f64]) -> Result<DMatrix<f64>> {
+        let nin = self.inputs();
+        let mut cols = Vec::with_capacity(nin);
+        let mut wp = w.to_vec();
+        for i in 0..nin {
+            wp[i] = w[i] + h[i];
+            let up = self.tangent_outputs(&wp)?;
+            wp[i] = w[i] - h[i];
+            let down = self.tangent_outputs(&wp)?;
+            wp[i] = w[i];
+            cols.push(DVector::from_iterator(
+                up.len(),
+                up.iter().zip(&down).map(|(a, b)| (a - b) / (2.0 * h[i])),
+            ));
+        }
+        Ok(DMatrix::from_columns(&cols))
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn solve(
+    robot: &Robot,
+    zd: &ZeroDynamics,
+    fam: &dyn FamilyColumns,
+    c: &DVector<f64>,
+    opt: &NonlinearOptions,
+    warm: Option<(&[f64], &[f64])>,
+    directions: Option<&DMatrix<f64>>,
+) -> Result<NonlinearSolution> {
     opt.validate()?;
     let nq = zd.n_q();
     let nd = robot.n_dof();
@@ -398,16 +603,17 @@ pub fn nonlinear_stable_inverse_of(
         .ok_or_else(|| Error::Singular {
             what: "M_v1".into(),
         })?;
-    let elim = &zd.M_v2 * &Mv1_inv; // M_v2 M_v1^-1
-    let M_ref = &zd.M_ref;
     // The centre of mass stays where it was at rest at y0 with the station at the origin.
-    let mut rest = vec![0.0; nd];
+    let mut rest = vec![0.0; robot.n_dof()];
     let th_start = crate::zero_dynamics::theta_of_y(fam.y0());
     rest[3] = th_start[0];
     rest[4] = th_start[1];
-    let c_target = robot.center_of_mass(&rest)?;
-    let K = robot.stiffness_matrix();
-    let C = robot.damping_matrix();
+    let node = NodeMap {
+        robot,
+        zd,
+        elim: &zd.M_v2 * &Mv1_inv,
+        c_target: robot.center_of_mass(&rest)?,
+    };
 
     // State of the iteration: rho (n x nq) and th0 (n).
     let mut x = DVector::zeros(n * nq + n);
@@ -423,6 +629,24 @@ pub fn nonlinear_stable_inverse_of(
         x.rows_mut(n * nq, n).copy_from_slice(th0);
     }
 
+    // The inputs of node k's map for the state x: q, q' from the linear
+    // inverse plus the operator's response to rho, q'' from (8).
+    let node_inputs = |x: &DVector<f64>, qbar_r: &[f64], k: usize| -> Vec<f64> {
+        let rho = &x.as_slice()[k * nq..(k + 1) * nq];
+        let qb = DVector::from_column_slice(&qbar_r[k * 2 * nq..(k + 1) * 2 * nq]);
+        let row = |a: &Vec<f64>, w: usize| DVector::from_column_slice(&a[k * w..(k + 1) * w]);
+        let ddq = row(&lin.ddq, nq) + &A_low * &qb - &N_inv * DVector::from_column_slice(rho);
+        let mut w = Vec::with_capacity(node.inputs());
+        w.extend((row(&lin.q, nq) + qb.rows(0, nq)).iter());
+        w.extend((row(&lin.dq, nq) + qb.rows(nq, nq)).iter());
+        w.extend(ddq.iter());
+        w.push(x[n * nq + k]);
+        w.extend_from_slice(&lin.y_d[2 * k..2 * k + 2]);
+        w.extend_from_slice(&lin.dy_d[2 * k..2 * k + 2]);
+        w.extend_from_slice(&lin.ddy_d[2 * k..2 * k + 2]);
+        w
+    };
+
     struct Eval {
         psi: Vec<f64>,
         dpsi: Vec<f64>,
@@ -435,9 +659,7 @@ pub fn nonlinear_stable_inverse_of(
     }
     // One application of the map: (rho, th0) -> psi, psi', psi'' -> new (rho, th0').
     let evaluate = |x: &DVector<f64>| -> Result<Eval> {
-        let rho = &x.as_slice()[..n * nq];
-        let th0 = &x.as_slice()[n * nq..];
-        let qbar_r = op.solve(rho, nq);
+        let qbar_r = op.solve(&x.as_slice()[..n * nq], nq);
         let mut e = Eval {
             psi: Vec::with_capacity(n * nd),
             dpsi: Vec::with_capacity(n * nd),
@@ -449,71 +671,15 @@ pub fn nonlinear_stable_inverse_of(
             scale: 0.0,
         };
         for k in 0..n {
-            let qb = DVector::from_column_slice(&qbar_r[k * 2 * nq..(k + 1) * 2 * nq]);
-            let rk = DVector::from_column_slice(&rho[k * nq..(k + 1) * nq]);
-            let row = |a: &Vec<f64>, w: usize| DVector::from_column_slice(&a[k * w..(k + 1) * w]);
-            let q = row(&lin.q, nq) + qb.rows(0, nq);
-            let dq = row(&lin.dq, nq) + qb.rows(nq, nq);
-            let ddq = row(&lin.ddq, nq) + &A_low * &qb - &N_inv * &rk;
-            let (y, dy, ddy) = (row(&lin.y_d, 2), row(&lin.dy_d, 2), row(&lin.ddy_d, 2));
-            let th = &zd.T_y * &y - &zd.G * &q;
-            let dth = &zd.T_y * &dy - &zd.G * &dq;
-            let ddth = &zd.T_y * &ddy - &zd.G * &ddq;
-            let mut psi = vec![0.0; nd];
-            psi[TH0] = th0[k];
-            psi[3..5].copy_from_slice(th.as_slice());
-            psi[5..].copy_from_slice(q.as_slice());
-            let c = robot.center_of_mass(&psi)?;
-            psi[0] = c_target[0] - c[0];
-            psi[1] = c_target[1] - c[1];
-            let M = robot.mass_matrix(&psi)?;
-            let Mvv = M.view((0, 0), (3, 3)).into_owned();
-            let Mvv_lu = Mvv.lu();
-            let Mvr = M.view((0, 3), (3, nd - 3)).into_owned();
-            let mut rest_d = DVector::zeros(nd - 3);
-            rest_d.rows_mut(0, 2).copy_from(&dth);
-            rest_d.rows_mut(2, nq).copy_from(&dq);
-            // Momentum: M_v psi' = 0.
-            let dv = -Mvv_lu
-                .solve(&(&Mvr * &rest_d))
-                .ok_or_else(|| Error::Singular {
-                    what: "station block of M".into(),
-                })?;
-            let mut dpsi = vec![0.0; nd];
-            dpsi[..3].copy_from_slice(dv.as_slice());
-            dpsi[3..5].copy_from_slice(dth.as_slice());
-            dpsi[5..].copy_from_slice(dq.as_slice());
-            let H = robot.bias_forces(&psi, &dpsi)?;
-            let mut rest_dd = DVector::zeros(nd - 3);
-            rest_dd.rows_mut(0, 2).copy_from(&ddth);
-            rest_dd.rows_mut(2, nq).copy_from(&ddq);
-            // The v rows of (1): M_vv v'' = -(M_v,rest psi''_rest + H_v).
-            let ddv = -Mvv_lu
-                .solve(&(&Mvr * &rest_dd + H.rows(0, 3)))
-                .ok_or_else(|| Error::Singular {
-                    what: "station block of M".into(),
-                })?;
-            let mut ddpsi = vec![0.0; nd];
-            ddpsi[..3].copy_from_slice(ddv.as_slice());
-            ddpsi[3..5].copy_from_slice(ddth.as_slice());
-            ddpsi[5..].copy_from_slice(ddq.as_slice());
-            let (p, d, dd) = (
-                DVector::from_column_slice(&psi),
-                DVector::from_column_slice(&dpsi),
-                DVector::from_column_slice(&ddpsi),
-            );
-            let R = (&M - M_ref) * &dd + &H;
-            let rho_new = R.rows(5, nq) - &elim * R.rows(0, 3);
-            // Residual of the v and q rows of (1) at this node.
-            let full = &M * &dd + &H + C * &d + K * &p;
-            e.res_v = e.res_v.max(full.rows(0, 3).amax());
-            e.res_q = e.res_q.max(full.rows(5, nq).amax());
-            e.scale = e.scale.max((K * &p).amax());
-            e.rho.extend_from_slice(rho_new.as_slice());
-            e.dth0.push(dv[2]);
-            e.psi.extend_from_slice(&psi);
-            e.dpsi.extend_from_slice(&dpsi);
-            e.ddpsi.extend_from_slice(&ddpsi);
+            let o = node.eval(&node_inputs(x, &qbar_r, k))?;
+            e.res_v = e.res_v.max(o.res_v);
+            e.res_q = e.res_q.max(o.res_q);
+            e.scale = e.scale.max(o.scale);
+            e.rho.extend_from_slice(o.rho.as_slice());
+            e.dth0.push(o.dpsi[TH0]);
+            e.psi.extend_from_slice(&o.psi);
+            e.dpsi.extend_from_slice(&o.dpsi);
+            e.ddpsi.extend_from_slice(&o.ddpsi);
         }
         Ok(e)
     };
@@ -585,6 +751,118 @@ pub fn nonlinear_stable_inverse_of(
     s.psi = last.psi;
     s.dpsi = last.dpsi;
     s.ddpsi = last.ddpsi;
+    let mut tangent_iterations = 0;
+    if let Some(D) = directions {
+        let p = D.ncols();
+        let qbar_r = op.solve(&x.as_slice()[..n * nq], nq);
+        let ws: Vec<Vec<f64>> = (0..n).map(|k| node_inputs(&x, &qbar_r, k)).collect();
+        let nin = node.inputs();
+        // Steps of the node Jacobians: 1e-6 of each input's largest value on the grid.
+        let h: Vec<f64> = (0..nin)
+            .map(|i| 1e-6 * ws.iter().map(|w| w[i].abs()).fold(1e-6, f64::max))
+            .collect();
+        let jac: Vec<DMatrix<f64>> = ws
+            .par_iter()
+            .map(|w| node.jacobian(w, &h))
+            .collect::<Result<_>>()?;
+        // g_c d: each node input's share from the linear inverse, along each
+        // direction (q, q' from qbar's columns, q'' from (8), the output's columns).
+        let Bz_low = zd.B_z.rows(nq, nq).into_owned();
+        let base: Vec<DMatrix<f64>> = t
+            .iter()
+            .map(|&tk| {
+                let Q = fam.qbar_columns(tk) * D;
+                let (_, _, Y, dY, ddY) = fam.output_columns(tk);
+                let ddY = ddY * D;
+                let mut b = DMatrix::zeros(nin, p);
+                b.rows_mut(2 * nq, nq)
+                    .copy_from(&(&A_low * &Q + &Bz_low * &ddY));
+                b.rows_mut(0, 2 * nq).copy_from(&Q);
+                b.rows_mut(3 * nq + 1, 2).copy_from(&(Y * D));
+                b.rows_mut(3 * nq + 3, 2).copy_from(&(dY * D));
+                b.rows_mut(3 * nq + 5, 2).copy_from(&ddY);
+                b
+            })
+            .collect();
+        // dx = g_x dx + g_c d, one direction at a time (their Anderson
+        // iterations converge apart, not in a shared block), in parallel:
+        // each node's input and output tangents (n_in, n_out) and the iterations.
+        let rows = n * nq + n;
+        let tangent = |j: usize| -> Result<(Vec<(DVector<f64>, DVector<f64>)>, usize)> {
+            let apply = |x: &DVector<f64>| {
+                let dqbar = op.solve(&x.as_slice()[..n * nq], nq);
+                let mut gx = DVector::zeros(rows);
+                let mut dth0 = vec![0.0; n];
+                let mut nodes = Vec::with_capacity(n);
+                for k in 0..n {
+                    let qb = DVector::from_column_slice(&dqbar[k * 2 * nq..(k + 1) * 2 * nq]);
+                    let mut dw = base[k].column(j).into_owned();
+                    dw.rows_mut(0, 2 * nq).add_assign(&qb);
+                    dw.rows_mut(2 * nq, nq)
+                        .add_assign(&(&A_low * &qb - &N_inv * x.rows(k * nq, nq)));
+                    dw[3 * nq] += x[n * nq + k];
+                    let o = &jac[k] * &dw;
+                    gx.rows_mut(k * nq, nq).copy_from(&o.rows(0, nq));
+                    dth0[k] = o[nq];
+                    nodes.push((dw, o));
+                }
+                gx.rows_mut(n * nq, n).copy_from_slice(&op.integrate(&dth0));
+                (gx, nodes)
+            };
+            // Relative change, the rho and th0 blocks apart.
+            let change = |gx: &DVector<f64>, x: &DVector<f64>| {
+                [(0, n * nq, 1e-300), (n * nq, n, 1e-9)]
+                    .iter()
+                    .map(|&(a, len, floor)| {
+                        (gx.rows(a, len) - x.rows(a, len)).amax()
+                            / gx.rows(a, len).amax().max(floor)
+                    })
+                    .fold(0.0, f64::max)
+            };
+            let mut acc = Anderson::new(opt.anderson);
+            let mut x = DVector::zeros(rows);
+            for it in 0..=opt.max_iter {
+                let (gx, nodes) = apply(&x);
+                let rel = change(&gx, &x);
+                if rel <= TANGENT_TOL {
+                    return Ok((nodes, it));
+                }
+                if it == opt.max_iter || !rel.is_finite() {
+                    return Err(Error::NoConvergence {
+                        what: "tangent of the nonlinear stable inverse".into(),
+                        detail: format!(
+                            "direction {j}: relative change {rel:.1e} after {it} iterations"
+                        ),
+                    });
+                }
+                x = acc.step(x, gx);
+            }
+            unreachable!()
+        };
+        let per_dir = (0..p)
+            .into_par_iter()
+            .map(tangent)
+            .collect::<Result<Vec<_>>>()?;
+        tangent_iterations = per_dir.iter().map(|d| d.1).max().unwrap_or(0);
+        s.n_c = p;
+        // (n, width, p) row-major from the input (dw) or output (o) tangents.
+        let gather = |width: usize, row0: usize, input: bool| {
+            let mut v = vec![0.0; n * width * p];
+            for (j, (nodes, _)) in per_dir.iter().enumerate() {
+                for (k, (dw, o)) in nodes.iter().enumerate() {
+                    let m = if input { dw } else { o };
+                    for i in 0..width {
+                        v[(k * width + i) * p + j] = m[row0 + i];
+                    }
+                }
+            }
+            v
+        };
+        s.dq_dc = gather(nq, 0, true);
+        s.dv_dc = gather(3, nq + 1, false);
+        s.ddv_dc = gather(3, nq + 4, false);
+        s.du_dc = gather(2, nq + 10, false);
+    }
     let rho = x.as_slice()[..n * nq].to_vec();
     let th0 = x.as_slice()[n * nq..].to_vec();
     Ok(NonlinearSolution {
@@ -592,6 +870,7 @@ pub fn nonlinear_stable_inverse_of(
         rho,
         th0,
         iterations,
+        tangent_iterations,
         history,
         residual_v: last.res_v,
         residual_q: last.res_q,

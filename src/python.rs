@@ -516,7 +516,9 @@ impl PyRobot {
 
     /// The nonlinear stable inverse on its own uniform grid; returns a dict of
     /// arrays plus the iteration record and the warm-start state (rho, th0).
-    #[pyo3(signature = (zd, y0, yf, tf, coeffs, nodes, tol, max_iter, anderson, warm_rho=None, warm_th0=None, family="harmonic"))]
+    /// `directions` (n_c, p): also the directional derivatives of the signals
+    /// along its columns (dq_dc, dv_dc, ddv_dc, du_dc with p columns).
+    #[pyo3(signature = (zd, y0, yf, tf, coeffs, nodes, tol, max_iter, anderson, warm_rho=None, warm_th0=None, family="harmonic", directions=None))]
     #[allow(clippy::too_many_arguments)]
     fn nonlinear_stable_inverse<'py>(
         &self,
@@ -533,9 +535,19 @@ impl PyRobot {
         warm_rho: Option<PyReadonlyArrayDyn<'py, f64>>,
         warm_th0: Option<PyReadonlyArrayDyn<'py, f64>>,
         family: &str,
+        directions: Option<PyReadonlyArrayDyn<'py, f64>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let (y0, yf) = (pair(py, "y0", &y0)?, pair(py, "yf", &yf)?);
         let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
+        let nc = c.len();
+        let directions = match directions {
+            None => None,
+            Some(d) => {
+                let flat = array(py, "directions", &d, &[nc as isize, -1])?;
+                let p = flat.len() / nc.max(1);
+                Some(DMatrix::from_row_slice(nc, p, &flat))
+            }
+        };
         let traj = OutputFamily::new(family, y0, yf, tf, c).py_err(py)?;
         let nodes = int_arg(py, "nodes", nodes, 16, MAX_NODES as i64)? as usize;
         let max_iter = int_arg(py, "max_iter", max_iter, 1, 1_000_000)? as usize;
@@ -566,7 +578,7 @@ impl PyRobot {
         let sol = py
             .detach(|| {
                 let w = warm.as_ref().map(|(r, t)| (r.as_slice(), t.as_slice()));
-                traj.nonlinear_stable_inverse(robot, zd, &opt, w)
+                traj.nonlinear_stable_inverse(robot, zd, &opt, w, directions.as_ref())
                     .and_then(|sol| finite_samples(&sol.samples).map(|_| sol))
             })
             .map_err(|e| match e {
@@ -580,7 +592,8 @@ impl PyRobot {
                 other => other,
             })
             .py_err(py)?;
-        let d = samples_dict(py, sol.samples, false)?;
+        let d = samples_dict(py, sol.samples, directions.is_some())?;
+        d.set_item("tangent_iterations", sol.tangent_iterations)?;
         d.set_item("rho", vec2(py, sol.rho, zd.n_q())?)?;
         d.set_item("th0", vec1(py, sol.th0))?;
         d.set_item("iterations", sol.iterations)?;

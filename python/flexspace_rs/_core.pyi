@@ -125,6 +125,7 @@ class Robot:
         warm_rho: Array | None = None,
         warm_th0: Array | None = None,
         family: str = "harmonic",
+        directions: Array | None = None,
     ) -> dict[str, Any]: ...
 
 def trajectory_samples(

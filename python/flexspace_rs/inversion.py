@@ -98,7 +98,9 @@ class StableInverse:
         u: (m, 2) the torque u* [N m].
         horizon: (t_start, t_end) where the tails have decayed to TAIL_DECAY.
         dq_dc, dv_dc, ddv_dc, du_dc: (m, width, 2 n) derivatives with respect
-            to the flattened coefficients (index 2 i + k for c[i, k]), or None.
+            to the flattened coefficients (index 2 i + k for c[i, k]), or None;
+            with ``directions`` (nonlinear method), (m, width, p) derivatives
+            along its p columns.
     """
 
     t: np.ndarray
@@ -134,6 +136,8 @@ class StableInverse:
     residual_q: float = 0.0
     rho: np.ndarray | None = None
     th0: np.ndarray | None = None
+    #: Most iterations the tangent solve of any direction took (derivatives only).
+    tangent_iterations: int = 0
 
     def warm_start(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The state that warm-starts a nonlinear solve of a neighbouring trajectory."""
@@ -169,6 +173,7 @@ def stable_inverse(
     max_iter: int = 200,
     anderson: int = 6,
     warm_start: tuple[np.ndarray, np.ndarray] | None = None,
+    directions: Any = None,
 ) -> StableInverse:
     """The stable inverse of ``trajectory``: the paper's closed form (11)-(15)
     (``method="linear"``), or the exact bounded solution of the nonlinear zero
@@ -184,7 +189,9 @@ def stable_inverse(
             iteration's operator; the result does not depend on it).
         torque: "nonlinear" (theta rows of (1)) or "linear" (of M_ref psi'').
             The nonlinear method always uses the nonlinear equations.
-        derivatives: also return the coefficient derivatives (linear method).
+        derivatives: also return the coefficient derivatives. For the nonlinear
+            method they are the exact tangent of its fixed point (one linear
+            solve per direction, not a difference of solves).
         zero_dynamics: reuse a ZeroDynamics (then ``linearize_at`` is ignored).
         method: "linear" (the paper's) or "nonlinear".
         nodes: target number of grid nodes of the nonlinear method (uniform,
@@ -194,6 +201,9 @@ def stable_inverse(
         max_iter, anderson: iteration limit and Anderson memory (0: plain Picard).
         warm_start: ``previous.warm_start()`` of a solve on the same grid
             (same tf and nodes): a neighbouring trajectory converges faster.
+        directions: (2 n, p) directions in ``coeffs.ravel()`` along which the
+            nonlinear method differentiates (default: every coefficient);
+            implies ``derivatives``.
 
     Raises:
         NotHyperbolicError: the zero dynamics at the reference are not hyperbolic.
@@ -219,7 +229,9 @@ def stable_inverse(
     if method == "nonlinear":
         if torque != "nonlinear":
             raise InvalidParameterError("torque='linear' is for method='linear'; the nonlinear method always uses the nonlinear equations")
-        return _nonlinear(robot, trajectory, t, zero_dynamics, derivatives, nodes, tol, max_iter, anderson, warm_start)
+        return _nonlinear(robot, trajectory, t, zero_dynamics, derivatives, nodes, tol, max_iter, anderson, warm_start, directions)
+    if directions is not None:
+        raise InvalidParameterError("directions is for method='nonlinear'; the linear inverse returns every coefficient's derivative")
     if warm_start is not None:
         raise InvalidParameterError("warm_start is for method='nonlinear'; the linear inverse is in closed form")
     if t is None:
@@ -232,11 +244,14 @@ def stable_inverse(
     return StableInverse(trajectory=trajectory, zero_dynamics=zero_dynamics, torque=torque, **d)
 
 
-def _nonlinear(robot, trajectory, t, zd, derivatives, nodes, tol, max_iter, anderson, warm_start) -> StableInverse:
+def _nonlinear(robot, trajectory, t, zd, derivatives, nodes, tol, max_iter, anderson, warm_start, directions) -> StableInverse:
     if t is not None:
         raise InvalidParameterError("method='nonlinear' computes on its own uniform grid: pass nodes=N instead of t")
-    if derivatives:
-        raise InvalidParameterError("derivatives=True is for method='linear'; the planner differentiates the nonlinear inverse itself")
+    nc = trajectory.coeffs.size
+    if directions is not None:
+        directions = as_array("directions", directions, (nc, None))
+    elif derivatives:
+        directions = np.eye(nc)
     nodes = as_int("nodes", nodes, 16, MAX_NODES)
     tol = as_float("tol", tol, positive=True)
     max_iter = as_int("max_iter", max_iter, 1, 100_000)
@@ -251,7 +266,7 @@ def _nonlinear(robot, trajectory, t, zd, derivatives, nodes, tol, max_iter, ande
         th0 = as_array("warm_start th0", th0, (rho.shape[0],))
     d = robot._core.nonlinear_stable_inverse(
         zd._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs, nodes, tol, max_iter, anderson, rho, th0,
-        trajectory.family,
+        trajectory.family, directions,
     )
     return StableInverse(trajectory=trajectory, zero_dynamics=zd, torque="nonlinear", method="nonlinear", **d)
 

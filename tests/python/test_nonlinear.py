@@ -123,3 +123,37 @@ def test_a_diverging_iteration_stops_with_a_clear_error_not_a_hang(robot, tf):
     tr = fs.Trajectory.cycloidal(Y0, YF, tf, 3)
     with pytest.raises(fs.ConvergenceError, match="diverged"):
         fs.stable_inverse(robot, tr, method="nonlinear", nodes=1201)
+
+
+def test_derivatives_are_the_tangent_of_the_fixed_point(robot):
+    """derivatives=True: every coefficient's exact tangent, against central
+    differences of converged solves (their own noise ~1e-13 / h)."""
+    traj = fs.Trajectory.spline(Y0, YF, 11.5, 8)
+    inv = fs.stable_inverse(robot, traj, method="nonlinear", nodes=601, tol=1e-13, derivatives=True)
+    assert inv.dq_dc.shape == (inv.t.size, inv.q.shape[1], traj.coeffs.size) and inv.tangent_iterations > 0
+    h = 1e-5
+    for j in (7, 8):  # free entries c[3, 1] and c[4, 0]
+        d = np.zeros(traj.coeffs.size)
+        d[j] = h
+        up, down = (
+            fs.stable_inverse(robot, traj.with_coeffs(traj.coeffs + s * d.reshape(-1, 2)), method="nonlinear", nodes=601, tol=1e-13)
+            for s in (1.0, -1.0)
+        )
+        for name, dname in (("q", "dq_dc"), ("v", "dv_dc"), ("dv", "ddv_dc"), ("u", "du_dc")):
+            fd = (getattr(up, name) - getattr(down, name)) / (2 * h)
+            err = np.abs(getattr(inv, dname)[..., j] - fd).max() / np.abs(fd).max()
+            assert err < 1e-6, (j, name, err)
+    # Along given directions: the same tangent, projected.
+    D = np.zeros((traj.coeffs.size, 2))
+    D[7, 0], D[8, 1] = 1.0, 1.0
+    along = fs.stable_inverse(robot, traj, method="nonlinear", nodes=601, tol=1e-13, directions=D, warm_start=inv.warm_start())
+    np.testing.assert_allclose(along.du_dc, inv.du_dc[..., [7, 8]], rtol=0, atol=1e-7 * np.abs(inv.du_dc).max())
+
+
+def test_directions_are_checked(robot, cycloid):
+    with pytest.raises(fs.InvalidParameterError, match=r"directions must have shape \(6, n\)"):
+        fs.stable_inverse(robot, cycloid, method="nonlinear", directions=np.zeros((5, 2)))
+    with pytest.raises(fs.InvalidParameterError, match="directions must be finite"):
+        fs.stable_inverse(robot, cycloid, method="nonlinear", directions=np.full((6, 1), np.nan))
+    with pytest.raises(fs.InvalidParameterError, match="directions is for method='nonlinear'"):
+        fs.stable_inverse(robot, cycloid, directions=np.eye(6))

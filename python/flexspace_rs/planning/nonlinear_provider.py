@@ -5,9 +5,10 @@ the signals are those of the exact bounded solution of the nonlinear zero
 dynamics (``stable_inverse(..., method="nonlinear")``), so that a plan's bounds
 hold on the nonlinear robot itself. Nothing is affine in the coefficients any
 more: every group is re-evaluated, and the derivatives with respect to the
-coefficients are forward differences along an orthonormal basis of the
+coefficients are the exact tangents of the solve's fixed point
+(``stable_inverse(..., directions=N)``) along an orthonormal basis N of the
 directions that keep the family's rest-to-rest equalities A c = b (the null
-space of A: column sums for harmonics, fixed end entries for splines), every perturbed solve warm-started from the base solution.
+space of A: column sums for harmonics, fixed end entries for splines).
 
 Each solve lives on its own uniform grid (0 and tf on nodes); values at other
 times come from piecewise cubic Hermite interpolation (q with q', v with v',
@@ -29,13 +30,6 @@ from ..scenario import GROUPS, Scenario
 from ..trajectory import Trajectory, rest_to_rest_constraints
 from .provider import Signals, family_constraints, family_trajectory, model_of
 
-#: Step of the forward differences in the coefficients, and the tolerance of
-#: their solves: the truncation error is ~1e-4 relative and the solve noise
-#: 1e-9 / 1e-4 = 1e-5 relative, ample for the convex subproblems (whose
-#: iterates are accepted on exact values), and a warm-started solve at 1e-9
-#: takes a few iterations only.
-FD_STEP = 1e-4
-FD_TOL = 1e-9
 #: The derivative solves of a coefficient set are reused for any other set
 #: within this distance (max norm): the sequential convex loop's late steps are
 #: short, its values are always exact, and the trust region absorbs the
@@ -75,6 +69,8 @@ class _Pieces:
                 "dpsi": ("dpsi", "ddpsi"),
             }
             fits = []
+            if getattr(inv, name) is None:
+                raise ValueError(f"this solve has no {name}")
             for a, b in self.cuts:
                 sl = slice(a, b + 1)
                 if name in pairs:
@@ -122,8 +118,10 @@ class NonlinearInverse:
         self._cache: dict[bytes, _Pieces] = {}
         self._warm: tuple[np.ndarray, np.ndarray] | None = None
         self._dirs = constraint_free_directions(self.n_harmonics, self.family)
-        #: (c, base solve, perturbed solves) of the last derivative evaluation.
-        self._jac_ref: tuple[np.ndarray, _Pieces, list[_Pieces], float] | None = None
+        #: (c, solve with tangents) of the last derivative evaluation.
+        self._jac_ref: tuple[np.ndarray, _Pieces] | None = None
+        #: Derivative solves run (each one linear solve per direction).
+        self.tangent_solves = 0
 
     def trajectory(self, c: np.ndarray) -> Trajectory:
         return family_trajectory(self.scenario, self.tf, c)
@@ -144,8 +142,18 @@ class NonlinearInverse:
                 self._warm = inv.warm_start()
         return self._cache[key]
 
+    def _tangent(self, c: np.ndarray, base: _Pieces) -> _Pieces:
+        """The solve at c with its tangents along the constraint-free directions
+        (warm-started from the converged base: its iteration stops at once)."""
+        inv = stable_inverse(
+            self.robot, self.trajectory(c), method="nonlinear", nodes=self.nodes, zero_dynamics=self.zero_dynamics,
+            warm_start=base.inv.warm_start(), directions=self._dirs,
+        )
+        self.tangent_solves += 1
+        return _Pieces(inv)
+
     def signals(self, c: np.ndarray, t: np.ndarray, derivatives: bool = False, groups: Iterable[str] = GROUPS) -> Signals:
-        """q, u, v, v' at times t (m,) [s] for coefficients c, with forward-difference
+        """q, u, v, v' at times t (m,) [s] for coefficients c, with their exact
         derivatives along the directions that keep A c = b when asked."""
         groups = tuple(groups)
         t = np.asarray(t, dtype=float)
@@ -156,18 +164,12 @@ class NonlinearInverse:
         if derivatives:
             ref = self._jac_ref
             if ref is None or np.abs(ref[0] - c).max() > JACOBIAN_REUSE:
-                warm = base.inv.warm_start()
-                h = FD_STEP * max(1.0, float(np.abs(c).max()))
-                others = [self._solve(c + h * d, warm=warm, tol=FD_TOL) for d in self._dirs.T]
-                ref = self._jac_ref = (c.copy(), base, others, h)
-            _, rbase, others, h = ref
+                ref = self._jac_ref = (c.copy(), self._tangent(c, base))
+            names = {"q": "dq_dc", "u": "du_dc", "v": "dv_dc", "dv": "ddv_dc"}
             for g in groups:
-                r0 = rbase(g, t)
-                cols = [(o(g, t) - r0) / h for o in others]
-                D = np.stack(cols, axis=-1) if cols else np.zeros(values[g].shape + (0,))
                 # Directional derivatives D (m, k, p) along the orthonormal
                 # directions N: the Jacobian D N^T acts right on every feasible step.
-                jac[g] = D @ self._dirs.T
+                jac[g] = ref[1](names[g], t) @ self._dirs.T
         return Signals(t=t, values=values, jacobians=jac)
 
     def inverse(self, c: np.ndarray, t: np.ndarray) -> StableInverse:
