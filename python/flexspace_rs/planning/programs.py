@@ -8,7 +8,10 @@ for splines; the harmonic ones by default) and a box trust region |c - c_lin|_in
 working-set samples, already divided by their bounds: row i says
 ``|h_i + G_i (c - c_lin)| <= level``.
 
-- :func:`solve_minimax`: min r s.t. every row <= r (an LP; the W = 0 problem).
+- :func:`solve_minimax`: min r s.t. every row <= r (an LP; the W = 0 problem),
+  in the free coordinates z of c = c_lin + N z (N an orthonormal basis of the
+  null space of A): the equalities hold by construction and the LP, whose
+  cost grows like rows x variables^2, loses rank(A) variables.
 - :func:`solve_energy`: min J_e (4) by quadrature s.t. every row <= 1, with
   second-order cones for |q(t_j)|_2 and |u(t_j)|_2 (an SOCP; W > 0).
 
@@ -19,6 +22,7 @@ P is CSC and only its upper triangle is read.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import clarabel
@@ -100,8 +104,21 @@ def _solve(P, q, A, b, cones) -> tuple[np.ndarray, str, float]:
     return np.asarray(sol.x), status, float(sol.solve_time)
 
 
+@functools.lru_cache(maxsize=32)
+def _null_basis(E_bytes: bytes, m: int, p: int) -> np.ndarray:
+    """(p, p - rank E) orthonormal basis of E's null space, E (m, p) given by its bytes."""
+    from scipy.linalg import null_space
+
+    N = null_space(np.frombuffer(E_bytes).reshape(m, p))
+    N[np.abs(N) < 1e-15] = 0.0  # exact unit columns for the spline family
+    N.setflags(write=False)
+    return N
+
+
 def solve_minimax(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float, eq: Equalities | None = None) -> Subproblem:
     """min r over (c, r) s.t. |h_i + G_i (c - c_lin)| <= r, E c = e, |c - c_lin| <= delta.
+
+    Solved in z with c = c_lin + N z (c_lin must satisfy E c = e; see :func:`project`).
 
     Args:
         G: (R, p) row gradients, h: (R,) row values at c_lin (both divided by the bounds).
@@ -109,31 +126,33 @@ def solve_minimax(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float,
         eq: (E, e), the rest-to-rest equalities E c = e (default: the harmonic column sums).
     """
     R, p = G.shape
-    n = p + 1
     E, e = _equalities(p, eq)
-    m = E.shape[0]
-    I = np.eye(p)
-    g0 = h - G @ c_lin
-    # Rows: zero cone E c = 1; nonnegative cone: +-(G c + g0) - r <= 0,
-    # the trust box, and r >= 0 (keeps the LP bounded with an empty working set).
+    c_lin = project(c_lin, (E, e))
+    N = _null_basis(np.ascontiguousarray(E, dtype=float).tobytes(), *E.shape) if E.shape[0] else np.eye(p)
+    k = N.shape[1]
+    n = k + 1
+    GN = G @ N
+    # The box |N z| <= delta: rows of N that are zero (fixed entries) drop out.
+    box = N[np.abs(N).max(axis=1, initial=0.0) > 0]
+    # Rows (nonnegative cone): +-(h + GN z) - r <= 0, the trust box, and
+    # r >= 0 (keeps the LP bounded with an empty working set).
     e_r = np.zeros((1, n))
     e_r[0, -1] = -1.0
     A = np.vstack(
         [
-            np.hstack([E, np.zeros((m, 1))]),
-            np.hstack([G, -np.ones((R, 1))]),
-            np.hstack([-G, -np.ones((R, 1))]),
-            np.hstack([I, np.zeros((p, 1))]),
-            np.hstack([-I, np.zeros((p, 1))]),
+            np.hstack([GN, -np.ones((R, 1))]),
+            np.hstack([-GN, -np.ones((R, 1))]),
+            np.hstack([box, np.zeros((box.shape[0], 1))]),
+            np.hstack([-box, np.zeros((box.shape[0], 1))]),
             e_r,
         ]
     )
-    b = np.concatenate([e, -g0, g0, c_lin + delta, -(c_lin - delta), [0.0]])
+    b = np.concatenate([-h, h, np.full(2 * box.shape[0], float(delta)), [0.0]])
     q = np.zeros(n)
     q[-1] = 1.0
-    cones = [clarabel.ZeroConeT(m), clarabel.NonnegativeConeT(2 * R + 2 * p + 1)]
+    cones = [clarabel.NonnegativeConeT(A.shape[0])]
     x, status, t = _solve(sp.csc_matrix((n, n)), q, A, b, cones)
-    return Subproblem(c=project(x[:p], (E, e)), value=float(x[-1]), status=status, rows=A.shape[0], solve_time=t)
+    return Subproblem(c=project(c_lin + N @ x[:k], (E, e)), value=float(x[-1]), status=status, rows=A.shape[0], solve_time=t)
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,10 @@ class LoopOptions:
         seed: grid peaks of q, v, v' above seed * r start the working set.
         delta_max: largest trust region.
         quadrature_points: about this many samples for J_e's quadrature.
+        prune: after an accepted step, the minimax working set keeps only the
+            rows at or above prune * r (0: keep every row). The exchange adds
+            back any sample a later solution violates, so this only keeps the
+            subproblems small (their cost grows like rows x coefficients^2).
     """
 
     max_iterations: int = 30
@@ -60,6 +64,7 @@ class LoopOptions:
     seed: float = 0.3
     delta_max: float = 10.0
     quadrature_points: int = 200
+    prune: float = 0.5
 
 
 @dataclass
@@ -105,7 +110,7 @@ def _per_component(prob: FixedTf, s: Survey) -> tuple[np.ndarray, np.ndarray]:
     return ratios, times
 
 
-def _grid_violations(prob: FixedTf, X: np.ndarray, level: float, floor: float | None = None, halo: int = 2):
+def _grid_violations(prob: FixedTf, X: np.ndarray, level: float, floor: float | None = None, halo: int = 0):
     """Grid samples (idx, col) of the affine components at their local peaks above
     ``level`` (or ``floor``), each with ``halo`` neighbours on both sides."""
     eps = prob.comps.eps[prob.affine_cols]
@@ -214,6 +219,8 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
             rho = 1.0 if c_k is None else (r_k - r_true) / max(r_k - r_pred, 1e-300)
             prob.relinearize(rows, c_lin, sol.c)
             c_k, r_k, X_other_k = sol.c, r_true, X_other
+            if opt.prune > 0:
+                rows.select(np.abs(rows.h) >= opt.prune * r_k)
             if sv_other is not None:
                 prob.add_survey_rows(rows, c_k, sv_other, sv_other.peak_ratio >= opt.keep * r_k, c_k)
             c_lin = c_k
