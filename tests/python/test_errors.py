@@ -281,7 +281,7 @@ def test_non_hyperbolic_zero_dynamics_name_the_eigenvalue():
         (dict(method="nonlinear", warm_start=(np.zeros((3, 4)), np.zeros(4))), r"warm_start th0 must have shape \(3,\), got \(4,\)"),
         (dict(method="nonlinear", warm_start=(np.zeros((3, 4)), np.zeros(3))), r"warm_start \(from a solve on the same grid\) must have shape"),
         (dict(method="nonlinear", t=[0.0]), r"pass nodes=N instead of t"),
-        (dict(method="nonlinear", derivatives=True), r"derivatives=True is for method='linear'"),
+        (dict(method="nonlinear", directions=np.zeros((5, 1))), r"directions must have shape \(\d+, n\), got \(5, 1\)"),
         (dict(method="nonlinear", torque="linear"), r"torque='linear' is for method='linear'"),
     ],
 )
