@@ -28,8 +28,6 @@
 //! holds at every node; the reported residual is their largest violation.
 #![allow(non_snake_case)]
 
-use std::ops::AddAssign;
-
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
@@ -176,17 +174,39 @@ fn stencil_start(k: usize, n: usize, k0: usize, kf: usize) -> usize {
 }
 
 /// The linear non-causal solution operator on the grid: the bounded solution
-/// of `qbar' = A qbar + B_r rho` for a remainder sampled at the nodes.
+/// of `qbar' = A qbar + B_r rho` for a remainder sampled at the nodes. Dense
+/// row-major storage: one step is `z_{k+1} = E z_k + W rho[s..s+4]`, the four
+/// stencil nodes' remainders being contiguous.
 struct RemainderOperator {
-    X_s: DMatrix<f64>,
-    X_u: DMatrix<f64>,
-    E_s: DMatrix<f64>,
-    E_u: DMatrix<f64>,
-    /// Per step: stencil start and the 4 weight matrices (n_s x n_q, n_u x n_q).
-    fwd: Vec<(usize, [DMatrix<f64>; 4])>,
-    bwd: Vec<(usize, [DMatrix<f64>; 4])>,
+    nq: usize,
+    ns: usize,
+    nu: usize,
+    /// `[X_s X_u]` (2 n_q x (n_s + n_u)).
+    X: Vec<f64>,
+    E_s: Vec<f64>,
+    E_u: Vec<f64>,
+    /// Per stencil pattern: `[W_0 .. W_3]` (n_s x 4 n_q forward, n_u x 4 n_q backward).
+    w_fwd: Vec<Vec<f64>>,
+    w_bwd: Vec<Vec<f64>>,
+    /// Per step: stencil start and pattern index.
+    steps: Vec<(usize, usize)>,
     /// Scalar quadrature per step for th0.
     quad: Vec<(usize, [f64; 4])>,
+}
+
+/// Row-major copy of a matrix.
+fn flat(m: &DMatrix<f64>) -> Vec<f64> {
+    m.transpose().as_slice().to_vec()
+}
+
+/// `y += sign A x` for a row-major A (y.len() x x.len()).
+#[inline]
+fn gemv(a: &[f64], x: &[f64], y: &mut [f64], sign: f64) {
+    let cols = x.len();
+    for (i, yi) in y.iter_mut().enumerate() {
+        let row = &a[i * cols..(i + 1) * cols];
+        *yi += sign * row.iter().zip(x).map(|(r, v)| r * v).sum::<f64>();
+    }
 }
 
 impl RemainderOperator {
@@ -201,75 +221,91 @@ impl RemainderOperator {
         let mut B_r = DMatrix::zeros(2 * nq, nq);
         B_r.view_mut((nq, 0), (nq, nq)).copy_from(&(-N_inv));
         let (ns, nu) = (zd.X_s.ncols(), zd.X_u.ncols());
-        let mut X = DMatrix::zeros(2 * nq, 2 * nq);
+        let mut X = DMatrix::zeros(2 * nq, ns + nu);
         X.view_mut((0, 0), (2 * nq, ns)).copy_from(&zd.X_s);
         X.view_mut((0, ns), (2 * nq, nu)).copy_from(&zd.X_u);
-        let Bt = X.lu().solve(&B_r).ok_or_else(|| Error::Singular {
+        let Bt = X.clone().lu().solve(&B_r).ok_or_else(|| Error::Singular {
             what: "[X_s X_u]".into(),
         })?;
         let (Bs, Bu) = (Bt.rows(0, ns).into_owned(), Bt.rows(ns, nu).into_owned());
         let (E_s, Ks) = step_integrals(&zd.J_s, h);
         let (E_u, Ku) = step_integrals(&(-&zd.J_u), h);
-        let mut fwd = Vec::with_capacity(n - 1);
-        let mut bwd = Vec::with_capacity(n - 1);
+        let mut steps = Vec::with_capacity(n - 1);
         let mut quad = Vec::with_capacity(n - 1);
-        // Weights depend only on the stencil's offset pattern: cache them.
-        let mut cache: Vec<(isize, [DMatrix<f64>; 4], [DMatrix<f64>; 4], [f64; 4])> = Vec::new();
+        // Weights depend only on the stencil's offset pattern: one set per pattern.
+        let (mut offsets, mut w_fwd, mut w_bwd) = (Vec::new(), Vec::new(), Vec::new());
+        let side_by_side = |w: [DMatrix<f64>; 4]| {
+            let mut m = DMatrix::zeros(w[0].nrows(), 4 * nq);
+            for (j, wj) in w.iter().enumerate() {
+                m.view_mut((0, j * nq), (wj.nrows(), nq)).copy_from(wj);
+            }
+            flat(&m)
+        };
         for k in 0..n - 1 {
             let s = stencil_start(k, n, k0, kf);
             let off = s as isize - k as isize;
-            if !cache.iter().any(|c| c.0 == off) {
-                // Forward: integration variable s = tau - t_k; nodes at (s + j - k) h.
-                let xf: [f64; 4] = std::array::from_fn(|j| (off + j as isize) as f64);
-                // Backward: variable s' = t_{k+1} - tau; nodes at (k + 1 - (s + j)) h.
-                let xb: [f64; 4] = std::array::from_fn(|j| 1.0 - (off + j as isize) as f64);
-                let wf = cubic_weights(&Ks, h, xf).map(|w| w * &Bs);
-                let wb = cubic_weights(&Ku, h, xb).map(|w| w * &Bu);
-                cache.push((off, wf, wb, cubic_quadrature(h, xf)));
-            }
-            let c = cache.iter().find(|c| c.0 == off).unwrap();
-            fwd.push((s, c.1.clone()));
-            bwd.push((s, c.2.clone()));
-            quad.push((s, c.3));
+            let idx = match offsets.iter().position(|&o| o == off) {
+                Some(i) => i,
+                None => {
+                    // Forward: integration variable s = tau - t_k; nodes at (s + j - k) h.
+                    let xf: [f64; 4] = std::array::from_fn(|j| (off + j as isize) as f64);
+                    // Backward: variable s' = t_{k+1} - tau; nodes at (k + 1 - (s + j)) h.
+                    let xb: [f64; 4] = std::array::from_fn(|j| 1.0 - (off + j as isize) as f64);
+                    w_fwd.push(side_by_side(cubic_weights(&Ks, h, xf).map(|w| w * &Bs)));
+                    w_bwd.push(side_by_side(cubic_weights(&Ku, h, xb).map(|w| w * &Bu)));
+                    offsets.push(off);
+                    offsets.len() - 1
+                }
+            };
+            steps.push((s, idx));
+            let xf: [f64; 4] = std::array::from_fn(|j| (off + j as isize) as f64);
+            quad.push((s, cubic_quadrature(h, xf)));
         }
         Ok(RemainderOperator {
-            X_s: zd.X_s.clone(),
-            X_u: zd.X_u.clone(),
-            E_s,
-            E_u,
-            fwd,
-            bwd,
+            nq,
+            ns,
+            nu,
+            X: flat(&X),
+            E_s: flat(&E_s),
+            E_u: flat(&E_u),
+            w_fwd,
+            w_bwd,
+            steps,
             quad,
         })
     }
 
     /// qbar at every node (row-major, n x 2 n_q) for the remainder `rho` (n x n_q).
     fn solve(&self, rho: &[f64], nq: usize) -> Vec<f64> {
-        let n = self.fwd.len() + 1;
-        let (ns, nu) = (self.X_s.ncols(), self.X_u.ncols());
-        let at = |k: usize| DVector::from_column_slice(&rho[k * nq..(k + 1) * nq]);
-        let mut zs = vec![DVector::zeros(ns); n];
+        debug_assert_eq!(nq, self.nq);
+        let n = self.steps.len() + 1;
+        let (ns, nu) = (self.ns, self.nu);
+        let stencil = |s: usize| &rho[s * nq..(s + 4) * nq];
+        // z = [z_s; z_u] per node.
+        let nz = ns + nu;
+        let mut z = vec![0.0; n * nz];
         for k in 0..n - 1 {
-            let (s, w) = &self.fwd[k];
-            let mut z = &self.E_s * &zs[k];
-            for j in 0..4 {
-                z += &w[j] * at(s + j);
-            }
-            zs[k + 1] = z;
+            let (s, idx) = self.steps[k];
+            let (head, tail) = z.split_at_mut((k + 1) * nz);
+            let (prev, next) = (&head[k * nz..k * nz + ns], &mut tail[..ns]);
+            gemv(&self.E_s, prev, next, 1.0);
+            gemv(&self.w_fwd[idx], stencil(s), next, 1.0);
         }
-        let mut zu = vec![DVector::zeros(nu); n];
         for k in (0..n - 1).rev() {
-            let (s, w) = &self.bwd[k];
-            let mut z = &self.E_u * &zu[k + 1];
-            for j in 0..4 {
-                z -= &w[j] * at(s + j);
-            }
-            zu[k] = z;
+            let (s, idx) = self.steps[k];
+            let (head, tail) = z.split_at_mut((k + 1) * nz);
+            let (next, prev) = (&mut head[k * nz + ns..(k + 1) * nz], &tail[ns..nz]);
+            gemv(&self.E_u, prev, next, 1.0);
+            gemv(&self.w_bwd[idx], stencil(s), next, -1.0);
         }
-        let mut out = Vec::with_capacity(n * 2 * nq);
+        let mut out = vec![0.0; n * 2 * nq];
         for k in 0..n {
-            let qb = &self.X_s * &zs[k] + &self.X_u * &zu[k];
-            out.extend_from_slice(qb.as_slice());
+            gemv(
+                &self.X,
+                &z[k * nz..(k + 1) * nz],
+                &mut out[k * 2 * nq..(k + 1) * 2 * nq],
+                1.0,
+            );
         }
         out
     }
@@ -282,6 +318,77 @@ impl RemainderOperator {
         }
         out
     }
+}
+
+/// GMRES for `A x = b` from x = 0 (modified Gram-Schmidt Arnoldi, Givens
+/// rotations), at most `max_iter` steps or until `|b - A x| <= tol |b|`.
+/// Returns x and the steps taken.
+fn gmres(
+    a: &dyn Fn(&DVector<f64>) -> DVector<f64>,
+    b: &DVector<f64>,
+    tol: f64,
+    max_iter: usize,
+) -> (DVector<f64>, usize) {
+    let beta = b.norm();
+    if !(beta > 0.0) || max_iter == 0 {
+        return (DVector::zeros(b.len()), 0);
+    }
+    let mut V = vec![b / beta];
+    let mut H: Vec<Vec<f64>> = Vec::new(); // column j: h_{0..=j+1, j}
+    let (mut cs, mut sn): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
+    let mut g = vec![beta];
+    let mut steps = 0;
+    for j in 0..max_iter {
+        let mut w = a(&V[j]);
+        let mut h = Vec::with_capacity(j + 2);
+        for v in &V {
+            let d = v.dot(&w);
+            w.axpy(-d, v, 1.0);
+            h.push(d);
+        }
+        let norm = w.norm();
+        h.push(norm);
+        // The earlier rotations, then this column's own.
+        for i in 0..j {
+            let (c, s) = (cs[i], sn[i]);
+            let (x, y) = (h[i], h[i + 1]);
+            h[i] = c * x + s * y;
+            h[i + 1] = -s * x + c * y;
+        }
+        let r = h[j].hypot(h[j + 1]);
+        let (c, s) = if r > 0.0 {
+            (h[j] / r, h[j + 1] / r)
+        } else {
+            (1.0, 0.0)
+        };
+        h[j] = r;
+        h[j + 1] = 0.0;
+        cs.push(c);
+        sn.push(s);
+        g.push(-s * g[j]);
+        g[j] *= c;
+        H.push(h);
+        steps = j + 1;
+        if g[j + 1].abs() <= tol * beta || !(norm > 1e-300) {
+            break;
+        }
+        V.push(w / norm);
+    }
+    // Back-substitute the triangular system H y = g.
+    let m = steps;
+    let mut y = vec![0.0; m];
+    for i in (0..m).rev() {
+        let mut acc = g[i];
+        for k in i + 1..m {
+            acc -= H[k][i] * y[k];
+        }
+        y[i] = acc / H[i][i];
+    }
+    let mut x = DVector::zeros(b.len());
+    for (k, yk) in y.iter().enumerate() {
+        x.axpy(*yk, &V[k], 1.0);
+    }
+    (x, steps)
 }
 
 /// Anderson mixing (type II) for the fixed point x = g(x).
@@ -784,34 +891,70 @@ fn solve(
                 b
             })
             .collect();
-        // dx = g_x dx + g_c d, one direction at a time (their Anderson
-        // iterations converge apart, not in a shared block), in parallel:
-        // each node's input and output tangents (n_in, n_out) and the iterations.
+        // dx = g_x dx + g_c d, one direction at a time, in parallel: each
+        // node's input and output tangents (n_in, n_out) and the GMRES steps.
+        // Flat row-major storage; during the solve only the first n_q + 1
+        // output rows (rho, th0') are needed.
         let rows = n * nq + n;
+        let nout = nq + 12;
+        let jac_flat: Vec<Vec<f64>> = jac.iter().map(flat).collect();
+        let (A_flat, N_flat) = (flat(&A_low), flat(&N_inv));
         let tangent = |j: usize| -> Result<(Vec<(DVector<f64>, DVector<f64>)>, usize)> {
-            let apply = |x: &DVector<f64>| {
-                let dqbar = op.solve(&x.as_slice()[..n * nq], nq);
+            let base_j: Vec<f64> = base
+                .iter()
+                .flat_map(|b| b.column(j).iter().copied().collect::<Vec<_>>())
+                .collect();
+            // Node k's input tangent for the state x, into dw (n_in).
+            let input = |x: &[f64], dqbar: &[f64], k: usize, dw: &mut [f64]| {
+                dw.copy_from_slice(&base_j[k * nin..(k + 1) * nin]);
+                let qb = &dqbar[k * 2 * nq..(k + 1) * 2 * nq];
+                for i in 0..2 * nq {
+                    dw[i] += qb[i];
+                }
+                gemv(&A_flat, qb, &mut dw[2 * nq..3 * nq], 1.0);
+                gemv(
+                    &N_flat,
+                    &x[k * nq..(k + 1) * nq],
+                    &mut dw[2 * nq..3 * nq],
+                    -1.0,
+                );
+                dw[3 * nq] += x[n * nq + k];
+            };
+            let apply = |x: &DVector<f64>| -> DVector<f64> {
+                let x = x.as_slice();
+                let dqbar = op.solve(&x[..n * nq], nq);
                 let mut gx = DVector::zeros(rows);
                 let mut dth0 = vec![0.0; n];
-                let mut nodes = Vec::with_capacity(n);
+                let mut dw = vec![0.0; nin];
+                let mut o = vec![0.0; nq + 1];
                 for k in 0..n {
-                    let qb = DVector::from_column_slice(&dqbar[k * 2 * nq..(k + 1) * 2 * nq]);
-                    let mut dw = base[k].column(j).into_owned();
-                    dw.rows_mut(0, 2 * nq).add_assign(&qb);
-                    dw.rows_mut(2 * nq, nq)
-                        .add_assign(&(&A_low * &qb - &N_inv * x.rows(k * nq, nq)));
-                    dw[3 * nq] += x[n * nq + k];
-                    let o = &jac[k] * &dw;
-                    gx.rows_mut(k * nq, nq).copy_from(&o.rows(0, nq));
+                    input(x, &dqbar, k, &mut dw);
+                    o.iter_mut().for_each(|v| *v = 0.0);
+                    gemv(&jac_flat[k][..(nq + 1) * nin], &dw, &mut o, 1.0);
+                    gx.rows_mut(k * nq, nq).copy_from_slice(&o[..nq]);
                     dth0[k] = o[nq];
-                    nodes.push((dw, o));
                 }
                 gx.rows_mut(n * nq, n).copy_from_slice(&op.integrate(&dth0));
-                (gx, nodes)
+                gx
             };
-            // Relative change, the rho and th0 blocks apart.
+            // Every node's (input, output) tangents at x.
+            let nodes_at = |x: &DVector<f64>| -> Vec<(DVector<f64>, DVector<f64>)> {
+                let dqbar = op.solve(&x.as_slice()[..n * nq], nq);
+                (0..n)
+                    .map(|k| {
+                        let mut dw = vec![0.0; nin];
+                        input(x.as_slice(), &dqbar, k, &mut dw);
+                        let mut o = vec![0.0; nout];
+                        gemv(&jac_flat[k], &dw, &mut o, 1.0);
+                        (DVector::from_vec(dw), DVector::from_vec(o))
+                    })
+                    .collect()
+            };
+            // Relative change, the rho and th0 blocks apart (th0 against at
+            // least 1e-4 rad per unit step: a direction that hardly turns the
+            // station must not wait for rounding).
             let change = |gx: &DVector<f64>, x: &DVector<f64>| {
-                [(0, n * nq, 1e-300), (n * nq, n, 1e-9)]
+                [(0, n * nq, 1e-300), (n * nq, n, 1e-4)]
                     .iter()
                     .map(|&(a, len, floor)| {
                         (gx.rows(a, len) - x.rows(a, len)).amax()
@@ -819,25 +962,33 @@ fn solve(
                     })
                     .fold(0.0, f64::max)
             };
-            let mut acc = Anderson::new(opt.anderson);
+            // G is affine, G(x) = T x + G(0): solve (I - T) x = G(0) by GMRES
+            // (the plain iteration x <- G(x) need not contract; Anderson with a
+            // short memory stalls on the late coefficients), restarted from
+            // its last iterate until the change G(x) - x is small blockwise.
+            let g0 = apply(&DVector::zeros(rows));
+            let op = |v: &DVector<f64>| v - (apply(v) - &g0);
             let mut x = DVector::zeros(rows);
-            for it in 0..=opt.max_iter {
-                let (gx, nodes) = apply(&x);
+            let mut used = 0;
+            loop {
+                let gx = apply(&x);
                 let rel = change(&gx, &x);
                 if rel <= TANGENT_TOL {
-                    return Ok((nodes, it));
+                    return Ok((nodes_at(&x), used));
                 }
-                if it == opt.max_iter || !rel.is_finite() {
+                if used >= opt.max_iter || !rel.is_finite() {
                     return Err(Error::NoConvergence {
                         what: "tangent of the nonlinear stable inverse".into(),
                         detail: format!(
-                            "direction {j}: relative change {rel:.1e} after {it} iterations"
+                            "direction {j}: relative change {rel:.1e} after {used} GMRES steps"
                         ),
                     });
                 }
-                x = acc.step(x, gx);
+                let r = &gx - &x; // = G(0) - (I - T) x
+                let (dx, steps) = gmres(&op, &r, 0.1 * TANGENT_TOL, opt.max_iter - used);
+                x += dx;
+                used += steps.max(1);
             }
-            unreachable!()
         };
         let per_dir = (0..p)
             .into_par_iter()
