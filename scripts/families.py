@@ -1,15 +1,18 @@
 """tf* of the paper's case against the size of the output family: the paper's
-harmonics (5) and clamped quintic B-splines, planned by continuation in the
-size (each plan warm-started from the previous one), next to the
-family-independent motion-time limit of the linear model.
+harmonics (5) and clamped quintic B-splines, each with the linear and with the
+nonlinear stable inverse, planned by continuation in the size (each plan
+warm-started from the previous one), next to the family-independent
+motion-time limit of the linear model.
 
     python3 scripts/families.py [--no-nonlinear] [--out docs/families_tf.png]
 
-Prints a table per family (tf*, tf*/limit, wall time, SCP iterations,
-verification) and draws tf* against size with reference lines: the
-linear-model limit (flexspace_rs.limits.motion_time_limit, ~10.67 s), the
-paper's 12.24 s and the direct-collocation causal optimum 9.95 s on the full
-nonlinear model (reported by an independent study).
+Prints a table per family and inverse (tf*, tf*/limit, wall time, SCP
+iterations, tf evaluations, verification on the dense and the 4x grid, and for
+the nonlinear plans the largest bound ratio when flown on the simulated
+nonlinear robot) and draws tf* and the planner's wall time against size, with
+reference lines: the linear-model limit (flexspace_rs.limits.motion_time_limit,
+~10.67 s), the paper's 12.24 s and the direct-collocation causal optimum 9.95 s
+on the full nonlinear model (reported by an independent study).
 """
 
 from __future__ import annotations
@@ -19,11 +22,17 @@ import argparse
 import flexspace_rs as fs
 from flexspace_rs.planning import plan_family_sweep
 
-HARMONICS = (1, 3, 5, 8)
-SPLINES = (8, 10, 14, 20)
-NONLINEAR_SPLINES = (8, 10)
+HARMONICS = (1, 3, 5, 8, 12)
+SPLINES = (8, 10, 14, 20, 30, 40)
+NONLINEAR_HARMONICS = (3, 5, 8)
+NONLINEAR_SPLINES = (10, 14, 20)
 PAPER_TF = 12.24
 COLLOCATION_TF = 9.95
+
+
+def _progress(step) -> None:
+    flown = "" if step.flown_peak is None else f", flown on the nonlinear robot at {step.flown_peak:.4f}"
+    print(f"  {step.plan.scenario.family} n = {step.size}: tf* = {step.tf:.4f} s in {step.wall_time:.1f} s{flown}", flush=True)
 
 
 def main() -> None:
@@ -34,16 +43,12 @@ def main() -> None:
 
     paper = fs.Scenario.paper()
     sweeps = [
-        plan_family_sweep(paper, HARMONICS, family="harmonic"),
-        plan_family_sweep(paper, SPLINES, family="spline"),
+        plan_family_sweep(paper, HARMONICS, family="harmonic", progress=_progress),
+        plan_family_sweep(paper, SPLINES, family="spline", progress=_progress),
     ]
     if not args.no_nonlinear:
-        try:
-            sweeps.append(plan_family_sweep(paper, NONLINEAR_SPLINES, "nonlinear", family="spline"))
-        except fs.FlexspaceError as e:
-            # Known limitation: a convex step may ask the nonlinear inverse for a
-            # trajectory it cannot follow, and the loop does not yet reject such steps.
-            print(f"nonlinear-inverse spline sweep failed: {type(e).__name__}: {e}\n")
+        sweeps.append(plan_family_sweep(paper, NONLINEAR_HARMONICS, "nonlinear", family="harmonic", progress=_progress))
+        sweeps.append(plan_family_sweep(paper, NONLINEAR_SPLINES, "nonlinear", family="spline", progress=_progress))
     for sw in sweeps:
         print(sw.table())
         print()
@@ -55,14 +60,16 @@ def main() -> None:
     import matplotlib.pyplot as plt
     import matplotlib.ticker
 
-    fig, ax = plt.subplots(figsize=(7.0, 4.4), dpi=130)
+    fig, (ax, ax_cost) = plt.subplots(1, 2, figsize=(11.5, 4.6), dpi=130, gridspec_kw=dict(width_ratios=[1.6, 1]))
     style = {
         ("harmonic", "linear"): dict(marker="o", color="C0", label="harmonics (5), linear inverse"),
         ("spline", "linear"): dict(marker="s", color="C1", label="quintic B-splines, linear inverse"),
+        ("harmonic", "nonlinear"): dict(marker="v", color="C5", ls="--", label="harmonics (5), nonlinear inverse"),
         ("spline", "nonlinear"): dict(marker="^", color="C2", ls="--", label="quintic B-splines, nonlinear inverse"),
     }
     for sw in sweeps:
         ax.plot(sw.sizes, sw.tf, **style[(sw.family, sw.inverse)])
+        ax_cost.plot([2 * n for n in sw.sizes], [s.wall_time for s in sw.steps], **style[(sw.family, sw.inverse)])
         for s in sw.steps:
             ax.annotate(f"{s.tf:.2f}", (s.size, s.tf), textcoords="offset points", xytext=(4, 5), fontsize=7,
                         color=style[(sw.family, sw.inverse)]["color"])
@@ -79,6 +86,11 @@ def main() -> None:
     ax.set_title("Minimum maneuver time of the paper's case against the family size")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7.5, loc="upper right")
+    ax_cost.set_yscale("log")
+    ax_cost.set_xlabel("coefficients 2 n")
+    ax_cost.set_ylabel("planner wall time per size [s] (warm started)")
+    ax_cost.set_title("Planner cost against the family size")
+    ax_cost.grid(alpha=0.3, which="both")
     fig.tight_layout()
     fig.savefig(args.out)
     print(f"wrote {args.out}")

@@ -45,6 +45,10 @@ class FamilyStep:
         verified: the plan holds every bound on the dense and the 4x grid.
         warm: whether it started from the previous size's plan.
         plan: the :class:`Plan`.
+        flown_peak: nonlinear-inverse plans only: the largest |x| / eps of any
+            bounded signal when the plan's torque is flown open loop on the
+            simulated nonlinear robot (:func:`flexspace_rs.compare.nonlinear_check`);
+            every bound holds there when it is <= 1. None for linear plans.
     """
 
     size: int
@@ -55,6 +59,7 @@ class FamilyStep:
     verified: bool
     warm: bool
     plan: Plan
+    flown_peak: float | None = None
 
 
 @dataclass(frozen=True)
@@ -85,11 +90,14 @@ class FamilySweep:
         """A plain-text table of tf* against size, with the limit."""
         lim = self.limit.limit
         head = f"{self.family} family, {self.inverse} inverse; motion-time limit (linear model) {lim:.3f} s"
-        lines = [head, f"{'size':>5} {'tf* [s]':>9} {'tf*/limit':>9} {'wall [s]':>9} {'SCP it':>7} {'tf evals':>8} {'verified':>8} {'start':>5}"]
+        flown = any(s.flown_peak is not None for s in self.steps)
+        lines = [head, f"{'size':>5} {'coeffs':>6} {'tf* [s]':>9} {'tf*/limit':>9} {'wall [s]':>9} {'SCP it':>7} {'tf evals':>8} "
+                       f"{'verified':>8} {'start':>5}" + (f" {'flown peak':>10}" if flown else "")]
         for s in self.steps:
             lines.append(
-                f"{s.size:>5d} {s.tf:>9.4f} {s.tf / lim:>9.4f} {s.wall_time:>9.2f} {s.iterations:>7d} {s.evaluations:>8d} "
+                f"{s.size:>5d} {2 * s.size:>6d} {s.tf:>9.4f} {s.tf / lim:>9.4f} {s.wall_time:>9.2f} {s.iterations:>7d} {s.evaluations:>8d} "
                 f"{'yes' if s.verified else 'NO':>8} {'warm' if s.warm else 'cold':>5}"
+                + (f" {s.flown_peak:>10.4f}" if s.flown_peak is not None else "")
             )
         return "\n".join(lines)
 
@@ -168,9 +176,16 @@ def plan_family_sweep(
             a, b = seed.tf_bracket if seed.tf_bracket is not None else (seed.tf, seed.tf)
             kw["initial_bracket"] = (max(opt.tf_min, a), min(opt.tf_max, b))
         p = plan(sc, options=opt, inverse=inverse, **kw)
+        wall = time.perf_counter() - t0
+        flown = None
+        if inverse == "nonlinear":
+            from ..compare import nonlinear_check
+
+            flown = max(float(v.max()) for v in nonlinear_check(p).simulated.values())
         step = FamilyStep(
-            size=n, tf=p.tf, wall_time=time.perf_counter() - t0, iterations=sum(e.iterations for e in p.history),
+            size=n, tf=p.tf, wall_time=wall, iterations=sum(e.iterations for e in p.history),
             evaluations=len(p.history), verified=bool(p.verification.passed), warm=prev is not None and warm, plan=p,
+            flown_peak=flown,
         )
         steps.append(step)
         if progress is not None:

@@ -1,0 +1,99 @@
+"""Planner cost against the size of the output family (issue: richer output
+families), and the nonlinear inverse's derivatives: exact tangents against the
+forward differences of warm-started solves they replaced, side by side.
+
+    python3 benches/families_bench.py [--repeat N]
+
+1. Cold plans of the paper's case with the linear inverse (no warm start, no
+   continuation), clamped quintic B-splines of 15, 20 and 25 basis functions
+   per output (30, 40, 50 coefficients) and the paper's harmonics for n = 8, 12:
+   median wall time, tf*, SCP iterations, convex subproblems.
+2. The derivatives of the nonlinear inverse along the constraint-free
+   directions at tf = 11 s: ``stable_inverse(..., directions=N)`` (one linear
+   solve per direction, warm base) against one warm-started nonlinear solve per
+   direction at tol 1e-9 (forward differences, step 1e-4, what
+   planning/nonlinear_provider.py did before), interleaved; the ratio is
+   differences / tangents. The tangents are also ~1e-8 accurate where the
+   differences carry a ~1e-4 truncation error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+import numpy as np
+from scipy.linalg import null_space
+
+import flexspace_rs as fs
+from flexspace_rs.planning import plan
+from flexspace_rs.planning.provider import model_of
+
+
+def median_time(f, repeat: int):
+    ts, out = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = f()
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts), out
+
+
+def planner_cost(repeat: int) -> None:
+    paper = fs.Scenario.paper()
+    print("cold linear-inverse plans of the paper's case")
+    print(f"{'family':>9} {'n':>3} {'coeffs':>6} {'tf* [s]':>9} {'wall [s]':>9} {'SCP it':>7} {'subproblems':>11}")
+    for family, n in (("spline", 15), ("spline", 20), ("spline", 25), ("harmonic", 8), ("harmonic", 12)):
+        sc = paper.replace(family=family, n_harmonics=n)
+        dt, p = median_time(lambda: plan(sc), repeat)
+        its = sum(e.iterations for e in p.history)
+        subs = sum(e.subproblems for e in p.history)
+        print(f"{family:>9} {n:>3} {2 * n:>6} {p.tf:>9.4f} {dt:>9.2f} {its:>7d} {subs:>11d}")
+
+
+def jacobians(repeat: int) -> None:
+    sc = fs.Scenario.paper()
+    robot, zd = model_of(sc)
+    print("\nnonlinear inverse derivatives along the constraint-free directions, spline family, tf = 11 s, 1201 nodes")
+    print(f"{'n':>3} {'dirs':>4} {'tangents [s]':>12} {'differences [s]':>15} {'ratio':>6} {'tangent steps':>13}")
+    for n in (10, 14, 20):
+        traj = fs.Trajectory.spline(sc.y0, sc.yf, 11.0, n)
+        N = null_space(traj.constraints()[0])
+        base = fs.stable_inverse(robot, traj, method="nonlinear", nodes=1201, zero_dynamics=zd)
+        warm = base.warm_start()
+        c = traj.coeffs.ravel()
+
+        def tangents():
+            return fs.stable_inverse(robot, traj, method="nonlinear", nodes=1201, zero_dynamics=zd, warm_start=warm, directions=N)
+
+        def differences():
+            return [
+                fs.stable_inverse(robot, traj.with_coeffs((c + 1e-4 * d).reshape(-1, 2)), method="nonlinear", nodes=1201,
+                                  zero_dynamics=zd, warm_start=warm, tol=1e-9)
+                for d in N.T
+            ]
+
+        t_tan, t_fd, steps = [], [], 0
+        for _ in range(repeat):
+            dt, inv = median_time(tangents, 1)
+            t_tan.append(dt)
+            steps = inv.tangent_iterations
+            t_fd.append(median_time(differences, 1)[0])
+        a, b = statistics.median(t_tan), statistics.median(t_fd)
+        print(f"{n:>3} {N.shape[1]:>4} {a:>12.3f} {b:>15.3f} {b / a:>6.2f} {steps:>13d}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    print(f"load average {os.getloadavg()[0]:.2f}")
+    planner_cost(args.repeat)
+    jacobians(args.repeat)
+    print(f"load average {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
