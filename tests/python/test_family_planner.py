@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import flexspace_rs as fs
+from flexspace_rs.compare import nonlinear_check
 from flexspace_rs.errors import InvalidParameterError
 from flexspace_rs.planning import lift_coeffs, plan, plan_family_sweep
 from flexspace_rs.planning.nonlinear_provider import constraint_free_directions
@@ -102,3 +103,31 @@ def test_harmonic_path_unchanged(paper):
     assert sweep.tf[1] == pytest.approx(12.05, abs=0.01) and sweep.tf[0] >= sweep.tf[1]
     with pytest.raises(InvalidParameterError, match="strictly increasing"):
         plan_family_sweep(paper, [3, 1])
+
+
+def test_linear_splines_come_within_one_percent_of_the_limit(paper):
+    """The family closes the gap to the family-independent limit of the linear
+    zero dynamics (continuation 20 -> 30 splines, ~20 s)."""
+    sweep = plan_family_sweep(paper, [20, 30], family="spline")
+    tf20, tf30 = sweep.tf
+    limit = sweep.limit.limit
+    assert tf30 <= tf20 + 1e-3
+    assert all(s.verified for s in sweep.steps)
+    print(f"\n30 splines: tf* = {tf30:.4f} s, {tf30 / limit:.4f} of the limit {limit:.4f} s")
+    assert tf30 <= 1.01 * limit
+    assert tf30 > 0.95 * limit  # the limit bounds the motion including its tails
+
+
+def test_nonlinear_splines_reach_the_causal_optimum(paper):
+    """With the nonlinear inverse, 14 splines plan the paper's case at or below
+    10.0 s (a causal direct-collocation optimum of the nonlinear model sits at
+    9.95 s), every bound held on the dense and the 4x grid and, flown open loop,
+    on the simulated nonlinear robot (~35 s)."""
+    step = plan_family_sweep(paper, [14], "nonlinear", family="spline").steps[0]
+    assert step.plan.inverse.method == "nonlinear"
+    assert step.verified
+    print(f"\n14 splines, nonlinear inverse: tf* = {step.tf:.4f} s, flown peak {step.flown_peak:.6f}")
+    assert step.tf <= 10.0
+    assert step.flown_peak <= 1.0
+    check = nonlinear_check(step.plan)
+    assert check.holds and check.tip_error.max() < 1e-5
