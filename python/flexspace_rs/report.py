@@ -17,7 +17,9 @@ from typing import Any
 import numpy as np
 
 from .compare import PAPER_TABLE2, PAPER_TF, Study
+from .limits import motion_time_limit
 from .planning.components import Components
+from .planning.provider import model_of
 from .scenario import GROUPS, default_file_mode, write_text_atomic
 
 DEG = 180.0 / math.pi
@@ -47,6 +49,10 @@ def summary_text(st: Study) -> str:
     if st.table2_paper_tf is not None:
         line += f"   paper: {PAPER_TF} s"
     L.append(line)
+    lim = motion_time_limit(model_of(sc)[1], sc.y0, sc.yf, sc.eps_q)
+    per_link = lim.per_mode.size // 2
+    L.append(f"  motion-time limit of the linear zero dynamics, any output family: {lim.limit:.4f} s "
+             f"(q{lim.mode // per_link + 1}{lim.mode % per_link + 1}); tf* / limit = {p.tf / lim.limit:.4f}")
     if sc.weighted:
         L.append(f"  J_e = {p.J_e:.6g} s, objective tf + J_e = {p.objective:.6g} s")
     L.append(f"  horizon {p.inverse.horizon[0]:.3f} .. {p.inverse.horizon[1]:.3f} s "
