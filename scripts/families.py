@@ -35,9 +35,33 @@ def _progress(step) -> None:
     print(f"  {step.plan.scenario.family} n = {step.size}: tf* = {step.tf:.4f} s in {step.wall_time:.1f} s{flown}", flush=True)
 
 
+def _write_json(path: str, sweeps) -> None:
+    import json
+
+    out = {
+        "limit_s": sweeps[0].limit.limit,
+        "sweeps": [
+            {
+                "family": sw.family, "inverse": sw.inverse,
+                "steps": [
+                    {"size": s.size, "tf_s": s.tf, "wall_s": s.wall_time, "scp_iterations": s.iterations,
+                     "tf_evaluations": s.evaluations, "verified": s.verified, "warm": s.warm,
+                     "flown_peak": s.flown_peak, "coeffs": s.plan.coeffs.tolist()}
+                    for s in sw.steps
+                ],
+            }
+            for sw in sweeps
+        ],
+    }
+    with open(path, "w") as f:
+        json.dump(out, f, indent=1)
+    print(f"wrote {path}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="docs/families_tf.png")
+    ap.add_argument("--json", default="docs/families.json", help="every plan's numbers (and coefficients) as JSON")
     ap.add_argument("--no-nonlinear", action="store_true", help="skip the nonlinear-inverse spline plans")
     args = ap.parse_args()
 
@@ -53,6 +77,7 @@ def main() -> None:
         print(sw.table())
         print()
     limit = sweeps[0].limit.limit
+    _write_json(args.json, sweeps)
 
     import matplotlib
 
@@ -71,7 +96,8 @@ def main() -> None:
         ax.plot(sw.sizes, sw.tf, **style[(sw.family, sw.inverse)])
         ax_cost.plot([2 * n for n in sw.sizes], [s.wall_time for s in sw.steps], **style[(sw.family, sw.inverse)])
         for s in sw.steps:
-            ax.annotate(f"{s.tf:.2f}", (s.size, s.tf), textcoords="offset points", xytext=(4, 5), fontsize=7,
+            below = sw.inverse == "nonlinear" and sw.family == "harmonic"
+            ax.annotate(f"{s.tf:.2f}", (s.size, s.tf), textcoords="offset points", xytext=(4, -11 if below else 5), fontsize=7,
                         color=style[(sw.family, sw.inverse)]["color"])
     refs = [
         (PAPER_TF, "paper, n = 3: 12.24 s", "k", ":"),

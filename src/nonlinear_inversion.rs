@@ -26,6 +26,13 @@
 //! centre of mass and th0 from integrating `th0'` along the grid, and v'' from
 //! the v rows of (1) themselves. At the fixed point every v and q row of (1)
 //! holds at every node; the reported residual is their largest violation.
+//!
+//! Derivatives with respect to the family's coefficients
+//! ([`nonlinear_stable_inverse_with_tangents`]) are the tangent of the fixed
+//! point `x = g(x, c)` (x = (rho, th0)): `(I - g_x) dx = g_c d` for each
+//! direction d, with `g_x` the grid operator followed by each node's Jacobian
+//! of the nonlinear map (central differences in the node's 3 n_q + 7 inputs)
+//! and `g_c d` the family's exact linear columns, solved by GMRES.
 #![allow(non_snake_case)]
 
 use nalgebra::{DMatrix, DVector};
@@ -505,7 +512,7 @@ pub fn nonlinear_stable_inverse_of(
     opt: &NonlinearOptions,
     warm: Option<(&[f64], &[f64])>,
 ) -> Result<NonlinearSolution> {
-    solve(robot, zd, fam, c, opt, warm, None)
+    fixed_point(robot, zd, fam, c, opt, warm, None)
 }
 
 /// [`nonlinear_stable_inverse_of`] with the directional derivatives of its
@@ -535,7 +542,7 @@ pub fn nonlinear_stable_inverse_with_tangents(
         ));
     }
     crate::error::check_finite("directions", directions.as_slice())?;
-    solve(robot, zd, fam, c, opt, warm, Some(directions))
+    fixed_point(robot, zd, fam, c, opt, warm, Some(directions))
 }
 
 /// Relative change of the tangent iteration at which it stops (the node
@@ -669,8 +676,10 @@ impl NodeMap<'_> {
     }
 }
 
+/// The fixed point `rho = rho(psi(rho))` of the module doc on the uniform grid,
+/// with the tangents along `directions` when given.
 #[allow(clippy::too_many_arguments)]
-fn solve(
+fn fixed_point(
     robot: &Robot,
     zd: &ZeroDynamics,
     fam: &dyn FamilyColumns,

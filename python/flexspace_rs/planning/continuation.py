@@ -97,7 +97,7 @@ class FamilySweep:
             lines.append(
                 f"{s.size:>5d} {2 * s.size:>6d} {s.tf:>9.4f} {s.tf / lim:>9.4f} {s.wall_time:>9.2f} {s.iterations:>7d} {s.evaluations:>8d} "
                 f"{'yes' if s.verified else 'NO':>8} {'warm' if s.warm else 'cold':>5}"
-                + (f" {s.flown_peak:>10.4f}" if s.flown_peak is not None else "")
+                + (f" {s.flown_peak:>10.6f}" if s.flown_peak is not None else "")
             )
         return "\n".join(lines)
 
