@@ -567,6 +567,8 @@ struct NodeOut {
     dpsi: Vec<f64>,
     ddpsi: Vec<f64>,
     rho: DVector<f64>,
+    /// The joint torques: the theta rows of (1).
+    u: [f64; 2],
     res_v: f64,
     res_q: f64,
     scale: f64,
@@ -629,10 +631,11 @@ impl NodeMap<'_> {
         );
         let R = (&M - &zd.M_ref) * &dd + &H;
         let rho = R.rows(5, nq) - &self.elim * R.rows(0, 3);
-        // Residual of the v and q rows of (1) at this node.
+        // Every row of (1): the v and q rows' residual, the theta rows' torque.
         let K = robot.stiffness_matrix();
         let full = &M * &dd + &H + robot.damping_matrix() * &d + K * &p;
         Ok(NodeOut {
+            u: [full[3], full[4]],
             res_v: full.rows(0, 3).amax(),
             res_q: full.rows(5, nq).amax(),
             scale: (K * &p).amax(),
@@ -651,8 +654,7 @@ impl NodeMap<'_> {
         out.extend_from_slice(&o.psi[..3]);
         out.extend_from_slice(&o.dpsi[..3]);
         out.extend_from_slice(&o.ddpsi[..3]);
-        let f = self.robot.inverse_dynamics(&o.psi, &o.dpsi, &o.ddpsi)?;
-        out.extend_from_slice(&[f[3], f[4]]);
+        out.extend_from_slice(&o.u);
         Ok(out)
     }
 

@@ -100,6 +100,7 @@ class NonlinearInverse:
         affine_groups: empty: no group is affine in c.
         nodes: grid nodes of each nonlinear solve.
         solves: how many nonlinear solves this provider has run.
+        tangent_solves: how many solves with tangents it has run (derivatives).
     """
 
     affine_groups: frozenset = frozenset()
