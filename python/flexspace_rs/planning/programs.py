@@ -53,9 +53,10 @@ class Subproblem:
     solve_time: float
 
 
-def _settings() -> clarabel.DefaultSettings:
+def _settings(equilibrate: bool = True) -> clarabel.DefaultSettings:
     s = clarabel.DefaultSettings()
     s.verbose = False  # clarabel prints by default
+    s.equilibrate_enable = equilibrate
     return s
 
 
@@ -95,8 +96,8 @@ def project_sums(c: np.ndarray) -> np.ndarray:
     return project(c)
 
 
-def _solve(P, q, A, b, cones) -> tuple[np.ndarray, str, float]:
-    solver = clarabel.DefaultSolver(sp.csc_matrix(P), q, sp.csc_matrix(A), b, cones, _settings())
+def _solve(P, q, A, b, cones, equilibrate: bool = True) -> tuple[np.ndarray, str, float]:
+    solver = clarabel.DefaultSolver(sp.csc_matrix(P), q, sp.csc_matrix(A), b, cones, _settings(equilibrate))
     sol = solver.solve()
     status = str(sol.status).split(".")[-1]
     if sol.status not in _OK:
@@ -151,7 +152,9 @@ def solve_minimax(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float,
     q = np.zeros(n)
     q[-1] = 1.0
     cones = [clarabel.NonnegativeConeT(A.shape[0])]
-    x, status, t = _solve(sp.csc_matrix((n, n)), q, A, b, cones)
+    # The rows are already divided by their bounds and z is O(1): clarabel's
+    # equilibration only costs time here (~20% of the plan).
+    x, status, t = _solve(sp.csc_matrix((n, n)), q, A, b, cones, equilibrate=False)
     return Subproblem(c=project(c_lin + N @ x[:k], (E, e)), value=float(x[-1]), status=status, rows=A.shape[0], solve_time=t)
 
 
