@@ -9,7 +9,8 @@ forward differences of warm-started solves they replaced, side by side.
    per output (30, 40, 50 coefficients) and the paper's harmonics for n = 8, 12:
    median wall time, tf*, SCP iterations, convex subproblems.
 2. The derivatives of the nonlinear inverse along the constraint-free
-   directions at tf = 11 s: ``stable_inverse(..., directions=N)`` (one linear
+   directions, at the nonlinear spline plans of docs/families.json (written
+   by scripts/families.py): ``stable_inverse(..., directions=N)`` (one linear
    solve per direction, warm base) against one warm-started nonlinear solve per
    direction at tol 1e-9 (forward differences, step 1e-4, what
    planning/nonlinear_provider.py did before), interleaved; the ratio is
@@ -20,7 +21,9 @@ forward differences of warm-started solves they replaced, side by side.
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import pathlib
 import statistics
 import time
 
@@ -28,8 +31,10 @@ import numpy as np
 from scipy.linalg import null_space
 
 import flexspace_rs as fs
-from flexspace_rs.planning import plan
+from flexspace_rs.planning import plan, plan_family_sweep
 from flexspace_rs.planning.provider import model_of
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 
 def median_time(f, repeat: int):
@@ -51,15 +56,25 @@ def planner_cost(repeat: int) -> None:
         its = sum(e.iterations for e in p.history)
         subs = sum(e.subproblems for e in p.history)
         print(f"{family:>9} {n:>3} {2 * n:>6} {p.tf:>9.4f} {dt:>9.2f} {its:>7d} {subs:>11d}")
+    # Continuation: the larger family started from the smaller one's plan.
+    for small, n in ((20, 25),):
+        dt, sw = median_time(lambda: plan_family_sweep(paper, [small, n], family="spline"), repeat)
+        st = sw.steps[-1]
+        print(f"{'spline':>9} {n:>3} {2 * n:>6} {st.tf:>9.4f} {st.wall_time:>9.2f} {st.iterations:>7d} {'':>11}"
+              f"  (warm from n = {small}; both sizes {dt:.2f} s)")
 
 
 def jacobians(repeat: int) -> None:
     sc = fs.Scenario.paper()
     robot, zd = model_of(sc)
-    print("\nnonlinear inverse derivatives along the constraint-free directions, spline family, tf = 11 s, 1201 nodes")
-    print(f"{'n':>3} {'dirs':>4} {'tangents [s]':>12} {'differences [s]':>15} {'ratio':>6} {'tangent steps':>13}")
-    for n in (10, 14, 20):
-        traj = fs.Trajectory.spline(sc.y0, sc.yf, 11.0, n)
+    print("\nnonlinear inverse derivatives along the constraint-free directions at the nonlinear spline plans, 1201 nodes")
+    print(f"{'n':>3} {'tf* [s]':>8} {'dirs':>4} {'tangents [s]':>12} {'differences [s]':>15} {'ratio':>6} {'tangent steps':>13}")
+    with open(ROOT / "docs" / "families.json") as f:
+        sweeps = json.load(f)["sweeps"]
+    plans = [st for sw in sweeps if sw["family"] == "spline" and sw["inverse"] == "nonlinear" for st in sw["steps"]]
+    for st in plans:
+        n = st["size"]
+        traj = fs.Trajectory(sc.y0, sc.yf, st["tf_s"], np.array(st["coeffs"]), family="spline")
         N = null_space(traj.constraints()[0])
         base = fs.stable_inverse(robot, traj, method="nonlinear", nodes=1201, zero_dynamics=zd)
         warm = base.warm_start()
@@ -82,7 +97,7 @@ def jacobians(repeat: int) -> None:
             steps = inv.tangent_iterations
             t_fd.append(median_time(differences, 1)[0])
         a, b = statistics.median(t_tan), statistics.median(t_fd)
-        print(f"{n:>3} {N.shape[1]:>4} {a:>12.3f} {b:>15.3f} {b / a:>6.2f} {steps:>13d}")
+        print(f"{n:>3} {traj.tf:>8.4f} {N.shape[1]:>4} {a:>12.3f} {b:>15.3f} {b / a:>6.2f} {steps:>13d}")
 
 
 def main() -> None:
