@@ -38,7 +38,7 @@
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
-use crate::dynamics::{Robot, TH0};
+use crate::dynamics::{Robot, MAX_DOF, TH0};
 use crate::error::{Error, Result};
 use crate::inversion::{
     evaluate_family, FamilyColumns, InverseSamples, StableInverse, TorqueModel,
@@ -556,17 +556,24 @@ pub const TANGENT_TOL: f64 = 1e-8;
 struct NodeMap<'a> {
     robot: &'a Robot,
     zd: &'a ZeroDynamics,
-    /// `M_v2 M_v1^-1`.
-    elim: DMatrix<f64>,
+    /// `M_v2 M_v1^-1` (n_q x 3), row-major.
+    elim: Vec<f64>,
     /// Where the centre of mass stays.
     c_target: [f64; 2],
+    /// `T_y` (2 x 2), `G` (2 x n_q), `M_ref` (n_dof x n_dof), row-major.
+    T_y: Vec<f64>,
+    G: Vec<f64>,
+    M_ref: Vec<f64>,
+    /// The diagonals of C and K.
+    c_diag: Vec<f64>,
+    k_diag: Vec<f64>,
 }
 
 struct NodeOut {
-    psi: Vec<f64>,
-    dpsi: Vec<f64>,
-    ddpsi: Vec<f64>,
-    rho: DVector<f64>,
+    psi: [f64; MAX_DOF],
+    dpsi: [f64; MAX_DOF],
+    ddpsi: [f64; MAX_DOF],
+    rho: [f64; MAX_DOF],
     /// The joint torques: the theta rows of (1).
     u: [f64; 2],
     res_v: f64,
@@ -574,82 +581,122 @@ struct NodeOut {
     scale: f64,
 }
 
-impl NodeMap<'_> {
+impl<'a> NodeMap<'a> {
+    fn new(
+        robot: &'a Robot,
+        zd: &'a ZeroDynamics,
+        elim: &DMatrix<f64>,
+        c_target: [f64; 2],
+    ) -> Self {
+        NodeMap {
+            robot,
+            zd,
+            elim: flat(elim),
+            c_target,
+            T_y: flat(&zd.T_y),
+            G: flat(&zd.G),
+            M_ref: flat(&zd.M_ref),
+            c_diag: robot.damping_matrix().diagonal().iter().copied().collect(),
+            k_diag: robot
+                .stiffness_matrix()
+                .diagonal()
+                .iter()
+                .copied()
+                .collect(),
+        }
+    }
+
     fn inputs(&self) -> usize {
         3 * self.zd.n_q() + 7
     }
 
     fn eval(&self, w: &[f64]) -> Result<NodeOut> {
-        let (robot, zd) = (self.robot, self.zd);
-        let nq = zd.n_q();
+        let robot = self.robot;
+        let nq = self.zd.n_q();
         let nd = robot.n_dof();
-        let v = |a: usize, len: usize| DVector::from_column_slice(&w[a..a + len]);
-        let (q, dq, ddq) = (v(0, nq), v(nq, nq), v(2 * nq, nq));
-        let th0 = w[3 * nq];
-        let (y, dy, ddy) = (v(3 * nq + 1, 2), v(3 * nq + 3, 2), v(3 * nq + 5, 2));
-        let th = &zd.T_y * &y - &zd.G * &q;
-        let dth = &zd.T_y * &dy - &zd.G * &dq;
-        let ddth = &zd.T_y * &ddy - &zd.G * &ddq;
-        let mut psi = vec![0.0; nd];
-        psi[TH0] = th0;
-        psi[3..5].copy_from_slice(th.as_slice());
-        psi[5..].copy_from_slice(q.as_slice());
-        let c = robot.center_of_mass(&psi)?;
-        psi[0] = self.c_target[0] - c[0];
-        psi[1] = self.c_target[1] - c[1];
-        let M = robot.mass_matrix(&psi)?;
-        let Mvv_lu = M.view((0, 0), (3, 3)).into_owned().lu();
-        let Mvr = M.view((0, 3), (3, nd - 3)).into_owned();
+        let (q, dq, ddq) = (&w[0..nq], &w[nq..2 * nq], &w[2 * nq..3 * nq]);
+        let out = |y: &[f64], x: &[f64], i: usize| {
+            self.T_y[2 * i] * y[0] + self.T_y[2 * i + 1] * y[1]
+                - (0..nq).map(|j| self.G[i * nq + j] * x[j]).sum::<f64>()
+        };
+        let (y, dy, ddy) = (
+            &w[3 * nq + 1..3 * nq + 3],
+            &w[3 * nq + 3..3 * nq + 5],
+            &w[3 * nq + 5..3 * nq + 7],
+        );
+        let mut o = NodeOut {
+            psi: [0.0; MAX_DOF],
+            dpsi: [0.0; MAX_DOF],
+            ddpsi: [0.0; MAX_DOF],
+            rho: [0.0; MAX_DOF],
+            u: [0.0; 2],
+            res_v: 0.0,
+            res_q: 0.0,
+            scale: 0.0,
+        };
+        o.psi[TH0] = w[3 * nq];
+        for i in 0..2 {
+            // theta = T_y y - G q and its derivatives.
+            o.psi[3 + i] = out(y, q, i);
+            o.dpsi[3 + i] = out(dy, dq, i);
+            o.ddpsi[3 + i] = out(ddy, ddq, i);
+        }
+        o.psi[5..nd].copy_from_slice(q);
+        o.dpsi[5..nd].copy_from_slice(dq);
+        o.ddpsi[5..nd].copy_from_slice(ddq);
+        let c = robot.center_of_mass(&o.psi[..nd])?;
+        o.psi[0] = self.c_target[0] - c[0];
+        o.psi[1] = self.c_target[1] - c[1];
+        let M = robot.mass_matrix(&o.psi[..nd])?;
+        let lu = nalgebra::Matrix3::from_fn(|i, j| M[(i, j)]).lu();
         let singular = || Error::Singular {
             what: "station block of M".into(),
         };
-        let mut rest_d = DVector::zeros(nd - 3);
-        rest_d.rows_mut(0, 2).copy_from(&dth);
-        rest_d.rows_mut(2, nq).copy_from(&dq);
-        // Momentum: M_v psi' = 0.
-        let dv = -Mvv_lu.solve(&(&Mvr * &rest_d)).ok_or_else(singular)?;
-        let mut dpsi = vec![0.0; nd];
-        dpsi[..3].copy_from_slice(dv.as_slice());
-        dpsi[3..5].copy_from_slice(dth.as_slice());
-        dpsi[5..].copy_from_slice(dq.as_slice());
-        let H = robot.bias_forces(&psi, &dpsi)?;
-        let mut rest_dd = DVector::zeros(nd - 3);
-        rest_dd.rows_mut(0, 2).copy_from(&ddth);
-        rest_dd.rows_mut(2, nq).copy_from(&ddq);
-        // The v rows of (1): M_vv v'' = -(M_v,rest psi''_rest + H_v).
-        let ddv = -Mvv_lu
-            .solve(&(&Mvr * &rest_dd + H.rows(0, 3)))
+        // Momentum: M_v psi' = 0 gives the station's rates.
+        let b =
+            nalgebra::Vector3::from_fn(|i, _| (3..nd).map(|j| M[(i, j)] * o.dpsi[j]).sum::<f64>());
+        let dv = -lu.solve(&b).ok_or_else(singular)?;
+        o.dpsi[..3].copy_from_slice(dv.as_slice());
+        // M psi'' + H with the station's accelerations still zero; its v rows
+        // then give them: M_vv v'' = -(M_v,rest psi''_rest + H_v).
+        let mut f = [0.0; MAX_DOF];
+        robot.inertial_forces_into(&o.psi[..nd], &o.dpsi[..nd], &o.ddpsi[..nd], &mut f[..nd])?;
+        let ddv = -lu
+            .solve(&nalgebra::Vector3::new(f[0], f[1], f[2]))
             .ok_or_else(singular)?;
-        let mut ddpsi = vec![0.0; nd];
-        ddpsi[..3].copy_from_slice(ddv.as_slice());
-        ddpsi[3..5].copy_from_slice(ddth.as_slice());
-        ddpsi[5..].copy_from_slice(ddq.as_slice());
-        let (p, d, dd) = (
-            DVector::from_column_slice(&psi),
-            DVector::from_column_slice(&dpsi),
-            DVector::from_column_slice(&ddpsi),
-        );
-        let R = (&M - &zd.M_ref) * &dd + &H;
-        let rho = R.rows(5, nq) - &self.elim * R.rows(0, 3);
+        o.ddpsi[..3].copy_from_slice(ddv.as_slice());
+        for (i, fi) in f.iter_mut().enumerate().take(nd) {
+            *fi += (0..3).map(|j| M[(i, j)] * ddv[j]).sum::<f64>();
+        }
+        // The remainder R = (M - M_ref) psi'' + H, reduced: rho = R_q - M_v2 M_v1^-1 R_v.
+        let mut R = [0.0; MAX_DOF];
+        for i in 0..nd {
+            R[i] = f[i]
+                - (0..nd)
+                    .map(|j| self.M_ref[i * nd + j] * o.ddpsi[j])
+                    .sum::<f64>();
+        }
+        for k in 0..nq {
+            o.rho[k] = R[5 + k] - (0..3).map(|m| self.elim[k * 3 + m] * R[m]).sum::<f64>();
+        }
         // Every row of (1): the v and q rows' residual, the theta rows' torque.
-        let K = robot.stiffness_matrix();
-        let full = &M * &dd + &H + robot.damping_matrix() * &d + K * &p;
-        Ok(NodeOut {
-            u: [full[3], full[4]],
-            res_v: full.rows(0, 3).amax(),
-            res_q: full.rows(5, nq).amax(),
-            scale: (K * &p).amax(),
-            psi,
-            dpsi,
-            ddpsi,
-            rho,
-        })
+        for i in 0..nd {
+            let elastic = self.k_diag[i] * o.psi[i];
+            let full = f[i] + self.c_diag[i] * o.dpsi[i] + elastic;
+            o.scale = o.scale.max(elastic.abs());
+            match i {
+                0..=2 => o.res_v = o.res_v.max(full.abs()),
+                3 | 4 => o.u[i - 3] = full,
+                _ => o.res_q = o.res_q.max(full.abs()),
+            }
+        }
+        Ok(o)
     }
 
     /// What the tangents follow, `[rho (n_q), th0', v, v', v'' (3 each), u (2)]`.
     fn tangent_outputs(&self, w: &[f64]) -> Result<Vec<f64>> {
         let o = self.eval(w)?;
-        let mut out = o.rho.as_slice().to_vec();
+        let mut out = o.rho[..self.zd.n_q()].to_vec();
         out.push(o.dpsi[TH0]);
         out.extend_from_slice(&o.psi[..3]);
         out.extend_from_slice(&o.dpsi[..3]);
@@ -726,12 +773,12 @@ fn fixed_point(
     let th_start = crate::zero_dynamics::theta_of_y(fam.y0());
     rest[3] = th_start[0];
     rest[4] = th_start[1];
-    let node = NodeMap {
+    let node = NodeMap::new(
         robot,
         zd,
-        elim: &zd.M_v2 * &Mv1_inv,
-        c_target: robot.center_of_mass(&rest)?,
-    };
+        &(&zd.M_v2 * &Mv1_inv),
+        robot.center_of_mass(&rest)?,
+    );
 
     // State of the iteration: rho (n x nq) and th0 (n).
     let mut x = DVector::zeros(n * nq + n);
@@ -793,11 +840,11 @@ fn fixed_point(
             e.res_v = e.res_v.max(o.res_v);
             e.res_q = e.res_q.max(o.res_q);
             e.scale = e.scale.max(o.scale);
-            e.rho.extend_from_slice(o.rho.as_slice());
+            e.rho.extend_from_slice(&o.rho[..nq]);
             e.dth0.push(o.dpsi[TH0]);
-            e.psi.extend_from_slice(&o.psi);
-            e.dpsi.extend_from_slice(&o.dpsi);
-            e.ddpsi.extend_from_slice(&o.ddpsi);
+            e.psi.extend_from_slice(&o.psi[..nd]);
+            e.dpsi.extend_from_slice(&o.dpsi[..nd]);
+            e.ddpsi.extend_from_slice(&o.ddpsi[..nd]);
         }
         Ok(e)
     };
