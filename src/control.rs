@@ -73,7 +73,11 @@ impl Table {
                     if b <= self.t[0] || b >= self.t[n - 1] {
                         continue;
                     }
-                    let i = self.t.partition_point(|&ti| ti < b);
+                    // The nearest table time (b may sit an ulp above or below it).
+                    let mut i = self.t.partition_point(|&ti| ti < b);
+                    if i > 0 && (self.t[i - 1] - b).abs() < (self.t[i] - b).abs() {
+                        i -= 1;
+                    }
                     if (self.t[i] - b).abs() > 1e-9 * b.abs().max(1.0) {
                         return Err(Error::invalid(
                             "breaks",

@@ -121,9 +121,10 @@ pub fn uniform_grid(tf: f64, pre: f64, post: f64, nodes: usize) -> (Vec<f64>, us
     let h = tf / m as f64;
     let k_pre = (pre / h).ceil() as usize;
     let k_post = (post / h).ceil() as usize;
-    let t = (0..k_pre + m + k_post + 1)
+    let mut t: Vec<f64> = (0..k_pre + m + k_post + 1)
         .map(|k| (k as f64 - k_pre as f64) * h)
         .collect();
+    t[k_pre + m] = tf; // m h may miss tf by an ulp
     (t, k_pre, k_pre + m)
 }
 
@@ -1138,7 +1139,7 @@ mod tests {
     fn grid_has_zero_and_tf_on_nodes() {
         let (t, k0, kf) = uniform_grid(12.24, 1.5, 1.6, 2001);
         assert_eq!(t[k0], 0.0);
-        assert!((t[kf] - 12.24).abs() < 1e-12);
+        assert_eq!(t[kf], 12.24);
         assert!(t[0] <= -1.5 && *t.last().unwrap() >= 12.24 + 1.6);
         let h = t[1] - t[0];
         assert!(t.windows(2).all(|w| ((w[1] - w[0]) - h).abs() < 1e-12));

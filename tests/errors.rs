@@ -109,6 +109,16 @@ fn invalid_parameter_says_what_was_expected_and_what_came() {
         m,
         "breaks must be times that are among the table's times, got 1.5"
     );
+    // A break an ulp above a table time is that time, not the next one.
+    let t3: f64 = 3.0 * 0.1; // 0.30000000000000004
+    let above = f64::from_bits(t3.to_bits() + 1);
+    assert!(above > t3);
+    assert!(Table::new("u", vec![0.0, 0.1, t3, 0.4], vec![0.0; 4], 1)
+        .unwrap()
+        .with_interpolation(Interpolation::Cubic {
+            breaks: vec![above]
+        })
+        .is_ok());
 }
 
 #[test]
