@@ -772,7 +772,8 @@ struct RowMajor {
     T_y: Vec<f64>,
 }
 
-fn row_major(m: &DMatrix<f64>) -> Vec<f64> {
+/// Row-major copy of a matrix (for the hot loops that index it by hand).
+pub(crate) fn row_major(m: &DMatrix<f64>) -> Vec<f64> {
     m.transpose().as_slice().to_vec()
 }
 

@@ -41,7 +41,7 @@ use rayon::prelude::*;
 use crate::dynamics::{Robot, MAX_DOF, TH0};
 use crate::error::{Error, Result};
 use crate::inversion::{
-    evaluate_family, FamilyColumns, InverseSamples, StableInverse, TorqueModel,
+    evaluate_family, row_major, FamilyColumns, InverseSamples, StableInverse, TorqueModel,
 };
 use crate::trajectory::Harmonic;
 use crate::zero_dynamics::ZeroDynamics;
@@ -202,11 +202,6 @@ struct RemainderOperator {
     quad: Vec<(usize, [f64; 4])>,
 }
 
-/// Row-major copy of a matrix.
-fn flat(m: &DMatrix<f64>) -> Vec<f64> {
-    m.transpose().as_slice().to_vec()
-}
-
 /// `y += sign A x` for a row-major A (y.len() x x.len()).
 #[inline]
 fn gemv(a: &[f64], x: &[f64], y: &mut [f64], sign: f64) {
@@ -247,7 +242,7 @@ impl RemainderOperator {
             for (j, wj) in w.iter().enumerate() {
                 m.view_mut((0, j * nq), (wj.nrows(), nq)).copy_from(wj);
             }
-            flat(&m)
+            row_major(&m)
         };
         for k in 0..n - 1 {
             let s = stencil_start(k, n, k0, kf);
@@ -273,9 +268,9 @@ impl RemainderOperator {
             nq,
             ns,
             nu,
-            X: flat(&X),
-            E_s: flat(&E_s),
-            E_u: flat(&E_u),
+            X: row_major(&X),
+            E_s: row_major(&E_s),
+            E_u: row_major(&E_u),
             w_fwd,
             w_bwd,
             steps,
@@ -522,8 +517,7 @@ pub fn nonlinear_stable_inverse_of(
 /// them (same layout as the linear inverse's coefficient derivatives).
 ///
 /// They are the exact tangent of the fixed point `x = g(x, c)` (not a
-/// difference of solves): `dx = g_x dx + g_c d`, solved by the same Anderson
-/// iteration, with `g_x` assembled from each node's Jacobian of the nonlinear
+/// difference of solves): `(I - g_x) dx = g_c d`, solved by GMRES, with `g_x` assembled from each node's Jacobian of the nonlinear
 /// map (central differences of the node's few inputs, ~1e-9 relative) and the
 /// grid operator, and `g_c` from the family's exact linear columns.
 pub fn nonlinear_stable_inverse_with_tangents(
@@ -592,11 +586,11 @@ impl<'a> NodeMap<'a> {
         NodeMap {
             robot,
             zd,
-            elim: flat(elim),
+            elim: row_major(elim),
             c_target,
-            T_y: flat(&zd.T_y),
-            G: flat(&zd.G),
-            M_ref: flat(&zd.M_ref),
+            T_y: row_major(&zd.T_y),
+            G: row_major(&zd.G),
+            M_ref: row_major(&zd.M_ref),
             c_diag: robot.damping_matrix().diagonal().iter().copied().collect(),
             k_diag: robot
                 .stiffness_matrix()
@@ -706,10 +700,11 @@ impl<'a> NodeMap<'a> {
         Ok(out)
     }
 
-    /// Central-difference Jacobian of [`NodeMap::tangent_outputs`] at w, steps `h`.
-    fn jacobian(&self, w: &[f64], h: &[f64]) -> Result<DMatrix<f64>> {
+    /// Central-difference Jacobian of [`NodeMap::tangent_outputs`] at w, steps
+    /// `h`: row-major (n_out x n_in).
+    fn jacobian(&self, w: &[f64], h: &[f64]) -> Result<Vec<f64>> {
         let nin = self.inputs();
-        let mut cols = Vec::with_capacity(nin);
+        let mut jac = Vec::new();
         let mut wp = w.to_vec();
         for i in 0..nin {
             wp[i] = w[i] + h[i];
@@ -717,12 +712,14 @@ impl<'a> NodeMap<'a> {
             wp[i] = w[i] - h[i];
             let down = self.tangent_outputs(&wp)?;
             wp[i] = w[i];
-            cols.push(DVector::from_iterator(
-                up.len(),
-                up.iter().zip(&down).map(|(a, b)| (a - b) / (2.0 * h[i])),
-            ));
+            if jac.is_empty() {
+                jac = vec![0.0; up.len() * nin];
+            }
+            for (r, (a, b)) in up.iter().zip(&down).enumerate() {
+                jac[r * nin + i] = (a - b) / (2.0 * h[i]);
+            }
         }
-        Ok(DMatrix::from_columns(&cols))
+        Ok(jac)
     }
 }
 
@@ -817,6 +814,7 @@ fn fixed_point(
         psi: Vec<f64>,
         dpsi: Vec<f64>,
         ddpsi: Vec<f64>,
+        u: Vec<f64>,
         rho: Vec<f64>,
         dth0: Vec<f64>,
         res_v: f64,
@@ -830,6 +828,7 @@ fn fixed_point(
             psi: Vec::with_capacity(n * nd),
             dpsi: Vec::with_capacity(n * nd),
             ddpsi: Vec::with_capacity(n * nd),
+            u: Vec::with_capacity(n * 2),
             rho: Vec::with_capacity(n * nq),
             dth0: Vec::with_capacity(n),
             res_v: 0.0,
@@ -846,6 +845,7 @@ fn fixed_point(
             e.psi.extend_from_slice(&o.psi[..nd]);
             e.dpsi.extend_from_slice(&o.dpsi[..nd]);
             e.ddpsi.extend_from_slice(&o.ddpsi[..nd]);
+            e.u.extend_from_slice(&o.u);
         }
         Ok(e)
     };
@@ -911,9 +911,8 @@ fn fixed_point(
         s.dv.extend_from_slice(&d[..3]);
         s.ddv.extend_from_slice(&dd[..3]);
         s.theta.extend_from_slice(&p[3..5]);
-        let f = robot.inverse_dynamics(p, d, dd)?;
-        s.u.extend_from_slice(&[f[3], f[4]]);
     }
+    s.u = last.u;
     s.psi = last.psi;
     s.dpsi = last.dpsi;
     s.ddpsi = last.ddpsi;
@@ -927,7 +926,7 @@ fn fixed_point(
         let h: Vec<f64> = (0..nin)
             .map(|i| 1e-6 * ws.iter().map(|w| w[i].abs()).fold(1e-6, f64::max))
             .collect();
-        let jac: Vec<DMatrix<f64>> = ws
+        let jac: Vec<Vec<f64>> = ws
             .par_iter()
             .map(|w| node.jacobian(w, &h))
             .collect::<Result<_>>()?;
@@ -956,8 +955,7 @@ fn fixed_point(
         // output rows (rho, th0') are needed.
         let rows = n * nq + n;
         let nout = nq + 12;
-        let jac_flat: Vec<Vec<f64>> = jac.iter().map(flat).collect();
-        let (A_flat, N_flat) = (flat(&A_low), flat(&N_inv));
+        let (A_flat, N_flat) = (row_major(&A_low), row_major(&N_inv));
         let tangent = |j: usize| -> Result<(Vec<(DVector<f64>, DVector<f64>)>, usize)> {
             let base_j: Vec<f64> = base
                 .iter()
@@ -989,7 +987,7 @@ fn fixed_point(
                 for k in 0..n {
                     input(x, &dqbar, k, &mut dw);
                     o.iter_mut().for_each(|v| *v = 0.0);
-                    gemv(&jac_flat[k][..(nq + 1) * nin], &dw, &mut o, 1.0);
+                    gemv(&jac[k][..(nq + 1) * nin], &dw, &mut o, 1.0);
                     gx.rows_mut(k * nq, nq).copy_from_slice(&o[..nq]);
                     dth0[k] = o[nq];
                 }
@@ -1004,7 +1002,7 @@ fn fixed_point(
                         let mut dw = vec![0.0; nin];
                         input(x.as_slice(), &dqbar, k, &mut dw);
                         let mut o = vec![0.0; nout];
-                        gemv(&jac_flat[k], &dw, &mut o, 1.0);
+                        gemv(&jac[k], &dw, &mut o, 1.0);
                         (DVector::from_vec(dw), DVector::from_vec(o))
                     })
                     .collect()
