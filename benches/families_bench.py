@@ -25,25 +25,16 @@ import json
 import os
 import pathlib
 import statistics
-import time
 
 import numpy as np
-from scipy.linalg import null_space
 
 import flexspace_rs as fs
 from flexspace_rs.planning import plan, plan_family_sweep
+from flexspace_rs.planning.nonlinear_provider import constraint_free_directions
 from flexspace_rs.planning.provider import model_of
+from nonlinear_bench import median_time  # benches/ is on sys.path when run as a script
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-
-
-def median_time(f, repeat: int):
-    ts, out = [], None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = f()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts), out
 
 
 def planner_cost(repeat: int) -> None:
@@ -75,7 +66,7 @@ def jacobians(repeat: int) -> None:
     for st in plans:
         n = st["size"]
         traj = fs.Trajectory(sc.y0, sc.yf, st["tf_s"], np.array(st["coeffs"]), family="spline")
-        N = null_space(traj.constraints()[0])
+        N = constraint_free_directions(n, "spline")
         base = fs.stable_inverse(robot, traj, method="nonlinear", nodes=1201, zero_dynamics=zd)
         warm = base.warm_start()
         c = traj.coeffs.ravel()

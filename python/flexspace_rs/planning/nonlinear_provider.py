@@ -23,11 +23,11 @@ from typing import Iterable
 
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
-from scipy.linalg import null_space
 
 from ..inversion import StableInverse, stable_inverse
 from ..scenario import GROUPS, Scenario
 from ..trajectory import Trajectory, rest_to_rest_constraints
+from .programs import null_basis
 from .provider import Signals, family_constraints, family_trajectory, model_of
 
 #: The derivative solves of a coefficient set are reused for any other set
@@ -42,7 +42,7 @@ def constraint_free_directions(n: int, family: str = "harmonic") -> np.ndarray:
     family's rest-to-rest equalities A c = b: a basis of the null space of A
     (harmonics: 2 (n - 1), both column sums kept; splines: 2 (n - 6))."""
     A, _ = rest_to_rest_constraints(family, n)
-    return null_space(A)
+    return null_basis(A)
 
 
 class _Pieces:

@@ -105,9 +105,17 @@ def _solve(P, q, A, b, cones, equilibrate: bool = True) -> tuple[np.ndarray, str
     return np.asarray(sol.x), status, float(sol.solve_time)
 
 
+def null_basis(E: np.ndarray) -> np.ndarray:
+    """(p, p - rank E) orthonormal basis of the null space of E (m, p), read-only
+    and cached (the planner asks for the same few E over and over)."""
+    E = np.ascontiguousarray(E, dtype=float)
+    if E.shape[0] == 0:
+        return np.eye(E.shape[1])
+    return _null_basis(E.tobytes(), *E.shape)
+
+
 @functools.lru_cache(maxsize=32)
 def _null_basis(E_bytes: bytes, m: int, p: int) -> np.ndarray:
-    """(p, p - rank E) orthonormal basis of E's null space, E (m, p) given by its bytes."""
     from scipy.linalg import null_space
 
     N = null_space(np.frombuffer(E_bytes).reshape(m, p))
@@ -129,7 +137,7 @@ def solve_minimax(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float,
     R, p = G.shape
     E, e = _equalities(p, eq)
     c_lin = project(c_lin, (E, e))
-    N = _null_basis(np.ascontiguousarray(E, dtype=float).tobytes(), *E.shape) if E.shape[0] else np.eye(p)
+    N = null_basis(E)
     k = N.shape[1]
     n = k + 1
     GN = G @ N
