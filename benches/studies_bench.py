@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 import flexspace_rs as fs
-from flexspace_rs import sweep
+from flexspace_rs import sweeps as sweep
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 

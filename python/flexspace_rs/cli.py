@@ -97,7 +97,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _sweep_parser(sub) -> None:  # noqa: ANN001
-    from .sweep import FORMAT
+    from .sweeps import FORMAT
 
     epilog = f"""\
 examples:
@@ -263,7 +263,8 @@ def _replace_folder(stage: str, out: str) -> None:
 
 
 def _cmd_sweep(args) -> int:  # noqa: ANN001
-    from . import sweep, sweep_report
+    from . import sweeps as sweep
+    from .report import sweeps as sweep_report
     from .errors import InvalidParameterError
     from .studies import ProgressBar, dask_executor
 

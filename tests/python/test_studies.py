@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 import flexspace_rs as fs
-from flexspace_rs import cli, studies, sweep, sweep_report
+from flexspace_rs import cli, studies
+from flexspace_rs import sweeps as sweep
+from flexspace_rs.report import sweeps as sweep_report
 
 DEG = np.pi / 180.0
 TF_TOL = 1e-3  # the planner's tolerance on tf [s]

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .report import Figure, _plt, _save
-from .sweep import Finished, SweepResult, SweepSpec
+from .plan import Figure, _plt, _save
+from ..sweeps import Finished, SweepResult, SweepSpec
 
 TF_FIGURE, PARETO_FIGURE = "sweep_tf.png", "sweep_pareto.png"
 

@@ -16,11 +16,11 @@ from typing import Any
 
 import numpy as np
 
-from .compare import PAPER_TABLE2, PAPER_TF, Study
-from .limits import motion_time_limit
-from .planning.components import Components
-from .planning.provider import model_of
-from .scenario import GROUPS, default_file_mode, write_text_atomic
+from ..compare import PAPER_TABLE2, PAPER_TF, Study
+from ..limits import motion_time_limit
+from ..planning.components import Components
+from ..planning.provider import model_of
+from ..scenario import GROUPS, default_file_mode, write_text_atomic
 
 DEG = 180.0 / math.pi
 

@@ -66,12 +66,12 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .errors import InvalidParameterError
-from .params import RobotParams
-from .planning import PlannerOptions
-from .planning.components import Components
-from .scenario import GROUPS, Scenario, write_text_atomic
-from .studies import Outcome, PlanFailure, plan_many
+from ..errors import InvalidParameterError
+from ..params import RobotParams
+from ..planning import PlannerOptions
+from ..planning.components import Components
+from ..scenario import GROUPS, Scenario, write_text_atomic
+from ..studies import Outcome, PlanFailure, plan_many
 
 #: The format section of the module doc (``flexspace sweep --help`` shows it).
 FORMAT = __doc__[__doc__.index("SWEEP.toml format"):]
