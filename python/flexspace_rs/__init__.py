@@ -15,9 +15,11 @@ from .errors import (
     NotHyperbolicError,
     SingularMatrixError,
 )
-from .inversion import StableInverse, StableInverseBatch, ZeroDynamics, stable_inverse, stable_inverse_many
 from .params import RobotParams
-from .robot import Controller, FeedforwardTorque, JointPD, Robot, Simulation
+from .control import Controller, FeedforwardTorque, JointPD
+from .robot import Robot, Simulation
+from .zero_dynamics import ZeroDynamics
+from .inversion import StableInverse, StableInverseBatch, stable_inverse, stable_inverse_many
 from .trajectory import Trajectory
 from .scenario import Scenario
 from .planning import ActiveConstraint, Plan, PlannerOptions, TfEvaluation, Verification, energy_cost, plan

@@ -27,7 +27,8 @@ from .inversion import StableInverse
 from .planning.grid import DEFAULT_SPACING, dense_grid, subdivide
 from .planning.provider import inverse_provider, model_of
 from .planning.result import Plan
-from .robot import FeedforwardTorque, JointPD, Simulation
+from .control import FeedforwardTorque, JointPD
+from .robot import Simulation, rigid_joint_angles
 from .scenario import GROUPS, Scenario
 from .trajectory import Trajectory
 
@@ -180,8 +181,7 @@ def energy_comparison(
     if t[0] > 0:
         t = np.concatenate([[0.0], t])
     y_d, dy_d, _ = cyc.trajectory.sample(t)
-    theta_ref = np.column_stack([y_d[:, 0], y_d[:, 1] - y_d[:, 0]])
-    dtheta_ref = np.column_stack([dy_d[:, 0], dy_d[:, 1] - dy_d[:, 0]])
+    theta_ref, dtheta_ref = rigid_joint_angles(y_d), rigid_joint_angles(dy_d)
     pd = robot.simulate(t, robot.rest_state(scenario.y0), controller=JointPD(kp, kd, t, theta_ref, dtheta_ref), rtol=rtol)
     return EnergyComparison(
         tf=tf,

@@ -1,106 +1,50 @@
-"""Linearized zero dynamics (MODEL.md Sec. 5) and the paper's closed-form stable
-inverse with pre- and post-actuation (Sec. 6), computed in the Rust core."""
+"""The paper's closed-form stable inverse with pre- and post-actuation
+(MODEL.md Sec. 6, the paper's (11)-(15)) and the exact inverse of the nonlinear
+zero dynamics, computed in the Rust core. The zero dynamics they invert are
+those of :mod:`.zero_dynamics`."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
-from typing import Any, Sequence, Union
+from typing import Any, Sequence
 
 import numpy as np
 
-from . import _core
-from ._validate import as_array, as_choice, as_float, as_int, as_pair
+from ._validate import as_array, as_choice, as_float, as_int
 from .errors import InvalidParameterError
 from .trajectory import Trajectory
+from .zero_dynamics import HYPERBOLIC_TOL, TAIL_DECAY, LinearizeAt, ZeroDynamics, linearization_point, robot_core  # noqa: F401 (re-exported)
 
-#: Relative decay of the pre/post-actuation tails at which the horizon is cut.
-TAIL_DECAY = _core.TAIL_DECAY
-#: |Re lambda| < HYPERBOLIC_TOL * |lambda|max makes the zero dynamics non-hyperbolic.
-HYPERBOLIC_TOL = _core.HYPERBOLIC_TOL
 #: Most grid nodes of the nonlinear inverse (about 4 kB each; the core refuses more).
 MAX_NODES = 1_000_000
 
-LinearizeAt = Union[str, Sequence[float]]
-
-_MATRICES = (
-    "M_ref M_v1 M_q1 M_y1 M_v2 M_q2 M_q3 M_q4 M_y2 T_y G N E A B_z X_s X_u J_s J_u B_s B_u S_q S_y"
-).split()
-
-
-class ZeroDynamics:
-    """The linearized zero dynamics at rest at tip angles ``y_ref`` [rad].
-
-    Attributes (numpy arrays): the matrices of (6)-(8) ``M_v1, M_q1, M_y1,
-    M_v2, M_q2, M_q3, M_q4, M_y2``, ``T_y``, ``G`` (theta = T_y y - G q),
-    ``N``, ``E``, ``A`` and ``B_z`` of (8), the real orthonormal invariant
-    bases ``X_s``, ``X_u`` and ``J_s``, ``J_u``, ``B_s``, ``B_u`` of (10), and
-    the station maps ``S_q``, ``S_y`` (v = S_q q + S_y (y_d - y_d(0))).
-
-    Raises:
-        NotHyperbolicError: an eigenvalue of A lies on the imaginary axis.
-    """
-
-    def __init__(self, robot: Any, y_ref: Sequence[float]) -> None:
-        from .robot import Robot
-
-        if not isinstance(robot, Robot):
-            raise InvalidParameterError(f"robot must be a flexspace_rs.Robot, got {type(robot).__name__}")
-        self.robot = robot
-        self.y_ref = as_pair("y_ref", y_ref)
-        self._core = robot._core.zero_dynamics(list(self.y_ref))
-        for name, m in self._core.matrices().items():
-            m.setflags(write=False)
-            setattr(self, name, m)
-        ev = self._core.eigenvalues()
-        self.eigenvalues = ev[:, 0] + 1j * ev[:, 1]
-        self.psi_ref = self._core.psi_ref
-
-    @property
-    def n_stable(self) -> int:
-        return int(np.sum(self.eigenvalues.real < 0))
-
-    @property
-    def n_unstable(self) -> int:
-        return int(np.sum(self.eigenvalues.real > 0))
-
-    def tail_lengths(self, decay: float = TAIL_DECAY) -> tuple[float, float]:
-        """(t_pre, t_post) [s]: where ||exp(-J_u t)|| and ||exp(J_s t)|| fall below ``decay``."""
-        decay = as_float("decay", decay)
-        if not 1e-300 <= decay < 1:
-            raise InvalidParameterError(f"decay must be in [1e-300, 1), got {decay}")
-        return self._core.tail_lengths(decay)
-
-    def __repr__(self) -> str:
-        return f"ZeroDynamics(y_ref={self.y_ref}, {self.n_stable} stable / {self.n_unstable} unstable)"
-
 
 def reference_output(trajectory: Trajectory, linearize_at: LinearizeAt) -> tuple[float, float]:
-    """The tip angles at which to linearize: "midpoint" (default), "start", "end", or a pair [rad]."""
-    if isinstance(linearize_at, str):
-        choice = as_choice("linearize_at", linearize_at, ("midpoint", "start", "end"))
-        y0, yf = np.asarray(trajectory.y0), np.asarray(trajectory.yf)
-        y = {"midpoint": (y0 + yf) / 2, "start": y0, "end": yf}[choice]
-        return float(y[0]), float(y[1])
-    return as_pair("linearize_at", linearize_at)
+    """The tip angles at which to linearize ``trajectory`` (see :func:`linearization_point`)."""
+    return linearization_point(linearize_at, trajectory.y0, trajectory.yf)
 
 
-@dataclass(frozen=True)
-class StableInverse:
-    """The stable inverse of a trajectory, sampled at ``t``. One row per time.
+@dataclass(frozen=True, kw_only=True)
+class InverseSamples:
+    """The signals of a stable inverse, one row per time: the one list of its
+    sample fields (the core returns exactly these keys), shared by
+    :class:`StableInverse` and, with a leading axis over trajectories, by
+    :class:`StableInverseBatch`.
 
     Attributes:
         t: (m,) [s], before 0 is pre-actuation, after tf post-actuation.
-        y_d, dy_d, ddy_d: (m, 2) desired tip angles and derivatives.
-        q, dq, ddq: (m, 2 n_modes) elastic coordinates q* and derivatives.
-        v, dv, ddv: (m, 3) station (x0, y0, th0) from momentum.
+        y_d, dy_d, ddy_d: (m, 2) desired tip angles and their time derivatives.
+        q, dq, ddq: (m, 2 n_modes) elastic coordinates q* and time derivatives.
+        v, dv, ddv: (m, 3) station (x0, y0, th0) from momentum, and its time derivatives.
         theta: (m, 2) joint angles theta* = T_y y_d - G q*.
         psi, dpsi, ddpsi: (m, n_dof) the full coordinates.
         u: (m, 2) the torque u* [N m].
-        horizon: (t_start, t_end) where the tails have decayed to TAIL_DECAY.
-        dq_dc, dv_dc, ddv_dc, du_dc: (m, width, 2 n) derivatives with respect
-            to the flattened coefficients (index 2 i + k for c[i, k]), or None;
-            with ``directions`` (nonlinear method), (m, width, p) derivatives
-            along its p columns.
+        dq_dc, dv_dc, ddv_dc, du_dc: (m, width, 2 n) derivatives of q, v, dv
+            and u with respect to the flattened coefficients c (index 2 i + k
+            for c[i, k]; ``dv_dc`` is d v / d c, ``ddv_dc`` d dv / d c), or
+            None; with ``directions`` (nonlinear method), (m, width, p)
+            derivatives along its p columns.
     """
 
     t: np.ndarray
@@ -118,14 +62,31 @@ class StableInverse:
     dpsi: np.ndarray
     ddpsi: np.ndarray
     u: np.ndarray
-    horizon: tuple[float, float]
-    trajectory: Trajectory
-    zero_dynamics: ZeroDynamics
-    torque: str
     dq_dc: np.ndarray | None = None
     dv_dc: np.ndarray | None = None
     ddv_dc: np.ndarray | None = None
     du_dc: np.ndarray | None = None
+
+
+#: The sampled signals and their coefficient derivatives (None when not asked for).
+SIGNALS = tuple(f.name for f in dataclasses.fields(InverseSamples) if not f.name.endswith("_dc"))
+DERIVATIVES = tuple(f.name for f in dataclasses.fields(InverseSamples) if f.name.endswith("_dc"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class StableInverse(InverseSamples):
+    """The stable inverse of a trajectory, sampled at ``t``: the signals of
+    :class:`InverseSamples`, and
+
+    Attributes:
+        horizon: (t_start, t_end) where the tails have decayed to TAIL_DECAY.
+        trajectory, zero_dynamics, torque, method: what was inverted, and how.
+    """
+
+    horizon: tuple[float, float]
+    trajectory: Trajectory
+    zero_dynamics: ZeroDynamics
+    torque: str
     method: str = "linear"
     #: For method="nonlinear": fixed-point iterations, the relative residual after
     #: each, the largest |v row| and |q row| of (1) at the nodes, and the
@@ -210,10 +171,7 @@ def stable_inverse(
         ConvergenceError: the nonlinear iteration did not converge (the message
             gives the residual reached).
     """
-    from .robot import Robot
-
-    if not isinstance(robot, Robot):
-        raise InvalidParameterError(f"robot must be a flexspace_rs.Robot, got {type(robot).__name__}")
+    robot_core(robot)
     if not isinstance(trajectory, Trajectory):
         raise InvalidParameterError(f"trajectory must be a flexspace_rs.Trajectory, got {type(trajectory).__name__}")
     torque = as_choice("torque", torque, ("nonlinear", "linear"))
@@ -271,40 +229,17 @@ def _nonlinear(robot, trajectory, t, zd, derivatives, nodes, tol, max_iter, ande
     return StableInverse(trajectory=trajectory, zero_dynamics=zd, torque="nonlinear", method="nonlinear", **d)
 
 
-_BATCH_ARRAYS = ("t y_d dy_d ddy_d q dq ddq v dv ddv theta psi dpsi ddpsi u").split()
-_BATCH_DERIVATIVES = ("dq_dc", "dv_dc", "ddv_dc", "du_dc")
-
-
-@dataclass(frozen=True)
-class StableInverseBatch:
+@dataclass(frozen=True, kw_only=True)
+class StableInverseBatch(InverseSamples):
     """Stable inverses of n trajectories at the same times ``t`` (m,): every
-    array of :class:`StableInverse` with a leading axis of length n (``t`` is
+    array of :class:`InverseSamples` with a leading axis of length n (``t`` is
     shared), ``horizon`` (n, 2). ``batch[i]`` is trajectory i's
     :class:`StableInverse`."""
 
-    t: np.ndarray
-    y_d: np.ndarray
-    dy_d: np.ndarray
-    ddy_d: np.ndarray
-    q: np.ndarray
-    dq: np.ndarray
-    ddq: np.ndarray
-    v: np.ndarray
-    dv: np.ndarray
-    ddv: np.ndarray
-    theta: np.ndarray
-    psi: np.ndarray
-    dpsi: np.ndarray
-    ddpsi: np.ndarray
-    u: np.ndarray
     horizon: np.ndarray
     trajectories: tuple[Trajectory, ...]
     zero_dynamics: tuple[ZeroDynamics, ...]
     torque: str
-    dq_dc: np.ndarray | None = None
-    dv_dc: np.ndarray | None = None
-    ddv_dc: np.ndarray | None = None
-    du_dc: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.trajectories)
@@ -312,8 +247,8 @@ class StableInverseBatch:
     def __getitem__(self, i: int) -> StableInverse:
         if not -len(self) <= i < len(self):
             raise IndexError(f"batch index {i} out of range for {len(self)} trajectories")
-        arrays = {k: self.t if k == "t" else getattr(self, k)[i] for k in _BATCH_ARRAYS}
-        derivs = {k: None if getattr(self, k) is None else getattr(self, k)[i] for k in _BATCH_DERIVATIVES}
+        arrays = {k: self.t if k == "t" else getattr(self, k)[i] for k in SIGNALS}
+        derivs = {k: None if getattr(self, k) is None else getattr(self, k)[i] for k in DERIVATIVES}
         return StableInverse(horizon=tuple(float(x) for x in self.horizon[i]), trajectory=self.trajectories[i],
                              zero_dynamics=self.zero_dynamics[i], torque=self.torque, **arrays, **derivs)
 
@@ -341,10 +276,7 @@ def stable_inverse_many(
             own at ``linearize_at`` (built once per distinct reference).
         linearize_at, torque, derivatives, n_samples: as for :func:`stable_inverse`.
     """
-    from .robot import Robot
-
-    if not isinstance(robot, Robot):
-        raise InvalidParameterError(f"robot must be a flexspace_rs.Robot, got {type(robot).__name__}")
+    robot_core(robot)
     trajectories = tuple(trajectories) if isinstance(trajectories, (list, tuple)) else (trajectories,)
     if not trajectories or not all(isinstance(tr, Trajectory) for tr in trajectories):
         raise InvalidParameterError("trajectories must be a non-empty sequence of flexspace_rs.Trajectory")

@@ -1,5 +1,6 @@
-"""The robot's nonlinear dynamics (MODEL.md Secs. 1-4) and its simulation, a
-thin layer over the Rust core ``flexspace_rs._core``."""
+"""The robot's nonlinear dynamics (MODEL.md Secs. 1-3, the paper's (1)-(3)) and
+its simulation under the torque laws of :mod:`.control`, a thin layer over the
+Rust core ``flexspace_rs._core``."""
 
 from __future__ import annotations
 
@@ -11,104 +12,19 @@ import numpy as np
 from . import _core
 from ._validate import as_array, as_choice, as_float, as_int, as_pair
 from .errors import InvalidParameterError
+from .control import Controller, FeedforwardTorque, JointPD, SumController, check_controller, check_increasing  # noqa: F401 (re-exported)
 from .params import RobotParams
+from .zero_dynamics import ZeroDynamics
 
 
-class Controller:
-    """A joint-torque law evaluated inside the Rust simulation. Add laws with ``+``."""
-
-    def _parts(self) -> list[tuple]:
-        raise NotImplementedError
-
-    def __add__(self, other: "Controller") -> "Controller":
-        if not isinstance(other, Controller):
-            return NotImplemented
-        return SumController(tuple(self._parts_list()) + tuple(other._parts_list()))
-
-    def _parts_list(self) -> list["Controller"]:
-        return [self]
+#: T_y of theta = T_y y - G q (MODEL.md Sec. 3): the joint angles of tip angles y at q = 0.
+T_Y = np.array([[1.0, 0.0], [-1.0, 1.0]])
 
 
-@dataclass(frozen=True, eq=False)
-class FeedforwardTorque(Controller):
-    """A tabulated torque, interpolated, held at its end values outside ``t``.
-
-    Args:
-        t: (m,) strictly increasing times [s].
-        u: (m, 2) joint torques [N m].
-        interpolation: "linear" (2nd order) or "cubic" (4-sample Lagrange, 4th order).
-        breaks: for "cubic", sample times where u has a kink (the stable
-            inverse's torque has them at 0 and tf); stencils never cross them.
-    """
-
-    t: np.ndarray
-    u: np.ndarray
-    interpolation: str = "linear"
-    breaks: tuple[float, ...] = ()
-
-    def __post_init__(self) -> None:
-        t = as_array("t", self.t, (None,))
-        object.__setattr__(self, "t", t)
-        object.__setattr__(self, "u", as_array("u", self.u, (t.size, 2)))
-        _increasing("t", t)
-        as_choice("interpolation", self.interpolation, ("linear", "cubic"))
-        raw = () if self.breaks is None else self.breaks
-        breaks = tuple(float(b) for b in as_array("breaks", raw if isinstance(raw, (list, tuple, np.ndarray)) else [raw], (None,)))
-        if breaks and self.interpolation != "cubic":
-            raise InvalidParameterError("breaks are for interpolation='cubic'")
-        object.__setattr__(self, "breaks", breaks)
-
-    def _parts(self) -> list[tuple]:
-        if self.interpolation == "cubic":
-            return [("feedforward", self.t, self.u, list(self.breaks))]
-        return [("feedforward", self.t, self.u)]
-
-
-@dataclass(frozen=True, eq=False)
-class JointPD(Controller):
-    """``u = kp (theta_ref(t) - theta) + kd (dtheta_ref(t) - dtheta)`` on the joint angles.
-
-    Args:
-        kp: proportional gain [N m/rad], a number or one per joint, >= 0.
-        kd: derivative gain [N m s/rad], a number or one per joint, >= 0.
-        t: (m,) times of the reference [s].
-        theta_ref: (m, 2) joint-angle reference [rad].
-        dtheta_ref: (m, 2) joint-rate reference [rad/s].
-    """
-
-    kp: Any
-    kd: Any
-    t: np.ndarray
-    theta_ref: np.ndarray
-    dtheta_ref: np.ndarray
-
-    def __post_init__(self) -> None:
-        for name in ("kp", "kd"):
-            v = getattr(self, name)
-            v = (v, v) if np.ndim(v) == 0 else v
-            object.__setattr__(self, name, as_pair(name, v, nonnegative=True))
-        t = as_array("t", self.t, (None,))
-        _increasing("t", t)
-        object.__setattr__(self, "t", t)
-        object.__setattr__(self, "theta_ref", as_array("theta_ref", self.theta_ref, (t.size, 2)))
-        object.__setattr__(self, "dtheta_ref", as_array("dtheta_ref", self.dtheta_ref, (t.size, 2)))
-
-    def _parts(self) -> list[tuple]:
-        ref = np.hstack([self.theta_ref, self.dtheta_ref])
-        return [("pd", self.kp, self.kd, self.t, np.ascontiguousarray(ref))]
-
-
-@dataclass(frozen=True, eq=False)
-class SumController(Controller):
-    """The sum of several torque laws."""
-
-    terms: tuple[Controller, ...]
-
-    def _parts_list(self) -> list[Controller]:
-        return list(self.terms)
-
-    def _parts(self) -> list[tuple]:
-        return [p for c in self.terms for p in c._parts()]
+def rigid_joint_angles(y: Any) -> np.ndarray:
+    """theta = T_y y = (y1, y2 - y1): the joint angles [rad] that put the tips
+    at y with straight links; y (..., 2), also rates and accelerations."""
+    return np.asarray(y, dtype=float) @ T_Y.T
 
 
 def _max_step(x: Any) -> float:
@@ -116,19 +32,6 @@ def _max_step(x: Any) -> float:
     if isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_)) and x == np.inf:
         return np.inf
     return as_float("max_step", x, positive=True)
-
-
-def _check_controller(controller: Any) -> None:
-    if controller is not None and not isinstance(controller, Controller):
-        raise InvalidParameterError(f"controller must be a FeedforwardTorque, JointPD, their sum or None, got {type(controller).__name__}")
-
-
-def _increasing(name: str, t: np.ndarray) -> None:
-    if t.size == 0:
-        raise InvalidParameterError(f"{name} must have at least one time, got an empty array")
-    if t.size > 1 and not np.all(np.diff(t) > 0):
-        i = int(np.argmin(np.diff(t) > 0))
-        raise InvalidParameterError(f"{name} must be strictly increasing, got t[{i + 1}] = {t[i + 1]} after t[{i}] = {t[i]}")
 
 
 @dataclass(frozen=True)
@@ -257,15 +160,12 @@ class Robot:
 
     def rest_state(self, y: Sequence[float]) -> np.ndarray:
         """psi at rest with the station at the origin, q = 0 and tip angles y [rad]."""
-        y1, y2 = as_pair("y", y)
         psi = np.zeros(self.n_dof)
-        psi[3], psi[4] = y1, y2 - y1
+        psi[3:5] = rigid_joint_angles(as_pair("y", y))
         return psi
 
     def zero_dynamics(self, y_ref: Sequence[float]):
         """The linearized zero dynamics at rest at tip angles y_ref [rad] (MODEL.md Sec. 5)."""
-        from .inversion import ZeroDynamics
-
         return ZeroDynamics(self, y_ref)
 
     def simulate(
@@ -297,10 +197,10 @@ class Robot:
                 (n_dof,) to integrate M(psi_ref) psi'' + C psi' + K psi = B u.
         """
         t = as_array("t", t, (None,))
-        _increasing("t", t)
+        check_increasing("t", t)
         psi0 = self._state("psi0", psi0)
         dpsi0 = np.zeros(self.n_dof) if dpsi0 is None else self._state("dpsi0", dpsi0)
-        _check_controller(controller)
+        check_controller(controller)
         method, rtol, atol, h, ref, max_steps = self._integration(t, method, rtol, atol, max_step, step, linearize_at, max_steps)
         parts = [] if controller is None else controller._parts()
         d = self._core.simulate(t, psi0, dpsi0, parts, method, rtol, atol, h, ref, max_steps)
@@ -333,7 +233,7 @@ class Robot:
             A :class:`Simulation` whose arrays have a leading axis of length n.
         """
         t = as_array("t", t, (None,))
-        _increasing("t", t)
+        check_increasing("t", t)
         psi0 = as_array("psi0", psi0, (None, self.n_dof))
         n = psi0.shape[0]
         if n == 0:
@@ -343,7 +243,7 @@ class Robot:
         if len(laws) not in (1, n):
             raise InvalidParameterError(f"controller must be one law or a sequence of {n} (one per initial state), got {len(laws)}")
         for law in laws:
-            _check_controller(law)
+            check_controller(law)
         method, rtol, atol, h, ref, max_steps = self._integration(t, method, rtol, atol, max_step, step, linearize_at, max_steps)
         parts = [[] if law is None else law._parts() for law in laws]
         d = self._core.simulate_many(t, psi0, dpsi0, parts, method, rtol, atol, h, ref, max_steps)

@@ -22,6 +22,7 @@ from ._validate import as_array, as_choice, as_float, as_int, as_pair
 from .errors import InvalidParameterError
 from .params import RobotParams
 from .trajectory import FAMILIES, MIN_SPLINE_SIZE
+from .zero_dynamics import REFERENCES, linearization_point
 
 #: Largest spline family a scenario takes.
 MAX_SPLINE_SIZE = 60
@@ -96,7 +97,7 @@ class Scenario:
         else:
             put("n_harmonics", as_int("n_harmonics", self.n_harmonics, MIN_SPLINE_SIZE, MAX_SPLINE_SIZE))
         if isinstance(self.linearize_at, str):
-            as_choice("linearize_at", self.linearize_at, ("midpoint", "start", "end"))
+            as_choice("linearize_at", self.linearize_at, REFERENCES)
         else:
             put("linearize_at", as_pair("linearize_at", self.linearize_at))
         put("torque", as_choice("torque", self.torque, ("nonlinear", "linear")))
@@ -144,11 +145,7 @@ class Scenario:
 
     def reference_output(self) -> tuple[float, float]:
         """The tip angles [rad] at which the zero dynamics are linearized."""
-        if isinstance(self.linearize_at, str):
-            y0, yf = np.asarray(self.y0), np.asarray(self.yf)
-            y = {"midpoint": (y0 + yf) / 2, "start": y0, "end": yf}[self.linearize_at]
-            return float(y[0]), float(y[1])
-        return self.linearize_at
+        return linearization_point(self.linearize_at, self.y0, self.yf)
 
     # ------------------------------------------------------------------ TOML
 
