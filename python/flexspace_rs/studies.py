@@ -34,6 +34,7 @@ import numpy as np
 
 from .errors import InvalidParameterError
 from .planning import ActiveConstraint, Plan, plan
+from .quadrature import trapezoid_weights
 from .scenario import GROUPS, Scenario
 
 
@@ -74,7 +75,7 @@ class PlanSummary:
     @classmethod
     def of(cls, p: Plan) -> "PlanSummary":
         inv = p.inverse
-        w = _trapezoid_weights(np.asarray(inv.t))
+        w = trapezoid_weights(np.asarray(inv.t))
         return cls(
             tf=float(p.tf),
             coeffs=np.array(p.coeffs, dtype=float),
@@ -170,14 +171,6 @@ ProgressArg = Union[bool, None, Callable[[int, int, Outcome], None]]
 
 
 # ------------------------------------------------------------------ worker
-
-
-def _trapezoid_weights(t: np.ndarray) -> np.ndarray:
-    w = np.zeros(t.size)
-    d = np.diff(t)
-    w[:-1] += d / 2
-    w[1:] += d / 2
-    return w
 
 
 def warm_kwargs(scenario: Scenario, seed: PlanSummary | Plan | None) -> dict[str, Any]:

@@ -18,8 +18,12 @@ from . import _core
 from ._validate import as_array, as_choice, as_float, as_int, as_pair
 from .errors import InvalidParameterError
 
-#: Tolerance on each column sum (harmonics) or fixed entry (splines) of the coefficients.
-COLUMN_SUM_TOL = 1e-9
+#: Tolerance of a trajectory's rest-to-rest equalities: each column sum
+#: (harmonics) or fixed entry (splines) of its coefficients.
+REST_TO_REST_TOL = 1e-9
+#: The same for a planner's starting coefficients, which are then projected
+#: onto the equalities exactly (a guess from a neighbour's plan may be rounded).
+GUESS_TOL = 1e-6
 FAMILIES = ("harmonic", "spline")
 #: Smallest spline family: 6 coefficients per output are fixed by rest to rest.
 MIN_SPLINE_SIZE = 7
@@ -43,6 +47,29 @@ def rest_to_rest_constraints(family: str, n: int) -> tuple[np.ndarray, np.ndarra
                 rows.append(r)
                 b.append(v)
     return np.array(rows), np.array(b)
+
+
+def check_rest_to_rest(family: str, c: np.ndarray, tol: float = REST_TO_REST_TOL, name: str = "coeffs") -> None:
+    """The rest-to-rest rule: raise an InvalidParameterError naming the first
+    entry of ``c`` (n, 2) that misses the family's equalities by more than
+    ``tol`` (each column summing to 1 of (5); a spline's first three
+    coefficients 0 and its last three 1)."""
+    if family == "harmonic":
+        sums = c.sum(axis=0)
+        for k in range(2):
+            if abs(sums[k] - 1.0) > tol:
+                raise InvalidParameterError(
+                    f"{name}[:, {k}] must sum to 1 (so that the output starts and ends at rest), got a sum of {sums[k]:.12g}"
+                )
+        return
+    A, b = rest_to_rest_constraints(family, c.shape[0])
+    bad = np.flatnonzero(np.abs(A @ c.ravel() - b) > tol)
+    if bad.size:
+        j, k = divmod(int(np.flatnonzero(A[bad[0]])[0]), 2)
+        raise InvalidParameterError(
+            f"{name}[{j}, {k}] must be {b[bad[0]]:g} (a spline's first three coefficients are 0 and its last three 1, "
+            f"so that the output starts and ends at rest), got {c[j, k]:.12g}"
+        )
 
 
 def spline_greville(n: int) -> np.ndarray:
@@ -80,25 +107,9 @@ class Trajectory:
         c = as_array("coeffs", self.coeffs, (None, 2))
         if c.shape[0] == 0:
             raise InvalidParameterError("coeffs must have shape (n, 2) with n >= 1, got (0, 2)")
-        if self.family == "harmonic":
-            sums = c.sum(axis=0)
-            for k in range(2):
-                if abs(sums[k] - 1.0) > COLUMN_SUM_TOL:
-                    raise InvalidParameterError(
-                        f"coeffs[:, {k}] must sum to 1 (so that the output starts and ends at rest), got a sum of {sums[k]:.12g}"
-                    )
-        else:
-            n = c.shape[0]
-            if n < MIN_SPLINE_SIZE:
-                raise InvalidParameterError(f"a spline trajectory needs n >= {MIN_SPLINE_SIZE} coefficients per output, got n = {n}")
-            A, b = rest_to_rest_constraints("spline", n)
-            bad = np.flatnonzero(np.abs(A @ c.ravel() - b) > COLUMN_SUM_TOL)
-            if bad.size:
-                j, k = divmod(int(np.flatnonzero(A[bad[0]])[0]), 2)
-                raise InvalidParameterError(
-                    f"coeffs[{j}, {k}] must be {b[bad[0]]:g} (a spline's first three coefficients are 0 and its last three 1, "
-                    f"so that the output starts and ends at rest), got {c[j, k]:.12g}"
-                )
+        if self.family == "spline" and c.shape[0] < MIN_SPLINE_SIZE:
+            raise InvalidParameterError(f"a spline trajectory needs n >= {MIN_SPLINE_SIZE} coefficients per output, got n = {c.shape[0]}")
+        check_rest_to_rest(self.family, c)
         c.setflags(write=False)
         object.__setattr__(self, "coeffs", c)
 

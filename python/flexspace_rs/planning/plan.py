@@ -17,8 +17,9 @@ from ..errors import InfeasibleError, InvalidParameterError
 from ..scenario import GROUPS, Scenario
 from .components import Components
 from .fixed_tf import FixedTf
+from ..quadrature import trapezoid_weights
 from .grid import DEFAULT_SPACING, dense_grid, subdivide
-from ..trajectory import Trajectory
+from ..trajectory import GUESS_TOL, Trajectory, check_rest_to_rest
 from .provider import family_constraints, inverse_provider, model_of
 from .result import BOUND_TOL, ActiveConstraint, Plan, TfEvaluation, Verification
 from .scp import LoopOptions, LoopResult, energy, minimize_energy, minimize_peak
@@ -120,18 +121,7 @@ def _initial_coeffs(scenario: Scenario, c: np.ndarray | None) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise InvalidParameterError("initial_coeffs must be finite")
     A, b = family_constraints(scenario)
-    if scenario.family == "harmonic":
-        sums = a.reshape(n, 2).sum(axis=0)
-        if np.max(np.abs(sums - 1.0)) > 1e-6:
-            raise InvalidParameterError(f"initial_coeffs: each column must sum to 1 (sum_i c_ik = 1 of (5)), got sums {sums.tolist()}")
-    else:
-        bad = np.flatnonzero(np.abs(A @ a.ravel() - b) > 1e-6)
-        if bad.size:
-            j, k = divmod(int(np.flatnonzero(A[bad[0]])[0]), 2)
-            raise InvalidParameterError(
-                f"initial_coeffs[{j}, {k}] must be {b[bad[0]]:g} (a spline's first three coefficients are 0 and its last "
-                f"three 1: rest to rest), got {a.reshape(n, 2)[j, k]:.12g}"
-            )
+    check_rest_to_rest(scenario.family, a.reshape(n, 2), GUESS_TOL, "initial_coeffs")
     # Exactly onto A c = b (the trajectory checks it to 1e-9).
     return a.ravel() + A.T @ np.linalg.solve(A @ A.T, b - A @ a.ravel())
 
@@ -211,10 +201,7 @@ def energy_cost(scenario: Scenario, tf: float, coeffs: np.ndarray, spacing: floa
     prov = inverse_provider(scenario, tf, inverse)
     grid = dense_grid(prov, spacing)
     s = prov.signals(np.ravel(coeffs), grid, groups=("q", "u"))
-    w = np.zeros(grid.size)
-    d = np.diff(grid)
-    w[:-1] += d / 2
-    w[1:] += d / 2
+    w = trapezoid_weights(grid)
     return float(w @ (scenario.W_q * np.linalg.norm(s.values["q"], axis=1) + scenario.W_u * np.linalg.norm(s.values["u"], axis=1)))
 
 

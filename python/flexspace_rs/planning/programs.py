@@ -30,6 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ConvergenceError
+from ..trajectory import rest_to_rest_constraints
 
 _OK = (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved)
 
@@ -63,18 +64,10 @@ def _settings(equilibrate: bool = True) -> clarabel.DefaultSettings:
 Equalities = tuple[np.ndarray, np.ndarray]
 
 
-def _sum_rows(n_harmonics: int) -> np.ndarray:
-    """E (2, 2 n): E c = (sum_i c_i1, sum_i c_i2), the rest-to-rest equalities of (5)."""
-    E = np.zeros((2, 2 * n_harmonics))
-    E[0, 0::2] = 1.0
-    E[1, 1::2] = 1.0
-    return E
-
-
 def _equalities(p: int, eq: Equalities | None) -> Equalities:
     """(A, b) of the rest-to-rest equalities on c (p,): ``eq`` or the harmonic column sums."""
     if eq is None:
-        return _sum_rows(p // 2), np.ones(2)
+        return rest_to_rest_constraints("harmonic", p // 2)
     A, b = np.asarray(eq[0], dtype=float), np.asarray(eq[1], dtype=float)
     if A.ndim != 2 or A.shape[1] != p or b.shape != (A.shape[0],):
         raise ValueError(f"equalities (A, b) must be (m, {p}) and (m,), got {A.shape} and {b.shape}")
@@ -89,11 +82,6 @@ def project(c: np.ndarray, eq: Equalities | None = None) -> np.ndarray:
     if A.shape[0] == 0:
         return c
     return c + A.T @ np.linalg.solve(A @ A.T, b - A @ c)
-
-
-def project_sums(c: np.ndarray) -> np.ndarray:
-    """c (2 n,) moved (by at most the solver's tolerance) onto sum_i c_ik = 1 exactly."""
-    return project(c)
 
 
 def _solve(P, q, A, b, cones, equilibrate: bool = True) -> tuple[np.ndarray, str, float]:

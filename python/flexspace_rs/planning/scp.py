@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConvergenceError
+from ..quadrature import trapezoid_weights
 from .fixed_tf import FixedTf, Rows, Survey
 from .grid import local_peaks
 from .programs import Quadrature, solve_energy, solve_minimax
@@ -249,15 +250,6 @@ def _quadrature_indices(m: int, points: int) -> tuple[np.ndarray, int]:
     if idx[-1] != m - 1:
         idx = np.append(idx, m - 1)
     return idx, step
-
-
-def trapezoid_weights(t: np.ndarray) -> np.ndarray:
-    """w (m,) with sum_j w_j f(t_j) the trapezoid rule on the samples t [s]."""
-    w = np.zeros(t.size)
-    d = np.diff(t)
-    w[:-1] += d / 2
-    w[1:] += d / 2
-    return w
 
 
 def energy(prob: FixedTf, X_aff: np.ndarray, X_other: np.ndarray, W_q: float, W_u: float) -> float:
