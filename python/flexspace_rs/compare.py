@@ -97,7 +97,7 @@ def cycloid_comparison(scenario: Scenario, tf: float, spacing: float = DEFAULT_S
     """The paper's heuristic trajectory at tf [s] against the scenario's bounds."""
     tf = as_float("tf", tf, positive=True)
     robot, zd = model_of(scenario)
-    traj = Trajectory.cycloidal(scenario.y0, scenario.yf, tf, scenario.n_harmonics)
+    traj = Trajectory.cycloidal(scenario.y0, scenario.yf, tf, scenario.family_size)
     from .inversion import stable_inverse
 
     inv = stable_inverse(robot, traj, t=_fine_times(scenario, tf, spacing), torque=scenario.torque, zero_dynamics=zd)
@@ -333,7 +333,8 @@ def scenario_dict(s: Scenario) -> dict[str, Any]:
         "robot": s.robot.to_dict(), "y0": list(s.y0), "yf": list(s.yf), "eps_q": list(s.eps_q),
         "eps_u": list(s.eps_u), "eps_v": list(s.eps_v), "eps_dv": list(s.eps_dv), "W_q": s.W_q, "W_u": s.W_u,
         "family": s.family,
-        "n_harmonics": s.n_harmonics,
+        "family_size": s.family_size,
+        "n_harmonics": s.family_size,  # the old name, for readers of older plan files
         "linearize_at": s.linearize_at if isinstance(s.linearize_at, str) else list(s.linearize_at),
         "torque": s.torque,
     }

@@ -10,6 +10,7 @@ writing is done by hand so that the library needs no TOML writer.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import tempfile
@@ -26,6 +27,8 @@ from .zero_dynamics import REFERENCES, linearization_point
 
 #: Largest spline family a scenario takes.
 MAX_SPLINE_SIZE = 60
+#: The sizes a scenario takes for each family: (smallest, largest).
+FAMILY_SIZES = {"harmonic": (1, 12), "spline": (MIN_SPLINE_SIZE, MAX_SPLINE_SIZE)}
 
 LinearizeAt = Union[str, tuple[float, float]]
 
@@ -48,9 +51,10 @@ class Scenario:
         eps_dv: (3,) bounds on the station rates dx0 [m/s], dy0 [m/s], dth0 [rad/s].
         W_q: weight of int |q(t)|_2 dt in J_e (4) [1/(m s)], >= 0.
         W_u: weight of int |u(t)|_2 dt in J_e (4) [1/(N m s)], >= 0.
-        n_harmonics: number of basis functions per output of the trajectory
-            family (both families; also :attr:`size`): the harmonics n of (5),
-            1..12, or the B-splines of the "spline" family, 7..60.
+        family_size: number of basis functions per output of the trajectory
+            family (also :attr:`size`): the harmonics n of (5), 1..12, or the
+            B-splines of the "spline" family, 7..60. ``n_harmonics`` is its old
+            name, still accepted as a keyword and in files, and readable.
         linearize_at: where the zero dynamics are linearized: "midpoint"
             (default), "start", "end" or a pair of tip angles [rad].
         torque: "nonlinear" (u* from the theta rows of (1)) or "linear" (of M_ref).
@@ -71,7 +75,7 @@ class Scenario:
     eps_dv: tuple[float, float, float]
     W_q: float = 0.0
     W_u: float = 0.0
-    n_harmonics: int = 3
+    family_size: int = 3
     linearize_at: LinearizeAt = "midpoint"
     torque: str = field(default="nonlinear")
     family: str = "harmonic"
@@ -92,10 +96,8 @@ class Scenario:
         put("W_q", as_float("W_q", self.W_q, nonnegative=True))
         put("W_u", as_float("W_u", self.W_u, nonnegative=True))
         put("family", as_choice("family", self.family, FAMILIES))
-        if self.family == "harmonic":
-            put("n_harmonics", as_int("n_harmonics", self.n_harmonics, 1, 12))
-        else:
-            put("n_harmonics", as_int("n_harmonics", self.n_harmonics, MIN_SPLINE_SIZE, MAX_SPLINE_SIZE))
+        lo, hi = FAMILY_SIZES[self.family]
+        put("family_size", as_int("family_size", self.family_size, lo, hi))
         if isinstance(self.linearize_at, str):
             as_choice("linearize_at", self.linearize_at, REFERENCES)
         else:
@@ -119,8 +121,13 @@ class Scenario:
         return s.replace(**changes) if changes else s
 
     def replace(self, **changes: Any) -> "Scenario":
-        """A copy with some fields changed (validated again)."""
-        return dataclasses.replace(self, **changes)
+        """A copy with some fields changed (validated again); ``n_harmonics``
+        is accepted for ``family_size``."""
+        changes = _resolve_alias(changes)
+        try:
+            return dataclasses.replace(self, **changes[0])
+        except InvalidParameterError as e:
+            raise _aliased(e, changes[1]) from None
 
     # ------------------------------------------------------------ properties
 
@@ -131,8 +138,13 @@ class Scenario:
 
     @property
     def size(self) -> int:
-        """Number of basis functions per output of the trajectory family (= n_harmonics)."""
-        return self.n_harmonics
+        """Number of basis functions per output of the trajectory family (= family_size)."""
+        return self.family_size
+
+    @property
+    def n_harmonics(self) -> int:
+        """The old name of :attr:`family_size` (it holds the spline size too)."""
+        return self.family_size
 
     @property
     def delta(self) -> np.ndarray:
@@ -182,6 +194,43 @@ class Scenario:
         write_text_atomic(path, self.to_toml())
 
 
+def _resolve_alias(kw: dict[str, Any]) -> tuple[dict[str, Any], str | None]:
+    """Keyword arguments with the old name n_harmonics turned into family_size,
+    and the old name if it was used (errors then speak of it)."""
+    if "n_harmonics" not in kw:
+        return kw, None
+    kw = dict(kw)
+    size = kw.pop("n_harmonics")
+    if "family_size" in kw and kw["family_size"] != size:
+        raise InvalidParameterError(
+            f"n_harmonics is the old name of family_size: give one, got n_harmonics={size!r} and family_size={kw['family_size']!r}")
+    kw["family_size"] = size
+    return kw, "n_harmonics"
+
+
+def _aliased(e: InvalidParameterError, old: str | None) -> InvalidParameterError:
+    """e, speaking of the name the caller used for family_size."""
+    msg = str(e)
+    return InvalidParameterError(old + msg[len("family_size"):]) if old and msg.startswith("family_size") else e
+
+
+def _accept_n_harmonics(init: Any) -> Any:
+    """Scenario's __init__ that also takes family_size's old name n_harmonics=."""
+
+    @functools.wraps(init)
+    def __init__(self: Scenario, *args: Any, **kw: Any) -> None:
+        kw, old = _resolve_alias(kw)
+        try:
+            init(self, *args, **kw)
+        except InvalidParameterError as e:
+            raise _aliased(e, old) from None
+
+    return __init__
+
+
+Scenario.__init__ = _accept_n_harmonics(Scenario.__init__)  # type: ignore[method-assign]
+
+
 def _positive_vector(name: str, x: Any, n: int, what: str) -> tuple[float, ...]:
     if np.ndim(x) != 1 or np.size(x) != n:
         got = f"shape {np.shape(x)}" if np.ndim(x) else repr(x)
@@ -217,8 +266,72 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
 
 # ---------------------------------------------------------------------- TOML
 
-# The layout of a scenario file: table -> key -> (field, unit factor to SI, doc).
-# A field "eps_v[:2]" means the first two entries of eps_v.
+
+@dataclass(frozen=True)
+class Key:
+    """One key of a scenario file: the one place that says where a value lives,
+    which entries of which :class:`Scenario` field it holds, and its units (the
+    file's writer and reader, the sweeps' quantities and the reports use it).
+
+    Attributes:
+        table, key: the file's ``[table]`` and key (the key's name says the file's unit).
+        field: the Scenario field; first: the first of its entries held here.
+        entries: how many (0: a scalar; -1: one per elastic coordinate, 2 n_modes).
+        factor: the file's value times factor is the field's (SI, radians).
+        unit, si_unit: the unit in the file and in Python ("" for none).
+        doc: what it holds (the file's comment); label: one entry's name, with
+            {k} the entry (1-based), {q} the elastic coordinate, {v} the station coordinate.
+        kind: "number", "integer", "text" or "reference" (a name or tip angles).
+        required: a file must give it.
+    """
+
+    table: str
+    key: str
+    field: str
+    first: int
+    entries: int
+    factor: float
+    unit: str
+    si_unit: str
+    doc: str
+    label: str
+    kind: str = "number"
+    required: bool = False
+
+    @property
+    def name(self) -> str:
+        """"table.key", as errors and sweeps name it."""
+        return f"{self.table}.{self.key}"
+
+    @property
+    def comment(self) -> str:
+        return f"{self.doc} [{self.unit}]" if self.unit else self.doc
+
+
+#: Every key of a scenario file outside [robot] (whose keys are the RobotParams fields, SI).
+KEYS = (
+    Key("maneuver", "y0_deg", "y0", 0, 2, DEG, "deg", "rad", "tip angles (y1, y2) at the start", "initial tip angle y{k}", required=True),
+    Key("maneuver", "yf_deg", "yf", 0, 2, DEG, "deg", "rad", "tip angles (y1, y2) at the end", "final tip angle y{k}", required=True),
+    Key("bounds", "eps_q", "eps_q", 0, -1, 1.0, "m", "m", "elastic coordinates q11, q12, q21, q22", "bound on {q}", required=True),
+    Key("bounds", "eps_u_Nm", "eps_u", 0, 2, 1.0, "N m", "N m", "joint torques u1, u2", "bound on torque u{k}", required=True),
+    Key("bounds", "eps_v_m", "eps_v", 0, 2, 1.0, "m", "m", "station position x0, y0", "bound on station {v}", required=True),
+    Key("bounds", "eps_th0_deg", "eps_v", 2, 0, DEG, "deg", "rad", "station angle th0", "bound on station th0", required=True),
+    Key("bounds", "eps_dv_m_s", "eps_dv", 0, 2, 1.0, "m/s", "m/s", "station velocity dx0, dy0", "bound on station d{v}", required=True),
+    Key("bounds", "eps_dth0_deg_s", "eps_dv", 2, 0, DEG, "deg/s", "rad/s", "station angular rate dth0", "bound on station dth0",
+        required=True),
+    Key("weights", "W_q", "W_q", 0, 0, 1.0, "1/(m s)", "1/(m s)", "weight of int |q|_2 dt in J_e", "weight W_q"),
+    Key("weights", "W_u", "W_u", 0, 0, 1.0, "1/(N m s)", "1/(N m s)", "weight of int |u|_2 dt in J_e", "weight W_u"),
+    Key("planner", "family", "family", 0, 0, 1.0, "", "", '"harmonic" (the paper\'s (5)) or "spline" (clamped quintic B-splines)',
+        "output family", "text"),
+    Key("planner", "family_size", "family_size", 0, 0, 1.0, "", "", "basis functions per tip angle in the trajectory family",
+        "family size n", "integer"),
+    Key("planner", "linearize_at", "linearize_at", 0, 2, DEG, "", "rad", '"midpoint", "start", "end" or [y1_deg, y2_deg]',
+        "linearization tip angle y{k}", "reference"),
+    Key("planner", "torque", "torque", 0, 0, 1.0, "", "", '"nonlinear" or "linear" torque of the stable inverse', "torque", "text"),
+)
+#: Old names still accepted for a key (in a file, as a sweep quantity, as a Scenario keyword): old -> new.
+ALIASES = {"n_harmonics": "family_size"}
+
 _ROBOT_DOCS = {
     "link_length": "l_k [m]",
     "link_density": "rho_k [kg/m]",
@@ -233,34 +346,31 @@ _ROBOT_DOCS = {
     "root_convention": '"chord" or "tangent" (MODEL.md Sec. 2)',
 }
 
-_MANEUVER = {
-    "y0_deg": "tip angles (y1, y2) at the start [deg]",
-    "yf_deg": "tip angles (y1, y2) at the end [deg]",
-}
+_TABLES: dict[str, dict[str, str]] = {"robot": _ROBOT_DOCS}
+for _k in KEYS:
+    _TABLES.setdefault(_k.table, {})[_k.key] = _k.comment
+_BY_NAME = {k.key: k for k in KEYS}
 
-_BOUNDS = {
-    "eps_q": "elastic coordinates q11, q12, q21, q22 [m]",
-    "eps_u_Nm": "joint torques u1, u2 [N m]",
-    "eps_v_m": "station position x0, y0 [m]",
-    "eps_th0_deg": "station angle th0 [deg]",
-    "eps_dv_m_s": "station velocity dx0, dy0 [m/s]",
-    "eps_dth0_deg_s": "station angular rate dth0 [deg/s]",
-}
 
-_WEIGHTS = {
-    "W_q": "weight of int |q|_2 dt in J_e [1/(m s)]",
-    "W_u": "weight of int |u|_2 dt in J_e [1/(N m s)]",
-}
+def key_of(name: str) -> Key | None:
+    """The :class:`Key` called ``name`` (a key of a file, or an alias), or None."""
+    return _BY_NAME.get(ALIASES.get(name, name))
 
-_PLANNER = {
-    "family": '"harmonic" (the paper\'s (5)) or "spline" (clamped quintic B-splines)',
-    "n_harmonics": "basis functions per tip angle in the trajectory family",
-    "linearize_at": '"midpoint", "start", "end" or [y1_deg, y2_deg]',
-    "torque": '"nonlinear" or "linear" torque of the stable inverse',
-}
 
-_TABLES = {"robot": _ROBOT_DOCS, "maneuver": _MANEUVER, "bounds": _BOUNDS, "weights": _WEIGHTS, "planner": _PLANNER}
-_REQUIRED = {"maneuver": tuple(_MANEUVER), "bounds": tuple(_BOUNDS)}
+def field_entry(field: str, i: int, n_q: int) -> tuple[Key, int] | None:
+    """The key that holds entry i of an array field and the entry's index in
+    it (for eps_v[2]: eps_th0_deg, 0); None when no key does."""
+    for k in KEYS:
+        n = n_q if k.entries < 0 else k.entries
+        if k.field == field and n and k.first <= i < k.first + n:
+            return k, i - k.first
+    return None
+
+
+def field_unit(field: str, i: int, n_q: int) -> str:
+    """The SI unit of entry i of a Scenario field ("m", "N m", "rad", ...)."""
+    found = field_entry(field, i, n_q)
+    return found[0].si_unit if found else ""
 
 
 def _fmt_value(x: Any) -> str:
@@ -275,30 +385,25 @@ def _fmt_value(x: Any) -> str:
     return "[" + ", ".join(_fmt_value(v) for v in x) + "]"
 
 
-def _deg(x: Any) -> Any:
-    return [math.degrees(v) for v in x] if isinstance(x, (tuple, list)) else math.degrees(x)
+def _file_value(s: Scenario, k: Key) -> Any:
+    """The value of key k of scenario s, in the file's unit."""
+    x = getattr(s, k.field)
+    if k.kind == "reference" and isinstance(x, str):
+        return x
+    if k.kind in ("text", "integer"):
+        return x
+    if isinstance(x, tuple):
+        part = x[k.first :] if k.entries < 0 else (x[k.first] if k.entries == 0 else x[k.first : k.first + k.entries])
+    else:
+        part = x
+    to_file = (lambda v: math.degrees(v)) if k.factor == DEG else (lambda v: v / k.factor)
+    return [to_file(v) for v in part] if isinstance(part, tuple) else to_file(part)
 
 
 def _to_toml(s: Scenario) -> str:
-    values = {
-        "robot": s.robot.to_dict(),
-        "maneuver": {"y0_deg": _deg(s.y0), "yf_deg": _deg(s.yf)},
-        "bounds": {
-            "eps_q": list(s.eps_q),
-            "eps_u_Nm": list(s.eps_u),
-            "eps_v_m": list(s.eps_v[:2]),
-            "eps_th0_deg": _deg(s.eps_v[2]),
-            "eps_dv_m_s": list(s.eps_dv[:2]),
-            "eps_dth0_deg_s": _deg(s.eps_dv[2]),
-        },
-        "weights": {"W_q": s.W_q, "W_u": s.W_u},
-        "planner": {
-            "family": s.family,
-            "n_harmonics": s.n_harmonics,
-            "linearize_at": s.linearize_at if isinstance(s.linearize_at, str) else _deg(s.linearize_at),
-            "torque": s.torque,
-        },
-    }
+    values = {"robot": s.robot.to_dict()}
+    for k in KEYS:
+        values.setdefault(k.table, {})[k.key] = _file_value(s, k)
     lines = [
         "# flexspace_rs scenario: optimal motion planning of a flexible space robot.",
         "# SI units; every angle in degrees (its key ends in _deg or _deg_s).",
@@ -325,17 +430,16 @@ def _from_toml(text: str, source: str) -> Scenario:
         if not isinstance(value, dict):
             raise InvalidParameterError(f"{source}: {table} must be a table [{table}], got {value!r}")
         for key in value:
-            if key not in _TABLES[table]:
+            if key not in _TABLES[table] and not (table != "robot" and key_of(key) and key_of(key).table == table):
                 raise InvalidParameterError(
                     f"{source}: unknown key {table}.{key}; [{table}] takes {', '.join(_TABLES[table])}"
                 )
-    for table, keys in _REQUIRED.items():
-        for key in keys:
-            if key not in doc.get(table, {}):
-                raise InvalidParameterError(f"{source}: missing key {table}.{key} ({_TABLES[table][key]})")
-
-    def get(table: str, key: str, default: Any = None) -> Any:
-        return doc.get(table, {}).get(key, default)
+        for old, new in ALIASES.items():
+            if old in value and new in value:
+                raise InvalidParameterError(f"{source}: {table}.{old} is the old name of {table}.{new}: give one of them")
+    for k in KEYS:
+        if k.required and k.key not in doc.get(k.table, {}):
+            raise InvalidParameterError(f"{source}: missing key {k.name} ({k.comment})")
 
     def number(key: str, x: Any, positive: bool = False) -> float:
         if isinstance(x, bool) or not isinstance(x, (int, float)):
@@ -352,48 +456,42 @@ def _from_toml(text: str, source: str) -> Scenario:
         return [number(f"{key}[{i}]", v, positive) for i, v in enumerate(x)]
 
     robot = _robot_params(dict(doc.get("robot", {})), source)
-    b = doc["bounds"]
-    fields = dict(
-        robot=robot,
-        y0=[v * DEG for v in numbers("maneuver.y0_deg", get("maneuver", "y0_deg"), 2)],
-        yf=[v * DEG for v in numbers("maneuver.yf_deg", get("maneuver", "yf_deg"), 2)],
-        eps_q=numbers("bounds.eps_q", b["eps_q"], 2 * robot.n_modes, positive=True,
-                      hint=f" (one per elastic coordinate, 2 * robot.n_modes = {2 * robot.n_modes})"),
-        eps_u=numbers("bounds.eps_u_Nm", b["eps_u_Nm"], 2, positive=True),
-        eps_v=numbers("bounds.eps_v_m", b["eps_v_m"], 2, positive=True)
-        + [number("bounds.eps_th0_deg", b["eps_th0_deg"], positive=True) * DEG],
-        eps_dv=numbers("bounds.eps_dv_m_s", b["eps_dv_m_s"], 2, positive=True)
-        + [number("bounds.eps_dth0_deg_s", b["eps_dth0_deg_s"], positive=True) * DEG],
-        W_q=number("weights.W_q", get("weights", "W_q", 0.0)),
-        W_u=number("weights.W_u", get("weights", "W_u", 0.0)),
-        n_harmonics=get("planner", "n_harmonics", 3),
-        family=get("planner", "family", "harmonic"),
-        linearize_at=get("planner", "linearize_at", "midpoint"),
-        torque=get("planner", "torque", "nonlinear"),
-    )
-    if not isinstance(fields["linearize_at"], str):
-        fields["linearize_at"] = tuple(v * DEG for v in numbers("planner.linearize_at", fields["linearize_at"], 2))
+    n_q = 2 * robot.n_modes
+    fields: dict[str, Any] = {"robot": robot}
+    used: dict[str, str] = {}  # field -> the file's name of the key that set it
+    for k in KEYS:
+        table = doc.get(k.table, {})
+        old = next((o for o, new in ALIASES.items() if new == k.key and o in table), None)
+        name = k.name if old is None else f"{k.table}.{old}"
+        if k.key not in table and old is None:
+            continue
+        x = table[k.key if old is None else old]
+        used[k.field] = name
+        if k.kind in ("text", "integer") or (k.kind == "reference" and isinstance(x, str)):
+            fields[k.field] = x
+            continue
+        positive = k.table == "bounds"
+        if k.kind == "reference":
+            fields[k.field] = tuple(v * k.factor for v in numbers(name, x, k.entries))
+        elif k.entries == 0:
+            v = number(name, x, positive) * k.factor
+            if k.first:
+                fields.setdefault(k.field, []).append(v)  # the last entry of an array field (eps_v[2])
+            else:
+                fields[k.field] = v
+        else:
+            n = n_q if k.entries < 0 else k.entries
+            hint = f" (one per elastic coordinate, 2 * robot.n_modes = {n_q})" if k.entries < 0 else ""
+            fields.setdefault(k.field, []).extend(v * k.factor for v in numbers(name, x, n, positive, hint))
     try:
         return Scenario(**fields)
     except InvalidParameterError as e:
-        # Name the TOML key, not the dataclass field.
+        # Name the file's key, not the dataclass field.
         msg = str(e)
-        for f, key in _FIELD_KEYS.items():
+        for f, key in sorted(used.items(), key=lambda fk: -len(fk[0])):
             if msg.startswith(f):
                 raise InvalidParameterError(f"{source}: {key}: {msg}") from None
         raise InvalidParameterError(f"{source}: {msg}") from None
-
-
-_FIELD_KEYS = {
-    "yf": "maneuver.yf_deg",
-    "y0": "maneuver.y0_deg",
-    "W_q": "weights.W_q",
-    "W_u": "weights.W_u",
-    "n_harmonics": "planner.n_harmonics",
-    "family": "planner.family",
-    "linearize_at": "planner.linearize_at",
-    "torque": "planner.torque",
-}
 
 
 def _robot_params(kw: dict[str, Any], source: str) -> RobotParams:

@@ -181,7 +181,7 @@ def warm_kwargs(scenario: Scenario, seed: PlanSummary | Plan | None) -> dict[str
     if seed is None:
         return {}
     kw: dict[str, Any] = {"initial_bracket": seed.tf_bracket if seed.tf_bracket else (seed.tf, seed.tf)}
-    c, n = np.asarray(seed.coeffs, dtype=float), scenario.n_harmonics
+    c, n = np.asarray(seed.coeffs, dtype=float), scenario.family_size
     if c.shape == (n, 2):
         kw["initial_coeffs"] = c
     elif getattr(scenario, "family", "harmonic") == "harmonic" and c.ndim == 2 and c.shape[1] == 2 and c.shape[0] < n:

@@ -32,7 +32,7 @@ def test_scenario_family_defaults_validation_and_toml(paper):
     assert 'family = "spline"' in s.to_toml()
     with pytest.raises(InvalidParameterError, match="family must be one of"):
         paper.replace(family="bezier")
-    with pytest.raises(InvalidParameterError, match=r"n_harmonics must be an integer in 7\.\.60"):
+    with pytest.raises(InvalidParameterError, match=r"family_size must be an integer in 7\.\.60"):
         paper.replace(family="spline")  # n = 3 is too small for splines
     with pytest.raises(InvalidParameterError, match="planner.family"):
         fs.Scenario.from_toml(paper.to_toml().replace('family = "harmonic"', 'family = "wavelet"'))

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import flexspace_rs as fs
-from flexspace_rs.scenario import Scenario
+from flexspace_rs.scenario import KEYS, Scenario
 
 DEG = math.pi / 180
 
@@ -102,7 +102,8 @@ _PAPER = Scenario.paper().to_toml()
         (("link_EI = [120.0, 120.0]", "link_EI = [120.0, 0.0]"), "robot.link_EI"),
         (("[weights]", "[weight]"), "[weight]"),
         (("W_q = 0.0", "W_q = -2.0"), "weights.W_q"),
-        (("n_harmonics = 3", "n_harmonics = 40"), "planner.n_harmonics"),
+        (("family_size = 3", "family_size = 40"), "planner.family_size"),
+        (("family_size = 3", "n_harmonics = 40"), "planner.n_harmonics"),  # the old name still reads, and errors name it
         (('torque = "nonlinear"', 'torque = "cubic"'), "planner.torque"),
         (('linearize_at = "midpoint"', "linearize_at = [1.0]"), "planner.linearize_at"),
         (("y0_deg = [-45.0, 45.0]", "y0_deg = [-45.0]"), "maneuver.y0_deg"),
@@ -157,3 +158,63 @@ def test_toml_round_trip_property(y, eps, w, n):
     for f in ("y0", "yf", "eps_q", "eps_u", "eps_v", "eps_dv"):
         np.testing.assert_allclose(getattr(b, f), getattr(s, f), rtol=1e-14, atol=1e-15)
     assert (b.W_q, b.W_u, b.n_harmonics, b.robot) == (s.W_q, s.W_u, s.n_harmonics, s.robot)
+
+
+# ------------------------------------------------- family_size, one key table
+
+
+def test_family_size_and_its_old_name_n_harmonics():
+    s = Scenario.paper(family_size=5)
+    assert s == Scenario.paper(n_harmonics=5) == Scenario.paper().replace(n_harmonics=5)
+    assert (s.family_size, s.n_harmonics, s.size) == (5, 5, 5)
+    with pytest.raises(AttributeError):
+        s.n_harmonics = 4  # read-only: the value lives in family_size
+    with pytest.raises(fs.InvalidParameterError, match="n_harmonics is the old name of family_size"):
+        Scenario.paper().replace(n_harmonics=4, family_size=5)
+    with pytest.raises(fs.InvalidParameterError, match=r"n_harmonics must be an integer in 1\.\.12, got 13"):
+        Scenario.paper(n_harmonics=13)  # errors speak of the name the caller used
+    text = Scenario.paper(family_size=4).to_toml()
+    assert "family_size = 4" in text and "n_harmonics" not in text
+    assert Scenario.from_toml(text.replace("family_size = 4", "n_harmonics = 4")).family_size == 4  # older files
+    with pytest.raises(fs.InvalidParameterError, match="give one of them"):
+        Scenario.from_toml(text.replace("family_size = 4", "family_size = 4\nn_harmonics = 4"))
+
+
+def _set_key(text: str, key: str, value) -> str:
+    """The TOML text with the line of ``key`` set to ``value`` (a number or a list)."""
+    lines = text.splitlines()
+    i = next(i for i, line in enumerate(lines) if line.startswith(f"{key} = "))
+    lines[i] = f"{key} = {value!r}"
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize("key", [k for k in KEYS if k.kind == "number"], ids=lambda k: k.name)
+def test_each_file_key_sets_the_entries_it_names_in_its_unit(key):
+    """The key table (scenario.KEYS) is what the file reader, the writer and a
+    sweep's quantity all use: scaling a key's value in the file scales exactly
+    its entries of its field, by its unit factor, and a sweep of that quantity
+    makes the same scenario."""
+    from flexspace_rs.sweeps import quantity
+
+    base = Scenario.paper(W_q=0.5, W_u=0.25)
+    text = base.to_toml()
+    old = getattr(base, key.field)
+    n = len(base.eps_q) if key.entries < 0 else key.entries
+    picked = list(range(key.first, key.first + n)) if n else [key.first]
+    file_value = [old[j] / key.factor * 1.25 for j in picked] if isinstance(old, tuple) else old / key.factor * 1.25
+    if n == 0 and isinstance(old, tuple):
+        file_value = file_value[0]
+    changed = Scenario.from_toml(_set_key(text, key.key, file_value))
+    new = getattr(changed, key.field)
+    if isinstance(old, tuple):
+        for j in range(len(old)):
+            assert new[j] == pytest.approx(old[j] * (1.25 if j in picked else 1.0), rel=1e-14)
+    else:
+        assert new == pytest.approx(old * 1.25, rel=1e-14)
+    # A sweep of the same quantity, in the file's unit, lands on the same value.
+    name = key.name + ("[0]" if n else "")
+    swept = quantity(name, base).apply(base, file_value[0] if isinstance(file_value, list) else file_value)
+    got, want = getattr(swept, key.field), new
+    if isinstance(old, tuple):
+        got, want = got[key.first], new[key.first]
+    assert got == pytest.approx(want, rel=1e-14) and got != pytest.approx(old[key.first] if isinstance(old, tuple) else old)

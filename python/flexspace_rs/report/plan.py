@@ -20,17 +20,9 @@ from ..compare import PAPER_TABLE2, PAPER_TF, Study
 from ..limits import motion_time_limit
 from ..planning.components import Components
 from ..planning.provider import model_of
-from ..scenario import GROUPS, default_file_mode, write_text_atomic
+from ..scenario import GROUPS, default_file_mode, field_unit, write_text_atomic
 
 DEG = 180.0 / math.pi
-
-_UNITS = {"q": "m", "u": "N m", "v": ("m", "m", "rad"), "dv": ("m/s", "m/s", "rad/s")}
-
-
-def _unit(group: str, i: int) -> str:
-    u = _UNITS[group]
-    return u if isinstance(u, str) else u[i]
-
 
 # ------------------------------------------------------------------- text
 
@@ -42,7 +34,7 @@ def summary_text(st: Study) -> str:
     pre, post = -p.inverse.horizon[0], p.inverse.horizon[1] - p.tf
     L = []
     w = "W = 0 (fastest)" if not sc.weighted else f"W_q = {sc.W_q:g}, W_u = {sc.W_u:g} (min tf + J_e)"
-    L.append(f"Plan: n = {sc.n_harmonics} {'harmonics' if sc.family == 'harmonic' else 'quintic B-splines'}, {w}, linearized at the {sc.linearize_at if isinstance(sc.linearize_at, str) else 'given tip angles'}; status {p.status}")
+    L.append(f"Plan: n = {sc.family_size} {'harmonics' if sc.family == 'harmonic' else 'quintic B-splines'}, {w}, linearized at the {sc.linearize_at if isinstance(sc.linearize_at, str) else 'given tip angles'}; status {p.status}")
     line = f"  tf* = {p.tf:.4f} s"
     if p.tf_bracket:
         line += f"   (W = 0 bracket {p.tf_bracket[0]:.4f} .. {p.tf_bracket[1]:.4f} s)"
@@ -75,7 +67,8 @@ def summary_text(st: Study) -> str:
         g, i = comps.groups[k], int(comps.index[k])
         vals = (p.peaks[g][i], st.cycloid.peaks[g][i], st.check.simulated[g][i])
         cells = "".join(f"{x:10.4f}{'!' if x > 1 else ' '}" for x in vals)
-        L.append(f"  {comps.names[k]:<5s} eps = {comps.eps[k]:<8.4g} {_unit(g, i):<17s}{cells}")
+        unit = field_unit("eps_" + g, i, len(sc.eps_q))
+        L.append(f"  {comps.names[k]:<5s} eps = {comps.eps[k]:<8.4g} {unit:<17s}{cells}")
     L.append(f"  cycloid breaks: {', '.join(st.cycloid.violated) if st.cycloid.violated else 'nothing'}")
     L.append(f"  nonlinear check: max |q - q*| = {st.check.q_deviation:.3f} eps_q, tip error "
              f"{st.check.tip_error[0] * DEG:.3f} / {st.check.tip_error[1] * DEG:.3f} deg; bounds "
@@ -350,7 +343,7 @@ def write_figures(out_dir: str, st: Study) -> list[Figure]:
     plt = _plt()
     p, cyc = st.plan, st.cycloid
     makers = {
-        "fig3_planned_trajectory.png": lambda: _trajectory_figure(plt, p.inverse, p.tf, f"Planned trajectory, tf* = {p.tf:.3f} s (n = {p.scenario.n_harmonics})"),
+        "fig3_planned_trajectory.png": lambda: _trajectory_figure(plt, p.inverse, p.tf, f"Planned trajectory, tf* = {p.tf:.3f} s (n = {p.scenario.family_size})"),
         "fig4_cycloid_trajectory.png": lambda: _trajectory_figure(plt, cyc.inverse, cyc.tf, f"Heuristic trajectory (cycloid), tf = {cyc.tf:.3f} s"),
         "fig5_vibration_modes.png": lambda: _fig_modes(plt, st),
         "torques.png": lambda: _fig_torques(plt, st),

@@ -37,7 +37,8 @@ Quantities are named like the keys of a scenario file, in its units, as
 maneuver.y0_deg[i], maneuver.yf_deg[i] [deg]; bounds.eps_q[i] [m],
 bounds.eps_u_Nm[i] [N m], bounds.eps_v_m[i] [m], bounds.eps_th0_deg [deg],
 bounds.eps_dv_m_s[i] [m/s], bounds.eps_dth0_deg_s [deg/s]; weights.W_q,
-weights.W_u; planner.n_harmonics; robot.<field> or robot.<field>[i] for the
+weights.W_u; planner.family_size (or its old name planner.n_harmonics);
+robot.<field> or robot.<field>[i] for the
 numbers of [robot] (not n_modes). The Scenario's own fields in SI units and
 radians are accepted too: y0[i], yf[i], eps_q[i], eps_u[i], eps_v[i],
 eps_dv[i].
@@ -70,39 +71,22 @@ from ..errors import InvalidParameterError
 from ..params import RobotParams
 from ..planning import PlannerOptions
 from ..planning.components import Components
-from ..scenario import GROUPS, Scenario, write_text_atomic
+from ..scenario import GROUPS, KEYS, Scenario, field_entry, key_of, write_text_atomic
 from ..studies import Outcome, PlanFailure, plan_many
 
 #: The format section of the module doc (``flexspace sweep --help`` shows it).
 FORMAT = __doc__[__doc__.index("SWEEP.toml format"):]
 
-DEG = math.pi / 180.0
 CSV_NAME, SPEC_NAME = "sweep.csv", "sweep.toml"
 FINAL = ("optimal", "evaluation_limit", "infeasible", "invalid", "failed")
 
 
 # -------------------------------------------------------------- quantities
 
-# file key -> (table, Scenario field, first entry, entries (0: a scalar), factor to SI, unit, what)
-_KEYS: dict[str, tuple[str, str, int, int, float, str, str]] = {
-    "y0_deg": ("maneuver", "y0", 0, 2, DEG, "deg", "initial tip angle y{k}"),
-    "yf_deg": ("maneuver", "yf", 0, 2, DEG, "deg", "final tip angle y{k}"),
-    "eps_q": ("bounds", "eps_q", 0, -1, 1.0, "m", "bound on {q}"),
-    "eps_u_Nm": ("bounds", "eps_u", 0, 2, 1.0, "N m", "bound on torque u{k}"),
-    "eps_v_m": ("bounds", "eps_v", 0, 2, 1.0, "m", "bound on station {v}"),
-    "eps_th0_deg": ("bounds", "eps_v", 2, 0, DEG, "deg", "bound on station th0"),
-    "eps_dv_m_s": ("bounds", "eps_dv", 0, 2, 1.0, "m/s", "bound on station d{v}"),
-    "eps_dth0_deg_s": ("bounds", "eps_dv", 2, 0, DEG, "deg/s", "bound on station dth0"),
-    "W_q": ("weights", "W_q", 0, 0, 1.0, "1/(m s)", "weight W_q"),
-    "W_u": ("weights", "W_u", 0, 0, 1.0, "1/(N m s)", "weight W_u"),
-    "n_harmonics": ("planner", "n_harmonics", 0, 0, 1.0, "", "harmonics n"),
-}
-# Scenario field (SI, radians) -> (entries, unit, what)
-_FIELDS = {
-    "y0": (2, "rad", "initial tip angle y{k}"), "yf": (2, "rad", "final tip angle y{k}"),
-    "eps_q": (-1, "m", "bound on {q}"), "eps_u": (2, "N m", "bound on torque u{k}"),
-    "eps_v": (3, "m, m, rad", "bound on station {v}"), "eps_dv": (3, "m/s, m/s, rad/s", "bound on station d{v}"),
-}
+# The quantities are the numeric keys of a scenario file (scenario.KEYS: its
+# tables, fields and units) and the Scenario's array fields in SI units.
+_SWEEPABLE = ("number", "integer")
+_SI_FIELDS = tuple(dict.fromkeys(k.field for k in KEYS if k.kind in _SWEEPABLE and (k.entries != 0 or k.first)))
 _STATION = ("x0", "y0", "th0")
 _NAME = re.compile(r"^(?:(\w+)\.)?(\w+)(?:\[(\d+)\])?$")
 
@@ -116,7 +100,7 @@ class Quantity:
         label: axis label with the unit, e.g. "final tip angle y1, yf_deg[0] [deg]".
         field: the Scenario field it changes ("robot" for robot parameters).
         index: entry of that field (None: a scalar); factor: value * factor is SI.
-        integer: the values must be integers (n_harmonics).
+        integer: the values must be integers (family_size).
     """
 
     name: str
@@ -174,21 +158,21 @@ def quantity(name: Any, base: Scenario, where: str = "quantity") -> Quantity:
         entries(len(value) if isinstance(value, tuple) else 0, f"robot.{key}")
         full = f"robot.{key}" + ("" if k is None else f"[{k}]")
         return Quantity(full, full, "robot", k, robot_field=key)
-    if key in _KEYS and table in (None, _KEYS[key][0]):
-        t, field, first, n, factor, unit, text = _KEYS[key]
-        full = f"{t}.{key}"
-        entries(n_q if n < 0 else n, full)
-        index = None if n == 0 and first == 0 else first + (k or 0)
+    file_key = key_of(key)
+    if file_key is not None and file_key.kind in _SWEEPABLE and table in (None, file_key.table):
+        full = file_key.name
+        entries(n_q if file_key.entries < 0 else file_key.entries, full)
+        index = None if file_key.entries == 0 and file_key.first == 0 else file_key.first + (k or 0)
         name = full + ("" if k is None else f"[{k}]")
-        shown = what(text)
-        label = (shown if key in shown else f"{shown}, {key}{'' if k is None else f'[{k}]'}") + (f" [{unit}]" if unit else "")
-        return Quantity(name, label, field, index, factor, integer=key == "n_harmonics")
-    if key in _FIELDS and table is None:
-        n, unit, text = _FIELDS[key]
-        entries(n_q if n < 0 else n, key)
-        unit = unit.split(", ")[k] if ", " in unit else unit
-        return Quantity(f"{key}[{k}]", f"{what(text)}, {key}[{k}] [{unit}]", key, k)
-    known = ", ".join([f"{v[0]}.{q}" for q, v in _KEYS.items()] + list(_FIELDS) + ["robot.<field>"])
+        shown = what(file_key.label)
+        label = shown if file_key.key in shown else f"{shown}, {file_key.key}{'' if k is None else f'[{k}]'}"
+        label += f" [{file_key.unit}]" if file_key.unit else ""
+        return Quantity(name, label, file_key.field, index, file_key.factor, integer=file_key.kind == "integer")
+    if key in _SI_FIELDS and table is None:
+        entries(len(getattr(base, key)), key)
+        owner, _ = field_entry(key, k, n_q)
+        return Quantity(f"{key}[{k}]", f"{what(owner.label)}, {key}[{k}] [{owner.si_unit}]", key, k)
+    known = ", ".join([k.name for k in KEYS if k.kind in _SWEEPABLE] + list(_SI_FIELDS) + ["robot.<field>"])
     raise InvalidParameterError(f"{where}: unknown quantity {name!r}; known: {known}")
 
 
