@@ -14,7 +14,7 @@ Warm starts: with ``warm_start=True`` the list is cut into ``chains``
 contiguous runs that are planned in parallel, each item of a run starting
 from its predecessor's coefficients and tf bracket (``plan(...,
 initial_coeffs=, initial_bracket=)``). Neighbouring scenarios should then be
-neighbours in the list (the sweeps of :mod:`flexspace_rs.sweep` order their
+neighbours in the list (the sweeps of :mod:`flexspace_rs.sweeps` order their
 points so).
 """
 

@@ -1,8 +1,8 @@
-"""The figures and the text summary of a sweep (:mod:`.sweep`): a heat map of
+"""The figures and the text summary of a sweep (:mod:`flexspace_rs.sweeps`): a heat map of
 tf* over two swept quantities, a curve of tf* over one, and, when a weight of
 J_e (4) is swept, the trade-off between tf and the energy integral that weight
 prices (the Pareto front of the points). matplotlib (Agg) is imported lazily,
-through :mod:`.report`'s helpers.
+through the helpers of :mod:`.plan`.
 """
 
 from __future__ import annotations

@@ -1,8 +1,9 @@
-"""Sweeps: the minimum time (and its active constraint, margins, energy) over a
-grid of one or two swept quantities of a base scenario, planned with
-:func:`flexspace_rs.plan_many` (warm-started along the grid), written as a CSV
-table one row per point as each finishes, and resumed after an interruption
-without planning the finished points again. Figures: :mod:`.sweep_report`.
+"""A sweep's specification: the minimum time (and its active constraint,
+margins, energy) over a grid of one or two swept quantities of a base
+scenario. The quantities, SWEEP.toml's parser and the grid of points live
+here; the CSV table in :mod:`.table`, the run (planned with
+:func:`flexspace_rs.plan_many`, warm-started along the grid, resumed after an
+interruption) in :mod:`.run`, the figures in :mod:`flexspace_rs.report.sweeps`.
 The command is ``flexspace sweep SWEEP.toml``.
 
 SWEEP.toml format
@@ -54,16 +55,14 @@ worker; planned again on resume).
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import hashlib
-import io
 import math
 import os
 import re
 import tomllib
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -71,14 +70,10 @@ from ..errors import InvalidParameterError
 from ..params import RobotParams
 from ..planning import PlannerOptions
 from ..planning.components import Components
-from ..scenario import GROUPS, KEYS, Scenario, field_entry, key_of, write_text_atomic
-from ..studies import Outcome, PlanFailure, plan_many
+from ..scenario import KEYS, Scenario, field_entry, key_of
 
 #: The format section of the module doc (``flexspace sweep --help`` shows it).
 FORMAT = __doc__[__doc__.index("SWEEP.toml format"):]
-
-CSV_NAME, SPEC_NAME = "sweep.csv", "sweep.toml"
-FINAL = ("optimal", "evaluation_limit", "infeasible", "invalid", "failed")
 
 
 # -------------------------------------------------------------- quantities
@@ -376,247 +371,3 @@ def _planner(p: Any, where: str) -> tuple[PlannerOptions, bool]:
         return PlannerOptions(**kw), warm
     except InvalidParameterError as e:
         raise InvalidParameterError(f"{where}: {e}") from None
-
-
-# ------------------------------------------------------------------- table
-
-
-def columns(spec: SweepSpec) -> list[str]:
-    """The CSV header of a sweep."""
-    names = Components.of(spec.base).names
-    grid = ["i", "j"][: len(spec.axes)]
-    return (["point"] + grid + [a.quantity.name for a in spec.axes]
-            + ["status", "tf", "J_e", "objective", "int_q", "int_u", "active", "active_ratio", "min_margin"]
-            + [f"margin_{g}" for g in GROUPS] + [f"margin_{n}" for n in names]
-            + ["verified", "evaluations", "iterations", "runtime_s", "warm", "tf_lo", "tf_hi", "coeffs", "error"])
-
-
-def status_of(error: PlanFailure | None, plan_status: str = "") -> str:
-    if error is None:
-        return plan_status
-    return {"InfeasibleError": "infeasible", "InvalidParameterError": "invalid"}.get(
-        error.type, "failed" if error.deterministic else "error")
-
-
-def row_of(spec: SweepSpec, point: Point, o: Outcome) -> dict[str, str]:
-    """The CSV row of one finished point (every number at full precision)."""
-    r: dict[str, Any] = {"point": point.index}
-    for name, g in zip(("i", "j"), point.grid):
-        r[name] = g
-    for a, v in zip(spec.axes, point.values):
-        r[a.quantity.name] = repr(v)
-    p = o.plan
-    r["status"] = status_of(o.error, p.status if p else "")
-    r["runtime_s"] = f"{o.wall_time:.4f}"
-    r["warm"] = int(o.warm)
-    r["error"] = "" if o.error is None else str(o.error).replace("\n", " ")
-    if p is not None:
-        margins = {g: 1.0 - v for g, v in p.peaks.items()}
-        flat = np.concatenate([margins[g] for g in GROUPS])
-        r.update(tf=repr(p.tf), J_e=repr(p.J_e), objective=repr(p.objective), int_q=repr(p.int_q), int_u=repr(p.int_u),
-                 active=p.active.name, active_ratio=repr(p.active.ratio), min_margin=repr(float(flat.min())),
-                 verified=int(p.verified), evaluations=p.evaluations, iterations=p.iterations,
-                 tf_lo=repr(p.tf_bracket[0]) if p.tf_bracket else "", tf_hi=repr(p.tf_bracket[1]) if p.tf_bracket else "",
-                 coeffs=" ".join(repr(float(c)) for c in np.ravel(p.coeffs)))
-        for g in GROUPS:
-            r[f"margin_{g}"] = repr(float(margins[g].min()))
-        for n, m in zip(Components.of(point.scenario).names, flat):
-            r[f"margin_{n}"] = repr(float(m))
-    return {c: str(r.get(c, "")) for c in columns(spec)}
-
-
-@dataclass(frozen=True)
-class Finished:
-    """A finished point read back from the table: enough to plot it and warm-start from it."""
-
-    point: int
-    status: str
-    row: dict[str, str]
-
-    @property
-    def ok(self) -> bool:
-        return self.status in ("optimal", "evaluation_limit")
-
-    def number(self, key: str) -> float:
-        v = self.row.get(key, "")
-        return float(v) if v not in ("", None) else math.nan
-
-    @property
-    def tf(self) -> float:
-        return self.number("tf")
-
-    @property
-    def tf_bracket(self) -> tuple[float, float] | None:
-        lo, hi = self.number("tf_lo"), self.number("tf_hi")
-        return (lo, hi) if math.isfinite(lo) and math.isfinite(hi) else None
-
-    @property
-    def coeffs(self) -> np.ndarray:
-        c = np.array([float(x) for x in self.row.get("coeffs", "").split()])
-        return c.reshape(-1, 2) if c.size % 2 == 0 else c
-
-
-def read_table(spec: SweepSpec, path: str) -> tuple[dict[int, Finished], int]:
-    """The finished points of ``path`` that belong to ``spec`` (point -> Finished),
-    and how many lines were dropped (cut short, unreadable, another grid, "error")."""
-    if not os.path.exists(path):
-        return {}, 0
-    with open(path, newline="", encoding="utf-8", errors="replace") as f:
-        text = f.read()
-    cols = columns(spec)
-    pts = spec.points()
-    done: dict[int, Finished] = {}
-    dropped = 0 if text.endswith("\n") else 1  # cut short: rewrite before appending
-    reader = csv.reader(io.StringIO(text))
-    header = next(reader, None)
-    if header is None:
-        return {}, 1
-    if header != cols:
-        raise InvalidParameterError(f"{path} has other columns than this sweep's; use --force to start over or another --out")
-    for fields in reader:
-        try:
-            if len(fields) != len(cols):
-                raise ValueError
-            row = dict(zip(cols, fields))
-            k = int(row["point"])
-            if not 0 <= k < len(pts) or any(float(row[a.quantity.name]) != v for a, v in zip(spec.axes, pts[k].values)):
-                raise ValueError
-            if row["status"] not in FINAL:
-                raise ValueError
-            if row["status"] in ("optimal", "evaluation_limit"):
-                float(row["tf"])
-            done[k] = Finished(k, row["status"], row)
-        except (ValueError, KeyError):
-            dropped += 1
-    return done, dropped
-
-
-def write_table(spec: SweepSpec, path: str, rows: Sequence[dict[str, str]]) -> None:
-    """Write the whole table atomically (header + rows)."""
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=columns(spec), lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    write_text_atomic(path, buf.getvalue())
-
-
-# --------------------------------------------------------------------- run
-
-
-@dataclass(frozen=True)
-class SweepResult:
-    """What :func:`run_sweep` did.
-
-    Attributes:
-        spec: the sweep; finished: point -> :class:`Finished` (all points so far).
-        planned: points planned in this run; reused: finished points found on disk.
-        complete: every point is finished. csv_path: the table. wall_time: [s] of this run.
-    """
-
-    spec: SweepSpec
-    finished: dict[int, Finished]
-    planned: int
-    reused: int
-    complete: bool
-    csv_path: str
-    wall_time: float
-
-    @property
-    def failed(self) -> int:
-        return sum(not f.ok for f in self.finished.values())
-
-
-def run_sweep(
-    spec: SweepSpec,
-    out_dir: str,
-    *,
-    executor: Any = None,
-    workers: int | None = None,
-    force: bool = False,
-    max_points: int | None = None,
-    progress: Callable[[int, int, Outcome], None] | bool | None = None,
-) -> SweepResult:
-    """Plan the points of ``spec`` not yet in ``out_dir``/sweep.csv, appending each
-    finished row as it completes (flushed), so that an interrupted sweep loses at
-    most the points in flight. ``force`` starts over; ``max_points`` plans at most
-    that many this run (the rest stays for the next). Figures: :func:`sweep_report.write_figures`."""
-    import time
-
-    t0 = time.perf_counter()
-    try:
-        os.makedirs(out_dir, exist_ok=True)
-    except OSError as e:
-        raise InvalidParameterError(f"--out: cannot create folder {out_dir!r}: {e.strerror}") from None
-    csv_path, spec_path = os.path.join(out_dir, CSV_NAME), os.path.join(out_dir, SPEC_NAME)
-    if force:
-        for p in (csv_path, spec_path):
-            if os.path.exists(p):
-                os.unlink(p)
-    elif os.path.exists(csv_path):
-        if _fingerprint_of(spec_path) != spec.fingerprint():
-            raise InvalidParameterError(
-                f"{out_dir} holds another sweep's results ({CSV_NAME} of a different base, axes or planner options): "
-                f"use --force to replace them, or another --out")
-    points = spec.points()
-    done, dropped = read_table(spec, csv_path)
-    if dropped or not os.path.exists(csv_path):
-        write_table(spec, csv_path, [done[k].row for k in sorted(done)])
-    write_text_atomic(spec_path, _spec_copy(spec))
-    todo = [k for k in spec.order() if k not in done]
-    if max_points is not None:
-        todo = todo[:max_points]
-    reused = len(done)
-    seeds = _seeds(spec, done, todo) if spec.warm_start else None
-    rows: dict[int, dict[str, str]] = {}
-    with open(csv_path, "a", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=columns(spec), lineterminator="\n")
-
-        def finished(o: Outcome) -> None:
-            k = todo[o.index]
-            row = row_of(spec, points[k], o)
-            w.writerow(row)
-            f.flush()
-            rows[k] = row
-            done[k] = Finished(k, row["status"], row)
-
-        if todo:
-            plan_many([points[k].scenario for k in todo], executor, progress if progress is not None else False,
-                      workers=workers, warm_start=spec.warm_start, seeds=seeds, on_outcome=finished,
-                      options=spec.options)
-    complete = len(done) == len(points)
-    if complete and rows:
-        write_table(spec, csv_path, [done[k].row for k in sorted(done)])  # in point order
-    return SweepResult(spec, dict(sorted(done.items())), len(rows), reused, complete, csv_path, time.perf_counter() - t0)
-
-
-_FINGERPRINT = "# flexspace sweep fingerprint "
-
-
-def _spec_copy(spec: SweepSpec) -> str:
-    """The spec as run, under a first line with its fingerprint (what a resume checks)."""
-    return (f"{_FINGERPRINT}{spec.fingerprint()} (base scenario, axes, planner options)\n"
-            f"# a copy of {spec.source} as run\n" + spec.text)
-
-
-def _fingerprint_of(path: str) -> str | None:
-    try:
-        with open(path, encoding="utf-8") as f:
-            first = f.readline()
-    except (OSError, UnicodeDecodeError):
-        return None
-    return first[len(_FINGERPRINT):].split()[0] if first.startswith(_FINGERPRINT) and first[len(_FINGERPRINT):].split() else None
-
-
-def _seeds(spec: SweepSpec, done: dict[int, Finished], todo: list[int]) -> list[Finished | None]:
-    """For each point to plan, the nearest finished point (grid distance) with a plan."""
-    good = [f for f in done.values() if f.ok and f.tf_bracket is not None]
-    if not good or not todo:
-        return [None] * len(todo)
-    shape = spec.shape
-    grid = np.array([np.unravel_index(f.point, shape) for f in good], dtype=float).reshape(len(good), -1)
-    out = []
-    for k in todo:
-        g = np.array(np.unravel_index(k, shape), dtype=float)
-        d = np.abs(grid - g).sum(axis=1)
-        out.append(good[int(np.argmin(d))])
-    return out
