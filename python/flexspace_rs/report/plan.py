@@ -10,8 +10,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -20,7 +18,10 @@ from ..compare import PAPER_TABLE2, PAPER_TF, Study
 from ..limits import motion_time_limit
 from ..planning.components import Components
 from ..planning.provider import model_of
-from ..scenario import GROUPS, default_file_mode, field_unit, write_text_atomic
+from ..scenario import GROUPS, field_unit, write_text_atomic
+from .figures import Figure, write_pngs
+from .figures import pyplot as _plt
+from .figures import save_png as _save
 
 DEG = 180.0 / math.pi
 
@@ -105,36 +106,6 @@ def _jsonable(x: Any) -> Any:
 
 
 # ---------------------------------------------------------------- figures
-
-
-@dataclass(frozen=True)
-class Figure:
-    """A written figure: its file name and what it shows."""
-
-    name: str
-    title: str
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path: str) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=folder)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png", dpi=110)
-        os.chmod(tmp, default_file_mode())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _view(tf: float, horizon: tuple[float, float]) -> tuple[float, float]:
@@ -352,15 +323,7 @@ def write_figures(out_dir: str, st: Study) -> list[Figure]:
         "table2.png": lambda: _fig_table2(plt, st),
         "nonlinear_check.png": lambda: _fig_check(plt, st),
     }
-    written = []
-    for name, title in FIGURES:
-        fig = makers[name]()
-        try:
-            _save(fig, os.path.join(out_dir, name))
-        finally:
-            plt.close(fig)
-        written.append(Figure(name, title))
-    return written
+    return write_pngs(plt, out_dir, [(name, title, makers[name]) for name, title in FIGURES])
 
 
 def report_markdown(st: Study, figures: list[Figure]) -> str:

@@ -2,19 +2,19 @@
 tf* over two swept quantities, a curve of tf* over one, and, when a weight of
 J_e (4) is swept, the trade-off between tf and the energy integral that weight
 prices (the Pareto front of the points). matplotlib (Agg) is imported lazily,
-through the helpers of :mod:`.plan`.
+through :mod:`.figures`.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import re
 from dataclasses import dataclass
 
 import numpy as np
 
-from .plan import Figure, _plt, _save
+from .figures import Figure, write_pngs
+from .figures import pyplot as _plt
 from ..sweeps import Finished, SweepResult, SweepSpec
 
 TF_FIGURE, PARETO_FIGURE = "sweep_tf.png", "sweep_pareto.png"
@@ -234,15 +234,7 @@ def write_figures(out_dir: str, result: SweepResult) -> list[Figure]:
                (lambda: _fig_heatmap(plt, spec, grid)) if len(spec.axes) == 2 else (lambda: _fig_curve(plt, spec, grid)))]
     if any(a.quantity.is_weight for a in spec.axes):
         makers.append((PARETO_FIGURE, "time against energy (Pareto front)", lambda: _fig_pareto(plt, spec, grid)))
-    written = []
-    for name, title, make in makers:
-        fig = make()
-        try:
-            _save(fig, os.path.join(out_dir, name))
-        finally:
-            plt.close(fig)
-        written.append(Figure(name, title))
-    return written
+    return write_pngs(plt, out_dir, makers)
 
 
 def summary_text(result: SweepResult) -> str:
