@@ -1,4 +1,4 @@
-"""Joint-torque laws evaluated inside the Rust simulation (MODEL.md Sec. 4):
+"""Joint-torque laws u of B u in (1), evaluated inside the Rust simulation:
 a tabulated feed-forward torque (the stable inverse's u*), a joint PD on a
 joint-angle reference, and their sums. :meth:`flexspace_rs.Robot.simulate`
 flies them; nothing here integrates.

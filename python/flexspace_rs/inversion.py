@@ -35,11 +35,13 @@ class InverseSamples:
     Attributes:
         t: (m,) [s], before 0 is pre-actuation, after tf post-actuation.
         y_d, dy_d, ddy_d: (m, 2) desired tip angles and their time derivatives.
-        q, dq, ddq: (m, 2 n_modes) elastic coordinates q* and time derivatives.
-        v, dv, ddv: (m, 3) station (x0, y0, th0) from momentum, and its time derivatives.
+        q, dq, ddq: (m, 2 n_modes) elastic coordinates q* = T_q(C) (13) and
+            their time derivatives (from (9)-(12) and (8)).
+        v, dv, ddv: (m, 3) station (x0, y0, th0) v* = T_v(C), dv* = T_v'(C)
+            (14) from momentum, and ddv.
         theta: (m, 2) joint angles theta* = T_y y_d - G q*.
-        psi, dpsi, ddpsi: (m, n_dof) the full coordinates.
-        u: (m, 2) the torque u* [N m].
+        psi, dpsi, ddpsi: (m, n_dof) the full coordinates psi* = (v*, theta*, q*).
+        u: (m, 2) the torque u* = T_u(C) (15) [N m].
         dq_dc, dv_dc, ddv_dc, du_dc: (m, width, 2 n) derivatives of q, v, dv
             and u with respect to the flattened coefficients c (index 2 i + k
             for c[i, k]; ``dv_dc`` is d v / d c, ``ddv_dc`` d dv / d c), or

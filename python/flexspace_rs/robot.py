@@ -1,4 +1,4 @@
-"""The robot's nonlinear dynamics (MODEL.md Secs. 1-3, the paper's (1)-(3)) and
+"""The robot's nonlinear dynamics (MODEL.md Secs. 2-4, the paper's (1)-(3)) and
 its simulation under the torque laws of :mod:`.control`, a thin layer over the
 Rust core ``flexspace_rs._core``."""
 
@@ -17,7 +17,7 @@ from .params import RobotParams
 from .zero_dynamics import ZeroDynamics
 
 
-#: T_y of theta = T_y y - G q (MODEL.md Sec. 3): the joint angles of tip angles y at q = 0.
+#: T_y of theta = T_y y - G q (MODEL.md Sec. 5): the joint angles of tip angles y at q = 0.
 T_Y = np.array([[1.0, 0.0], [-1.0, 1.0]])
 
 
