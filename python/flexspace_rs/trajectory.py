@@ -141,7 +141,8 @@ class Trajectory:
 
     @property
     def n_harmonics(self) -> int:
-        return self.coeffs.shape[0]
+        """The old name of :attr:`size` (it counts B-splines too)."""
+        return self.size
 
     @property
     def delta(self) -> np.ndarray:

@@ -105,3 +105,51 @@ def test_no_import_circles():
 def test_only_report_imports_matplotlib():
     users = sorted(_module_name(p) for p in PACKAGE.rglob("*.py") if "matplotlib" in _imports(p)[1])
     assert users and all(m.startswith("flexspace_rs.report") for m in users), users
+
+
+# ------------------------------------------ facts kept once agree with the core
+
+
+def test_rigid_joint_angles_is_the_cores_T_y():
+    import numpy as np
+
+    import flexspace_rs as fs
+    from flexspace_rs.robot import T_Y, rigid_joint_angles
+
+    zd = fs.Robot().zero_dynamics((0.3, 1.2))
+    np.testing.assert_array_equal(T_Y, zd.T_y)
+    y = np.array([[0.3, 1.2], [-0.5, 0.25]])
+    np.testing.assert_allclose(rigid_joint_angles(y), y @ zd.T_y.T, rtol=0, atol=0)
+    psi = fs.Robot().rest_state((0.3, 1.2))
+    np.testing.assert_allclose(fs.Robot().output(psi), (0.3, 1.2), rtol=0, atol=1e-15)  # y = D psi at q = 0
+
+
+def test_the_inverse_sample_fields_are_what_the_core_returns():
+    import dataclasses
+
+    import numpy as np
+
+    import flexspace_rs as fs
+    from flexspace_rs.inversion import DERIVATIVES, SIGNALS
+
+    robot = fs.Robot()
+    traj = fs.Trajectory.cycloidal((-0.5, 0.5), (0.5, 2.0), 12.0, 2)
+    zd = robot.zero_dynamics((0.0, 1.25))
+    raw = robot._core.stable_inverse(zd._core, list(traj.y0), list(traj.yf), traj.tf, traj.coeffs, np.linspace(-1, 13, 7),
+                                     "nonlinear", True, traj.family)
+    assert set(raw) == set(SIGNALS) | set(DERIVATIVES) | {"horizon"}
+    batch = fs.stable_inverse_many(robot, [traj, traj.with_tf(13.0)], np.linspace(-1, 13, 7), derivatives=True)
+    one = fs.stable_inverse(robot, traj.with_tf(13.0), np.linspace(-1, 13, 7), derivatives=True)
+    for f in dataclasses.fields(fs.inversion.InverseSamples):
+        np.testing.assert_allclose(getattr(batch[1], f.name), getattr(one, f.name), rtol=1e-12, atol=1e-15)
+
+
+def test_trapezoid_weights_integrate_exactly_what_the_rule_should():
+    import numpy as np
+
+    from flexspace_rs.quadrature import trapezoid_weights
+
+    t = np.sort(np.random.default_rng(1).uniform(-2.0, 5.0, 40))
+    w = trapezoid_weights(t)
+    np.testing.assert_allclose(w @ (3 * t - 1), 1.5 * (t[-1] ** 2 - t[0] ** 2) - (t[-1] - t[0]), rtol=1e-13)  # linear: exact
+    np.testing.assert_allclose(w @ np.sin(t), np.trapezoid(np.sin(t), t), rtol=1e-13)
