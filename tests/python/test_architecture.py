@@ -153,3 +153,24 @@ def test_trapezoid_weights_integrate_exactly_what_the_rule_should():
     w = trapezoid_weights(t)
     np.testing.assert_allclose(w @ (3 * t - 1), 1.5 * (t[-1] ** 2 - t[0] ** 2) - (t[-1] - t[0]), rtol=1e-13)  # linear: exact
     np.testing.assert_allclose(w @ np.sin(t), np.trapezoid(np.sin(t), t), rtol=1e-13)
+
+
+#: The order of docs/ARCHITECTURE.md's Python table: a module imports only
+#: modules of groups above its own (or of its own package: planning/, sweeps/, report/).
+ORDER = ["_core", "errors", "_validate", "params", "quadrature", "trajectory", "zero_dynamics", "control", "robot",
+         "inversion", "scenario", "limits", "planning", "compare", "studies", "sweeps", "report", "cli", "__main__", ""]
+#: Upward reaches being removed elsewhere: planning/continuation's lazy import of
+#: compare.nonlinear_check (the planner's part of issue 16). Nothing may join.
+KNOWN_UPWARD = {("flexspace_rs.planning.continuation", "flexspace_rs.compare")}
+
+
+def _group(module: str) -> str:
+    return module.split(".")[1] if "." in module else ""
+
+
+def test_imports_point_up_the_architecture_table():
+    graph = _graph()
+    assert {_group(m) for m in graph} <= set(ORDER), {_group(m) for m in graph} - set(ORDER)
+    upward = sorted((a, b) for a, deps in graph.items() for b in deps
+                    if _group(a) != _group(b) and ORDER.index(_group(b)) > ORDER.index(_group(a)))
+    assert [e for e in upward if e not in KNOWN_UPWARD] == []
