@@ -361,7 +361,7 @@ def field_entry(field: str, i: int, n_q: int) -> tuple[Key, int] | None:
     """The key that holds entry i of an array field and the entry's index in
     it (for eps_v[2]: eps_th0_deg, 0); None when no key does."""
     for k in KEYS:
-        n = n_q if k.entries < 0 else k.entries
+        n = n_q if k.entries < 0 else max(k.entries, 1 if k.first else 0)  # eps_th0_deg: the one entry eps_v[2]
         if k.field == field and n and k.first <= i < k.first + n:
             return k, i - k.first
     return None

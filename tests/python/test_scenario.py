@@ -218,3 +218,19 @@ def test_each_file_key_sets_the_entries_it_names_in_its_unit(key):
     if isinstance(old, tuple):
         got, want = got[key.first], new[key.first]
     assert got == pytest.approx(want, rel=1e-14) and got != pytest.approx(old[key.first] if isinstance(old, tuple) else old)
+
+
+def test_units_and_sweep_names_of_every_field_entry_come_from_the_key_table():
+    from flexspace_rs.scenario import field_unit
+    from flexspace_rs.sweeps import quantity
+
+    units = {g: [field_unit(f"eps_{g}", i, 4) for i in range(n)] for g, n in (("q", 4), ("u", 2), ("v", 3), ("dv", 3))}
+    assert units == {"q": ["m"] * 4, "u": ["N m"] * 2, "v": ["m", "m", "rad"], "dv": ["m/s", "m/s", "rad/s"]}
+    base = Scenario.paper()
+    # The entry a file holds in its own key (eps_th0_deg) is the same entry as the SI field's eps_v[2].
+    by_field, by_key = quantity("eps_v[2]", base), quantity("bounds.eps_th0_deg", base)
+    assert by_field.label == "bound on station th0, eps_v[2] [rad]" and by_key.label == "bound on station th0, eps_th0_deg [deg]"
+    assert by_field.apply(base, 0.05).eps_v == pytest.approx(by_key.apply(base, 0.05 / DEG).eps_v, rel=1e-15)
+    assert by_field.apply(base, 0.05).eps_v[2] == 0.05 and by_field.apply(base, 0.05).eps_v[:2] == base.eps_v[:2]
+    assert quantity("eps_dv[2]", base).label == "bound on station dth0, eps_dv[2] [rad/s]"
+    assert quantity("planner.n_harmonics", base).name == "planner.family_size"  # the old name of the key

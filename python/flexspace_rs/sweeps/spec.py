@@ -118,7 +118,9 @@ class Quantity:
 
     @property
     def is_weight(self) -> bool:
-        return self.field in ("W_q", "W_u")
+        """A weight of J_e (4): a key of the scenario file's [weights]."""
+        k = key_of(self.field)
+        return k is not None and k.table == "weights"
 
 
 def _put(t: tuple, i: int, x: Any) -> tuple:
