@@ -93,14 +93,9 @@ class PlanSummary:
             wall_time=float(p.wall_time),
         )
 
-    @property
-    def margins(self) -> dict[str, np.ndarray]:
-        """group -> (k,) 1 - peak / bound (negative: violated)."""
-        return {g: 1.0 - v for g, v in self.peaks.items()}
-
-    @property
-    def max_ratio(self) -> float:
-        return max(float(v.max()) for v in self.peaks.values())
+    #: Plan's own margins and max_ratio: the same rule on the same peaks.
+    margins = Plan.margins
+    max_ratio = Plan.max_ratio
 
     def to_dict(self) -> dict[str, Any]:
         """Every number as plain Python (for JSON)."""
