@@ -32,6 +32,7 @@ from .compare import (
     study,
 )
 from .studies import Outcome, PlanFailure, PlanSummary, plan_many
+from .io import load_plan
 
 __version__ = "0.1.0"
 
@@ -55,6 +56,7 @@ __all__ = [
     "nonlinear_check",
     "plan",
     "plan_many",
+    "load_plan",
     "study",
     "ConvergenceError",
     "Controller",

@@ -93,7 +93,55 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--paper", action="store_true", help="the paper's case (MODEL.md Sec. 7)")
     g.add_argument("file", nargs="?", metavar="SCENARIO.toml", help="a scenario file to check and print")
     _sweep_parser(sub)
+    _show_parsers(sub)
     return p
+
+
+_SHOW_EPILOG = """\
+examples:
+  flexspace plan --out plan-out && flexspace show plan-out/plan.json --out again
+                       the same report (summary, figures, robot animation), not planned again
+
+The plan file's scenario, tf, coefficients and inverse are read back
+(docs/plan-schema.md) and the stable inverse is recomputed from them; its
+peaks must equal the file's. exit codes: 0 written, 2 bad input (another
+version, a missing or wrongly typed field, a truncated file), 1 internal error.
+"""
+
+
+def _show_parsers(sub) -> None:  # noqa: ANN001
+    from .io import MAX_TABLE_ROWS, TABLE_FORMATS
+
+    sh = sub.add_parser("show", help="write the report of a plan file again, without planning",
+                        description="Re-render the full report of a written plan (summary, figures, animation).",
+                        epilog=_SHOW_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sh.add_argument("plan", metavar="PLAN.json", help="a plan file written by `flexspace plan`")
+    sh.add_argument("--out", default="show-out", metavar="DIR", help="output folder (default: show-out)")
+    sh.add_argument("--no-figures", action="store_true", help="skip the figures (report.md and JSON still written)")
+    sh.add_argument("--force", action="store_true", help="replace the contents of an existing, non-empty --out folder")
+    sh.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+    epilog = f"""\
+examples:
+  flexspace export plan-out/plan.json                       CSV at 100 Hz beside the plan file
+  flexspace export plan-out/plan.json --format npz --rate 500 --out torques.npz
+
+The table covers the whole actuation window (pre-actuation, the maneuver,
+post-actuation) in rows uniform at --rate from the start of pre-actuation:
+t [s], u1 u2 [N m], theta1 theta2 [rad], dtheta1 dtheta2 [rad/s],
+y_d1 y_d2 [rad]. Its header names the scenario and tf, says to interpolate
+linearly between rows and gives the error of that interpolation at the
+chosen rate, column by column (measured against the inverse). At most
+{MAX_TABLE_ROWS} rows. exit codes: 0 written, 2 bad input, 1 internal error.
+"""
+    ex = sub.add_parser("export", help="write a plan's torque and joint table for a flight computer (CSV or NPZ)",
+                        description="Sample a plan file's maneuver as a time table.", epilog=epilog,
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    ex.add_argument("plan", metavar="PLAN.json", help="a plan file written by `flexspace plan`")
+    ex.add_argument("--format", default="csv", metavar="|".join(TABLE_FORMATS), help="csv (default) or npz")
+    ex.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="rows per second (default: 100)")
+    ex.add_argument("--out", metavar="FILE", help="where to write it (default: beside the plan, PLAN_table.csv / .npz)")
+    ex.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
 def _sweep_parser(sub) -> None:  # noqa: ANN001
@@ -176,13 +224,24 @@ def _family_of(s, args):  # noqa: ANN001, ANN202
 
 
 def _cmd_plan(args) -> int:  # noqa: ANN001
-    from .errors import InvalidParameterError
     from .planning import PlannerOptions
     from .scenario import Scenario
 
     s = Scenario.paper() if args.scenario is None else Scenario.load(args.scenario)
     s = _family_of(s, args)
     options = PlannerOptions(search=args.search, spacing=args.spacing)
+    out, stage = _staging(args)
+    try:
+        return _plan_into(args, s, options, out, stage)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def _staging(args) -> tuple[str, str]:  # noqa: ANN001
+    """(--out as an absolute path, a fresh staging folder beside it); refuses a
+    non-empty --out without --force and an --out that is not a folder."""
+    from .errors import InvalidParameterError
+
     out = os.path.abspath(args.out)
     if os.path.isdir(out) and os.listdir(out) and not args.force:
         raise InvalidParameterError(
@@ -198,10 +257,7 @@ def _cmd_plan(args) -> int:  # noqa: ANN001
         stage = tempfile.mkdtemp(prefix=f".{os.path.basename(out)}.partial-", dir=parent)
     except OSError as e:
         raise InvalidParameterError(f"--out: cannot create folder {args.out!r}: {e.strerror}") from None
-    try:
-        return _plan_into(args, s, options, out, stage)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
+    return out, stage
 
 
 def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
@@ -234,10 +290,10 @@ def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
     sys.stdout.write(text)
     t0 = time.perf_counter()
     try:
-        report.write_json(json_path, st)
+        report.write_json(json_path, st, args.spacing)
         paths = report.write_report(stage, st, figures=not args.no_figures)
         if args.inverse == "both":
-            report.write_json(os.path.join(stage, "plan_nonlinear.json"), studies["nonlinear"])
+            report.write_json(os.path.join(stage, "plan_nonlinear.json"), studies["nonlinear"], args.spacing)
             paths.append(os.path.join(stage, "plan_nonlinear.json"))
             if not args.no_figures:
                 paths.append(report.write_inverse_comparison(stage, studies["linear"], studies["nonlinear"]))
@@ -260,6 +316,56 @@ def _replace_folder(stage: str, out: str) -> None:
     os.rename(stage, out)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
+
+
+def _cmd_show(args) -> int:  # noqa: ANN001
+    from . import compare, report
+    from .errors import InvalidParameterError
+    from .io import load_plan_file
+
+    _say(f"flexspace: reading {args.plan} and recomputing its inverse ...", args.quiet)
+    pf = load_plan_file(args.plan)
+    out, stage = _staging(args)
+    try:
+        (kp, kd), (ckp, ckd) = pf.pd_gains, pf.check_gains
+        _say(f"flexspace: tf* = {pf.plan.tf:.4f} s ({pf.plan.inverse.method} inverse); comparing (cycloid, Table 2, "
+             "nonlinear check) ...", args.quiet)
+        st = compare.study(pf.plan, kp, kd, ckp, ckd)
+        sys.stdout.write(report.summary_text(st))
+        try:
+            report.write_json(os.path.join(stage, "plan.json"), st, pf.spacing)
+            paths = report.write_report(stage, st, figures=not args.no_figures)
+            _replace_folder(stage, out)
+        except OSError as e:
+            raise InvalidParameterError(f"cannot write the outputs: {e}") from None
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    _say(f"flexspace: wrote {len(paths) + 1} files in {args.out}", args.quiet)
+    return EXIT_OK
+
+
+def _cmd_export(args) -> int:  # noqa: ANN001
+    from ._validate import as_choice
+    from .errors import InvalidParameterError
+    from .io import TABLE_FORMATS, load_plan, torque_table, write_table
+
+    fmt = as_choice("--format", args.format, TABLE_FORMATS)
+    if not args.rate > 0:  # also NaN
+        raise InvalidParameterError(f"--rate must be > 0 rows per second, got {args.rate}")
+    out = args.out or f"{os.path.splitext(args.plan)[0]}_table.{fmt}"
+    if os.path.isdir(out):
+        raise InvalidParameterError(f"--out: {out!r} is a folder; give a file name")
+    plan = load_plan(args.plan)
+    table = torque_table(plan, args.rate)
+    try:
+        write_table(out, table, fmt)
+    except OSError as e:
+        raise InvalidParameterError(f"--out: cannot write {out!r}: {e.strerror or e}") from None
+    _say(f"flexspace: wrote {out}: {table.t.size} rows at {table.rate:g} Hz over {table.horizon[0]:.3f} .. "
+         f"{table.horizon[1]:.3f} s", args.quiet)
+    for line in table.header[5:7]:
+        _say(f"  {line.strip()}", args.quiet)
+    return EXIT_OK
 
 
 def _cmd_sweep(args) -> int:  # noqa: ANN001
@@ -298,7 +404,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .errors import FlexspaceError, InfeasibleError, InvalidParameterError, NotHyperbolicError
 
     try:
-        return {"plan": _cmd_plan, "scenario": _cmd_scenario, "sweep": _cmd_sweep}[args.command](args)
+        commands = {"plan": _cmd_plan, "scenario": _cmd_scenario, "sweep": _cmd_sweep, "show": _cmd_show, "export": _cmd_export}
+        return commands[args.command](args)
     except InfeasibleError as e:
         print(f"flexspace: infeasible scenario: {e}", file=sys.stderr)
         return EXIT_BAD

@@ -7,18 +7,17 @@ numerics and the CLI's text output never need it.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import tempfile
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from .compare import PAPER_TABLE2, PAPER_TF, Study
 from .limits import motion_time_limit
 from .planning.components import Components
+from .planning.grid import DEFAULT_SPACING
 from .planning.provider import model_of
 from .scenario import GROUPS, default_file_mode, write_text_atomic
 
@@ -96,19 +95,11 @@ def summary_text(st: Study) -> str:
     return "\n".join(L) + "\n"
 
 
-def write_json(path: str, st: Study) -> None:
-    """Every number of the study as JSON, written atomically."""
-    write_text_atomic(path, json.dumps(st.to_dict(), indent=2, default=_jsonable) + "\n")
+def write_json(path: str, st: Study, spacing: float = DEFAULT_SPACING) -> None:
+    """Every number of the study as a versioned plan file (docs/plan-schema.md), written atomically."""
+    from .io import write_plan
 
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, np.bool_):
-        return bool(x)
-    raise TypeError(f"cannot write {type(x).__name__} as JSON")
+    write_plan(path, st, spacing)
 
 
 # ---------------------------------------------------------------- figures
@@ -370,6 +361,29 @@ def write_figures(out_dir: str, st: Study) -> list[Figure]:
     return written
 
 
+#: The robot drawn (drawing.py): a stroboscopic sheet and an animation of the planned motion.
+ROBOT_FIGURES = (
+    ("robot_snapshots.png", "The robot drawn: snapshots across pre-actuation, the maneuver and post-actuation"),
+    ("robot.gif", "The maneuver animated, with every bound's |x(t)| / eps (red: near its limit)"),
+)
+
+
+def write_robot_figures(out_dir: str, st: Study) -> list[Figure]:
+    """Write the robot's stroboscopic figure and its GIF animation into out_dir."""
+    from . import drawing
+
+    plt = _plt()
+    motion = drawing.Motion.of_inverse(st.plan.scenario, st.plan.inverse)
+    (strobe, strobe_title), (gif, gif_title) = ROBOT_FIGURES
+    fig = drawing.stroboscope(motion, title=f"The robot, planned ({st.plan.inverse.method} inverse), tf* = {st.plan.tf:.3f} s")
+    try:
+        _save(fig, os.path.join(out_dir, strobe))
+    finally:
+        plt.close(fig)
+    drawing.animate(motion, os.path.join(out_dir, gif))
+    return [Figure(strobe, strobe_title), Figure(gif, gif_title)]
+
+
 def report_markdown(st: Study, figures: list[Figure]) -> str:
     """report.md: the summary and the figures."""
     p = st.plan
@@ -386,6 +400,8 @@ def write_report(out_dir: str, st: Study, figures: bool = True) -> list[str]:
     """Write the figures (unless ``figures`` is False) and report.md into out_dir; returns the paths."""
     os.makedirs(out_dir, exist_ok=True)
     figs = write_figures(out_dir, st) if figures else []
+    if figures:
+        figs += write_robot_figures(out_dir, st)
     md = os.path.join(out_dir, "report.md")
     write_text_atomic(md, report_markdown(st, figs))
     return [os.path.join(out_dir, f.name) for f in figs] + [md]

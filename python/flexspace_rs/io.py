@@ -1,0 +1,511 @@
+"""Plan files and torque tables: what leaves the tool.
+
+- :func:`write_plan` writes the plan JSON of ``flexspace plan`` (every number
+  of a :class:`~flexspace_rs.compare.Study`, with a format name and a
+  version; schema in docs/plan-schema.md), atomically.
+- :func:`load_plan` reads one back into a :class:`~flexspace_rs.Plan`: the
+  scenario, tf, the coefficients, the inverse (linear or nonlinear) and the
+  family from the file, the stable inverse recomputed from them, and checked
+  against the file's own verification peaks.
+- :func:`torque_table` samples a plan's whole actuation window (pre-actuation,
+  the maneuver, post-actuation) at a chosen rate for a flight computer, with the
+  error of linear interpolation between its rows measured;
+  :func:`write_table` writes it as CSV or NPZ, atomically.
+
+Every problem with a file (another version, a missing or wrongly typed field,
+a truncated or corrupted file) is an :class:`InvalidParameterError` that names
+the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from ._validate import as_choice, as_float
+from .errors import FlexspaceError, InvalidParameterError
+from .params import RobotParams
+from .planning.grid import DEFAULT_SPACING
+from .planning.result import ActiveConstraint, Plan, TfEvaluation, Verification
+from .scenario import GROUPS, Scenario, default_file_mode, write_text_atomic
+
+#: The "format" field of a plan file, and the version this code reads and writes.
+PLAN_FORMAT = "flexspace-plan"
+PLAN_VERSION = 1
+
+#: Two computations of the same peak ratio from the same file agree to this
+#: (they are the same arithmetic; more means the file was edited by hand or
+#: written by another model).
+RECOMPUTE_TOL = 1e-8
+
+#: Most rows a torque table may have (about 60 MB of CSV).
+MAX_TABLE_ROWS = 500_000
+
+#: Export formats.
+TABLE_FORMATS = ("csv", "npz")
+
+#: The columns of a torque table: name, unit, what it holds.
+TABLE_COLUMNS = (
+    ("t", "s", "time (0: start of the maneuver; negative: pre-actuation)"),
+    ("u1", "N m", "joint torque u*_1"),
+    ("u2", "N m", "joint torque u*_2"),
+    ("theta1", "rad", "joint angle theta*_1"),
+    ("theta2", "rad", "joint angle theta*_2"),
+    ("dtheta1", "rad/s", "joint rate dtheta*_1"),
+    ("dtheta2", "rad/s", "joint rate dtheta*_2"),
+    ("y_d1", "rad", "desired tip angle y_d,1"),
+    ("y_d2", "rad", "desired tip angle y_d,2"),
+)
+
+
+# ------------------------------------------------------------- plan files
+
+
+def plan_document(study: Any, spacing: float = DEFAULT_SPACING) -> dict[str, Any]:
+    """The plan file's content (a dict of plain Python) of a Study planned with grid spacing [s]."""
+    numbers = study.to_dict()
+    return {"format": PLAN_FORMAT, "version": PLAN_VERSION, "inverse": study.plan.inverse.method, "spacing": float(spacing), **numbers}
+
+
+def write_plan(path: str | os.PathLike, study: Any, spacing: float = DEFAULT_SPACING) -> None:
+    """Write the plan file of a Study (see docs/plan-schema.md), atomically."""
+    text = json.dumps(plan_document(study, spacing), indent=2, default=_jsonable, allow_nan=False)
+    write_text_atomic(path, text + "\n")
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.bool_):
+        return bool(x)
+    raise TypeError(f"cannot write {type(x).__name__} as JSON")
+
+
+class _Fields:
+    """Typed access to a parsed plan file; every error names the field's path."""
+
+    def __init__(self, doc: Any, source: str) -> None:
+        self.doc, self.source = doc, source
+
+    def bad(self, path: str, why: str) -> InvalidParameterError:
+        return InvalidParameterError(f"plan file {self.source}: field {path!r} {why}")
+
+    def get(self, path: str) -> Any:
+        node = self.doc
+        done = []
+        for key in path.split("."):
+            if not isinstance(node, dict):
+                raise self.bad(".".join(done), f"must be an object, got {_kind(node)}")
+            if key not in node:
+                raise self.bad(".".join(done + [key]), "is missing")
+            node = node[key]
+            done.append(key)
+        return node
+
+    def number(self, path: str, node: Any = None, positive: bool = False) -> float:
+        x = self.get(path) if node is None else node
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+            raise self.bad(path, f"must be a finite number, got {_kind(x)}")
+        if positive and x <= 0:
+            raise self.bad(path, f"must be > 0, got {x!r}")
+        return float(x)
+
+    def integer(self, path: str, node: Any = None) -> int:
+        x = self.get(path) if node is None else node
+        if isinstance(x, bool) or not isinstance(x, int):
+            raise self.bad(path, f"must be an integer, got {_kind(x)}")
+        return x
+
+    def string(self, path: str, node: Any = None, choices: tuple[str, ...] | None = None) -> str:
+        x = self.get(path) if node is None else node
+        if not isinstance(x, str):
+            raise self.bad(path, f"must be a string, got {_kind(x)}")
+        if choices is not None and x not in choices:
+            raise self.bad(path, f"must be one of {', '.join(map(repr, choices))}, got {x[:40]!r}")
+        return x
+
+    def boolean(self, path: str, node: Any = None) -> bool:
+        x = self.get(path) if node is None else node
+        if not isinstance(x, bool):
+            raise self.bad(path, f"must be true or false, got {_kind(x)}")
+        return x
+
+    def numbers(self, path: str, shape: tuple[int | None, ...], node: Any = None) -> np.ndarray:
+        x = self.get(path) if node is None else node
+        want = " x ".join("n" if s is None else str(s) for s in shape)
+        try:
+            a = np.array(x, dtype=float)
+        except (TypeError, ValueError):
+            a = None
+        ok = (a is not None and a.ndim == len(shape) and all(s is None or s == n for s, n in zip(shape, a.shape))
+              and _all_numbers(x))
+        if not ok:
+            raise self.bad(path, f"must be an array of {want} numbers, got {_kind(x)}")
+        if not np.all(np.isfinite(a)):
+            raise self.bad(path, "must hold finite numbers only")
+        return a
+
+    def groups(self, path: str, sizes: dict[str, int]) -> dict[str, np.ndarray]:
+        return {g: self.numbers(f"{path}.{g}", (sizes[g],)) for g in GROUPS}
+
+
+def _all_numbers(x: Any) -> bool:
+    if isinstance(x, list):
+        return all(_all_numbers(v) for v in x)
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _kind(x: Any) -> str:
+    if x is None:
+        return "null"
+    if isinstance(x, (dict, list)):
+        return f"{'an object' if isinstance(x, dict) else f'a list of {len(x)}'}"
+    return f"{type(x).__name__} {str(x)[:40]!r}"
+
+
+def read_plan_document(path: str | os.PathLike) -> dict[str, Any]:
+    """The parsed plan file, its format and version checked."""
+    source = os.fspath(path)
+    try:
+        with open(source, "r", encoding="utf-8") as f:
+            text = f.read()
+    except FileNotFoundError:
+        raise InvalidParameterError(f"plan file {source}: no such file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise InvalidParameterError(f"plan file {source}: cannot be read ({e})") from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise InvalidParameterError(
+            f"plan file {source}: not valid JSON at line {e.lineno}, column {e.colno} ({e.msg}): truncated or corrupted"
+        ) from None
+    f = _Fields(doc, source)
+    if not isinstance(doc, dict):
+        raise InvalidParameterError(f"plan file {source}: must hold a JSON object, got {_kind(doc)}")
+    if "format" not in doc or "version" not in doc:
+        missing = "format" if "format" not in doc else "version"
+        raise f.bad(missing, f"is missing: not a versioned {PLAN_FORMAT} file (files written before version 1 "
+                             "have none; plan again to write one)")
+    f.string("format", choices=(PLAN_FORMAT,))
+    version = f.integer("version")
+    if version != PLAN_VERSION:
+        raise f.bad("version", f"is {version}; this flexspace_rs reads version {PLAN_VERSION} only")
+    return doc
+
+
+@dataclass(frozen=True)
+class PlanFile:
+    """A plan file read back.
+
+    Attributes:
+        path: where it was read from.
+        plan: the :class:`Plan` (its inverse recomputed).
+        spacing: the planner's grid spacing [s].
+        pd_gains: (kp, kd) of the Table 2 comparison [N m/rad], [N m s/rad], per joint.
+        check_gains: (kp, kd) of the nonlinear check's light PD (0: feed-forward).
+        document: the parsed JSON.
+    """
+
+    path: str
+    plan: Plan
+    spacing: float
+    pd_gains: tuple[tuple[float, float], tuple[float, float]]
+    check_gains: tuple[tuple[float, float], tuple[float, float]]
+    document: dict[str, Any]
+
+
+def _scenario(f: _Fields) -> Scenario:
+    robot_fields = {fl.name: fl for fl in dataclasses.fields(RobotParams)}
+    robot = f.get("scenario.robot")
+    if not isinstance(robot, dict):
+        raise f.bad("scenario.robot", f"must be an object, got {_kind(robot)}")
+    kw: dict[str, Any] = {}
+    for name in robot_fields:
+        path = f"scenario.robot.{name}"
+        if name in ("n_modes",):
+            kw[name] = f.integer(path)
+        elif name == "root_convention":
+            kw[name] = f.string(path)
+        elif isinstance(f.get(path), list):
+            kw[name] = tuple(f.numbers(path, (2,)))
+        else:
+            kw[name] = f.number(path)
+    extra = sorted(set(robot) - set(robot_fields))
+    if extra:
+        raise f.bad(f"scenario.robot.{extra[0]}", "is not a robot parameter")
+    try:
+        params = RobotParams(**kw)
+    except InvalidParameterError as e:
+        raise f.bad("scenario.robot", f"is invalid: {e}") from None
+    nq = 2 * params.n_modes
+    at = f.get("scenario.linearize_at")
+    sc = {
+        "robot": params,
+        "y0": tuple(f.numbers("scenario.y0", (2,))), "yf": tuple(f.numbers("scenario.yf", (2,))),
+        "eps_q": tuple(f.numbers("scenario.eps_q", (nq,))), "eps_u": tuple(f.numbers("scenario.eps_u", (2,))),
+        "eps_v": tuple(f.numbers("scenario.eps_v", (3,))), "eps_dv": tuple(f.numbers("scenario.eps_dv", (3,))),
+        "W_q": f.number("scenario.W_q"), "W_u": f.number("scenario.W_u"),
+        "family": f.string("scenario.family"), "n_harmonics": f.integer("scenario.n_harmonics"),
+        "linearize_at": f.string("scenario.linearize_at") if isinstance(at, str) else tuple(f.numbers("scenario.linearize_at", (2,))),
+        "torque": f.string("scenario.torque"),
+    }
+    try:
+        return Scenario(**sc)
+    except InvalidParameterError as e:
+        raise f.bad("scenario", f"is invalid: {e}") from None
+
+
+def _gains(f: _Fields, path: str) -> tuple[tuple[float, float], tuple[float, float]]:
+    kp = f.numbers(f"{path}.kp", (2,))
+    kd = f.numbers(f"{path}.kd", (2,))
+    if np.any(kp < 0) or np.any(kd < 0):
+        raise f.bad(path, "gains must be >= 0")
+    return (float(kp[0]), float(kp[1])), (float(kd[0]), float(kd[1]))
+
+
+def _history(f: _Fields) -> tuple[TfEvaluation, ...]:
+    items = f.get("plan.history")
+    if not isinstance(items, list):
+        raise f.bad("plan.history", f"must be a list, got {_kind(items)}")
+    out = []
+    for i, item in enumerate(items):
+        p = f"plan.history.{i}"
+        if not isinstance(item, dict):
+            raise f.bad(p, f"must be an object, got {_kind(item)}")
+        g = lambda k: p + "." + k  # noqa: E731
+        for k in ("tf", "r", "feasible", "J_e", "objective", "active", "status", "phase", "iterations", "subproblems", "wall_time"):
+            if k not in item:
+                raise f.bad(g(k), "is missing")
+        out.append(TfEvaluation(
+            tf=f.number(g("tf"), item["tf"]), r=f.number(g("r"), item["r"]), feasible=f.boolean(g("feasible"), item["feasible"]),
+            J_e=f.number(g("J_e"), item["J_e"]), objective=f.number(g("objective"), item["objective"]),
+            active=f.string(g("active"), item["active"]), status=f.string(g("status"), item["status"]),
+            phase=f.string(g("phase"), item["phase"]), iterations=f.integer(g("iterations"), item["iterations"]),
+            subproblems=f.integer(g("subproblems"), item["subproblems"]), wall_time=f.number(g("wall_time"), item["wall_time"]),
+        ))
+    return tuple(out)
+
+
+def load_plan_file(path: str | os.PathLike) -> PlanFile:
+    """Read a plan file written by ``flexspace plan`` (or :func:`write_plan`).
+
+    The scenario, tf, coefficients, inverse method and family come from the
+    file; the stable inverse is recomputed from them on the planner's grid and
+    its peaks must equal the file's verification peaks (to RECOMPUTE_TOL); the
+    search's record (status, active bound, peaks, history, wall time) is the file's.
+
+    Raises:
+        InvalidParameterError: another version, a missing or wrongly typed
+            field, a truncated or corrupted file, or coefficients that do not
+            give the file's peaks; the message names the field.
+    """
+    from .planning.components import Components
+    from .planning.plan import _verify
+    from .planning.provider import INVERSES, family_trajectory
+
+    doc = read_plan_document(path)
+    f = _Fields(doc, os.fspath(path))
+    inverse = f.string("inverse", choices=INVERSES)
+    spacing = f.number("spacing", positive=True)
+    sc = _scenario(f)
+    sizes = {"q": 2 * sc.robot.n_modes, "u": 2, "v": 3, "dv": 3}
+    tf = f.number("plan.tf", positive=True)
+    c = f.numbers("plan.coeffs", (sc.n_harmonics, 2))
+    try:
+        trajectory = family_trajectory(sc, tf, c)
+    except InvalidParameterError as e:
+        raise f.bad("plan.coeffs", f"are not a trajectory of the scenario's family: {e}") from None
+    a = "plan.active."
+    active = ActiveConstraint(
+        group=f.string(a + "group", choices=GROUPS), index=f.integer(a + "index"), name=f.string(a + "name"),
+        label=f.string(a + "label"), ratio=f.number(a + "ratio"), time=f.number(a + "time"),
+    )
+    bracket = f.get("plan.tf_bracket")
+    tf_bracket = None if bracket is None else tuple(float(x) for x in f.numbers("plan.tf_bracket", (2,)))
+    v = "plan.verification."
+    stored = Verification(
+        points=f.integer(v + "points"), fine_points=f.integer(v + "fine_points"), peaks=f.groups(v + "peaks", sizes),
+        fine_peaks=f.groups(v + "fine_peaks", sizes), passed=f.boolean(v + "passed"),
+    )
+    pd_gains = _gains(f, "table2.pd")
+    check_gains = _gains(f, "nonlinear_check")
+    plan_fields = dict(
+        scenario=sc, tf=tf, coeffs=c, trajectory=trajectory, status=f.string("plan.status"), active=active,
+        peaks=f.groups("plan.peaks", sizes), peak_times=f.groups("plan.peak_times", sizes), J_e=f.number("plan.J_e"),
+        objective=f.number("plan.objective"), tf_bracket=tf_bracket, history=_history(f), verification=stored,
+        wall_time=f.number("plan.wall_time"),
+    )
+    try:
+        inv, ver = _verify(sc, Components.of(sc), tf, c.ravel(), spacing, inverse)
+    except FlexspaceError as e:
+        raise InvalidParameterError(f"plan file {f.source}: its plan cannot be recomputed: {e}") from None
+    for name, mine, theirs in (("peaks", ver.peaks, stored.peaks), ("fine_peaks", ver.fine_peaks, stored.fine_peaks)):
+        gap = max(float(np.max(np.abs(mine[g] - theirs[g]))) for g in GROUPS)
+        if gap > RECOMPUTE_TOL or ver.points != stored.points:
+            raise f.bad(f"plan.verification.{name}", f"differs from the peaks recomputed from the file's scenario, tf and "
+                        f"coefficients by {gap:.3g} (on {ver.points} vs {stored.points} points): the file was edited or "
+                        "written by another model")
+    return PlanFile(os.fspath(path), Plan(inverse=inv, **plan_fields), spacing, pd_gains, check_gains, doc)
+
+
+def load_plan(path: str | os.PathLike) -> Plan:
+    """The :class:`Plan` of a plan file written by ``flexspace plan`` (see :func:`load_plan_file`)."""
+    return load_plan_file(path).plan
+
+
+# ---------------------------------------------------------- torque tables
+
+
+@dataclass(frozen=True)
+class TorqueTable:
+    """A plan's whole actuation window sampled for a flight computer.
+
+    Attributes:
+        t: (m,) row times [s], uniform at ``rate`` from the start of pre-actuation
+            to the first row at or after the end of post-actuation.
+        values: (m, 9) the columns of TABLE_COLUMNS (t first).
+        rate: rows per second [Hz].
+        interpolation_error: (8,) per column after t, the largest error of
+            linear interpolation between rows (units of each column),
+            measured against the inverse at every interval's midpoint and at 64
+            points in the intervals that hold t = 0 and tf (the torque's kinks).
+        tf: [s]; horizon: (t_start, t_end) [s]; inverse: "linear" or "nonlinear".
+        header: the header lines (scenario, tf, interpolation, errors, columns).
+    """
+
+    t: np.ndarray
+    values: np.ndarray
+    rate: float
+    interpolation_error: np.ndarray
+    tf: float
+    horizon: tuple[float, float]
+    inverse: str
+    header: tuple[str, ...]
+
+
+def table_rows(plan: Plan, rate: float) -> int:
+    """The number of rows of a table of ``plan`` at ``rate`` [Hz] (pre + maneuver + post)."""
+    t0, t1 = plan.inverse.horizon
+    return int(math.ceil((t1 - t0) * rate - 1e-9)) + 1
+
+
+def _columns(inv: Any) -> np.ndarray:
+    return np.column_stack([inv.t, inv.u, inv.theta, inv.dpsi[:, 3:5], inv.y_d])
+
+
+def _sampled(prov: Any, c: np.ndarray, t: np.ndarray, chunk: int = 20_000) -> np.ndarray:
+    """The table's columns at times t, in chunks (the inverse holds ~20 arrays per time)."""
+    return np.vstack([_columns(prov.inverse(c, t[i:i + chunk])) for i in range(0, t.size, chunk)])
+
+
+def torque_table(plan: Plan, rate: float) -> TorqueTable:
+    """Sample ``plan`` at ``rate`` [Hz] over its whole window and measure the
+    error of linear interpolation between the rows.
+
+    Raises:
+        InvalidParameterError: rate <= 0, or so high that the table would have
+            more than MAX_TABLE_ROWS rows (the message gives the highest rate).
+    """
+    from .compare import _is_paper_case
+    from .planning.provider import inverse_provider
+
+    if not isinstance(plan, Plan):
+        raise InvalidParameterError(f"plan must be a flexspace_rs.Plan, got {type(plan).__name__}")
+    rate = as_float("rate", rate, positive=True)
+    t0, t1 = plan.inverse.horizon
+    rows = table_rows(plan, rate)
+    if rows > MAX_TABLE_ROWS:
+        raise InvalidParameterError(
+            f"rate {rate:g} Hz gives {rows} rows over the {t1 - t0:.3f} s window, more than the cap of {MAX_TABLE_ROWS}; "
+            f"the highest rate is {(MAX_TABLE_ROWS - 1) / (t1 - t0):.6g} Hz"
+        )
+    method = plan.inverse.method
+    prov = inverse_provider(plan.scenario, plan.tf, method)
+    c = plan.coeffs.ravel()
+    t = t0 + np.arange(rows) / rate
+    values = _sampled(prov, c, t)
+    # The error of linear interpolation: at every midpoint (where it is
+    # largest for a smooth column, h^2/8 |f''|), and finely inside the two
+    # intervals holding the kinks at 0 and tf.
+    mid = 0.5 * (t[:-1] + t[1:])
+    probes = [mid]
+    for mark in (0.0, plan.tf):
+        k = int(np.searchsorted(t, mark)) - 1
+        if 0 <= k < t.size - 1:
+            probes.append(np.linspace(t[k], t[k + 1], 66)[1:-1])
+    probe = np.sort(np.concatenate(probes))
+    exact = _sampled(prov, c, probe)
+    interp = np.column_stack([np.interp(probe, t, values[:, j]) for j in range(1, values.shape[1])])
+    err = np.abs(interp - exact[:, 1:]).max(axis=0)
+    sc = plan.scenario
+    name = "the paper's case (MODEL.md Sec. 7)" if _is_paper_case(sc) else "a scenario of its own (below)"
+    deg = 180 / math.pi
+    header = [
+        "flexspace torque table (flexspace_rs.io.torque_table)",
+        f"scenario: {name}: y0 = ({sc.y0[0] * deg:.6g}, {sc.y0[1] * deg:.6g}) deg -> yf = ({sc.yf[0] * deg:.6g}, "
+        f"{sc.yf[1] * deg:.6g}) deg, {sc.family} family n = {sc.n_harmonics}, {method} stable inverse",
+        f"tf = {plan.tf:.12g} s; window {t0:.9g} .. {t1:.9g} s (pre-actuation {-t0:.6g} s, post-actuation {t1 - plan.tf:.6g} s)",
+        f"rows: {rows}, uniform at {rate:g} Hz (every {1 / rate:.9g} s) from t = {t0:.9g} s; the last row is at or after the window's end",
+        "interpolation: linear between rows; outside the rows hold the first / last row (the robot is at rest there)",
+        "error of linear interpolation at this rate (measured against the inverse at every interval's midpoint "
+        "and at 64 points in the intervals holding t = 0 and tf):",
+        "  " + ", ".join(f"{n} {e:.3g} {u}" for (n, u, _), e in zip(TABLE_COLUMNS[1:], err)),
+        "columns: " + ", ".join(f"{n} [{u}] ({what})" for n, u, what in TABLE_COLUMNS),
+        "scenario (TOML):",
+    ] + ["  " + line for line in sc.to_toml().rstrip().splitlines()]
+    return TorqueTable(t, values, rate, err, plan.tf, (t0, t1), method, tuple(header))
+
+
+def write_table(path: str | os.PathLike, table: TorqueTable, fmt: str) -> None:
+    """Write a table as "csv" (header lines starting with '#', then a row of
+    column names) or "npz" (arrays t, u, theta, dtheta, y_d, interpolation_error,
+    and the header as a string array), atomically."""
+    fmt = as_choice("format", fmt, TABLE_FORMATS)
+    path = os.fspath(path)
+    if fmt == "csv":
+        lines = [f"# {h}" for h in table.header]
+        lines.append(",".join(n for n, _, _ in TABLE_COLUMNS))
+        lines += [",".join(repr(float(x)) for x in row) for row in table.values]
+        write_text_atomic(path, "\n".join(lines) + "\n")
+        return
+    v = table.values
+
+    def save(tmp: str) -> None:
+        np.savez(tmp, t=v[:, 0], u=v[:, 1:3], theta=v[:, 3:5], dtheta=v[:, 5:7], y_d=v[:, 7:9],
+                 interpolation_error=table.interpolation_error, columns=np.array([n for n, _, _ in TABLE_COLUMNS]),
+                 units=np.array([u for _, u, _ in TABLE_COLUMNS]), header=np.array(table.header))
+
+    write_atomic(path, save, ".npz")
+
+
+def write_atomic(path: str | os.PathLike, save: Callable[[str], None], suffix: str) -> None:
+    """Call save(tmp) on a temporary file beside ``path`` (name ending in ``suffix``), then os.replace it onto ``path``."""
+    path = os.fspath(path)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=suffix, dir=os.path.dirname(os.path.abspath(path)))
+    os.close(fd)
+    try:
+        save(tmp)
+        os.chmod(tmp, default_file_mode())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def read_csv_table(path: str | os.PathLike) -> tuple[list[str], list[str], np.ndarray]:
+    """(header lines, column names, (m, 9) values) of a CSV torque table."""
+    with open(os.fspath(path), "r", encoding="utf-8") as f:
+        lines = f.read().splitlines()
+    header = [ln[2:] for ln in lines if ln.startswith("#")]
+    body = [ln for ln in lines if not ln.startswith("#")]
+    names = body[0].split(",")
+    return header, names, np.array([[float(x) for x in ln.split(",")] for ln in body[1:]])
