@@ -363,7 +363,7 @@ def _cmd_export(args) -> int:  # noqa: ANN001
         raise InvalidParameterError(f"--out: cannot write {out!r}: {e.strerror or e}") from None
     _say(f"flexspace: wrote {out}: {table.t.size} rows at {table.rate:g} Hz over {table.horizon[0]:.3f} .. "
          f"{table.horizon[1]:.3f} s", args.quiet)
-    for line in table.header[5:7]:
+    for line in table.header[5:9]:
         _say(f"  {line.strip()}", args.quiet)
     return EXIT_OK
 

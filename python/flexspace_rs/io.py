@@ -377,7 +377,10 @@ class TorqueTable:
         interpolation_error: (8,) per column after t, the largest error of
             linear interpolation between rows (units of each column),
             measured against the inverse at every interval's midpoint and at 64
-            points in the intervals that hold t = 0 and tf (the torque's kinks).
+            points inside the worst intervals and those that hold 0 and tf.
+        flight_tip_deviation: (2,) [rad], flight_q_deviation: (2 n_modes,) [m]:
+            the table's torque flown on the nonlinear model against the plan's
+            own flight (see :func:`_flight_check`).
         tf: [s]; horizon: (t_start, t_end) [s]; inverse: "linear" or "nonlinear".
         header: the header lines (scenario, tf, interpolation, errors, columns).
     """
@@ -386,6 +389,8 @@ class TorqueTable:
     values: np.ndarray
     rate: float
     interpolation_error: np.ndarray
+    flight_tip_deviation: np.ndarray
+    flight_q_deviation: np.ndarray
     tf: float
     horizon: tuple[float, float]
     inverse: str
@@ -405,6 +410,44 @@ def _columns(inv: Any) -> np.ndarray:
 def _sampled(prov: Any, c: np.ndarray, t: np.ndarray, chunk: int = 20_000) -> np.ndarray:
     """The table's columns at times t, in chunks (the inverse holds ~20 arrays per time)."""
     return np.vstack([_columns(prov.inverse(c, t[i:i + chunk])) for i in range(0, t.size, chunk)])
+
+
+def _interpolation_error(prov: Any, c: np.ndarray, t: np.ndarray, values: np.ndarray, kinks: tuple[float, ...],
+                         worst: int = 8, probes: int = 64) -> np.ndarray:
+    """(8,) the largest error of linear interpolation between the rows, per column after t.
+
+    Measured against the inverse: at every interval's midpoint (where it is
+    largest for a smooth column, h^2/8 |f''|), then at ``probes`` points inside
+    the ``worst`` intervals of each column and the intervals holding the kinks,
+    and at the kinks themselves.
+    """
+    mid = 0.5 * (t[:-1] + t[1:])
+    mid_err = np.abs(0.5 * (values[:-1, 1:] + values[1:, 1:]) - _sampled(prov, c, mid)[:, 1:])
+    pick = set(np.argsort(mid_err, axis=0)[-worst:].ravel().tolist())
+    pick |= {int(np.searchsorted(t, mark)) - 1 for mark in kinks}
+    pick = sorted(k for k in pick if 0 <= k < t.size - 1)
+    frac = np.arange(1, probes + 1) / (probes + 1)
+    fine = (t[pick][:, None] + (t[1] - t[0]) * frac[None, :]).ravel()  # the rows are uniform
+    fine = np.concatenate([fine, [m for m in kinks if t[0] < m < t[-1]]])  # a cusp's error is largest on it
+    exact = _sampled(prov, c, fine)
+    interp = np.column_stack([np.interp(fine, t, values[:, j]) for j in range(1, values.shape[1])])
+    return np.maximum(mid_err.max(axis=0), np.abs(interp - exact[:, 1:]).max(axis=0))
+
+
+def _flight_check(plan: Plan, t: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The table's torque (linear interpolation) flown open loop on the nonlinear
+    model (1) against the flight of the plan's own torque (:func:`nonlinear_check`),
+    both from the inverse's state at the window's start: max |y - y_A| (2,) [rad]
+    and max |q - q_A| (2 n_modes,) [m]."""
+    from .compare import nonlinear_check
+    from .planning.provider import model_of
+    from .robot import FeedforwardTorque
+
+    own = nonlinear_check(plan)
+    a, ref = own.simulation, own.reference
+    robot, _ = model_of(plan.scenario)
+    b = robot.simulate(a.t, ref.psi[0], ref.dpsi[0], controller=FeedforwardTorque(t, u))
+    return np.abs(b.y - a.y).max(axis=0), np.abs(b.q - a.q).max(axis=0)
 
 
 def torque_table(plan: Plan, rate: float) -> TorqueTable:
@@ -433,19 +476,8 @@ def torque_table(plan: Plan, rate: float) -> TorqueTable:
     c = plan.coeffs.ravel()
     t = t0 + np.arange(rows) / rate
     values = _sampled(prov, c, t)
-    # The error of linear interpolation: at every midpoint (where it is
-    # largest for a smooth column, h^2/8 |f''|), and finely inside the two
-    # intervals holding the kinks at 0 and tf.
-    mid = 0.5 * (t[:-1] + t[1:])
-    probes = [mid]
-    for mark in (0.0, plan.tf):
-        k = int(np.searchsorted(t, mark)) - 1
-        if 0 <= k < t.size - 1:
-            probes.append(np.linspace(t[k], t[k + 1], 66)[1:-1])
-    probe = np.sort(np.concatenate(probes))
-    exact = _sampled(prov, c, probe)
-    interp = np.column_stack([np.interp(probe, t, values[:, j]) for j in range(1, values.shape[1])])
-    err = np.abs(interp - exact[:, 1:]).max(axis=0)
+    err = _interpolation_error(prov, c, t, values, (0.0, plan.tf))
+    tip_dev, q_dev = _flight_check(plan, t, values[:, 1:3])
     sc = plan.scenario
     name = "the paper's case (MODEL.md Sec. 7)" if _is_paper_case(sc) else "a scenario of its own (below)"
     deg = 180 / math.pi
@@ -456,13 +488,17 @@ def torque_table(plan: Plan, rate: float) -> TorqueTable:
         f"tf = {plan.tf:.12g} s; window {t0:.9g} .. {t1:.9g} s (pre-actuation {-t0:.6g} s, post-actuation {t1 - plan.tf:.6g} s)",
         f"rows: {rows}, uniform at {rate:g} Hz (every {1 / rate:.9g} s) from t = {t0:.9g} s; the last row is at or after the window's end",
         "interpolation: linear between rows; outside the rows hold the first / last row (the robot is at rest there)",
-        "error of linear interpolation at this rate (measured against the inverse at every interval's midpoint "
-        "and at 64 points in the intervals holding t = 0 and tf):",
+        "error of linear interpolation at this rate (measured against the inverse at every interval's midpoint, "
+        "then at 64 points inside each column's 8 worst intervals and those holding t = 0 and tf, and at 0 and tf):",
         "  " + ", ".join(f"{n} {e:.3g} {u}" for (n, u, _), e in zip(TABLE_COLUMNS[1:], err)),
+        "flight check: u1, u2 interpolated linearly from these rows and flown open loop on the nonlinear model (1) from the "
+        "inverse's state at the window's start stay within",
+        f"  y1 {tip_dev[0]:.3g} rad, y2 {tip_dev[1]:.3g} rad, q {q_dev.max():.3g} m of the flight of the plan's own "
+        "torque (flexspace_rs.nonlinear_check; its integrator's own floor is about 1e-5 rad)",
         "columns: " + ", ".join(f"{n} [{u}] ({what})" for n, u, what in TABLE_COLUMNS),
         "scenario (TOML):",
     ] + ["  " + line for line in sc.to_toml().rstrip().splitlines()]
-    return TorqueTable(t, values, rate, err, plan.tf, (t0, t1), method, tuple(header))
+    return TorqueTable(t, values, rate, err, tip_dev, q_dev, plan.tf, (t0, t1), method, tuple(header))
 
 
 def write_table(path: str | os.PathLike, table: TorqueTable, fmt: str) -> None:
