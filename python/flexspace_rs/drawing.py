@@ -386,6 +386,21 @@ def animation_times(motion: Motion, frames: int = 48) -> np.ndarray:
     return np.unique(t)
 
 
+def _canvas_writer():
+    from matplotlib.animation import PillowWriter
+    from PIL import Image
+
+    class CanvasPillowWriter(PillowWriter):
+        """matplotlib's Pillow GIF writer, grabbing the canvas as it stands
+        (blitted by the caller) instead of redrawing the whole figure per frame."""
+
+        def grab_frame(self, **savefig_kwargs) -> None:
+            rgba = Image.frombuffer("RGBA", self.fig.canvas.get_width_height(), self.fig.canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
+            self._frames.append(rgba.convert("RGB"))
+
+    return CanvasPillowWriter
+
+
 def animate(motion: Motion, path: str, times: Any = None, exaggeration: float = EXAGGERATION,
             fps: float = 8.0, dpi: int = 60) -> int:
     """Write a GIF of the motion, one frame per instant of ``times`` (default
@@ -394,8 +409,7 @@ def animate(motion: Motion, path: str, times: Any = None, exaggeration: float = 
     number of frames.
     """
     plt = _plt()
-    from matplotlib.animation import PillowWriter
-
+    _CanvasPillowWriter = _canvas_writer()
     k = as_float("exaggeration", exaggeration, positive=True)
     fps = as_float("fps", fps, positive=True)
     dpi = as_int("dpi", dpi, 20, 300)
@@ -427,24 +441,34 @@ def animate(motion: Motion, path: str, times: Any = None, exaggeration: float = 
         bx.set_xlabel(f"|x(t)| / bound (red: >= {NEAR_LIMIT:g})", fontsize=8)
         bx.tick_params(axis="x", labelsize=7)
     fig.tight_layout()
-    drawn: list = []
+    fig.set_dpi(dpi)
+    # Blitting: the axes, ticks and labels are drawn once; each frame redraws
+    # only the robot, the stamp and the bars onto a copy of that background.
+    moving = [stamp] + (list(bars) if bars is not None else [])
+    for a in moving:
+        a.set_animated(True)
+    canvas = fig.canvas
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
 
     def frame(i: int) -> None:
-        for a in drawn:
-            a.remove()
-        drawn.clear()
-        drawn.extend(_draw_robot(ax, frames, i, k, "tab:blue"))
+        canvas.restore_region(background)
         t = float(frames.t[i])
         stamp.set_text(f"t = {t:7.2f} s  {_phase(t, frames.tf)}")
         if bars is not None:
             for b, r in zip(bars, frames.ratios[i]):
                 b.set_width(r)
                 b.set_color("crimson" if r >= NEAR_LIMIT else "tab:blue")
+        robot = _draw_robot(ax, frames, i, k, "tab:blue")
+        for a in robot + moving:
+            a.axes.draw_artist(a)
+        for a in robot:
+            a.remove()
 
     def save(tmp: str) -> None:
-        writer = PillowWriter(fps=fps)
+        writer = _CanvasPillowWriter(fps=fps)
         with writer.saving(fig, tmp, dpi):
-            for i in range(frames.t.size):  # one draw per frame (FuncAnimation draws each twice)
+            for i in range(frames.t.size):
                 frame(i)
                 writer.grab_frame()
 
