@@ -305,20 +305,21 @@ def _extent(motion: Motion, k: float) -> tuple[tuple[float, float], tuple[float,
     return (lo[0] - pad, hi[0] + pad), (lo[1] - pad, hi[1] + pad)
 
 
-def _draw_robot(ax, motion: Motion, i: int, k: float, color, alpha: float = 1.0, lw: float = 2.0) -> list:
-    """The robot of row i on ax; returns the artists."""
+def _draw_robot(ax, motion: Motion, i: int, k: float, color, lw: float = 2.0, fill: float = 0.25) -> list:
+    """The robot of row i on ax (``fill``: opacity of the station's body); returns the artists."""
     g = robot_geometry(motion.params, motion.psi[i], exaggeration=k)
     want = desired_tips(motion.params, g, motion.y_d[i])
     art = [
-        ax.fill(g.station[:, 0], g.station[:, 1], facecolor=color, edgecolor="k", alpha=0.25 * alpha, lw=0.8)[0],
-        ax.plot(*g.link1.T, color=color, lw=lw, alpha=alpha, solid_capstyle="round")[0],
-        ax.plot(*g.link2.T, color=color, lw=lw, alpha=alpha, solid_capstyle="round")[0],
-        ax.plot(*np.array([g.joint1, g.joint2]).T, ls="none", marker="o", ms=3, color="k", alpha=alpha)[0],
-        ax.plot(*g.tip, ls="none", marker="o", ms=5, color=color, mec="k", mew=0.5, alpha=alpha)[0],
-        ax.plot(*want.T, ls="none", marker="x", ms=6, mew=1.2, color="crimson", alpha=alpha)[0],
+        ax.fill(g.station[:, 0], g.station[:, 1], facecolor=color, alpha=fill, lw=0)[0],
+        ax.plot(*g.station.T, color=color, lw=0.8)[0],
+        ax.plot(*g.link1.T, color=color, lw=lw, solid_capstyle="round")[0],
+        ax.plot(*g.link2.T, color=color, lw=lw, solid_capstyle="round")[0],
+        ax.plot(*np.array([g.joint1, g.joint2]).T, ls="none", marker="o", ms=3, color="k")[0],
+        ax.plot(*g.tip, ls="none", marker="o", ms=5, color=color, mec="k", mew=0.5)[0],
+        ax.plot(*want.T, ls="none", marker="x", ms=6, mew=1.2, color="crimson")[0],
     ]
     for j, start in enumerate((g.joint1, g.joint2)):
-        art.append(ax.plot(*np.array([start, want[j]]).T, ls=":", lw=0.8, color="crimson", alpha=0.7 * alpha)[0])
+        art.append(ax.plot(*np.array([start, want[j]]).T, ls=":", lw=0.8, color="crimson", alpha=0.7)[0])
     return art
 
 
@@ -339,7 +340,7 @@ def stroboscope(motion: Motion, times: Any = None, exaggeration: float = EXAGGER
     cmap = mpl.colormaps["viridis"]
     fig, (ax, axs) = plt.subplots(1, 2, figsize=(10.5, 5.6), gridspec_kw={"width_ratios": [2.2, 1]})
     for i, t in enumerate(snaps.t):
-        _draw_robot(ax, snaps, i, k, cmap(norm(t)), lw=1.6)
+        _draw_robot(ax, snaps, i, k, cmap(norm(t)), lw=1.6, fill=0.04)
     xl, yl = _extent(snaps, k)
     ax.set_xlim(*xl)
     ax.set_ylim(*yl)

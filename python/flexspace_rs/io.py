@@ -494,7 +494,7 @@ def torque_table(plan: Plan, rate: float) -> TorqueTable:
         "flight check: u1, u2 interpolated linearly from these rows and flown open loop on the nonlinear model (1) from the "
         "inverse's state at the window's start stay within",
         f"  y1 {tip_dev[0]:.3g} rad, y2 {tip_dev[1]:.3g} rad, q {q_dev.max():.3g} m of the flight of the plan's own "
-        "torque (flexspace_rs.nonlinear_check: its torque on a grid 4x finer than the planner's, cubic; rk45, rtol 1e-8)",
+        "torque (flexspace_rs.nonlinear_check: the plan's torque tabulated finely, cubic interpolation; rk45, rtol 1e-8)",
         "columns: " + ", ".join(f"{n} [{u}] ({what})" for n, u, what in TABLE_COLUMNS),
         "scenario (TOML):",
     ] + ["  " + line for line in sc.to_toml().rstrip().splitlines()]
