@@ -240,14 +240,19 @@ class Motion:
     @classmethod
     def of_inverse(cls, scenario: Any, inverse: Any, title: str = "") -> "Motion":
         """A planned motion: a :class:`StableInverse` of ``scenario`` (linear or nonlinear)."""
-        from .planning.components import Components
-
-        comps = Components.of(scenario)
-        eps = scenario.bounds()
-        x = {"q": inverse.q, "u": inverse.u, "v": inverse.v, "dv": inverse.dv}
-        ratios = np.column_stack([np.abs(x[g][:, i]) / eps[g][i] for g, i in zip(comps.groups, comps.index)])
-        return cls(scenario.robot, inverse.t, inverse.psi, inverse.y_d, inverse.trajectory.tf, ratios, tuple(comps.names),
+        signals = {"q": inverse.q, "u": inverse.u, "v": inverse.v, "dv": inverse.dv}
+        ratios, labels = _ratios(scenario, signals)
+        return cls(scenario.robot, inverse.t, inverse.psi, inverse.y_d, inverse.trajectory.tf, ratios, labels,
                    title or f"planned ({inverse.method} inverse)")
+
+    @classmethod
+    def of_flight(cls, scenario: Any, simulation: Any, y_d: Any, tf: float, title: str = "flown (nonlinear model)") -> "Motion":
+        """A flown motion: a :class:`Simulation` of ``scenario``'s robot, with the
+        desired tip angles y_d (m, 2) [rad] at its times and the maneuver's tf [s]."""
+        y_d = as_array("y_d", y_d, (simulation.t.size, 2))
+        signals = {"q": simulation.q, "u": simulation.u, "v": simulation.v, "dv": simulation.dpsi[:, :3]}
+        ratios, labels = _ratios(scenario, signals)
+        return cls(scenario.robot, simulation.t, simulation.psi, y_d, as_float("tf", tf, positive=True), ratios, labels, title)
 
     def at(self, times: Any) -> "Motion":
         """The motion linearly interpolated to the given times [s] (inside [t0, t_end])."""
@@ -260,6 +265,16 @@ class Motion:
 
         return Motion(self.params, times, interp(self.psi), interp(self.y_d), self.tf,
                       None if self.ratios is None else interp(self.ratios), self.labels, self.title)
+
+
+def _ratios(scenario: Any, signals: dict[str, np.ndarray]) -> tuple[np.ndarray, tuple[str, ...]]:
+    """(m, K) |x(t)| / eps of every bounded component, and their names."""
+    from .planning.components import Components
+
+    comps = Components.of(scenario)
+    eps = scenario.bounds()
+    ratios = np.column_stack([np.abs(signals[g][:, i]) / eps[g][i] for g, i in zip(comps.groups, comps.index)])
+    return ratios, tuple(comps.names)
 
 
 def snapshot_times(motion: Motion, pre: int = 3, during: int = 7, post: int = 3,

@@ -145,6 +145,15 @@ def test_the_bar_shows_the_bounds_ratios(paper_plan):
     assert m.ratios[:, k].max() <= paper_plan.active.ratio + 1e-9
 
 
+def test_a_flight_is_drawn_with_its_own_bounds(paper_plan, tmp_path):
+    # The flown motion's bar is the nonlinear check's: its peaks are the check's simulated peaks.
+    check = nonlinear_check(paper_plan)
+    m = drawing.Motion.of_flight(paper_plan.scenario, check.simulation, check.reference.y_d, paper_plan.tf)
+    flat = np.concatenate([check.simulated[g] for g in ("q", "u", "v", "dv")])
+    np.testing.assert_allclose(m.ratios.max(axis=0), flat, rtol=1e-12)
+    assert drawing.animate(m, str(tmp_path / "f.gif"), times=np.linspace(0, paper_plan.tf, 4), dpi=30) == 4
+
+
 # ----------------------------------------------------------- plan, show
 
 
