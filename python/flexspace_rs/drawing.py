@@ -104,8 +104,9 @@ class Geometry:
 
     Attributes:
         r0: (2,) station centre of mass; th0: station angle [rad].
-        station: (5, 2) the station's outline (a square with joint 1 at a
-            corner, schematic: its size is not a model parameter), closed.
+        station: (5, 2) the station's outline, closed: a rectangle about r0
+            with joint 1 on a corner (schematic: the body's shape is not a
+            model parameter, only its mass and inertia are).
         joint1, joint2: (2,) the joints (joint 2 is link 1's tip).
         link1, link2: (points, 2) material points r_k(x) at x = linspace(0, l_k).
         tip: (2,) link 2's tip, the payload.
@@ -191,9 +192,9 @@ def robot_geometry(params: RobotParams, psi: Any, points: int = 41, exaggeration
     w1 = float((p1[-1] - p1[0] - l1 * _axis(a1)) @ _normal(a1))
     w2 = float((p2[-1] - p2[0] - l2 * _axis(a2)) @ _normal(a2))
     tip_angles = np.array([a1 - th0 + w1 / l1, psi[3] + psi[4] + w2 / l2])
-    d, h = params.mount_offset
-    half = max(abs(d), abs(h), 0.25)
-    corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]], dtype=float) * np.array([abs(d) or half, abs(h) or half])
+    # A rectangle about r0 with joint 1 on a corner (at least 0.25 m a side from the centre).
+    half = np.maximum(np.abs(params.mount_offset), 0.25)
+    corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]], dtype=float) * half
     station = psi[:2] + corners @ _rot(th0).T
     return Geometry(
         r0=psi[:2].copy(), th0=th0, station=station, joint1=p1[0], joint2=p2[0], link1=p1, link2=p2, tip=p2[-1],

@@ -374,3 +374,20 @@ def test_bad_export_options_exit_2(written, tmp_path, capsys, argv, words):
     err = capsys.readouterr().err
     assert "bad input" in err and words in err
     assert os.listdir(tmp_path) == []
+
+
+def test_load_plan_reads_a_nonlinear_plan_back(paper_plan, tmp_path):
+    # A plan on the nonlinear inverse (the paper plan's coefficients, its
+    # verification on that inverse): written, read back, the same inverse.
+    from flexspace_rs.planning.components import Components
+    from flexspace_rs.planning.plan import _verify
+
+    sc = paper_plan.scenario
+    inv, ver = _verify(sc, Components.of(sc), paper_plan.tf, paper_plan.coeffs.ravel(), 0.01, "nonlinear")
+    plan = dataclasses.replace(paper_plan, inverse=inv, verification=ver)
+    io.write_plan(tmp_path / "nl.json", fs.study(plan), spacing=0.01)
+    back = fs.load_plan(tmp_path / "nl.json")
+    assert back.inverse.method == "nonlinear" and back.tf == plan.tf
+    np.testing.assert_array_equal(back.inverse.t, inv.t)
+    np.testing.assert_allclose(back.inverse.u, inv.u, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(back.inverse.q, inv.q, rtol=0, atol=1e-12)
