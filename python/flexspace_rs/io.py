@@ -487,7 +487,7 @@ def torque_table(plan: Plan, rate: float) -> TorqueTable:
         f"{sc.yf[1] * deg:.6g}) deg, {sc.family} family n = {sc.n_harmonics}, {method} stable inverse",
         f"tf = {plan.tf:.12g} s; window {t0:.9g} .. {t1:.9g} s (pre-actuation {-t0:.6g} s, post-actuation {t1 - plan.tf:.6g} s)",
         f"rows: {rows}, uniform at {rate:g} Hz (every {1 / rate:.9g} s) from t = {t0:.9g} s; the last row is at or after the window's end",
-        "interpolation: linear between rows; outside the rows hold the first / last row (the robot is at rest there)",
+        "interpolation: linear between rows; outside the rows hold the first / last row (the pre- and post-actuation tails have decayed to 1e-6 of their peaks there)",
         "error of linear interpolation at this rate (measured against the inverse at every interval's midpoint, "
         "then at 64 points inside each column's 8 worst intervals and those holding t = 0 and tf, and at 0 and tf):",
         "  " + ", ".join(f"{n} {e:.3g} {u}" for (n, u, _), e in zip(TABLE_COLUMNS[1:], err)),
