@@ -167,8 +167,10 @@ def _all_numbers(x: Any) -> bool:
 def _kind(x: Any) -> str:
     if x is None:
         return "null"
-    if isinstance(x, (dict, list)):
-        return f"{'an object' if isinstance(x, dict) else f'a list of {len(x)}'}"
+    if isinstance(x, dict):
+        return "an object"
+    if isinstance(x, list):
+        return f"a list of {len(x)}"
     return f"{type(x).__name__} {str(x)[:40]!r}"
 
 
