@@ -6,7 +6,11 @@ torque and station motion within bounds, using the non-causal stable inverse of
 the non-minimum-phase zero dynamics (pre- and post-actuation).
 """
 
-from .errors import (
+from ._startup import install_startup_guard as _install_startup_guard
+
+_install_startup_guard()  # first: the flexspace command exits 130, not a traceback, on Ctrl-C while importing
+
+from .errors import (  # noqa: E402
     ConvergenceError,
     FlexspaceError,
     InfeasibleError,

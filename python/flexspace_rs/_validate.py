@@ -50,10 +50,7 @@ def as_float(name: str, x: Any, *, positive: bool = False, nonnegative: bool = F
     # float() would also take True, "12" and numpy bools: refuse them.
     if isinstance(x, (bool, np.bool_, str, bytes)) or (isinstance(x, np.ndarray) and x.dtype.kind not in _REAL_KINDS):
         raise InvalidParameterError(f"{name} must be a real number, got {_short(x)}")
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"{name} must be a real number, got {_short(x)}") from None
+    v = to_float(name, x)
     if not math.isfinite(v):
         raise InvalidParameterError(f"{name} must be finite, got {v}")
     if positive and not v > 0:
@@ -61,6 +58,18 @@ def as_float(name: str, x: Any, *, positive: bool = False, nonnegative: bool = F
     if nonnegative and not v >= 0:
         raise InvalidParameterError(f"{name} must be >= 0, got {v}")
     return v
+
+
+def to_float(name: str, x: Any) -> float:
+    """``float(x)``, with what float() refuses (None, lists, an integer too
+    large for a double: OverflowError) raised as InvalidParameterError."""
+    try:
+        return float(x)
+    except OverflowError:
+        raise InvalidParameterError(f"{name} must be a real number within double precision (|x| < 1.8e308), "
+                                    f"got {_short(x)}") from None
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{name} must be a real number, got {_short(x)}") from None
 
 
 def as_pair(name: str, x: Any, *, positive: bool = False, nonnegative: bool = False) -> tuple[float, float]:
@@ -74,7 +83,7 @@ def as_int(name: str, x: Any, lo: int, hi: int) -> int:
     if isinstance(x, bool) or not isinstance(x, (int, np.integer)):
         raise InvalidParameterError(f"{name} must be an integer in {lo}..{hi}, got {x!r}")
     if not lo <= int(x) <= hi:
-        raise InvalidParameterError(f"{name} must be an integer in {lo}..{hi}, got {x}")
+        raise InvalidParameterError(f"{name} must be an integer in {lo}..{hi}, got {_short(int(x))}")
     return int(x)
 
 

@@ -12,9 +12,10 @@ import argparse
 import os
 import shutil
 import sys
-import tempfile
 import time
 from typing import Sequence
+
+from ._startup import EXIT_INTERRUPTED, release_startup_guard
 
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD = 0, 1, 2
 
@@ -177,25 +178,22 @@ def _family_of(s, args):  # noqa: ANN001, ANN202
 
 def _cmd_plan(args) -> int:  # noqa: ANN001
     from .errors import InvalidParameterError
+    from .output_folder import check_out_dir, make_stage
     from .planning import PlannerOptions
     from .scenario import Scenario
 
     s = Scenario.paper() if args.scenario is None else Scenario.load(args.scenario)
     s = _family_of(s, args)
     options = PlannerOptions(search=args.search, spacing=args.spacing)
-    out = os.path.abspath(args.out)
+    out = check_out_dir(args.out)
     if os.path.isdir(out) and os.listdir(out) and not args.force:
         raise InvalidParameterError(
             f"--out: the folder {args.out!r} exists and is not empty; pass --force to replace its contents, or choose another --out"
         )
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise InvalidParameterError(f"--out: {args.out!r} exists and is not a folder")
-    parent = os.path.dirname(out)
     try:
-        os.makedirs(parent, exist_ok=True)
         # Everything is written into a staging folder beside --out and renamed
         # into place at the end: an interrupted run leaves no half report.
-        stage = tempfile.mkdtemp(prefix=f".{os.path.basename(out)}.partial-", dir=parent)
+        stage = make_stage(out)
     except OSError as e:
         raise InvalidParameterError(f"--out: cannot create folder {args.out!r}: {e.strerror}") from None
     try:
@@ -207,6 +205,7 @@ def _cmd_plan(args) -> int:  # noqa: ANN001
 def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
     from . import compare, report
     from .errors import InvalidParameterError
+    from .output_folder import mark, replace_folder
     from .planning import PlannerOptions, plan
 
     json_path = args.json or os.path.join(stage, "plan.json")
@@ -241,7 +240,8 @@ def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
             paths.append(os.path.join(stage, "plan_nonlinear.json"))
             if not args.no_figures:
                 paths.append(report.write_inverse_comparison(stage, studies["linear"], studies["nonlinear"]))
-        _replace_folder(stage, out)
+        mark(stage, "plan", os.listdir(stage))
+        replace_folder(stage, out)
     except OSError as e:
         raise InvalidParameterError(f"cannot write the outputs: {e}") from None
     shown = args.json or os.path.join(args.out, "plan.json")
@@ -249,25 +249,14 @@ def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
     return EXIT_OK
 
 
-def _replace_folder(stage: str, out: str) -> None:
-    """Move the finished staging folder to ``out``, replacing a previous one
-    (only ever with --force, checked before planning)."""
-    old = None
-    if os.path.exists(out):
-        old = tempfile.mkdtemp(prefix=f".{os.path.basename(out)}.old-", dir=os.path.dirname(out))
-        os.rmdir(old)
-        os.rename(out, old)
-    os.rename(stage, out)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
-
 def _cmd_sweep(args) -> int:  # noqa: ANN001
     from . import sweep, sweep_report
     from .errors import InvalidParameterError
+    from .output_folder import check_out_dir
     from .studies import ProgressBar, dask_executor
 
     spec = sweep.load_spec(args.sweep)
+    check_out_dir(args.out)  # before anything is planned (run_sweep checks again, as out_dir)
     for opt, v in (("--workers", args.workers), ("--max-points", args.max_points)):
         if v is not None and v < 1:
             raise InvalidParameterError(f"{opt} must be >= 1, got {v}")
@@ -293,26 +282,40 @@ def _cmd_sweep(args) -> int:  # noqa: ANN001
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``flexspace`` (and ``python -m flexspace_rs``)."""
-    args = _parser().parse_args(argv)
-    from .errors import FlexspaceError, InfeasibleError, InvalidParameterError, NotHyperbolicError
+    """Entry point of ``flexspace`` (and ``python -m flexspace_rs``).
 
+    Everything, the parser and the imports included, runs inside the handlers:
+    Ctrl-C at any moment exits 130 without a traceback (before this function
+    runs, :mod:`flexspace_rs._startup` covers the package's own imports)."""
+    debug = False
     try:
-        return {"plan": _cmd_plan, "scenario": _cmd_scenario, "sweep": _cmd_sweep}[args.command](args)
-    except InfeasibleError as e:
-        print(f"flexspace: infeasible scenario: {e}", file=sys.stderr)
-        return EXIT_BAD
-    except NotHyperbolicError as e:
-        print(f"flexspace: this scenario cannot be planned by stable inversion: {e}", file=sys.stderr)
-        return EXIT_BAD
-    except InvalidParameterError as e:
-        print(f"flexspace: bad input: {e}", file=sys.stderr)
-        return EXIT_BAD
+        release_startup_guard()
+        args = _parser().parse_args(argv)
+        debug = args.debug
+        from .errors import InfeasibleError, InvalidParameterError, NotHyperbolicError
+
+        try:
+            return {"plan": _cmd_plan, "scenario": _cmd_scenario, "sweep": _cmd_sweep}[args.command](args)
+        except InfeasibleError as e:
+            print(f"flexspace: infeasible scenario: {e}", file=sys.stderr)
+            return EXIT_BAD
+        except NotHyperbolicError as e:
+            print(f"flexspace: this scenario cannot be planned by stable inversion: {e}", file=sys.stderr)
+            return EXIT_BAD
+        except InvalidParameterError as e:
+            print(f"flexspace: bad input: {e}", file=sys.stderr)
+            return EXIT_BAD
     except KeyboardInterrupt:
         print("flexspace: interrupted", file=sys.stderr)
-        return 130
-    except (FlexspaceError, Exception) as e:  # noqa: BLE001 (never a traceback unless --debug)
-        if args.debug:
+        return EXIT_INTERRUPTED
+    except MemoryError:
+        # The input asked for more memory than there is (the caps of the README's
+        # Errors table leave this to what they cannot foresee).
+        print("flexspace: bad input: out of memory: the scenario, its options or the sweep ask for more memory than "
+              "this machine has; try a coarser --spacing, fewer basis functions or fewer sweep points", file=sys.stderr)
+        return EXIT_BAD
+    except Exception as e:  # noqa: BLE001 (never a traceback unless --debug)
+        if debug:
             raise
         print(f"flexspace: internal error ({type(e).__name__}): {e} (run with --debug for the traceback)", file=sys.stderr)
         return EXIT_INTERNAL

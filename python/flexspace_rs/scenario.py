@@ -18,7 +18,7 @@ from typing import Any, Union
 
 import numpy as np
 
-from ._validate import as_array, as_choice, as_float, as_int, as_pair
+from ._validate import as_array, as_choice, as_float, as_int, as_pair, to_float
 from .errors import InvalidParameterError
 from .params import RobotParams
 from .trajectory import FAMILIES, MIN_SPLINE_SIZE
@@ -343,11 +343,12 @@ def _from_toml(text: str, source: str) -> Scenario:
     def number(key: str, x: Any, positive: bool = False) -> float:
         if isinstance(x, bool) or not isinstance(x, (int, float)):
             raise InvalidParameterError(f"{source}: {key} must be a number, got {x!r}")
-        if not math.isfinite(x):
+        v = to_float(f"{source}: {key}", x)  # a 400-digit integer is refused here, not by an OverflowError
+        if not math.isfinite(v):
             raise InvalidParameterError(f"{source}: {key} must be finite, got {x!r}")
-        if positive and not x > 0:
+        if positive and not v > 0:
             raise InvalidParameterError(f"{source}: {key} must be > 0, got {x!r}")
-        return float(x)
+        return v
 
     def numbers(key: str, x: Any, n: int, positive: bool = False, hint: str = "") -> list[float]:
         if not isinstance(x, list) or len(x) != n:

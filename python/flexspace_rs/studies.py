@@ -32,8 +32,9 @@ from typing import Any, Callable, Sequence, TextIO, Union
 
 import numpy as np
 
+from ._validate import _short, as_choice
 from .errors import InvalidParameterError
-from .planning import ActiveConstraint, Plan, plan
+from .planning import ActiveConstraint, Plan, PlannerOptions, plan
 from .scenario import GROUPS, Scenario
 
 
@@ -282,7 +283,9 @@ def plan_many(
     """Plan every scenario; one :class:`Outcome` per scenario, in order.
 
     Args:
-        scenarios: the :class:`Scenario` list.
+        scenarios: the :class:`Scenario` list (any iterable of them; one
+            Scenario alone is refused: pass ``[scenario]``, or use
+            :func:`flexspace_rs.plan`).
         executor: where to plan: None (default) for ``workers`` local
             processes, or any :class:`concurrent.futures.Executor`, e.g. a
             ``ThreadPoolExecutor`` or Dask's ``Client(...).get_executor()``
@@ -296,7 +299,9 @@ def plan_many(
             (default: as many as the executor has workers).
         seeds: optional, one per scenario: a plan to warm-start it from when
             its predecessor gives none (a resumed sweep's finished neighbours).
-        on_outcome: called here with each outcome as it completes (any order).
+        on_outcome: called here with each outcome as it completes (any
+            order); an exception it raises stops the batch and propagates.
+        chains: the number of warm-start runs (a positive integer).
         **plan_kwargs: passed to :func:`flexspace_rs.plan` (``options``,
             ``inverse``; not ``progress``).
 
@@ -306,18 +311,32 @@ def plan_many(
         ``error`` and never stops the batch.
 
     Raises:
-        InvalidParameterError: bad arguments of plan_many itself or unknown
-            plan keyword arguments (rather than one failure per item).
+        InvalidParameterError: bad arguments of plan_many itself (a single
+            Scenario, an item that is not one, options of the wrong type) or
+            unknown plan keyword arguments, all before anything is planned
+            (rather than one failure per item).
     """
-    scenarios = list(scenarios)
+    scenarios = _scenario_list(scenarios)
     n = len(scenarios)
     _check_plan_kwargs(plan_kwargs, warm_start)
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise InvalidParameterError(f"workers must be a positive integer, got {workers!r}")
+    for name, v in (("workers", workers), ("chains", chains)):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1):
+            raise InvalidParameterError(f"{name} must be a positive integer (or None), got {_short(v)}")
+    if not isinstance(warm_start, (bool, np.bool_)):
+        raise InvalidParameterError(f"warm_start must be True or False, got {_short(warm_start)}")
     if executor is not None and not callable(getattr(executor, "submit", None)):
         raise InvalidParameterError(f"executor must be a concurrent.futures.Executor, got {type(executor).__name__}")
-    if seeds is not None and len(seeds) != n:
-        raise InvalidParameterError(f"seeds must have one entry per scenario ({n}), got {len(seeds)}")
+    if on_outcome is not None and not callable(on_outcome):
+        raise InvalidParameterError(f"on_outcome must be None or a callable taking an Outcome, got {_short(on_outcome)}")
+    if seeds is not None:
+        if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__len__") or not hasattr(seeds, "__getitem__"):
+            raise InvalidParameterError(f"seeds must be None or a list of one PlanSummary (or None) per scenario, got {_short(seeds)}")
+        if len(seeds) != n:
+            raise InvalidParameterError(f"seeds must have one entry per scenario ({n}), got {len(seeds)}")
+        bad = next((i for i, x in enumerate(seeds)
+                    if x is not None and not all(hasattr(x, a) for a in ("tf", "tf_bracket", "coeffs"))), None)
+        if bad is not None:
+            raise InvalidParameterError(f"seeds[{bad}] must be a PlanSummary, a Plan or None, got {_short(seeds[bad])}")
     report = _progress_function(progress, n)
     n_local = min(n, workers or os.cpu_count() or 1)
     own = executor is None and n_local > 1
@@ -343,11 +362,31 @@ def plan_many(
     return [o for o in out if o is not None]
 
 
+def _scenario_list(scenarios: Any) -> list[Scenario]:
+    """The scenarios as a list, each checked: one Scenario alone is refused
+    (plan_many returns one outcome per item of a list: give [scenario], or use
+    plan() for one)."""
+    if isinstance(scenarios, Scenario):
+        raise InvalidParameterError(
+            "scenarios must be a list of Scenario, got one Scenario: pass [scenario] (or plan it with plan())")
+    if isinstance(scenarios, (str, bytes, dict)) or not hasattr(scenarios, "__iter__"):
+        raise InvalidParameterError(f"scenarios must be a list of Scenario, got {_short(scenarios)}")
+    out = list(scenarios)
+    bad = next((i for i, s in enumerate(out) if not isinstance(s, Scenario)), None)
+    if bad is not None:
+        raise InvalidParameterError(f"scenarios[{bad}] must be a flexspace_rs.Scenario, got {_short(out[bad])}")
+    return out
+
+
 def _check_plan_kwargs(kw: dict[str, Any], warm_start: bool) -> None:
     try:
         inspect.signature(plan).bind(None, **kw)
     except TypeError as e:
         raise InvalidParameterError(f"plan_many: bad keyword argument for plan(): {e}") from None
+    if "options" in kw and kw["options"] is not None and not isinstance(kw["options"], PlannerOptions):
+        raise InvalidParameterError(f"options must be a PlannerOptions, got {type(kw['options']).__name__}")
+    if "inverse" in kw:
+        as_choice("inverse", kw["inverse"], ("linear", "nonlinear"))
     if warm_start and ({"initial_coeffs", "initial_bracket"} & kw.keys()):
         raise InvalidParameterError("warm_start=True sets initial_coeffs and initial_bracket itself; do not pass them")
 

@@ -66,7 +66,9 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from ._validate import to_float
 from .errors import InvalidParameterError
+from .output_folder import check_out_dir, mark
 from .params import RobotParams
 from .planning import PlannerOptions
 from .planning.components import Components
@@ -78,6 +80,11 @@ FORMAT = __doc__[__doc__.index("SWEEP.toml format"):]
 
 DEG = math.pi / 180.0
 CSV_NAME, SPEC_NAME = "sweep.csv", "sweep.toml"
+#: Most points of a sweep (the product of its axes' lengths). Each point is a
+#: validated Scenario before anything is planned (about 0.5 ms and a few kB
+#: each) and a plan of about a second: 100,000 points are already a day of
+#: planning on 2 cores. A larger grid is refused before any scenario is built.
+MAX_POINTS = 100_000
 FINAL = ("optimal", "evaluation_limit", "infeasible", "invalid", "failed")
 
 
@@ -237,8 +244,18 @@ class SweepSpec:
     def shape(self) -> tuple[int, ...]:
         return tuple(len(a.values) for a in self.axes)
 
+    @property
+    def size(self) -> int:
+        """The number of points (the product of the axes' lengths)."""
+        return math.prod(self.shape)
+
     def points(self) -> list[Point]:
-        """Every point, row-major (the first axis varies slowest); validated."""
+        """Every point, row-major (the first axis varies slowest); validated.
+        Refused past :data:`MAX_POINTS` before any scenario is built."""
+        if self.size > MAX_POINTS:
+            raise InvalidParameterError(_too_many(self.shape, f"{self.source}: axis"))
+        if "_points" in self.__dict__:  # built once: parse_spec, read_table and run_sweep all need them
+            return list(self.__dict__["_points"])
         pts = []
         for grid in np.ndindex(*self.shape):
             values = tuple(a.values[g] for a, g in zip(self.axes, grid))
@@ -249,6 +266,7 @@ class SweepSpec:
                 except InvalidParameterError as e:
                     raise InvalidParameterError(f"{self.source}: {a.quantity.name} = {v:g}: {e}") from None
             pts.append(Point(len(pts), tuple(int(g) for g in grid), values, s))
+        object.__setattr__(self, "_points", tuple(pts))  # frozen: not a field, not compared
         return pts
 
     def order(self) -> list[int]:
@@ -309,6 +327,9 @@ def parse_spec(text: str, source: str = "<string>", folder: str = ".") -> SweepS
     axes = tuple(_axis(a, base, f"{source}: axis[{i}]") for i, a in enumerate(axes_doc))
     if len(axes) == 2 and axes[0].quantity.name == axes[1].quantity.name:
         raise InvalidParameterError(f"{source}: axis[1].quantity: both axes sweep {axes[0].quantity.name}")
+    if math.prod(len(a.values) for a in axes) > MAX_POINTS:
+        where = f"{source}: " + " x ".join(f"axis[{i}]" + (".num" if a.scale != "values" else ".values") for i, a in enumerate(axes))
+        raise InvalidParameterError(_too_many(tuple(len(a.values) for a in axes), where))
     options, warm = _planner(doc.get("planner", {}), f"{source}: planner")
     name = doc.get("name", os.path.splitext(os.path.basename(source))[0] if source != "<string>" else "sweep")
     if not isinstance(name, str) or not name:
@@ -316,6 +337,12 @@ def parse_spec(text: str, source: str = "<string>", folder: str = ".") -> SweepS
     spec = SweepSpec(base, axes, options, warm, name, source, text)
     spec.points()  # every point must make a valid scenario: say which does not, now
     return spec
+
+
+def _too_many(shape: tuple[int, ...], where: str) -> str:
+    n = math.prod(shape)
+    return (f"{where}: the sweep has {' x '.join(f'{k:,}' for k in shape)} = {n:,} points, more than the cap of "
+            f"{MAX_POINTS:,} (flexspace_rs.sweep.MAX_POINTS): sweep fewer values")
 
 
 def _base(b: Any, source: str, folder: str) -> Scenario:
@@ -331,7 +358,7 @@ def _base(b: Any, source: str, folder: str) -> Scenario:
 
 
 def _number(v: Any, where: str, integer: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(to_float(where, v)):
         raise InvalidParameterError(f"{where} must be a finite number, got {v!r}")
     if integer and v != int(v):
         raise InvalidParameterError(f"{where} must be an integer, got {v!r}")
@@ -558,9 +585,14 @@ def run_sweep(
     that many this run (the rest stays for the next). Figures: :func:`sweep_report.write_figures`."""
     import time
 
+    from .sweep_report import PARETO_FIGURE, TF_FIGURE
+
     t0 = time.perf_counter()
+    check_out_dir(out_dir, "out_dir")  # never into "", ".", ~ or a folder of other files
+    points = spec.points()  # refuses a grid past MAX_POINTS
     try:
         os.makedirs(out_dir, exist_ok=True)
+        mark(out_dir, "sweep", (CSV_NAME, SPEC_NAME, TF_FIGURE, PARETO_FIGURE))
     except OSError as e:
         raise InvalidParameterError(f"--out: cannot create folder {out_dir!r}: {e.strerror}") from None
     csv_path, spec_path = os.path.join(out_dir, CSV_NAME), os.path.join(out_dir, SPEC_NAME)
@@ -573,7 +605,6 @@ def run_sweep(
             raise InvalidParameterError(
                 f"{out_dir} holds another sweep's results ({CSV_NAME} of a different base, axes or planner options): "
                 f"use --force to replace them, or another --out")
-    points = spec.points()
     done, dropped = read_table(spec, csv_path)
     if dropped or not os.path.exists(csv_path):
         write_table(spec, csv_path, [done[k].row for k in sorted(done)])
@@ -587,13 +618,28 @@ def run_sweep(
     with open(csv_path, "a", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=columns(spec), lineterminator="\n")
 
-        def finished(o: Outcome) -> None:
-            k = todo[o.index]
-            row = row_of(spec, points[k], o)
+        first: list[tuple[int, dict[str, str]]] = []  # the first rows of this run, held until judged
+        probe = min(CONFIG_PROBE, len(todo))
+
+        def write(k: int, row: dict[str, str]) -> None:
             w.writerow(row)
             f.flush()
             rows[k] = row
             done[k] = Finished(k, row["status"], row)
+
+        def finished(o: Outcome) -> None:
+            k = todo[o.index]
+            row = row_of(spec, points[k], o)
+            if len(first) >= probe:  # judged already
+                write(k, row)
+                return
+            first.append((k, row))
+            if len(first) < probe:
+                return
+            if all(r["status"] in CONFIG_STATUSES for _, r in first):
+                raise InvalidParameterError(_config_error(spec, first))
+            for k_row in first:
+                write(*k_row)
 
         if todo:
             plan_many([points[k].scenario for k in todo], executor, progress if progress is not None else False,
@@ -603,6 +649,21 @@ def run_sweep(
     if complete and rows:
         write_table(spec, csv_path, [done[k].row for k in sorted(done)])  # in point order
     return SweepResult(spec, dict(sorted(done.items())), len(rows), reused, complete, csv_path, time.perf_counter() - t0)
+
+
+#: Statuses of an error that is not the point's own answer (bad input, out of
+#: memory, a bug): when the first CONFIG_PROBE points planned in a run all end
+#: so, the sweep's configuration (base scenario, [planner]) is at fault and
+#: would fail every point: the sweep stops instead of writing them all.
+CONFIG_STATUSES, CONFIG_PROBE = ("invalid", "error"), 2
+
+
+def _config_error(spec: SweepSpec, first: list[tuple[int, dict[str, str]]]) -> str:
+    n = len(first)
+    what = "the first point planned" if n == 1 else f"the first {n} points planned"
+    return (f"{spec.source}: {what} failed with {first[0][1]['error']}: a problem of the sweep's base scenario or "
+            f"[planner] options that would fail every point, so the sweep stops (nothing was written for "
+            f"{'it' if n == 1 else 'them'}); fix it and run the same command again")
 
 
 _FINGERPRINT = "# flexspace sweep fingerprint "

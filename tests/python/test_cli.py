@@ -8,6 +8,7 @@ import sys
 import pytest
 
 from flexspace_rs.cli import EXIT_BAD, EXIT_OK, main
+from flexspace_rs.output_folder import MARKER
 from flexspace_rs.report import FIGURES
 from flexspace_rs.scenario import Scenario
 
@@ -32,7 +33,7 @@ def test_plan_end_to_end_writes_every_output(tmp_path, capsys):
     assert "tf* = 12.0" in cap.out and "Table 2" in cap.out and "active constraint" in cap.out
     assert "[  bracket]" in cap.err  # progress on stderr
     names = sorted(os.listdir(out))
-    assert names == sorted([f for f, _ in FIGURES] + ["plan.json", "report.md"])  # no temporary files
+    assert names == sorted([f for f, _ in FIGURES] + ["plan.json", "report.md", MARKER])  # no temporary files
     for f, _ in FIGURES:
         with open(out / f, "rb") as fh:
             assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
@@ -54,7 +55,7 @@ def test_plan_from_a_file_without_figures(tmp_path, capsys):
     cap = capsys.readouterr()
     assert cap.err == ""
     assert json.loads(js.read_text())["scenario"]["n_harmonics"] == 1
-    assert sorted(os.listdir(out)) == ["report.md"]
+    assert sorted(os.listdir(out)) == [MARKER, "report.md"]
 
 
 def test_infeasible_scenario_exits_2_and_names_the_bound(tmp_path, capsys):

@@ -13,6 +13,7 @@ import flexspace_rs as fs
 from flexspace_rs import report
 from flexspace_rs.cli import EXIT_BAD, EXIT_OK, main
 from flexspace_rs.scenario import Scenario, write_text_atomic
+from flexspace_rs.output_folder import MARKER, mark
 
 INTERRUPTED = 130
 
@@ -136,10 +137,11 @@ def test_an_interrupted_plan_leaves_a_previous_run_untouched(tmp_path, capsys, m
     out = tmp_path / "o"
     out.mkdir()
     (out / "plan.json").write_text('{"previous": true}')
+    mark(str(out), "plan", ["plan.json"])  # a previous run's folder
     monkeypatch.setattr(fs.planning, "plan", _interrupt)
     assert main(["plan", "--out", str(out), "--no-figures", "--quiet", "--force"]) == INTERRUPTED
     assert json.loads((out / "plan.json").read_text()) == {"previous": True}
-    assert sorted(os.listdir(out)) == ["plan.json"]
+    assert sorted(os.listdir(out)) == [MARKER, "plan.json"]
     assert sorted(os.listdir(tmp_path)) == ["o"]  # no staging folder left behind
 
 
@@ -167,6 +169,7 @@ def test_an_interruption_between_outputs_never_mixes_two_runs(tmp_path, capsys, 
     out.mkdir()
     (out / "report.md").write_text("# report of a previous run\n")
     (out / "plan.json").write_text('{"previous": true}')
+    mark(str(out), "plan", ["report.md", "plan.json"])  # a previous run's folder
     monkeypatch.setattr(report, "write_report", _interrupt)
     assert main(["plan", quick_scenario, "--out", str(out), "--no-figures", "--quiet", "--force"]) == INTERRUPTED
     old = json.loads((out / "plan.json").read_text()) == {"previous": True}
@@ -175,9 +178,9 @@ def test_an_interruption_between_outputs_never_mixes_two_runs(tmp_path, capsys, 
 
 def test_an_existing_output_folder_is_not_clobbered_without_force(tmp_path, capsys, quick_scenario):
     out = tmp_path / "o"
-    out.mkdir()
-    (out / "report.md").write_text("# someone's report\n")
+    assert main(["plan", quick_scenario, "--out", str(out), "--no-figures", "--quiet"]) == EXIT_OK
+    first = (out / "report.md").read_text()
     code = main(["plan", quick_scenario, "--out", str(out), "--no-figures", "--quiet"])
     assert code == EXIT_BAD and "--force" in capsys.readouterr().err
-    assert (out / "report.md").read_text() == "# someone's report\n"
+    assert (out / "report.md").read_text() == first
     assert main(["plan", quick_scenario, "--out", str(out), "--no-figures", "--quiet", "--force"]) == EXIT_OK

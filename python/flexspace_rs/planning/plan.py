@@ -83,12 +83,12 @@ def check_station_floor(scenario: Scenario, comps: Components) -> None:
     units = ("m", "m", "rad")
     for i in range(3):
         if abs(v_end[i]) > scenario.eps_v[i]:
-            where = scenario.linearize_at if isinstance(scenario.linearize_at, str) else "the given tip angles"
+            where = f"the {scenario.linearize_at}" if isinstance(scenario.linearize_at, str) else "the given tip angles"
             raise InfeasibleError(
                 f"eps_v[{i}] (station {names[i]}) = {scenario.eps_v[i]:.6g} {units[i]} is below "
                 f"|{names[i]}(t_end)| = {abs(v_end[i]):.6g} {units[i]}, the final station displacement that momentum "
                 f"conservation forces for every trajectory and every tf (v(t_end) = -M_v1^-1 M_y1 (yf - y0), zero "
-                f"dynamics linearized at the {where}): no maneuver time is feasible. Raise eps_v[{i}] above "
+                f"dynamics linearized at {where}): no maneuver time is feasible. Raise eps_v[{i}] above "
                 f"{abs(v_end[i]):.6g} {units[i]}."
             )
 
@@ -274,6 +274,8 @@ def plan(
     opt = PlannerOptions() if options is None else options
     if not isinstance(opt, PlannerOptions):
         raise InvalidParameterError(f"options must be a PlannerOptions, got {type(opt).__name__}")
+    if progress is not None and not callable(progress):
+        raise InvalidParameterError(f"progress must be None or a callable taking a TfEvaluation, got {progress!r}")
     inverse_provider(scenario, 1.0, inverse)  # validates ``inverse`` early
     c_start = _initial_coeffs(scenario, initial_coeffs)
     bracket0 = None if initial_bracket is None else _initial_bracket(initial_bracket, opt)
