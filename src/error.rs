@@ -26,9 +26,8 @@ pub enum Error {
     /// imaginary axis, so stable inversion has no bounded solution.
     #[error(
         "zero dynamics are not hyperbolic: eigenvalue {re:.6e}{im:+.6e}i has |Re| <= {tol:.1e} * |lambda|max; \
-         stable inversion needs every eigenvalue off the imaginary axis. An oscillating one (Im != 0) this close \
-         to it comes from too little damping (add damping or use the chord convention); a real one (Im = 0) from \
-         an over-damped arm (zeta >> 1, a mode that creeps at a rate ~ 1/zeta): lower zeta"
+         stable inversion needs every eigenvalue off the imaginary axis (an over-damped arm, zeta >> 1, has a mode \
+         this slow, at a rate ~ 1/zeta: lower zeta; otherwise add damping or use the chord convention)"
     )]
     NotHyperbolic { re: f64, im: f64, tol: f64 },
     /// A matrix that must be invertible is singular to working precision.

@@ -36,6 +36,15 @@ def as_array(name: str, x: Any, shape: tuple[int | None, ...]) -> np.ndarray:
     return a
 
 
+def as_vector(name: str, x: Any) -> np.ndarray:
+    """``x`` as a (n,) float64 array like :func:`as_array`; a single number is (1,)."""
+    try:
+        scalar = np.ndim(x) == 0
+    except ValueError:  # a ragged list: as_array says so
+        scalar = False
+    return as_array(name, [x] if scalar else x, (None,))
+
+
 def _short(x: Any) -> str:
     r = repr(x)
     return r if len(r) <= 60 else r[:57] + "..."

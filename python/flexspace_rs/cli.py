@@ -44,7 +44,10 @@ files (keys ending in _deg, _deg_s). Bounds are component-wise, |x(t)| <= eps.
 
 outputs (in --out, default ./plan-out; an existing non-empty folder is kept
 unless --force): report.md, PNG figures, plan.json (every number), written
-into a staging folder and moved into place only when complete. Progress goes to stderr, the summary to stdout.
+into a staging folder and moved into place only when complete. --out is
+refused, even with --force, when it is empty, ".", a folder above the current
+one, "/", the home folder, or a folder holding files flexspace did not write
+(its own folders carry the marker file .flexspace-output). Progress goes to stderr, the summary to stdout.
 exit codes: 0 planned, 2 infeasible scenario or bad input, 1 internal error.
 """
 

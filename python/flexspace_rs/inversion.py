@@ -9,7 +9,7 @@ from typing import Any, Sequence, Union
 import numpy as np
 
 from . import _core
-from ._validate import as_array, as_choice, as_float, as_int, as_pair
+from ._validate import as_array, as_choice, as_float, as_int, as_pair, as_vector
 from .errors import InvalidParameterError
 from .trajectory import Trajectory
 
@@ -236,7 +236,7 @@ def stable_inverse(
         raise InvalidParameterError("warm_start is for method='nonlinear'; the linear inverse is in closed form")
     if t is None:
         t = default_times(zero_dynamics, trajectory.tf, as_int("n_samples", n_samples, 2, 10_000_000))
-    t = as_array("t", np.atleast_1d(t), (None,))
+    t = as_vector("t", t)
     d = robot._core.stable_inverse(
         zero_dynamics._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs, t, torque, bool(derivatives),
         trajectory.family,
@@ -377,7 +377,7 @@ def stable_inverse_many(
         pre = max(zd.tail_lengths()[0] for zd in zds)
         end = max(tr.tf + zd.tail_lengths()[1] for tr, zd in zip(trajectories, zds))
         t = np.linspace(-pre, end, n)
-    t = as_array("t", np.atleast_1d(t), (None,))
+    t = as_vector("t", t)
     d = robot._core.stable_inverse_many(
         [zd._core for zd in zds],
         np.array([tr.y0 for tr in trajectories]), np.array([tr.yf for tr in trajectories]),

@@ -186,6 +186,10 @@ class Scenario:
 
 
 def _positive_vector(name: str, x: Any, n: int, what: str) -> tuple[float, ...]:
+    try:
+        np.ndim(x)
+    except ValueError:  # a ragged list
+        raise InvalidParameterError(f"{name} must have {n} entries, {what}, got a ragged list {x!r}"[:300]) from None
     if np.ndim(x) != 1 or np.size(x) != n:
         got = f"shape {np.shape(x)}" if np.ndim(x) else repr(x)
         raise InvalidParameterError(f"{name} must have {n} entries, {what}, got {got}")

@@ -318,12 +318,12 @@ def plan_many(
     """
     scenarios = _scenario_list(scenarios)
     n = len(scenarios)
+    if not isinstance(warm_start, (bool, np.bool_)):
+        raise InvalidParameterError(f"warm_start must be True or False, got {_short(warm_start)}")
     _check_plan_kwargs(plan_kwargs, warm_start)
     for name, v in (("workers", workers), ("chains", chains)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1):
             raise InvalidParameterError(f"{name} must be a positive integer (or None), got {_short(v)}")
-    if not isinstance(warm_start, (bool, np.bool_)):
-        raise InvalidParameterError(f"warm_start must be True or False, got {_short(warm_start)}")
     if executor is not None and not callable(getattr(executor, "submit", None)):
         raise InvalidParameterError(f"executor must be a concurrent.futures.Executor, got {type(executor).__name__}")
     if on_outcome is not None and not callable(on_outcome):
@@ -371,7 +371,10 @@ def _scenario_list(scenarios: Any) -> list[Scenario]:
             "scenarios must be a list of Scenario, got one Scenario: pass [scenario] (or plan it with plan())")
     if isinstance(scenarios, (str, bytes, dict)) or not hasattr(scenarios, "__iter__"):
         raise InvalidParameterError(f"scenarios must be a list of Scenario, got {_short(scenarios)}")
-    out = list(scenarios)
+    try:
+        out = list(scenarios)
+    except TypeError:  # e.g. a 0-d array
+        raise InvalidParameterError(f"scenarios must be a list of Scenario, got {_short(scenarios)}") from None
     bad = next((i for i, s in enumerate(out) if not isinstance(s, Scenario)), None)
     if bad is not None:
         raise InvalidParameterError(f"scenarios[{bad}] must be a flexspace_rs.Scenario, got {_short(out[bad])}")

@@ -45,7 +45,9 @@ eps_dv[i].
 Outputs in the output folder: sweep.csv (one row per point: the swept values,
 status, tf*, J_e, the active constraint, margins per group and per component,
 verification, tf evaluations, runtime, the coefficients), sweep.toml (a copy
-of the spec) and the figures. Statuses: "optimal", "evaluation_limit",
+of the spec), the figures and the marker .flexspace-output (the folder must
+be new, empty or flexspace's: see flexspace_rs.output_folder). At most
+MAX_POINTS = 100,000 points. Statuses: "optimal", "evaluation_limit",
 "infeasible", "invalid" and "failed" (the planner's answer or another of the
 library's errors; kept on resume), "error" (anything else, e.g. a lost
 worker; planned again on resume).

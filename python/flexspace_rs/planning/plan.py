@@ -113,8 +113,8 @@ def _initial_coeffs(scenario: Scenario, c: np.ndarray | None) -> np.ndarray:
         return initial_guess(scenario)
     try:
         a = np.array(c, dtype=float)
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"initial_coeffs must be an ({n}, 2) array of numbers, got {c!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise InvalidParameterError(f"initial_coeffs must be an ({n}, 2) array of numbers, got {c!r}"[:300]) from None
     if a.shape not in ((n, 2), (2 * n,)):
         raise InvalidParameterError(f"initial_coeffs must have shape ({n}, 2) (n_harmonics = {n}), got {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -275,7 +275,9 @@ def plan(
     if not isinstance(opt, PlannerOptions):
         raise InvalidParameterError(f"options must be a PlannerOptions, got {type(opt).__name__}")
     if progress is not None and not callable(progress):
-        raise InvalidParameterError(f"progress must be None or a callable taking a TfEvaluation, got {progress!r}")
+        raise InvalidParameterError(f"progress must be None or a callable taking a TfEvaluation, got {progress!r}"[:200])
+    if not isinstance(inverse, str):
+        raise InvalidParameterError(f"inverse must be \"linear\" or \"nonlinear\", got {inverse!r}"[:200])
     inverse_provider(scenario, 1.0, inverse)  # validates ``inverse`` early
     c_start = _initial_coeffs(scenario, initial_coeffs)
     bracket0 = None if initial_bracket is None else _initial_bracket(initial_bracket, opt)
