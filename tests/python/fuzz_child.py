@@ -78,12 +78,14 @@ def call(name: str, f, *a, **k):  # noqa: ANN001, ANN201
     return None
 
 
-#: FUZZ_SCALE=10 explores ten times as many examples (by hand; the test uses 1).
+#: FUZZ_SCALE=10 explores ten times as many examples, FUZZ_RANDOM=1 other ones
+#: each run (by hand; the test uses 1 and the fixed seed).
 SCALE = float(os.environ.get("FUZZ_SCALE", "1"))
+RANDOM = os.environ.get("FUZZ_RANDOM") == "1"
 
 
 def run(examples: int):  # noqa: ANN201
-    return settings(max_examples=max(1, int(examples * SCALE)), derandomize=True, deadline=None, database=None,
+    return settings(max_examples=max(1, int(examples * SCALE)), derandomize=not RANDOM, deadline=None, database=None,
                     phases=[Phase.explicit, Phase.generate], suppress_health_check=list(HealthCheck))
 
 
