@@ -47,7 +47,9 @@ def check_out_dir(path: Any, option: str = "--out") -> str:
     if not isinstance(path, (str, os.PathLike)):
         raise InvalidParameterError(f"{option} must be a folder name, got {path!r}")
     text = os.fspath(path)
-    if isinstance(text, bytes) or not text.strip():
+    if not isinstance(text, str) or "\0" in text:
+        raise InvalidParameterError(f"{option} must be a folder name (a str without NUL), got {text!r}")
+    if not text.strip():
         raise InvalidParameterError(
             f"{option} is empty ({text!r}): refusing to write into the current folder (an unset shell variable?); "
             "name a new folder, e.g. --out plan-out")

@@ -123,6 +123,9 @@ def test_check_out_dir_accepts_new_empty_and_flexspace_folders(workdir):
         check_out_dir(str(workdir / "link"))
     with pytest.raises(fs.InvalidParameterError, match="not a folder"):
         check_out_dir("precious.txt")
+    for junk in (None, 3, b"plan-out", "a\0b", ["plan-out"]):
+        with pytest.raises(fs.InvalidParameterError, match="--out"):
+            check_out_dir(junk)
 
 
 # ---------------------------------------------------------- 2. Python-side caps
