@@ -180,11 +180,15 @@ def _family_of(s, args):  # noqa: ANN001, ANN202
 
 
 def _cmd_plan(args) -> int:  # noqa: ANN001
+    from ._validate import as_float
     from .errors import InvalidParameterError
     from .output_folder import check_out_dir, make_stage
     from .planning import PlannerOptions
     from .scenario import Scenario
 
+    for opt, gains in (("--pd", args.pd), ("--check-pd", args.check_pd)):  # now, not after planning
+        for name, g in zip(("KP", "KD"), gains or ()):
+            as_float(f"{opt} {name}", g, nonnegative=True)
     s = Scenario.paper() if args.scenario is None else Scenario.load(args.scenario)
     s = _family_of(s, args)
     options = PlannerOptions(search=args.search, spacing=args.spacing)

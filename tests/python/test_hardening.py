@@ -211,6 +211,16 @@ def test_a_sweep_stops_on_a_configuration_error_but_not_on_one_bad_point(tmp_pat
 
 # ---------------------------------------------------- 6. errors of the wrong type
 
+@pytest.mark.parametrize("opt, values, name", [
+    ("--pd", ["inf", "300"], "--pd KP"), ("--pd", ["400", "nan"], "--pd KD"), ("--pd", ["1e400", "1"], "--pd KP"),
+    ("--check-pd", ["-1", "0"], "--check-pd KP"),
+])
+def test_cli_gains_are_checked_before_planning(tmp_path, capsys, monkeypatch, opt, values, name):
+    monkeypatch.setattr(fs.planning, "plan", _never)
+    assert cli.main(["plan", opt, *values, "--out", str(tmp_path / "o"), "--quiet"]) == cli.EXIT_BAD
+    assert name in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("field", ["station_mass", "station_inertia", "zeta", "n_modes"])
 @pytest.mark.parametrize("value", [HUGE, -HUGE, 10**400])
 def test_huge_integers_are_invalid_parameters(field, value):
