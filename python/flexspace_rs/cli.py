@@ -193,6 +193,14 @@ def _cmd_plan(args) -> int:  # noqa: ANN001
     s = _family_of(s, args)
     options = PlannerOptions(search=args.search, spacing=args.spacing)
     out = check_out_dir(args.out)
+    if args.json is not None:
+        js = os.path.realpath(args.json)
+        if not args.json.strip() or os.path.isdir(args.json):
+            raise InvalidParameterError(f"--json must name a file, got {args.json!r}")
+        if js.startswith(os.path.realpath(out) + os.sep):
+            raise InvalidParameterError(
+                f"--json {args.json!r} lies inside --out, which is replaced as a whole at the end: "
+                "leave --json out (--out gets plan.json anyway) or name a file elsewhere")
     if os.path.isdir(out) and os.listdir(out) and not args.force:
         raise InvalidParameterError(
             f"--out: the folder {args.out!r} exists and is not empty; pass --force to replace its contents, or choose another --out"

@@ -95,6 +95,15 @@ def test_a_folder_of_other_files_is_refused_naming_them(workdir, capsys, force, 
     assert "'notes.txt'" in err and "report.md" not in err
 
 
+@pytest.mark.parametrize("json_arg", ["", " ", ".", "@out/plan.json", "@out/sub/x.json"])
+def test_a_json_path_that_cannot_survive_is_refused_before_planning(workdir, capsys, monkeypatch, json_arg):
+    monkeypatch.setattr(fs.planning, "plan", _never)
+    out = workdir / "o"
+    js = json_arg.replace("@out", str(out))
+    assert cli.main(["plan", "--out", str(out), "--json", js, "--quiet"]) == cli.EXIT_BAD
+    assert "--json" in capsys.readouterr().err
+
+
 def test_a_sweep_never_writes_into_the_folder_of_its_own_spec(workdir, capsys, monkeypatch):
     monkeypatch.setattr(studies, "plan", _never)
     folder = workdir / "study"
