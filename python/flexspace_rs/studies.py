@@ -329,8 +329,12 @@ def plan_many(
     if on_outcome is not None and not callable(on_outcome):
         raise InvalidParameterError(f"on_outcome must be None or a callable taking an Outcome, got {_short(on_outcome)}")
     if seeds is not None:
-        if isinstance(seeds, (str, bytes)) or not hasattr(seeds, "__len__") or not hasattr(seeds, "__getitem__"):
-            raise InvalidParameterError(f"seeds must be None or a list of one PlanSummary (or None) per scenario, got {_short(seeds)}")
+        try:
+            if isinstance(seeds, (str, bytes, dict)):
+                raise TypeError
+            seeds = list(seeds)
+        except TypeError:  # not a sequence (a number, a 0-d array, ...)
+            raise InvalidParameterError(f"seeds must be None or a list of one PlanSummary (or None) per scenario, got {_short(seeds)}") from None
         if len(seeds) != n:
             raise InvalidParameterError(f"seeds must have one entry per scenario ({n}), got {len(seeds)}")
         bad = next((i for i, x in enumerate(seeds)

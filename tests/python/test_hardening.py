@@ -290,7 +290,7 @@ def no_planning(monkeypatch):
     (dict(chains="2", warm_start=True), "chains"), (dict(chains=0, warm_start=True), "chains"),
     (dict(chains=2.5, warm_start=True), "chains"), (dict(on_outcome=5), "on_outcome"),
     (dict(on_outcome="print"), "on_outcome"), (dict(progress=3), "progress"), (dict(warm_start="yes"), "warm_start"),
-    (dict(seeds=7), "seeds"), (dict(seeds=[1, 2]), "seeds"), (dict(options=5), "options"),
+    (dict(seeds=7), "seeds"), (dict(seeds=np.array(0)), "seeds"), (dict(seeds=[1, 2]), "seeds"), (dict(options=5), "options"),
     (dict(options={"tf_max": 5}), "options"), (dict(inverse="exact"), "inverse"), (dict(workers="2"), "workers"),
 ])
 def test_plan_many_refuses_options_of_the_wrong_type_up_front(kw, name, no_planning):
