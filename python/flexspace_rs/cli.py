@@ -12,9 +12,10 @@ import argparse
 import os
 import shutil
 import sys
-import tempfile
 import time
 from typing import Sequence
+
+from ._startup import EXIT_INTERRUPTED, release_startup_guard
 
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD = 0, 1, 2
 
@@ -43,7 +44,10 @@ files (keys ending in _deg, _deg_s). Bounds are component-wise, |x(t)| <= eps.
 
 outputs (in --out, default ./plan-out; an existing non-empty folder is kept
 unless --force): report.md, PNG figures, plan.json (every number), written
-into a staging folder and moved into place only when complete. Progress goes to stderr, the summary to stdout.
+into a staging folder and moved into place only when complete. --out is
+refused, even with --force, when it is empty, ".", a folder above the current
+one, "/", the home folder, or a folder holding files flexspace did not write
+(its own folders carry the marker file .flexspace-output). Progress goes to stderr, the summary to stdout.
 exit codes: 0 planned, 2 infeasible scenario or bad input, 1 internal error.
 """
 
@@ -224,37 +228,47 @@ def _family_of(s, args):  # noqa: ANN001, ANN202
 
 
 def _cmd_plan(args) -> int:  # noqa: ANN001
+    from ._validate import as_float
+    from .errors import InvalidParameterError
     from .planning import PlannerOptions
     from .scenario import Scenario
 
+    for opt, gains in (("--pd", args.pd), ("--check-pd", args.check_pd)):  # now, not after planning
+        for name, g in zip(("KP", "KD"), gains or ()):
+            as_float(f"{opt} {name}", g, nonnegative=True)
     s = Scenario.paper() if args.scenario is None else Scenario.load(args.scenario)
     s = _family_of(s, args)
     options = PlannerOptions(search=args.search, spacing=args.spacing)
     out, stage = _staging(args)
     try:
+        if args.json is not None:
+            if not args.json.strip() or os.path.isdir(args.json):
+                raise InvalidParameterError(f"--json must name a file, got {args.json!r}")
+            if os.path.realpath(args.json).startswith(os.path.realpath(out) + os.sep):
+                raise InvalidParameterError(
+                    f"--json {args.json!r} lies inside --out, which is replaced as a whole at the end: "
+                    "leave --json out (--out gets plan.json anyway) or name a file elsewhere")
         return _plan_into(args, s, options, out, stage)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 
 
 def _staging(args) -> tuple[str, str]:  # noqa: ANN001
-    """(--out as an absolute path, a fresh staging folder beside it); refuses a
-    non-empty --out without --force and an --out that is not a folder."""
+    """(--out checked and absolute, a fresh staging folder beside it); refuses a
+    dangerous --out (flexspace_rs.output_folder), a non-empty one without
+    --force, and one that is not a folder."""
     from .errors import InvalidParameterError
+    from .output_folder import check_out_dir, make_stage
 
-    out = os.path.abspath(args.out)
+    out = check_out_dir(args.out)
     if os.path.isdir(out) and os.listdir(out) and not args.force:
         raise InvalidParameterError(
             f"--out: the folder {args.out!r} exists and is not empty; pass --force to replace its contents, or choose another --out"
         )
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise InvalidParameterError(f"--out: {args.out!r} exists and is not a folder")
-    parent = os.path.dirname(out)
     try:
-        os.makedirs(parent, exist_ok=True)
         # Everything is written into a staging folder beside --out and renamed
         # into place at the end: an interrupted run leaves no half report.
-        stage = tempfile.mkdtemp(prefix=f".{os.path.basename(out)}.partial-", dir=parent)
+        stage = make_stage(out)
     except OSError as e:
         raise InvalidParameterError(f"--out: cannot create folder {args.out!r}: {e.strerror}") from None
     return out, stage
@@ -263,6 +277,7 @@ def _staging(args) -> tuple[str, str]:  # noqa: ANN001
 def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
     from . import compare, report
     from .errors import InvalidParameterError
+    from .output_folder import mark, replace_folder
     from .planning import PlannerOptions, plan
 
     json_path = args.json or os.path.join(stage, "plan.json")
@@ -297,7 +312,8 @@ def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
             paths.append(os.path.join(stage, "plan_nonlinear.json"))
             if not args.no_figures:
                 paths.append(report.write_inverse_comparison(stage, studies["linear"], studies["nonlinear"]))
-        _replace_folder(stage, out)
+        mark(stage, "plan", os.listdir(stage))
+        replace_folder(stage, out)
     except OSError as e:
         raise InvalidParameterError(f"cannot write the outputs: {e}") from None
     shown = args.json or os.path.join(args.out, "plan.json")
@@ -305,23 +321,11 @@ def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
     return EXIT_OK
 
 
-def _replace_folder(stage: str, out: str) -> None:
-    """Move the finished staging folder to ``out``, replacing a previous one
-    (only ever with --force, checked before planning)."""
-    old = None
-    if os.path.exists(out):
-        old = tempfile.mkdtemp(prefix=f".{os.path.basename(out)}.old-", dir=os.path.dirname(out))
-        os.rmdir(old)
-        os.rename(out, old)
-    os.rename(stage, out)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
-
 def _cmd_show(args) -> int:  # noqa: ANN001
     from . import compare, report
     from .errors import InvalidParameterError
     from .io import load_plan_file
+    from .output_folder import mark, replace_folder
 
     _say(f"flexspace: reading {args.plan} and recomputing its inverse ...", args.quiet)
     pf = load_plan_file(args.plan)
@@ -335,7 +339,8 @@ def _cmd_show(args) -> int:  # noqa: ANN001
         try:
             report.write_json(os.path.join(stage, "plan.json"), st, pf.spacing)
             paths = report.write_report(stage, st, figures=not args.no_figures)
-            _replace_folder(stage, out)
+            mark(stage, "show", os.listdir(stage))
+            replace_folder(stage, out)
         except OSError as e:
             raise InvalidParameterError(f"cannot write the outputs: {e}") from None
     finally:
@@ -372,9 +377,11 @@ def _cmd_sweep(args) -> int:  # noqa: ANN001
     from . import sweeps as sweep
     from .report import sweeps as sweep_report
     from .errors import InvalidParameterError
+    from .output_folder import check_out_dir
     from .studies import ProgressBar, dask_executor
 
     spec = sweep.load_spec(args.sweep)
+    check_out_dir(args.out)  # before anything is planned (run_sweep checks again, as out_dir)
     for opt, v in (("--workers", args.workers), ("--max-points", args.max_points)):
         if v is not None and v < 1:
             raise InvalidParameterError(f"{opt} must be >= 1, got {v}")
@@ -400,27 +407,41 @@ def _cmd_sweep(args) -> int:  # noqa: ANN001
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``flexspace`` (and ``python -m flexspace_rs``)."""
-    args = _parser().parse_args(argv)
-    from .errors import FlexspaceError, InfeasibleError, InvalidParameterError, NotHyperbolicError
+    """Entry point of ``flexspace`` (and ``python -m flexspace_rs``).
 
+    Everything, the parser and the imports included, runs inside the handlers:
+    Ctrl-C at any moment exits 130 without a traceback (before this function
+    runs, :mod:`flexspace_rs._startup` covers the package's own imports)."""
+    debug = False
     try:
-        commands = {"plan": _cmd_plan, "scenario": _cmd_scenario, "sweep": _cmd_sweep, "show": _cmd_show, "export": _cmd_export}
-        return commands[args.command](args)
-    except InfeasibleError as e:
-        print(f"flexspace: infeasible scenario: {e}", file=sys.stderr)
-        return EXIT_BAD
-    except NotHyperbolicError as e:
-        print(f"flexspace: this scenario cannot be planned by stable inversion: {e}", file=sys.stderr)
-        return EXIT_BAD
-    except InvalidParameterError as e:
-        print(f"flexspace: bad input: {e}", file=sys.stderr)
-        return EXIT_BAD
+        release_startup_guard()
+        args = _parser().parse_args(argv)
+        debug = args.debug
+        from .errors import InfeasibleError, InvalidParameterError, NotHyperbolicError
+
+        try:
+            return {"plan": _cmd_plan, "scenario": _cmd_scenario, "sweep": _cmd_sweep, "show": _cmd_show,
+                    "export": _cmd_export}[args.command](args)
+        except InfeasibleError as e:
+            print(f"flexspace: infeasible scenario: {e}", file=sys.stderr)
+            return EXIT_BAD
+        except NotHyperbolicError as e:
+            print(f"flexspace: this scenario cannot be planned by stable inversion: {e}", file=sys.stderr)
+            return EXIT_BAD
+        except InvalidParameterError as e:
+            print(f"flexspace: bad input: {e}", file=sys.stderr)
+            return EXIT_BAD
     except KeyboardInterrupt:
         print("flexspace: interrupted", file=sys.stderr)
-        return 130
-    except (FlexspaceError, Exception) as e:  # noqa: BLE001 (never a traceback unless --debug)
-        if args.debug:
+        return EXIT_INTERRUPTED
+    except MemoryError:
+        # The input asked for more memory than there is (the caps of the README's
+        # Errors table leave this to what they cannot foresee).
+        print("flexspace: bad input: out of memory: the scenario, its options or the sweep ask for more memory than "
+              "this machine has; try a coarser --spacing, fewer basis functions or fewer sweep points", file=sys.stderr)
+        return EXIT_BAD
+    except Exception as e:  # noqa: BLE001 (never a traceback unless --debug)
+        if debug:
             raise
         print(f"flexspace: internal error ({type(e).__name__}): {e} (run with --debug for the traceback)", file=sys.stderr)
         return EXIT_INTERNAL

@@ -19,7 +19,7 @@ from typing import Any, Union
 
 import numpy as np
 
-from ._validate import as_array, as_choice, as_float, as_int, as_pair
+from ._validate import as_array, as_choice, as_float, as_int, as_pair, to_float
 from .errors import InvalidParameterError
 from .params import RobotParams
 from .trajectory import FAMILIES, MIN_SPLINE_SIZE
@@ -232,6 +232,10 @@ Scenario.__init__ = _accept_n_harmonics(Scenario.__init__)  # type: ignore[metho
 
 
 def _positive_vector(name: str, x: Any, n: int, what: str) -> tuple[float, ...]:
+    try:
+        np.ndim(x)
+    except ValueError:  # a ragged list
+        raise InvalidParameterError(f"{name} must have {n} entries, {what}, got a ragged list {x!r}"[:300]) from None
     if np.ndim(x) != 1 or np.size(x) != n:
         got = f"shape {np.shape(x)}" if np.ndim(x) else repr(x)
         raise InvalidParameterError(f"{name} must have {n} entries, {what}, got {got}")
@@ -444,11 +448,12 @@ def _from_toml(text: str, source: str) -> Scenario:
     def number(key: str, x: Any, positive: bool = False) -> float:
         if isinstance(x, bool) or not isinstance(x, (int, float)):
             raise InvalidParameterError(f"{source}: {key} must be a number, got {x!r}")
-        if not math.isfinite(x):
+        v = to_float(f"{source}: {key}", x)  # a 400-digit integer is refused here, not by an OverflowError
+        if not math.isfinite(v):
             raise InvalidParameterError(f"{source}: {key} must be finite, got {x!r}")
-        if positive and not x > 0:
+        if positive and not v > 0:
             raise InvalidParameterError(f"{source}: {key} must be > 0, got {x!r}")
-        return float(x)
+        return v
 
     def numbers(key: str, x: Any, n: int, positive: bool = False, hint: str = "") -> list[float]:
         if not isinstance(x, list) or len(x) != n:

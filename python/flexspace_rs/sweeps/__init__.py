@@ -9,10 +9,10 @@ The figures are in :mod:`flexspace_rs.report.sweeps`.
 """
 
 from .run import SweepResult, run_sweep
-from .spec import FORMAT, Axis, Point, Quantity, SweepSpec, load_spec, parse_spec, quantity
+from .spec import FORMAT, MAX_POINTS, Axis, Point, Quantity, SweepSpec, load_spec, parse_spec, quantity
 from .table import CSV_NAME, FINAL, SPEC_NAME, Finished, columns, read_table, row_of, status_of, write_table
 
 __all__ = [
-    "Axis", "CSV_NAME", "FINAL", "FORMAT", "Finished", "Point", "Quantity", "SPEC_NAME", "SweepResult", "SweepSpec",
+    "Axis", "CSV_NAME", "FINAL", "FORMAT", "MAX_POINTS", "Finished", "Point", "Quantity", "SPEC_NAME", "SweepResult", "SweepSpec",
     "columns", "load_spec", "parse_spec", "quantity", "read_table", "row_of", "run_sweep", "status_of", "write_table",
 ]

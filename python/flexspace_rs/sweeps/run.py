@@ -13,6 +13,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import InvalidParameterError
+from ..output_folder import check_out_dir, mark
 from ..scenario import write_text_atomic
 from ..studies import Outcome, plan_many
 from .spec import SweepSpec
@@ -57,9 +58,14 @@ def run_sweep(
     most the points in flight. ``force`` starts over; ``max_points`` plans at most
     that many this run (the rest stays for the next). Figures:
     :func:`flexspace_rs.report.sweeps.write_figures`."""
+    from ..report.sweeps import PARETO_FIGURE, TF_FIGURE
+
     t0 = time.perf_counter()
+    check_out_dir(out_dir, "out_dir")  # never into "", ".", ~ or a folder of other files
+    points = spec.points()  # refuses a grid past MAX_POINTS
     try:
         os.makedirs(out_dir, exist_ok=True)
+        mark(out_dir, "sweep", (CSV_NAME, SPEC_NAME, TF_FIGURE, PARETO_FIGURE))
     except OSError as e:
         raise InvalidParameterError(f"--out: cannot create folder {out_dir!r}: {e.strerror}") from None
     csv_path, spec_path = os.path.join(out_dir, CSV_NAME), os.path.join(out_dir, SPEC_NAME)
@@ -72,7 +78,6 @@ def run_sweep(
             raise InvalidParameterError(
                 f"{out_dir} holds another sweep's results ({CSV_NAME} of a different base, axes or planner options): "
                 f"use --force to replace them, or another --out")
-    points = spec.points()
     done, dropped = read_table(spec, csv_path)
     if dropped or not os.path.exists(csv_path):
         write_table(spec, csv_path, [done[k].row for k in sorted(done)])
@@ -86,13 +91,28 @@ def run_sweep(
     with open(csv_path, "a", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=columns(spec), lineterminator="\n")
 
-        def finished(o: Outcome) -> None:
-            k = todo[o.index]
-            row = row_of(spec, points[k], o)
+        first: list[tuple[int, dict[str, str]]] = []  # the first rows of this run, held until judged
+        probe = min(CONFIG_PROBE, len(todo))
+
+        def write(k: int, row: dict[str, str]) -> None:
             w.writerow(row)
             f.flush()
             rows[k] = row
             done[k] = Finished(k, row["status"], row)
+
+        def finished(o: Outcome) -> None:
+            k = todo[o.index]
+            row = row_of(spec, points[k], o)
+            if len(first) >= probe:  # judged already
+                write(k, row)
+                return
+            first.append((k, row))
+            if len(first) < probe:
+                return
+            if all(r["status"] in CONFIG_STATUSES for _, r in first):
+                raise InvalidParameterError(_config_error(spec, first))
+            for k_row in first:
+                write(*k_row)
 
         if todo:
             plan_many([points[k].scenario for k in todo], executor, progress if progress is not None else False,
@@ -102,6 +122,21 @@ def run_sweep(
     if complete and rows:
         write_table(spec, csv_path, [done[k].row for k in sorted(done)])  # in point order
     return SweepResult(spec, dict(sorted(done.items())), len(rows), reused, complete, csv_path, time.perf_counter() - t0)
+
+
+#: Statuses of an error that is not the point's own answer (bad input, out of
+#: memory, a bug): when the first CONFIG_PROBE points planned in a run all end
+#: so, the sweep's configuration (base scenario, [planner]) is at fault and
+#: would fail every point: the sweep stops instead of writing them all.
+CONFIG_STATUSES, CONFIG_PROBE = ("invalid", "error"), 2
+
+
+def _config_error(spec: SweepSpec, first: list[tuple[int, dict[str, str]]]) -> str:
+    n = len(first)
+    what = "the first point planned" if n == 1 else f"the first {n} points planned"
+    return (f"{spec.source}: {what} failed with {first[0][1]['error']}: a problem of the sweep's base scenario or "
+            f"[planner] options that would fail every point, so the sweep stops (nothing was written for "
+            f"{'it' if n == 1 else 'them'}); fix it and run the same command again")
 
 
 _FINGERPRINT = "# flexspace sweep fingerprint "

@@ -47,7 +47,9 @@ eps_dv[i].
 Outputs in the output folder: sweep.csv (one row per point: the swept values,
 status, tf*, J_e, the active constraint, margins per group and per component,
 verification, tf evaluations, runtime, the coefficients), sweep.toml (a copy
-of the spec) and the figures. Statuses: "optimal", "evaluation_limit",
+of the spec), the figures and the marker .flexspace-output (the folder must
+be new, empty or flexspace's: see flexspace_rs.output_folder). At most
+MAX_POINTS = 100,000 points. Statuses: "optimal", "evaluation_limit",
 "infeasible", "invalid" and "failed" (the planner's answer or another of the
 library's errors; kept on resume), "error" (anything else, e.g. a lost
 worker; planned again on resume).
@@ -66,6 +68,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import to_float
 from ..errors import InvalidParameterError
 from ..params import RobotParams
 from ..planning import PlannerOptions
@@ -80,6 +83,11 @@ FORMAT = __doc__[__doc__.index("SWEEP.toml format"):]
 
 # The quantities are the numeric keys of a scenario file (scenario.KEYS: its
 # tables, fields and units) and the Scenario's array fields in SI units.
+#: Most points of a sweep (the product of its axes' lengths). Each point is a
+#: validated Scenario before anything is planned (about 0.5 ms and a few kB
+#: each) and a plan of about a second: 100,000 points are already a day of
+#: planning on 2 cores. A larger grid is refused before any scenario is built.
+MAX_POINTS = 100_000
 _SWEEPABLE = ("number", "integer")
 _SI_FIELDS = tuple(dict.fromkeys(k.field for k in KEYS if k.kind in _SWEEPABLE and (k.entries != 0 or k.first)))
 _STATION = ("x0", "y0", "th0")
@@ -218,8 +226,18 @@ class SweepSpec:
     def shape(self) -> tuple[int, ...]:
         return tuple(len(a.values) for a in self.axes)
 
+    @property
+    def size(self) -> int:
+        """The number of points (the product of the axes' lengths)."""
+        return math.prod(self.shape)
+
     def points(self) -> list[Point]:
-        """Every point, row-major (the first axis varies slowest); validated."""
+        """Every point, row-major (the first axis varies slowest); validated.
+        Refused past :data:`MAX_POINTS` before any scenario is built."""
+        if self.size > MAX_POINTS:
+            raise InvalidParameterError(_too_many(self.shape, f"{self.source}: axis"))
+        if "_points" in self.__dict__:  # built once: parse_spec, read_table and run_sweep all need them
+            return list(self.__dict__["_points"])
         pts = []
         for grid in np.ndindex(*self.shape):
             values = tuple(a.values[g] for a, g in zip(self.axes, grid))
@@ -230,6 +248,7 @@ class SweepSpec:
                 except InvalidParameterError as e:
                     raise InvalidParameterError(f"{self.source}: {a.quantity.name} = {v:g}: {e}") from None
             pts.append(Point(len(pts), tuple(int(g) for g in grid), values, s))
+        object.__setattr__(self, "_points", tuple(pts))  # frozen: not a field, not compared
         return pts
 
     def order(self) -> list[int]:
@@ -290,6 +309,9 @@ def parse_spec(text: str, source: str = "<string>", folder: str = ".") -> SweepS
     axes = tuple(_axis(a, base, f"{source}: axis[{i}]") for i, a in enumerate(axes_doc))
     if len(axes) == 2 and axes[0].quantity.name == axes[1].quantity.name:
         raise InvalidParameterError(f"{source}: axis[1].quantity: both axes sweep {axes[0].quantity.name}")
+    if math.prod(len(a.values) for a in axes) > MAX_POINTS:
+        where = f"{source}: " + " x ".join(f"axis[{i}]" + (".num" if a.scale != "values" else ".values") for i, a in enumerate(axes))
+        raise InvalidParameterError(_too_many(tuple(len(a.values) for a in axes), where))
     options, warm = _planner(doc.get("planner", {}), f"{source}: planner")
     name = doc.get("name", os.path.splitext(os.path.basename(source))[0] if source != "<string>" else "sweep")
     if not isinstance(name, str) or not name:
@@ -297,6 +319,12 @@ def parse_spec(text: str, source: str = "<string>", folder: str = ".") -> SweepS
     spec = SweepSpec(base, axes, options, warm, name, source, text)
     spec.points()  # every point must make a valid scenario: say which does not, now
     return spec
+
+
+def _too_many(shape: tuple[int, ...], where: str) -> str:
+    n = math.prod(shape)
+    return (f"{where}: the sweep has {' x '.join(f'{k:,}' for k in shape)} = {n:,} points, more than the cap of "
+            f"{MAX_POINTS:,} (flexspace_rs.sweeps.MAX_POINTS): sweep fewer values")
 
 
 def _base(b: Any, source: str, folder: str) -> Scenario:
@@ -312,7 +340,7 @@ def _base(b: Any, source: str, folder: str) -> Scenario:
 
 
 def _number(v: Any, where: str, integer: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(to_float(where, v)):
         raise InvalidParameterError(f"{where} must be a finite number, got {v!r}")
     if integer and v != int(v):
         raise InvalidParameterError(f"{where} must be an integer, got {v!r}")
