@@ -24,7 +24,7 @@ EXIT_INTERRUPTED = 130
 
 def _is_flexspace_command() -> bool:
     argv0 = os.path.basename(sys.argv[0]) if sys.argv else ""
-    if os.path.splitext(argv0)[0] in ("flexspace", "flexspace-script"):
+    if argv0 in ("flexspace", "flexspace.exe", "flexspace-script.py"):  # the console script (not a user's flexspace.py)
         return True
     # ``python -m flexspace_rs``: while the package is imported, argv[0] is "-m".
     orig = list(getattr(sys, "orig_argv", []))
