@@ -53,15 +53,20 @@ def check_out_dir(path: Any, option: str = "--out") -> str:
         raise InvalidParameterError(
             f"{option} is empty ({text!r}): refusing to write into the current folder (an unset shell variable?); "
             "name a new folder, e.g. --out plan-out")
+    try:
+        cwd = os.path.realpath(os.getcwd())
+    except OSError:  # the current folder was removed: nothing of it to protect
+        if not os.path.isabs(text):
+            raise InvalidParameterError(f"{option} {text!r} is relative to a current folder that no longer exists") from None
+        cwd = None
     real = os.path.realpath(text)
     home = os.path.realpath(os.path.expanduser("~"))
-    cwd = os.path.realpath(os.getcwd())
     why = None
     if os.path.dirname(real) == real:
         why = "a filesystem root"
     elif _is_inside(home, real):
         why = "the home folder" if real == home else "a folder above the home folder"
-    elif _is_inside(cwd, real):
+    elif cwd is not None and _is_inside(cwd, real):
         why = "the current folder" if real == cwd else "a folder above the current folder"
     if why is not None:
         raise InvalidParameterError(
