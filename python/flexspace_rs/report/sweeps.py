@@ -16,8 +16,7 @@ import numpy as np
 from .figures import Figure, write_pngs
 from .figures import pyplot as _plt
 from ..sweeps import Finished, SweepResult, SweepSpec
-
-TF_FIGURE, PARETO_FIGURE = "sweep_tf.png", "sweep_pareto.png"
+from ..sweeps.table import PARETO_FIGURE, TF_FIGURE
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from ..output_folder import check_out_dir, mark
 from ..scenario import write_text_atomic
 from ..studies import Outcome, plan_many
 from .spec import SweepSpec
-from .table import CSV_NAME, SPEC_NAME, Finished, columns, read_table, row_of, write_table
+from .table import CSV_NAME, PARETO_FIGURE, SPEC_NAME, TF_FIGURE, Finished, columns, read_table, row_of, write_table
 
 
 @dataclass(frozen=True)
@@ -58,8 +58,6 @@ def run_sweep(
     most the points in flight. ``force`` starts over; ``max_points`` plans at most
     that many this run (the rest stays for the next). Figures:
     :func:`flexspace_rs.report.sweeps.write_figures`."""
-    from ..report.sweeps import PARETO_FIGURE, TF_FIGURE
-
     t0 = time.perf_counter()
     check_out_dir(out_dir, "out_dir")  # never into "", ".", ~ or a folder of other files
     points = spec.points()  # refuses a grid past MAX_POINTS

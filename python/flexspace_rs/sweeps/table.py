@@ -19,6 +19,8 @@ from ..studies import Outcome, PlanFailure
 from .spec import Point, SweepSpec
 
 CSV_NAME, SPEC_NAME = "sweep.csv", "sweep.toml"
+#: The figures a sweep folder may hold (drawn by flexspace_rs.report.sweeps).
+TF_FIGURE, PARETO_FIGURE = "sweep_tf.png", "sweep_pareto.png"
 #: Statuses kept on resume ("error", anything unexpected, is planned again).
 FINAL = ("optimal", "evaluation_limit", "infeasible", "invalid", "failed")
 
