@@ -338,13 +338,20 @@ def _wait_until_importing_numpy(pid: int, timeout: float = 30.0) -> None:
         time.sleep(0.001)
 
 
+def _sigint_default() -> None:
+    """In the child before exec: SIGINT as a terminal gives it. A test run started
+    in the background of a non-interactive shell inherits SIGINT ignored, and
+    Python then installs no KeyboardInterrupt handler for the child to keep."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.skipif(not os.path.exists("/proc/self/maps"), reason="needs /proc to see the child's imports")
 @pytest.mark.parametrize("how", ["module", "script"])
 def test_ctrl_c_early_exits_130_without_a_traceback(tmp_path, how):
     cmd = [sys.executable, "-m", "flexspace_rs"] if how == "module" else [sys.executable, _console_script(tmp_path)]
     for delay in (0.0, 0.02, 0.05, 0.1, 0.2, 0.4):
         p = subprocess.Popen(cmd + ["plan", "--out", str(tmp_path / "o"), "--quiet"], env=_env(), cwd=tmp_path,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_sigint_default)
         _wait_until_importing_numpy(p.pid)
         time.sleep(delay)
         p.send_signal(signal.SIGINT)
@@ -356,7 +363,7 @@ def test_ctrl_c_early_exits_130_without_a_traceback(tmp_path, how):
 def test_importing_the_library_leaves_ctrl_c_alone():
     r = subprocess.run([sys.executable, "-c", "import signal, flexspace_rs\n"
                         "assert signal.getsignal(signal.SIGINT) is signal.default_int_handler"],
-                       env=_env(), capture_output=True, text=True, timeout=120)
+                       env=_env(), capture_output=True, text=True, timeout=120, preexec_fn=_sigint_default)
     assert r.returncode == 0, r.stderr
 
 
