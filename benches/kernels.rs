@@ -9,12 +9,12 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use flexspace_rs::batch::{simulate_many, stable_inverse_many};
-use flexspace_rs::control::Controller;
-use flexspace_rs::integrate::{rk4, Rk45Options};
+use flexspace_rs::simulate::batch::{simulate_many, stable_inverse_many};
+use flexspace_rs::simulate::control::Controller;
+use flexspace_rs::simulate::integrate::{rk4, Rk45Options};
 use flexspace_rs::inversion::{StableInverse, TorqueModel};
 use flexspace_rs::simulate::{simulate, Method, Model, RobotOde};
-use flexspace_rs::trajectory::Harmonic;
+use flexspace_rs::family::harmonic::Harmonic;
 use flexspace_rs::zero_dynamics::ZeroDynamics;
 use flexspace_rs::{Robot, RobotParams};
 

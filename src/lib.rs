@@ -8,24 +8,17 @@
 //! simulations or inversions across the cores. [`python`] is the pyo3
 //! boundary and nothing here depends on it.
 
-pub mod batch;
-pub mod control;
-pub mod dual;
-pub mod dynamics;
 pub mod error;
 pub mod family;
-pub mod integrate;
 pub mod inversion;
-pub mod modes;
-pub mod nonlinear_inversion;
-pub mod params;
+pub mod linalg;
+pub mod model;
 pub mod simulate;
-pub mod trajectory;
 pub mod zero_dynamics;
 
 #[cfg(feature = "python")]
 mod python;
 
-pub use dynamics::Robot;
+pub use model::Robot;
 pub use error::{Error, Result};
-pub use params::{RobotParams, RootConvention};
+pub use model::params::{RobotParams, RootConvention};

@@ -30,7 +30,7 @@ use std::sync::OnceLock;
 
 use nalgebra::{Complex, DMatrix, DVector};
 
-use crate::dynamics::{Robot, TH0, TH1, TH2};
+use crate::model::{Robot, TH0, TH1, TH2};
 use crate::error::{check_finite, Error, Result};
 
 /// Relative distance from the imaginary axis below which an eigenvalue makes
@@ -495,7 +495,7 @@ impl ZeroDynamics {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::{RobotParams, RootConvention};
+    use crate::model::params::{RobotParams, RootConvention};
 
     #[test]
     fn diagonalizations_reproduce_the_exponentials() {

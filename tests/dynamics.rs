@@ -1,8 +1,8 @@
 //! Physics the equations of motion must obey (MODEL.md Sec. 4).
 #![allow(non_snake_case)]
 
-use flexspace_rs::control::Controller;
-use flexspace_rs::integrate::Rk45Options;
+use flexspace_rs::simulate::control::Controller;
+use flexspace_rs::simulate::integrate::Rk45Options;
 use flexspace_rs::simulate::{simulate, Method, Model};
 use flexspace_rs::{Robot, RobotParams, RootConvention};
 use nalgebra::DMatrix;

@@ -2,13 +2,13 @@
 //! public API, with its message checked: what was expected and what came.
 #![allow(non_snake_case)]
 
-use flexspace_rs::control::{Controller, Interpolation, Table};
-use flexspace_rs::integrate::Rk45Options;
+use flexspace_rs::simulate::control::{Controller, Interpolation, Table};
+use flexspace_rs::simulate::integrate::Rk45Options;
 use flexspace_rs::inversion::{StableInverse, TorqueModel};
-use flexspace_rs::nonlinear_inversion::{nonlinear_stable_inverse, NonlinearOptions};
-use flexspace_rs::params::SCALE_RANGE;
+use flexspace_rs::inversion::nonlinear::{nonlinear_stable_inverse, NonlinearOptions};
+use flexspace_rs::model::params::SCALE_RANGE;
 use flexspace_rs::simulate::{simulate, Method, Model};
-use flexspace_rs::trajectory::Harmonic;
+use flexspace_rs::family::harmonic::Harmonic;
 use flexspace_rs::zero_dynamics::ZeroDynamics;
 use flexspace_rs::{Error, Robot, RobotParams, RootConvention};
 

@@ -65,7 +65,7 @@ fn quadrature(
     tf: f64,
     t: f64,
 ) -> (DVector<f64>, DVector<f64>) {
-    let (x, w) = flexspace_rs::modes::gauss_legendre(16);
+    let (x, w) = flexspace_rs::model::modes::gauss_legendre(16);
     let dy = [YF[0] - Y0[0], YF[1] - Y0[1]];
     let ydd = |tau: f64| {
         let v = b.eval(tau / tf, 2);
@@ -148,7 +148,7 @@ fn phi_series_and_closed_form_agree_across_their_switch() {
     use flexspace_rs::family::phi;
     use nalgebra::Complex;
     // phi_k(x) = int_0^1 e^{x (1 - s)} s^(k-1) / (k-1)! ds, by Gauss-Legendre.
-    let (gx, gw) = flexspace_rs::modes::gauss_legendre(40);
+    let (gx, gw) = flexspace_rs::model::modes::gauss_legendre(40);
     for k in 1..=4 {
         for x in [
             Complex::new(1.999, 0.0),

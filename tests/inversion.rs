@@ -2,7 +2,7 @@
 #![allow(non_snake_case)]
 
 use flexspace_rs::inversion::{StableInverse, TorqueModel};
-use flexspace_rs::trajectory::Harmonic;
+use flexspace_rs::family::harmonic::Harmonic;
 use flexspace_rs::zero_dynamics::ZeroDynamics;
 use flexspace_rs::{Error, Robot, RobotParams, RootConvention};
 use nalgebra::{DMatrix, DVector};
@@ -84,7 +84,7 @@ fn sample_coeffs() -> Vec<[f64; 2]> {
 /// the closed forms: q~1(t) = int_0^t e^{J_s (t - tau)} B_s y''(tau) dtau and
 /// q~2(t) = -int_t^tf e^{J_u (t - tau)} B_u y''(tau) dtau.
 fn quadrature(zd: &ZeroDynamics, tr: &Harmonic, t: f64) -> (DVector<f64>, DVector<f64>) {
-    let (x, w) = flexspace_rs::modes::gauss_legendre(20);
+    let (x, w) = flexspace_rs::model::modes::gauss_legendre(20);
     let integrate = |a: f64, b: f64, J: &DMatrix<f64>, B: &DMatrix<f64>| -> DVector<f64> {
         let mut acc = DVector::zeros(J.nrows());
         if b <= a {

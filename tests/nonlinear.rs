@@ -4,7 +4,7 @@
 #![allow(non_snake_case)]
 
 use flexspace_rs::family::{BSplineBasis, OutputFamily};
-use flexspace_rs::nonlinear_inversion::NonlinearOptions;
+use flexspace_rs::inversion::nonlinear::NonlinearOptions;
 use flexspace_rs::zero_dynamics::ZeroDynamics;
 use flexspace_rs::{Robot, RobotParams};
 use nalgebra::DMatrix;

@@ -6,12 +6,12 @@
 
 use rayon::prelude::*;
 
-use crate::control::Controller;
-use crate::dynamics::Robot;
+use crate::simulate::control::Controller;
+use crate::model::Robot;
 use crate::error::{Error, Result};
 use crate::inversion::{InverseSamples, StableInverse, TorqueModel};
 use crate::simulate::{simulate, Method, Model, Trajectory};
-use crate::trajectory::Harmonic;
+use crate::family::harmonic::Harmonic;
 use crate::zero_dynamics::ZeroDynamics;
 
 /// The first error by item index, or all the results.
@@ -89,8 +89,8 @@ pub fn stable_inverse_many(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::integrate::Rk45Options;
-    use crate::params::RobotParams;
+    use crate::simulate::integrate::Rk45Options;
+    use crate::model::params::RobotParams;
 
     const DEG: f64 = std::f64::consts::PI / 180.0;
 

@@ -38,12 +38,12 @@
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
-use crate::dynamics::{Robot, MAX_DOF, TH0};
+use crate::model::{Robot, MAX_DOF, TH0};
 use crate::error::{Error, Result};
 use crate::inversion::{
     evaluate_family, row_major, FamilyColumns, InverseSamples, StableInverse, TorqueModel,
 };
-use crate::trajectory::Harmonic;
+use crate::family::harmonic::Harmonic;
 use crate::zero_dynamics::ZeroDynamics;
 
 /// Options of the fixed-point iteration.
@@ -1095,7 +1095,7 @@ mod tests {
         let h = 0.3;
         let (E, K) = step_integrals(&J, h);
         assert!((E - (&J * h).exp()).amax() < 1e-14);
-        let (x, w) = crate::modes::gauss_legendre(20);
+        let (x, w) = crate::model::modes::gauss_legendre(20);
         let fact = [1.0, 1.0, 2.0, 6.0];
         for m in 0..4 {
             let mut q = DMatrix::zeros(2, 2);
@@ -1120,7 +1120,7 @@ mod tests {
             let w = cubic_weights(&K, h, x);
             let f = |s: f64| 1.0 - 2.0 * s + 0.5 * s * s * s; // s in seconds
             let got: f64 = (0..4).map(|j| w[j][(0, 0)] * f(x[j] * h)).sum();
-            let (gx, gw) = crate::modes::gauss_legendre(12);
+            let (gx, gw) = crate::model::modes::gauss_legendre(12);
             let want: f64 = gx
                 .iter()
                 .zip(&gw)

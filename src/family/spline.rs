@@ -18,17 +18,17 @@
 
 use nalgebra::{Complex, DMatrix, DVector};
 
-use crate::dynamics::Robot;
+use crate::model::Robot;
 use crate::error::{check_finite, Error, Result};
 use crate::inversion::{
     evaluate_family, FamilyColumns, InverseSamples, OutputColumns, StableInverse, TorqueModel,
     TAIL_DECAY,
 };
-use crate::nonlinear_inversion::{
+use crate::inversion::nonlinear::{
     nonlinear_stable_inverse_of, nonlinear_stable_inverse_with_tangents, NonlinearOptions,
     NonlinearSolution,
 };
-use crate::trajectory::{Harmonic, OutputSample};
+use crate::family::harmonic::{Harmonic, OutputSample};
 use crate::zero_dynamics::ZeroDynamics;
 
 /// Degree of the spline family (so that the desired acceleration is C^2).

@@ -10,15 +10,15 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict};
 
-use crate::batch::map_parallel;
-use crate::control::{Controller, Interpolation};
-use crate::dynamics::Robot;
+use crate::simulate::batch::map_parallel;
+use crate::simulate::control::{Controller, Interpolation};
+use crate::model::Robot;
 use crate::error::{check_finite, Error};
 use crate::family::OutputFamily;
-use crate::integrate::Rk45Options;
+use crate::simulate::integrate::Rk45Options;
 use crate::inversion::{InverseSamples, TorqueModel, TAIL_DECAY};
-use crate::nonlinear_inversion::NonlinearOptions;
-use crate::params::{RobotParams, RootConvention};
+use crate::inversion::nonlinear::NonlinearOptions;
+use crate::model::params::{RobotParams, RootConvention};
 use crate::simulate::{simulate, Method, Model};
 use crate::zero_dynamics::ZeroDynamics;
 
@@ -259,7 +259,7 @@ impl PyRobot {
         zeta: f64,
         root_convention: &str,
     ) -> PyResult<Self> {
-        let n_modes = int_arg(py, "n_modes", n_modes, 1, crate::params::MAX_MODES as i64)?;
+        let n_modes = int_arg(py, "n_modes", n_modes, 1, crate::model::params::MAX_MODES as i64)?;
         let params = RobotParams {
             link_length: pair(py, "link_length", &link_length)?,
             link_density: pair(py, "link_density", &link_density)?,
@@ -660,7 +660,7 @@ impl PyRobot {
         let robot = &self.inner;
         let sims = py
             .detach(|| {
-                crate::batch::simulate_many(robot, &t, &psi0, &dpsi0, &laws, &model, &method)
+                crate::simulate::batch::simulate_many(robot, &t, &psi0, &dpsi0, &laws, &model, &method)
             })
             .py_err(py)?;
         let m = t.len();
@@ -673,7 +673,7 @@ impl PyRobot {
         d.set_item("dpsi", arrayd(py, cat(&|s| &s.dpsi), &[n, m, nd])?)?;
         d.set_item("u", arrayd(py, cat(&|s| &s.u), &[n, m, 2])?)?;
         d.set_item("y", arrayd(py, cat(&|s| &s.y), &[n, m, 2])?)?;
-        let count = |f: &dyn Fn(&crate::integrate::Stats) -> usize| -> Vec<i64> {
+        let count = |f: &dyn Fn(&crate::simulate::integrate::Stats) -> usize| -> Vec<i64> {
             sims.iter().map(|s| f(&s.stats) as i64).collect()
         };
         d.set_item(

@@ -4,10 +4,10 @@
 
 use nalgebra::DMatrix;
 
-use crate::control::Controller;
-use crate::dynamics::{Robot, TH1, TH2};
+use crate::simulate::control::Controller;
+use crate::model::{Robot, TH1, TH2};
 use crate::error::{check_finite, check_len, Error, Result};
-use crate::integrate::{dopri5, rk4, OdeRhs, Rk45Options, Stats};
+use crate::simulate::integrate::{dopri5, rk4, OdeRhs, Rk45Options, Stats};
 
 /// Which equations of motion to integrate.
 #[derive(Debug, Clone)]
@@ -39,7 +39,7 @@ pub struct Trajectory {
 }
 
 /// The robot and a torque law as a first-order system `y = (psi, dpsi)`,
-/// `y' = (dpsi, psi'')`, for the integrators of [`crate::integrate`].
+/// `y' = (dpsi, psi'')`, for the integrators of [`crate::simulate::integrate`].
 pub struct RobotOde<'a> {
     robot: &'a Robot,
     controller: &'a Controller,

@@ -42,7 +42,7 @@
 //! included), costs O(n_dof) per evaluation, and allocates nothing. `M` is the
 //! same map applied to the unit vectors.
 //!
-//! The scalar type is generic ([`Real`]): with [`crate::dual::Dual`] the same code
+//! The scalar type is generic ([`Real`]): with [`crate::linalg::dual::Dual`] the same code
 //! returns exact directional derivatives (used by the inverse's torque derivatives).
 #![allow(non_snake_case)]
 
@@ -50,10 +50,10 @@ use std::ops::{Add, Mul, Sub};
 
 use nalgebra::{DMatrix, DVector};
 
-pub use crate::dual::Real;
+pub use crate::linalg::dual::Real;
 use crate::error::{check_finite, check_len, Error, Result};
-use crate::modes::LinkModes;
-use crate::params::{RobotParams, RootConvention, MAX_MODES};
+use crate::model::modes::LinkModes;
+use crate::model::params::{RobotParams, RootConvention, MAX_MODES};
 
 /// Indices into psi.
 pub const X0: usize = 0;
@@ -607,7 +607,7 @@ impl Robot {
     }
 
     /// `M(psi) ddpsi + H(psi, dpsi)`: the inertial part of (1), over any [`Real`]
-    /// (with [`crate::dual::Dual`] it returns exact directional derivatives).
+    /// (with [`crate::linalg::dual::Dual`] it returns exact directional derivatives).
     /// psi, dpsi, ddpsi, out: (n_dof,). Damping, stiffness and input are not included.
     pub fn inertial_forces_into<T: Real>(
         &self,
@@ -1090,7 +1090,7 @@ fn solve_mass<const D: usize>(a: &mut [[f64; D]; D], b: &mut [f64; D], inv_mass:
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dual::Dual;
+    use crate::linalg::dual::Dual;
 
     #[test]
     fn inertial_forces_have_exact_directional_derivatives() {

@@ -18,7 +18,7 @@
 //! signal is stored as a base plus one column per coefficient; the columns are
 //! the exact derivatives. The torque's derivatives are exact too: the
 //! nonlinear theta rows of (1) are evaluated once on dual numbers carrying
-//! every coefficient direction ([`crate::dual`]).
+//! every coefficient direction ([`crate::linalg::dual`]).
 //!
 //! With `J = V diag(lambda) V^-1` ([`crate::zero_dynamics::Diagonalization`]),
 //! `X e^{J t} W = sum_k Re(e^{lambda_k t} (X V)_k (V^-1 W)_k)`: every phase of
@@ -29,10 +29,10 @@
 
 use nalgebra::{Complex, DMatrix, DVector};
 
-use crate::dual::Dual;
-use crate::dynamics::{Robot, MAX_DOF, TH1, TH2};
+use crate::linalg::dual::Dual;
+use crate::model::{Robot, MAX_DOF, TH1, TH2};
 use crate::error::{check_finite, Error, Result};
-use crate::trajectory::Harmonic;
+use crate::family::harmonic::Harmonic;
 use crate::zero_dynamics::{Diagonalization, ZeroDynamics};
 
 /// How the torque of (15) is computed from the inverse's psi*.

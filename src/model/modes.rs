@@ -63,7 +63,7 @@ impl LinkModes {
         if !(length.is_finite() && length > 0.0) {
             return Err(Error::invalid("link length", "finite and > 0", length));
         }
-        if !(1..=crate::params::MAX_MODES).contains(&n) {
+        if !(1..=crate::model::params::MAX_MODES).contains(&n) {
             return Err(Error::invalid("n_modes", "an integer in 1..=6", n));
         }
         let mut beta = Vec::with_capacity(n);

@@ -1,0 +1,6 @@
+//! The desired-output families.
+
+pub mod harmonic;
+pub mod spline;
+
+pub use spline::*;

@@ -1,0 +1,6 @@
+//! The stable inverse.
+
+mod harmonic;
+pub mod nonlinear;
+
+pub use harmonic::*;

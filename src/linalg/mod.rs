@@ -1,0 +1,3 @@
+//! Linear algebra with nothing physical in it.
+
+pub mod dual;
