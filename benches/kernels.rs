@@ -9,12 +9,13 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use flexspace_rs::simulate::batch::{simulate_many, stable_inverse_many};
+use flexspace_rs::family::harmonic::Harmonic;
+use flexspace_rs::family::OutputFamily;
+use flexspace_rs::inversion::{stable_inverse_many, StableInverse, TorqueModel};
+use flexspace_rs::simulate::batch::simulate_many;
 use flexspace_rs::simulate::control::Controller;
 use flexspace_rs::simulate::integrate::{rk4, Rk45Options};
-use flexspace_rs::inversion::{StableInverse, TorqueModel};
 use flexspace_rs::simulate::{simulate, Method, Model, RobotOde};
-use flexspace_rs::family::harmonic::Harmonic;
 use flexspace_rs::zero_dynamics::ZeroDynamics;
 use flexspace_rs::{Robot, RobotParams};
 
@@ -187,11 +188,13 @@ fn batches(c: &mut Criterion) {
     let mid = [(Y0[0] + YF[0]) / 2.0, (Y0[1] + YF[1]) / 2.0];
     let zd = ZeroDynamics::new(&robot, mid).unwrap();
     let c0 = vec![[0.9, 1.2], [0.25, -0.35], [-0.15, 0.15]];
-    let items: Vec<(&ZeroDynamics, Harmonic)> = (0..n)
+    let items: Vec<(&ZeroDynamics, OutputFamily)> = (0..n)
         .map(|i| {
             (
                 &zd,
-                Harmonic::new(Y0, YF, 10.0 + 0.25 * i as f64, c0.clone()).unwrap(),
+                OutputFamily::Harmonic(
+                    Harmonic::new(Y0, YF, 10.0 + 0.25 * i as f64, c0.clone()).unwrap(),
+                ),
             )
         })
         .collect();
@@ -200,7 +203,10 @@ fn batches(c: &mut Criterion) {
     g.sample_size(10);
     g.bench_function("loop", |b| {
         b.iter(|| {
-            for (z, tr) in &items {
+            for (z, family) in &items {
+                let OutputFamily::Harmonic(tr) = family else {
+                    unreachable!()
+                };
                 let inv =
                     StableInverse::new(&robot, z, tr.clone(), TorqueModel::Nonlinear).unwrap();
                 black_box(inv.evaluate(&ts, true).unwrap());
@@ -210,7 +216,7 @@ fn batches(c: &mut Criterion) {
     g.bench_function("stable_inverse_many", |b| {
         b.iter(|| {
             black_box(
-                stable_inverse_many(&robot, &items, TorqueModel::Nonlinear, &ts, true).unwrap(),
+                stable_inverse_many(&robot, &items, &ts, TorqueModel::Nonlinear, true).unwrap(),
             )
         })
     });

@@ -11,14 +11,16 @@
 pub mod error;
 pub mod family;
 pub mod inversion;
+pub mod limits;
 pub mod linalg;
 pub mod model;
+pub mod parallel;
 pub mod simulate;
 pub mod zero_dynamics;
 
 #[cfg(feature = "python")]
 mod python;
 
-pub use model::Robot;
 pub use error::{Error, Result};
 pub use model::params::{RobotParams, RootConvention};
+pub use model::Robot;

@@ -30,8 +30,16 @@ use std::sync::OnceLock;
 
 use nalgebra::{Complex, DMatrix, DVector};
 
-use crate::model::{Robot, TH0, TH1, TH2};
 use crate::error::{check_finite, Error, Result};
+use crate::model::params::RobotParams;
+use crate::model::{Robot, TH0, TH1, TH2};
+
+/// Decay of the pre- and post-actuation tails at which the horizon is cut
+/// (the inverse and its grids use it; defined here, below both).
+pub const TAIL_DECAY: f64 = 1e-6;
+
+/// Largest `|A X - X J| / |A|` (entrywise) accepted for the invariant bases.
+pub const INVARIANCE_TOL: f64 = 1e-8;
 
 /// Relative distance from the imaginary axis below which an eigenvalue makes
 /// A non-hyperbolic: `|Re lambda| < HYPERBOLIC_TOL * |lambda|max`.
@@ -44,6 +52,9 @@ pub fn theta_of_y(y: [f64; 2]) -> [f64; 2] {
 
 #[derive(Debug, Clone)]
 pub struct ZeroDynamics {
+    /// The parameters of the robot they were built for (an inverse with
+    /// another robot would be silently wrong).
+    pub robot_params: RobotParams,
     /// Tip angles of the reference configuration [rad].
     pub y_ref: [f64; 2],
     /// `(0, 0, 0, theta(y_ref), 0)`.
@@ -399,7 +410,8 @@ impl ZeroDynamics {
             eig.iter().copied().filter(|z| z.re > 0.0).collect(),
         );
         debug_assert_eq!(TH0, 2);
-        Ok(ZeroDynamics {
+        let zd = ZeroDynamics {
+            robot_params: robot.params.clone(),
             y_ref,
             psi_ref,
             M_ref: M,
@@ -429,7 +441,49 @@ impl ZeroDynamics {
             diag_s,
             diag_u,
             tails: OnceLock::new(),
-        })
+        };
+        zd.check_invariant()?;
+        Ok(zd)
+    }
+
+    /// Refuse a robot other than the one these zero dynamics were built for.
+    pub fn check_robot(&self, robot: &Robot) -> Result<()> {
+        if self.robot_params != robot.params {
+            return Err(Error::invalid(
+                "zero dynamics",
+                "built from this robot",
+                "zero dynamics of a robot with other parameters",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The bases X_s, X_u really span invariant subspaces of A: `A X = X J`
+    /// to [`INVARIANCE_TOL`] of |A|. (nalgebra's SVD of the projector can
+    /// return a singular vector off by 1e-2, which made the inverse silently
+    /// wrong; until the split is made robust this turns it into a
+    /// ConvergenceError.)
+    fn check_invariant(&self) -> Result<()> {
+        let scale = self.A.amax();
+        for (name, X, J) in [
+            ("stable", &self.X_s, &self.J_s),
+            ("unstable", &self.X_u, &self.J_u),
+        ] {
+            if X.ncols() == 0 {
+                continue;
+            }
+            let r = (&self.A * X - X * J).amax();
+            if !(r <= INVARIANCE_TOL * scale) {
+                return Err(Error::NoConvergence {
+                    what: format!("the {name} invariant subspace of the zero dynamics"),
+                    detail: format!(
+                        "|A X - X J| = {r:.3e} is {:.1e} of |A| (at most {INVARIANCE_TOL:.0e}): the basis is inaccurate",
+                        r / scale
+                    ),
+                });
+            }
+        }
+        Ok(())
     }
 
     pub fn n_q(&self) -> usize {
@@ -459,7 +513,7 @@ impl ZeroDynamics {
     /// pre- and post-actuation horizon.
     pub fn tail_lengths(&self, decay: f64) -> (f64, f64) {
         // The planner asks for the default horizon on every evaluation.
-        if decay == crate::inversion::TAIL_DECAY {
+        if decay == TAIL_DECAY {
             return *self.tails.get_or_init(|| self.compute_tail_lengths(decay));
         }
         self.compute_tail_lengths(decay)
@@ -484,11 +538,6 @@ impl ZeroDynamics {
         };
         let (rs, ru) = self.decay_rates();
         (tail(&self.J_u, -1.0, ru), tail(&self.J_s, 1.0, rs))
-    }
-
-    /// The station relation of Sec. 5 applied to `(q, y_d - y_d(0))`.
-    pub fn station(&self, q: &DVector<f64>, dy: &DVector<f64>) -> DVector<f64> {
-        &self.S_q * q + &self.S_y * dy
     }
 }
 

@@ -2,13 +2,14 @@
 //! public API, with its message checked: what was expected and what came.
 #![allow(non_snake_case)]
 
+use flexspace_rs::family::harmonic::Harmonic;
+use flexspace_rs::family::OutputFamily;
+use flexspace_rs::inversion::nonlinear::{nonlinear_stable_inverse, NonlinearOptions};
+use flexspace_rs::inversion::{StableInverse, TorqueModel};
+use flexspace_rs::model::params::SCALE_RANGE;
 use flexspace_rs::simulate::control::{Controller, Interpolation, Table};
 use flexspace_rs::simulate::integrate::Rk45Options;
-use flexspace_rs::inversion::{StableInverse, TorqueModel};
-use flexspace_rs::inversion::nonlinear::{nonlinear_stable_inverse, NonlinearOptions};
-use flexspace_rs::model::params::SCALE_RANGE;
 use flexspace_rs::simulate::{simulate, Method, Model};
-use flexspace_rs::family::harmonic::Harmonic;
 use flexspace_rs::zero_dynamics::ZeroDynamics;
 use flexspace_rs::{Error, Robot, RobotParams, RootConvention};
 
@@ -250,11 +251,15 @@ fn dimension_mismatch_gives_both_shapes() {
         nodes: 64,
         ..Default::default()
     };
-    let (_, m) =
-        msg(
-            nonlinear_stable_inverse(&robot, &zd, &traj, &opt, Some((&[0.0; 4], &[0.0; 1])))
-                .map(|_| ()),
-        );
+    let (_, m) = msg(nonlinear_stable_inverse(
+        &robot,
+        &zd,
+        &OutputFamily::Harmonic(traj),
+        &opt,
+        Some((&[0.0; 4], &[0.0; 1])),
+        None,
+    )
+    .map(|_| ()));
     assert!(
         m.starts_with("warm_start (from a solve on the same grid) must have shape rho ("),
         "{m}"
@@ -355,7 +360,11 @@ fn no_convergence_gives_the_residual_reached() {
         max_iter: 1,
         anderson: 0,
     };
-    let (e, m) = msg(nonlinear_stable_inverse(&robot, &zd, &traj, &opt, None).map(|_| ()));
+    let (e, m) =
+        msg(
+            nonlinear_stable_inverse(&robot, &zd, &OutputFamily::Harmonic(traj), &opt, None, None)
+                .map(|_| ()),
+        );
     assert!(matches!(e, Error::NoConvergence { .. }));
     assert!(
         m.starts_with("nonlinear stable inversion did not converge: relative residual "),

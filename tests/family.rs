@@ -1,7 +1,8 @@
 //! The spline output family and its exact piecewise-polynomial stable inverse.
 #![allow(non_snake_case)]
 
-use flexspace_rs::family::{BSplineBasis, SplineInverse};
+use flexspace_rs::family::spline::BSplineBasis;
+use flexspace_rs::inversion::SplineInverse;
 use flexspace_rs::zero_dynamics::ZeroDynamics;
 use flexspace_rs::{Robot, RobotParams};
 use nalgebra::{DMatrix, DVector};
@@ -145,7 +146,7 @@ fn spline_inverse_matches_quadrature_of_11_12() {
 
 #[test]
 fn phi_series_and_closed_form_agree_across_their_switch() {
-    use flexspace_rs::family::phi;
+    use flexspace_rs::inversion::phi;
     use nalgebra::Complex;
     // phi_k(x) = int_0^1 e^{x (1 - s)} s^(k-1) / (k-1)! ds, by Gauss-Legendre.
     let (gx, gw) = flexspace_rs::model::modes::gauss_legendre(40);

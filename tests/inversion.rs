@@ -1,8 +1,8 @@
 //! The zero dynamics (MODEL.md Sec. 5) and the closed-form stable inverse (Sec. 6).
 #![allow(non_snake_case)]
 
-use flexspace_rs::inversion::{StableInverse, TorqueModel};
 use flexspace_rs::family::harmonic::Harmonic;
+use flexspace_rs::inversion::{StableInverse, TorqueModel};
 use flexspace_rs::zero_dynamics::ZeroDynamics;
 use flexspace_rs::{Error, Robot, RobotParams, RootConvention};
 use nalgebra::{DMatrix, DVector};

@@ -3,8 +3,9 @@
 //! differences of converged solves.
 #![allow(non_snake_case)]
 
-use flexspace_rs::family::{BSplineBasis, OutputFamily};
-use flexspace_rs::inversion::nonlinear::NonlinearOptions;
+use flexspace_rs::family::spline::BSplineBasis;
+use flexspace_rs::family::OutputFamily;
+use flexspace_rs::inversion::nonlinear::{nonlinear_stable_inverse, NonlinearOptions};
 use flexspace_rs::zero_dynamics::ZeroDynamics;
 use flexspace_rs::{Robot, RobotParams};
 use nalgebra::DMatrix;
@@ -27,9 +28,8 @@ fn tangent_error(kind: &str, c: Vec<f64>, tf: f64, D: &DMatrix<f64>) -> f64 {
     let robot = Robot::new(RobotParams::default()).unwrap();
     let zd = ZeroDynamics::new(&robot, [(Y0[0] + YF[0]) / 2.0, (Y0[1] + YF[1]) / 2.0]).unwrap();
     let fam = |c: Vec<f64>| OutputFamily::new(kind, Y0, YF, tf, c).unwrap();
-    let sol = fam(c.clone())
-        .nonlinear_stable_inverse(&robot, &zd, &opt(), None, Some(D))
-        .unwrap();
+    let sol =
+        nonlinear_stable_inverse(&robot, &zd, &fam(c.clone()), &opt(), None, Some(D)).unwrap();
     let s = &sol.samples;
     let p = D.ncols();
     assert_eq!(s.n_c, p);
@@ -43,8 +43,7 @@ fn tangent_error(kind: &str, c: Vec<f64>, tf: f64, D: &DMatrix<f64>) -> f64 {
                 .enumerate()
                 .map(|(i, x)| x + sign * h * D[(i, j)])
                 .collect();
-            fam(cj)
-                .nonlinear_stable_inverse(&robot, &zd, &opt(), None, None)
+            nonlinear_stable_inverse(&robot, &zd, &fam(cj), &opt(), None, None)
                 .unwrap()
                 .samples
         };
@@ -110,8 +109,8 @@ fn directions_of_the_wrong_size_are_refused() {
     let robot = Robot::new(RobotParams::default()).unwrap();
     let zd = ZeroDynamics::new(&robot, [0.0, 1.5]).unwrap();
     let fam = OutputFamily::new("harmonic", Y0, YF, 12.0, vec![1.0, 1.0]).unwrap();
-    let err = fam
-        .nonlinear_stable_inverse(&robot, &zd, &opt(), None, Some(&DMatrix::zeros(3, 1)))
-        .unwrap_err();
+    let err =
+        nonlinear_stable_inverse(&robot, &zd, &fam, &opt(), None, Some(&DMatrix::zeros(3, 1)))
+            .unwrap_err();
     assert!(err.to_string().contains("directions"), "{err}");
 }

@@ -1,4 +1,4 @@
-"""Type stubs of the compiled Rust core (src/python.rs). Use the public API in
+"""Type stubs of the compiled Rust core (src/python/). Use the public API in
 flexspace_rs instead: these are its thin, unvalidated building blocks.
 
 Arrays are float64, SI units, radians; psi = (x0, y0, th0, th1, th2, q11..q1n, q21..q2n).
@@ -13,6 +13,18 @@ Array = NDArray[np.float64]
 
 HYPERBOLIC_TOL: float
 TAIL_DECAY: float
+#: Largest |A X - X J| / |A| accepted for the invariant bases of the zero dynamics.
+INVARIANCE_TOL: float
+#: Most f64 values one call returns (2 GiB); larger outputs are refused up front.
+MAX_OUTPUT_VALUES: int
+#: Most grid nodes of the nonlinear inverse.
+MAX_NODES: int
+#: Most RK4 steps of one simulation.
+MAX_RK4_STEPS: float
+#: Largest |J| tf the inverse's matrix exponentials may see.
+MAX_EXPONENT: float
+#: Most assumed modes per link.
+MAX_MODES: int
 
 class ZeroDynamics:
     """The linearized zero dynamics (6)-(10) at rest at tip angles y_ref."""

@@ -18,7 +18,7 @@ TAIL_DECAY = _core.TAIL_DECAY
 #: |Re lambda| < HYPERBOLIC_TOL * |lambda|max makes the zero dynamics non-hyperbolic.
 HYPERBOLIC_TOL = _core.HYPERBOLIC_TOL
 #: Most grid nodes of the nonlinear inverse (about 4 kB each; the core refuses more).
-MAX_NODES = 1_000_000
+MAX_NODES = _core.MAX_NODES
 
 LinearizeAt = Union[str, Sequence[float]]
 

@@ -7,6 +7,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+from . import _core
 from ._validate import as_choice, as_float, as_int, as_pair
 
 Pair = tuple[float, float]
@@ -56,7 +57,7 @@ class RobotParams:
         put("mount_offset", as_pair("mount_offset", self.mount_offset))
         put("station_mass", as_float("station_mass", self.station_mass, positive=True))
         put("station_inertia", as_float("station_inertia", self.station_inertia, positive=True))
-        put("n_modes", as_int("n_modes", self.n_modes, 1, 6))
+        put("n_modes", as_int("n_modes", self.n_modes, 1, _core.MAX_MODES))
         put("zeta", as_float("zeta", self.zeta, nonnegative=True))
         put("root_convention", as_choice("root_convention", self.root_convention, ("chord", "tangent")))
 

@@ -29,68 +29,13 @@
 
 use nalgebra::{Complex, DMatrix, DVector};
 
-use crate::linalg::dual::Dual;
-use crate::model::{Robot, MAX_DOF, TH1, TH2};
 use crate::error::{check_finite, Error, Result};
 use crate::family::harmonic::Harmonic;
-use crate::zero_dynamics::{Diagonalization, ZeroDynamics};
+use crate::linalg::dual::Dual;
+use crate::model::{Robot, MAX_DOF, TH1, TH2};
+use crate::zero_dynamics::{Diagonalization, ZeroDynamics, TAIL_DECAY};
 
-/// How the torque of (15) is computed from the inverse's psi*.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TorqueModel {
-    /// The theta rows of the nonlinear equations (1): `[M(psi) psi'' + H(psi, psi')]_theta`.
-    Nonlinear,
-    /// The theta rows of the linearized equations: `[M_ref psi'']_theta`.
-    Linear,
-}
-
-impl TorqueModel {
-    pub fn parse(s: &str) -> Result<Self> {
-        match s {
-            "nonlinear" => Ok(TorqueModel::Nonlinear),
-            "linear" => Ok(TorqueModel::Linear),
-            other => Err(Error::invalid(
-                "torque",
-                "\"nonlinear\" or \"linear\"",
-                format!("{other:?}"),
-            )),
-        }
-    }
-}
-
-/// Decay of the pre- and post-actuation tails at which the horizon is cut.
-pub const TAIL_DECAY: f64 = 1e-6;
-
-/// The stable inverse sampled at times `t`. Arrays are row-major with one row
-/// per time; the coefficient derivatives `d*_dc` have shape
-/// `(m, width, n_c)` with coefficient index `2 i + k` for `c[i][k]`.
-#[derive(Debug, Clone, Default)]
-pub struct InverseSamples {
-    pub t: Vec<f64>,
-    pub n_q: usize,
-    pub n_dof: usize,
-    pub n_c: usize,
-    pub y_d: Vec<f64>,
-    pub dy_d: Vec<f64>,
-    pub ddy_d: Vec<f64>,
-    pub q: Vec<f64>,
-    pub dq: Vec<f64>,
-    pub ddq: Vec<f64>,
-    pub v: Vec<f64>,
-    pub dv: Vec<f64>,
-    pub ddv: Vec<f64>,
-    pub theta: Vec<f64>,
-    pub psi: Vec<f64>,
-    pub dpsi: Vec<f64>,
-    pub ddpsi: Vec<f64>,
-    pub u: Vec<f64>,
-    pub dq_dc: Vec<f64>,
-    pub dv_dc: Vec<f64>,
-    pub ddv_dc: Vec<f64>,
-    pub du_dc: Vec<f64>,
-    /// `(t_start, t_end)`: where the tails have decayed to `TAIL_DECAY`.
-    pub horizon: (f64, f64),
-}
+use super::{InverseSamples, TorqueModel};
 
 /// The closed-form stable inverse of one trajectory.
 pub struct StableInverse<'a> {
@@ -673,35 +618,9 @@ pub fn evaluate_family<F: FamilyColumns + ?Sized>(
     }
     let c = coeffs;
     let m = t.len();
-    let mut out = InverseSamples {
-        t: t.to_vec(),
-        n_q: nq,
-        n_dof: nd,
-        n_c: nc,
-        horizon,
-        ..Default::default()
-    };
-    let reserve = |w: usize| Vec::with_capacity(m * w);
-    out.y_d = reserve(2);
-    out.dy_d = reserve(2);
-    out.ddy_d = reserve(2);
-    out.q = reserve(nq);
-    out.dq = reserve(nq);
-    out.ddq = reserve(nq);
-    out.v = reserve(3);
-    out.dv = reserve(3);
-    out.ddv = reserve(3);
-    out.theta = reserve(2);
-    out.psi = reserve(nd);
-    out.dpsi = reserve(nd);
-    out.ddpsi = reserve(nd);
-    out.u = reserve(2);
-    if derivatives {
-        out.dq_dc = reserve(nq * nc);
-        out.dv_dc = reserve(3 * nc);
-        out.ddv_dc = reserve(3 * nc);
-        out.du_dc = reserve(2 * nc);
-    }
+    let mut out = InverseSamples::with_capacity(nq, nd, nc, m, derivatives);
+    out.t = t.to_vec();
+    out.horizon = horizon;
     let maps = Maps::new(zd);
     let y0 = fam.y0();
     let mut qbar = vec![0.0; 2 * nq];

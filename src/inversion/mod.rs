@@ -1,6 +1,270 @@
-//! The stable inverse.
+//! The stable inverse: from a desired output of a family to psi* and the
+//! torque, on the linearized zero dynamics (the paper's (11)-(15)) or on the
+//! full nonlinear ones ([`nonlinear`]).
+//!
+//! - [`harmonic`]: the closed form for the harmonics (5), (11)-(13);
+//! - [`spline`]: the exact span-by-span inverse of the splines;
+//! - [`samples`]: the one struct of inverse samples and its signal list;
+//! - [`nonlinear`]: the nonlinear inverse on a uniform grid.
+//!
+//! The entry points are free functions of (robot, zero dynamics, family,
+//! times) that check their own preconditions (the robot the zero dynamics
+//! belong to, the output size, the exponent window) and return `Err`.
 
 mod harmonic;
 pub mod nonlinear;
+pub mod samples;
+mod spline;
 
-pub use harmonic::*;
+pub(crate) use harmonic::row_major;
+pub use harmonic::{evaluate_family, FamilyColumns, OutputBuf, OutputColumns, StableInverse};
+pub use samples::InverseSamples;
+pub use spline::{phi, SplineInverse};
+
+use nalgebra::DVector;
+
+use crate::error::{check_finite, Error, Result};
+use crate::family::OutputFamily;
+use crate::limits::check_output_size;
+use crate::model::Robot;
+use crate::zero_dynamics::{ZeroDynamics, TAIL_DECAY};
+
+/// How the torque of (15) is computed from the inverse's psi*.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TorqueModel {
+    /// The theta rows of the nonlinear equations (1): `[M(psi) psi'' + H(psi, psi')]_theta`.
+    Nonlinear,
+    /// The theta rows of the linearized equations: `[M_ref psi'']_theta`.
+    Linear,
+}
+
+impl TorqueModel {
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "nonlinear" => Ok(TorqueModel::Nonlinear),
+            "linear" => Ok(TorqueModel::Linear),
+            other => Err(Error::invalid(
+                "torque",
+                "\"nonlinear\" or \"linear\"",
+                format!("{other:?}"),
+            )),
+        }
+    }
+}
+
+/// Largest `|J| t` a matrix exponential of the inverse may see: beyond ~1e30
+/// nalgebra's scaling-and-squaring overflows and never returns.
+pub const MAX_EXPONENT: f64 = 1e20;
+
+/// The times within which the inverse's exponentials are evaluated, (lo, hi):
+/// 60 tail lengths past the horizon every tail is below 1e-360, i.e. exactly
+/// zero in f64 (the tails are submultiplicative: ||e^{J k T}|| <= ||e^{J T}||^k).
+/// Fails when tf itself is too long for the matrix exponential.
+pub fn exponent_window(zd: &ZeroDynamics, tf: f64) -> Result<(f64, f64)> {
+    let jn = zd.J_s.norm().max(zd.J_u.norm());
+    if !(jn * tf <= MAX_EXPONENT) {
+        return Err(Error::invalid(
+            "tf",
+            format!(
+                "at most {:.3e} s for these zero dynamics (|J| tf <= {MAX_EXPONENT:.0e}: beyond it the matrix exponentials overflow)",
+                MAX_EXPONENT / jn
+            ),
+            format!("{tf:e} s"),
+        ));
+    }
+    let (pre, post) = zd.tail_lengths(TAIL_DECAY);
+    Ok((-60.0 * pre, tf + 60.0 * post))
+}
+
+/// The linear stable inverse of `family` at the times `t` [s] (closed form
+/// for the harmonics, exact span by span for the splines), with coefficient
+/// derivatives when `derivatives` is set. Checks that `zd` belongs to
+/// `robot` and that the output fits [`crate::limits::MAX_OUTPUT_VALUES`]
+/// before allocating; times far outside the horizon are evaluated at the
+/// exponent window's edge (every tail is exactly 0 there), and the samples
+/// are returned at the times asked for.
+pub fn stable_inverse(
+    robot: &Robot,
+    zd: &ZeroDynamics,
+    family: &OutputFamily,
+    t: &[f64],
+    torque: TorqueModel,
+    derivatives: bool,
+) -> Result<InverseSamples> {
+    check_finite("t", t)?;
+    zd.check_robot(robot)?;
+    let per_time =
+        InverseSamples::values_per_time(zd.n_q(), robot.n_dof(), family.n_coeffs(), derivatives);
+    check_output_size("t", &format!("{} times", t.len()), t.len() as f64, per_time)?;
+    let mut s = inverse_in_window(robot, zd, family, t, torque, derivatives)?;
+    s.t = t.to_vec();
+    Ok(s)
+}
+
+/// Stable inverses of many trajectories (each with its zero dynamics) at the
+/// shared times `t`, in parallel; each item exactly as [`stable_inverse`]
+/// computes it, the first failing item (by index) the error. The whole
+/// output (items x times) is checked against the cap before anything runs.
+pub fn stable_inverse_many(
+    robot: &Robot,
+    items: &[(&ZeroDynamics, OutputFamily)],
+    t: &[f64],
+    torque: TorqueModel,
+    derivatives: bool,
+) -> Result<Vec<InverseSamples>> {
+    check_finite("t", t)?;
+    let mut per_time = 0;
+    for (zd, family) in items {
+        zd.check_robot(robot)?;
+        per_time = per_time.max(InverseSamples::values_per_time(
+            zd.n_q(),
+            robot.n_dof(),
+            family.n_coeffs(),
+            derivatives,
+        ));
+    }
+    check_output_size(
+        "t",
+        &format!("{} trajectories x {} times", items.len(), t.len()),
+        items.len() as f64 * t.len() as f64,
+        per_time,
+    )?;
+    crate::parallel::map_parallel(items, |(zd, family)| {
+        let mut s = inverse_in_window(robot, zd, family, t, torque, derivatives)?;
+        s.t = t.to_vec();
+        Ok(s)
+    })
+}
+
+/// The inverse at `t` clamped into the exponent window, every signal finite.
+fn inverse_in_window(
+    robot: &Robot,
+    zd: &ZeroDynamics,
+    family: &OutputFamily,
+    t: &[f64],
+    torque: TorqueModel,
+    derivatives: bool,
+) -> Result<InverseSamples> {
+    let tf = family.tf();
+    // Far outside the horizon every tail has decayed to exactly 0 in f64:
+    // evaluating there at the window's edge gives the same numbers without
+    // matrix exponentials of huge arguments (which never return).
+    let (lo, hi) = exponent_window(zd, tf)?;
+    let inside: Vec<f64> = t.iter().map(|&x| x.clamp(lo, hi)).collect();
+    let s = match family {
+        OutputFamily::Harmonic(h) => {
+            StableInverse::new(robot, zd, h.clone(), torque)?.evaluate(&inside, derivatives)
+        }
+        OutputFamily::Spline {
+            basis,
+            y0,
+            yf,
+            tf,
+            coeffs,
+        } => {
+            let inv = SplineInverse::new(zd, basis.clone(), *y0, *yf, *tf)?;
+            let (pre, post) = zd.tail_lengths(TAIL_DECAY);
+            evaluate_family(
+                robot,
+                zd,
+                &inv,
+                &DVector::from_column_slice(coeffs),
+                &inside,
+                torque,
+                derivatives,
+                (-pre, tf + post),
+            )
+        }
+    };
+    s.and_then(|s| s.check_finite().map(|_| s))
+        .map_err(|e| match e {
+            // Every input was finite: a NaN inside is an overflow of the maneuver's scale.
+            Error::NotFinite { what, found } => Error::invalid(
+                "the maneuver",
+                "slow and small enough for the stable inverse to stay finite",
+                format!("tf = {tf:e} s: {what} = {found}"),
+            ),
+            other => other,
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::family::harmonic::Harmonic;
+    use crate::limits::MAX_OUTPUT_VALUES;
+    use crate::model::params::RobotParams;
+
+    const DEG: f64 = std::f64::consts::PI / 180.0;
+
+    #[test]
+    fn batches_equal_the_loop_of_single_calls() {
+        let robot = Robot::new(RobotParams::default()).unwrap();
+        let (y0, yf) = ([-45.0 * DEG, 45.0 * DEG], [40.0 * DEG, 140.0 * DEG]);
+        let zd = ZeroDynamics::new(&robot, [-2.5 * DEG, 92.5 * DEG]).unwrap();
+        let items: Vec<(&ZeroDynamics, OutputFamily)> = [10.0, 11.5, 13.0]
+            .iter()
+            .map(|&tf| {
+                (
+                    &zd,
+                    OutputFamily::Harmonic(Harmonic::cycloidal(y0, yf, tf, 3).unwrap()),
+                )
+            })
+            .collect();
+        let ts: Vec<f64> = (0..50).map(|i| -2.0 + 0.35 * i as f64).collect();
+        let inv = stable_inverse_many(&robot, &items, &ts, TorqueModel::Nonlinear, true).unwrap();
+        for ((zd, family), s) in items.iter().zip(&inv) {
+            let OutputFamily::Harmonic(traj) = family else {
+                unreachable!()
+            };
+            let one = StableInverse::new(&robot, zd, traj.clone(), TorqueModel::Nonlinear)
+                .unwrap()
+                .evaluate(&ts, true)
+                .unwrap();
+            assert_eq!(s.u, one.u);
+            assert_eq!(s.du_dc, one.du_dc);
+        }
+    }
+
+    /// The output is estimated before anything is allocated: 1e8 times (and
+    /// 1000 trajectories x 1e6 times) are refused at once, naming `t`. The
+    /// times are a slice the caller already holds; nothing per time is built.
+    #[test]
+    fn outputs_past_the_cap_are_refused_before_allocating() {
+        let robot = Robot::new(RobotParams::default()).unwrap();
+        let zd = ZeroDynamics::new(&robot, [-2.5 * DEG, 92.5 * DEG]).unwrap();
+        let family = OutputFamily::Harmonic(
+            Harmonic::cycloidal(
+                [-45.0 * DEG, 45.0 * DEG],
+                [40.0 * DEG, 140.0 * DEG],
+                10.0,
+                3,
+            )
+            .unwrap(),
+        );
+        let per_time = InverseSamples::values_per_time(zd.n_q(), robot.n_dof(), 6, false);
+        let m = MAX_OUTPUT_VALUES / per_time + 1;
+        let t: Vec<f64> = (0..m).map(|i| i as f64 * 1e-6).collect();
+        let start = std::time::Instant::now();
+        let e = stable_inverse(&robot, &zd, &family, &t, TorqueModel::Linear, false).unwrap_err();
+        assert!(matches!(e, Error::InvalidParameter { .. }));
+        let msg = e.to_string();
+        assert!(
+            msg.starts_with("t must be small enough for at most 268435456 output values"),
+            "{msg}"
+        );
+        assert!(
+            msg.contains(&format!("{m} times of {per_time} values each")),
+            "{msg}"
+        );
+        let items: Vec<(&ZeroDynamics, OutputFamily)> =
+            (0..1000).map(|_| (&zd, family.clone())).collect();
+        let e = stable_inverse_many(&robot, &items, &t[..1_000_000], TorqueModel::Linear, false)
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("1000 trajectories x 1000000 times"),
+            "{e}"
+        );
+        assert!(start.elapsed().as_secs_f64() < 1.0);
+    }
+}

@@ -1,3 +1,4 @@
 //! Linear algebra with nothing physical in it.
 
 pub mod dual;
+pub mod expm;

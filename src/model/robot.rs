@@ -50,8 +50,8 @@ use std::ops::{Add, Mul, Sub};
 
 use nalgebra::{DMatrix, DVector};
 
-pub use crate::linalg::dual::Real;
 use crate::error::{check_finite, check_len, Error, Result};
+pub use crate::linalg::dual::Real;
 use crate::model::modes::LinkModes;
 use crate::model::params::{RobotParams, RootConvention, MAX_MODES};
 

@@ -1,33 +1,15 @@
-//! Many simulations or many stable inverses in one call, in parallel across
-//! the cores (rayon). Every item is computed by exactly the single call
-//! ([`simulate`], [`StableInverse::evaluate`]), so a batch equals the loop of
-//! single calls bit for bit; only the order in which items run changes. The
-//! first failing item (by index, not by finishing order) is the error.
+//! Many simulations in one call, in parallel across the cores
+//! ([`crate::parallel::map_parallel`]). Every item is computed by exactly the
+//! single call ([`simulate`]), so a batch equals the loop of single calls bit
+//! for bit. The whole output (states x times) is checked against
+//! [`crate::limits::MAX_OUTPUT_VALUES`] before anything runs.
 
-use rayon::prelude::*;
-
-use crate::simulate::control::Controller;
-use crate::model::Robot;
 use crate::error::{Error, Result};
-use crate::inversion::{InverseSamples, StableInverse, TorqueModel};
+use crate::limits::check_output_size;
+use crate::model::Robot;
+use crate::parallel::map_parallel;
+use crate::simulate::control::Controller;
 use crate::simulate::{simulate, Method, Model, Trajectory};
-use crate::family::harmonic::Harmonic;
-use crate::zero_dynamics::ZeroDynamics;
-
-/// The first error by item index, or all the results.
-fn first_error<T>(results: Vec<Result<T>>) -> Result<Vec<T>> {
-    results.into_iter().collect()
-}
-
-/// `f` on every item, in parallel; the results in item order, or the first
-/// error by item index. The building block of the batches (and of the Python
-/// boundary's batch calls, whose items carry their own checks).
-pub fn map_parallel<T: Sync, R: Send>(
-    items: &[T],
-    f: impl Fn(&T) -> Result<R> + Sync + Send,
-) -> Result<Vec<R>> {
-    first_error(items.par_iter().map(f).collect())
-}
 
 /// Simulations from the initial states `psi0`, `dpsi0` (row-major, `n x n_dof`
 /// each), sampled at the shared times `t`; `controllers` holds one law for
@@ -57,6 +39,12 @@ pub fn simulate_many(
             format!("{}", controllers.len()),
         ));
     }
+    check_output_size(
+        "t",
+        &format!("{n} states x {} times", t.len()),
+        n as f64 * t.len() as f64,
+        super::values_per_time(nd),
+    )?;
     let items: Vec<usize> = (0..n).collect();
     map_parallel(&items, |&i| {
         let c = &controllers[if controllers.len() == 1 { 0 } else { i }];
@@ -72,27 +60,11 @@ pub fn simulate_many(
     })
 }
 
-/// The stable inverse of each trajectory with its zero dynamics, sampled at the
-/// shared times `t`, with coefficient derivatives when `derivatives` is set.
-pub fn stable_inverse_many(
-    robot: &Robot,
-    items: &[(&ZeroDynamics, Harmonic)],
-    torque: TorqueModel,
-    t: &[f64],
-    derivatives: bool,
-) -> Result<Vec<InverseSamples>> {
-    map_parallel(items, |(zd, traj)| {
-        StableInverse::new(robot, zd, traj.clone(), torque)?.evaluate(t, derivatives)
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::simulate::integrate::Rk45Options;
     use crate::model::params::RobotParams;
-
-    const DEG: f64 = std::f64::consts::PI / 180.0;
+    use crate::simulate::integrate::Rk45Options;
 
     #[test]
     fn batches_equal_the_loop_of_single_calls() {
@@ -134,22 +106,6 @@ mod tests {
             .unwrap();
             assert_eq!(sim.psi, one.psi);
             assert_eq!(sim.stats, one.stats);
-        }
-        let (y0, yf) = ([-45.0 * DEG, 45.0 * DEG], [40.0 * DEG, 140.0 * DEG]);
-        let zd = ZeroDynamics::new(&robot, [-2.5 * DEG, 92.5 * DEG]).unwrap();
-        let items: Vec<(&ZeroDynamics, Harmonic)> = [10.0, 11.5, 13.0]
-            .iter()
-            .map(|&tf| (&zd, Harmonic::cycloidal(y0, yf, tf, 3).unwrap()))
-            .collect();
-        let ts: Vec<f64> = (0..50).map(|i| -2.0 + 0.35 * i as f64).collect();
-        let inv = stable_inverse_many(&robot, &items, TorqueModel::Nonlinear, &ts, true).unwrap();
-        for ((zd, traj), s) in items.iter().zip(&inv) {
-            let one = StableInverse::new(&robot, zd, traj.clone(), TorqueModel::Nonlinear)
-                .unwrap()
-                .evaluate(&ts, true)
-                .unwrap();
-            assert_eq!(s.u, one.u);
-            assert_eq!(s.du_dc, one.du_dc);
         }
     }
 

@@ -19,6 +19,7 @@
 //! ```
 
 use crate::error::{Error, Result};
+use crate::limits::MAX_RK4_STEPS;
 
 /// A right-hand side `dy = f(t, y)`.
 pub trait OdeRhs {
@@ -121,6 +122,22 @@ pub fn rk4<F: OdeRhs>(f: &mut F, t_out: &[f64], y0: &[f64], step: f64) -> Result
     check_times(t_out)?;
     if !(step.is_finite() && step > 0.0) {
         return Err(Error::invalid("step", "finite and > 0", step));
+    }
+    // ceil(dt / step) steps per interval: refuse a count that would never end.
+    let steps: f64 = t_out
+        .windows(2)
+        .map(|w| ((w[1] - w[0]) / step).ceil().max(1.0))
+        .sum();
+    if !(steps <= MAX_RK4_STEPS) {
+        return Err(Error::invalid(
+            "step",
+            format!("large enough for at most {MAX_RK4_STEPS:.0e} RK4 steps over t"),
+            format!(
+                "{step:e} s ({steps:.3e} steps over [{}, {}])",
+                t_out[0],
+                t_out[t_out.len() - 1]
+            ),
+        ));
     }
     let n = f.dim();
     let mut y = y0.to_vec();

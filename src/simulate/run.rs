@@ -4,9 +4,10 @@
 
 use nalgebra::DMatrix;
 
-use crate::simulate::control::Controller;
-use crate::model::{Robot, TH1, TH2};
 use crate::error::{check_finite, check_len, Error, Result};
+use crate::limits::check_output_size;
+use crate::model::{Robot, TH1, TH2};
+use crate::simulate::control::Controller;
 use crate::simulate::integrate::{dopri5, rk4, OdeRhs, Rk45Options, Stats};
 
 /// Which equations of motion to integrate.
@@ -144,7 +145,13 @@ impl OdeRhs for RobotOde<'_> {
     }
 }
 
-/// Simulate from `(psi0, dpsi0)` at `t[0]`, sampled at the times `t`.
+/// f64 values of one sample of a simulation (t, psi, psi', u, y).
+pub fn values_per_time(n_dof: usize) -> usize {
+    1 + 2 * n_dof + 4
+}
+
+/// Simulate from `(psi0, dpsi0)` at `t[0]`, sampled at the times `t`; the
+/// output is checked against [`crate::limits::MAX_OUTPUT_VALUES`] first.
 pub fn simulate(
     robot: &Robot,
     t: &[f64],
@@ -159,6 +166,12 @@ pub fn simulate(
     check_finite("psi0", psi0)?;
     check_len("dpsi0", dpsi0, nd)?;
     check_finite("dpsi0", dpsi0)?;
+    check_output_size(
+        "t",
+        &format!("{} times", t.len()),
+        t.len() as f64,
+        values_per_time(nd),
+    )?;
     let mut rhs = RobotOde::new(robot, controller, model)?;
     let mut y0 = psi0.to_vec();
     y0.extend_from_slice(dpsi0);

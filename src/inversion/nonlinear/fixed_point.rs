@@ -38,13 +38,14 @@
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
-use crate::model::{Robot, MAX_DOF, TH0};
 use crate::error::{Error, Result};
 use crate::inversion::{
-    evaluate_family, row_major, FamilyColumns, InverseSamples, StableInverse, TorqueModel,
+    evaluate_family, exponent_window, row_major, FamilyColumns, InverseSamples, TorqueModel,
 };
-use crate::family::harmonic::Harmonic;
-use crate::zero_dynamics::ZeroDynamics;
+use crate::limits::{check_output_size, MAX_NODES};
+use crate::linalg::expm::polynomial_step;
+use crate::model::{Robot, MAX_DOF, TH0};
+use crate::zero_dynamics::{ZeroDynamics, TAIL_DECAY};
 
 /// Options of the fixed-point iteration.
 #[derive(Debug, Clone, Copy)]
@@ -128,19 +129,38 @@ pub fn uniform_grid(tf: f64, pre: f64, post: f64, nodes: usize) -> (Vec<f64>, us
     (t, k_pre, k_pre + m)
 }
 
-/// `int_0^h e^{J (h - s)} s^m / m! ds` for m = 0..=3, from the exponential of
-/// the block matrix [[J, I, 0, 0, 0], [0, 0, I, 0, 0], .., [0, .., 0]] h.
-fn step_integrals(J: &DMatrix<f64>, h: f64) -> (DMatrix<f64>, [DMatrix<f64>; 4]) {
-    let n = J.nrows();
-    let mut big = DMatrix::zeros(5 * n, 5 * n);
-    big.view_mut((0, 0), (n, n)).copy_from(&(J * h));
-    for b in 0..4 {
-        big.view_mut((b * n, (b + 1) * n), (n, n))
-            .copy_from(&(DMatrix::identity(n, n) * h));
+/// The grid of [`uniform_grid`] checked before anything is allocated: not
+/// more than [`MAX_NODES`] nodes, an output of `per_node` values a node
+/// within [`crate::limits::MAX_OUTPUT_VALUES`], and each tail, if any, at
+/// least 3 steps long (a cubic stencil must fit in it).
+pub fn check_grid(tf: f64, pre: f64, post: f64, nodes: usize, per_node: usize) -> Result<()> {
+    let span = pre + tf + post;
+    let m = ((nodes as f64 - 1.0) * tf / span).round().max(8.0);
+    let h = tf / m;
+    let (k_pre, k_post) = ((pre / h).ceil(), (post / h).ceil());
+    let n = k_pre + m + k_post + 1.0;
+    if !(n <= MAX_NODES as f64) {
+        return Err(Error::invalid(
+            "the nonlinear inverse's grid",
+            format!("at most {MAX_NODES} nodes (try method='linear', a longer tf or more damping)"),
+            format!("{n:.3e} nodes: step tf/m = {h:.3e} s over tails of {pre:.4} s and {post:.4} s (tf = {tf:e} s)"),
+        ));
     }
-    let e = big.exp();
-    let K = std::array::from_fn(|m| e.view((0, (m + 1) * n), (n, n)).into_owned());
-    (e.view((0, 0), (n, n)).into_owned(), K)
+    check_output_size("directions", &format!("{n} grid nodes"), n, per_node)?;
+    for (name, k, len) in [
+        ("pre-actuation", k_pre, pre),
+        ("post-actuation", k_post, post),
+    ] {
+        if k > 0.0 && k < 3.0 {
+            let need = (3.0 * span / len).ceil() + 1.0;
+            return Err(Error::invalid(
+                "nodes",
+                format!("at least {need:.0} for tf = {tf:e} s (the {name} tail of {len:.3} s needs 3 grid steps)"),
+                format!("{nodes}: a step tf/m of {h:.4} s gives it {k:.0}"),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Weights of one step for a cubic through 4 nodes at `x_j` (in units of h,
@@ -231,8 +251,8 @@ impl RemainderOperator {
             what: "[X_s X_u]".into(),
         })?;
         let (Bs, Bu) = (Bt.rows(0, ns).into_owned(), Bt.rows(ns, nu).into_owned());
-        let (E_s, Ks) = step_integrals(&zd.J_s, h);
-        let (E_u, Ku) = step_integrals(&(-&zd.J_u), h);
+        let (E_s, Ks) = polynomial_step(&zd.J_s, h);
+        let (E_u, Ku) = polynomial_step(&(-&zd.J_u), h);
         let mut steps = Vec::with_capacity(n - 1);
         let mut quad = Vec::with_capacity(n - 1);
         // Weights depend only on the stencil's offset pattern: one set per pattern.
@@ -481,23 +501,6 @@ impl Anderson {
     }
 }
 
-/// The nonlinear stable inverse of `traj`, using the linear operator of `zd`.
-/// `warm` is a previous solution's (rho, th0) on the same grid.
-pub fn nonlinear_stable_inverse(
-    robot: &Robot,
-    zd: &ZeroDynamics,
-    traj: &Harmonic,
-    opt: &NonlinearOptions,
-    warm: Option<(&[f64], &[f64])>,
-) -> Result<NonlinearSolution> {
-    let inverse = StableInverse::new(robot, zd, traj.clone(), TorqueModel::Linear)?;
-    let c = DVector::from_iterator(
-        2 * traj.n_harmonics(),
-        traj.coeffs.iter().flatten().copied(),
-    );
-    nonlinear_stable_inverse_of(robot, zd, &inverse, &c, opt, warm)
-}
-
 /// The nonlinear stable inverse of any output family (coefficients `c`) whose
 /// exact linear inverse carries the desired output.
 pub fn nonlinear_stable_inverse_of(
@@ -739,7 +742,15 @@ fn fixed_point(
     let nq = zd.n_q();
     let nd = robot.n_dof();
     let tf = fam.tf();
-    let (pre, post) = zd.tail_lengths(crate::inversion::TAIL_DECAY);
+    exponent_window(zd, tf)?;
+    let (pre, post) = zd.tail_lengths(TAIL_DECAY);
+    let per_node = InverseSamples::values_per_time(
+        nq,
+        nd,
+        directions.map_or(0, |d| d.ncols()),
+        directions.is_some(),
+    );
+    check_grid(tf, pre, post, opt.nodes, per_node)?;
     let (t, k0, kf) = uniform_grid(tf, pre, post, opt.nodes);
     let n = t.len();
     let op = RemainderOperator::new(zd, &t, k0, kf)?;
@@ -1090,28 +1101,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn step_integrals_match_quadrature() {
-        let J = DMatrix::from_row_slice(2, 2, &[-3.0, 2.0, -1.0, -0.5]);
-        let h = 0.3;
-        let (E, K) = step_integrals(&J, h);
-        assert!((E - (&J * h).exp()).amax() < 1e-14);
-        let (x, w) = crate::model::modes::gauss_legendre(20);
-        let fact = [1.0, 1.0, 2.0, 6.0];
-        for m in 0..4 {
-            let mut q = DMatrix::zeros(2, 2);
-            for (xi, wi) in x.iter().zip(&w) {
-                let s = 0.5 * h * (xi + 1.0);
-                q += (&J * (h - s)).exp() * (s.powi(m as i32) / fact[m] * 0.5 * h * wi);
-            }
-            assert!((&K[m] - q).amax() < 1e-15, "m = {m}");
-        }
-    }
-
-    #[test]
     fn cubic_weights_integrate_cubics_exactly() {
         let J = DMatrix::from_row_slice(1, 1, &[-2.0]);
         let h = 0.25;
-        let (_, K) = step_integrals(&J, h);
+        let (_, K) = polynomial_step(&J, h);
         for x in [
             [-1.0, 0.0, 1.0, 2.0],
             [0.0, 1.0, 2.0, 3.0],

@@ -1,5 +1,70 @@
-//! The nonlinear stable inverse.
+//! The nonlinear stable inverse: the bounded solution of the full nonlinear
+//! zero dynamics of (1) on a uniform grid, by a fixed point of the linear
+//! solution operator on the nonlinear remainder (see [`fixed_point`]).
 
 mod fixed_point;
 
 pub use fixed_point::*;
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::error::{check_finite, Error, Result};
+use crate::family::OutputFamily;
+use crate::model::Robot;
+use crate::zero_dynamics::ZeroDynamics;
+
+use super::{FamilyColumns, SplineInverse, StableInverse, TorqueModel};
+
+/// The nonlinear stable inverse of `family` on its grid, using the linear
+/// operator of `zd`; with `directions` (n_c x p), also the tangents of every
+/// signal along its columns. `warm` is a previous solution's (rho, th0) on
+/// the same grid. Checks the robot, the exponent window and the grid (size
+/// and tails) before allocating; a NaN inside (every input was finite) is
+/// reported as a diverged iteration.
+pub fn nonlinear_stable_inverse(
+    robot: &Robot,
+    zd: &ZeroDynamics,
+    family: &OutputFamily,
+    opt: &NonlinearOptions,
+    warm: Option<(&[f64], &[f64])>,
+    directions: Option<&DMatrix<f64>>,
+) -> Result<NonlinearSolution> {
+    zd.check_robot(robot)?;
+    if let Some(d) = directions {
+        check_finite("directions", d.as_slice())?;
+    }
+    let run = |fam: &dyn FamilyColumns, c: DVector<f64>| match directions {
+        None => nonlinear_stable_inverse_of(robot, zd, fam, &c, opt, warm),
+        Some(d) => nonlinear_stable_inverse_with_tangents(robot, zd, fam, &c, opt, warm, d),
+    };
+    let sol = match family {
+        OutputFamily::Harmonic(h) => {
+            let inv = StableInverse::new(robot, zd, h.clone(), TorqueModel::Linear)?;
+            run(
+                &inv,
+                DVector::from_iterator(2 * h.n_harmonics(), h.coeffs.iter().flatten().copied()),
+            )
+        }
+        OutputFamily::Spline {
+            basis,
+            y0,
+            yf,
+            tf,
+            coeffs,
+        } => {
+            let inv = SplineInverse::new(zd, basis.clone(), *y0, *yf, *tf)?;
+            run(&inv, DVector::from_column_slice(coeffs))
+        }
+    };
+    sol.and_then(|sol| sol.samples.check_finite().map(|_| sol))
+        .map_err(|e| match e {
+            // Every input was finite: a NaN inside means the iteration ran away.
+            Error::NotFinite { what, found } => Error::NoConvergence {
+                what: "nonlinear stable inversion".into(),
+                detail: format!(
+                    "the iteration diverged ({what} became {found}); try a longer tf, a smaller maneuver or method='linear'"
+                ),
+            },
+            other => other,
+        })
+}

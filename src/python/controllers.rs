@@ -1,0 +1,129 @@
+//! Controllers and integration methods of a simulate call, from the
+//! Python-side description (a list of parts, a method name and its options).
+
+use numpy::PyReadonlyArrayDyn;
+use pyo3::prelude::*;
+
+use super::convert::{array, pair, real_vec, to_py, IntoPy};
+use crate::error::Error;
+use crate::simulate::control::{Controller, Interpolation};
+use crate::simulate::integrate::Rk45Options;
+use crate::simulate::Method;
+
+/// The torque law of a simulate call's `parts` (`("feedforward", t, u[, breaks])`
+/// and `("pd", kp, kd, t, ref)` tuples, summed).
+pub(super) fn controller<'py>(
+    py: Python<'py>,
+    parts: Vec<Bound<'py, PyAny>>,
+) -> PyResult<Controller> {
+    let mut laws = Vec::new();
+    for part in parts {
+        let form = "a tuple (\"feedforward\", t, u[, breaks]) or (\"pd\", kp, kd, t, ref)";
+        let part: Vec<Bound<'py, PyAny>> = match part.extract() {
+            Ok(items) if !part.is_instance_of::<pyo3::types::PyString>() => items,
+            _ => {
+                let got = part
+                    .get_type()
+                    .name()
+                    .map(|n| n.to_string())
+                    .unwrap_or_default();
+                return Err(to_py(py, Error::invalid("controller part", form, got)));
+            }
+        };
+        let kind: String = match part.first().map(|k| k.extract()) {
+            Some(Ok(k)) => k,
+            _ => {
+                return Err(to_py(
+                    py,
+                    Error::invalid(
+                        "controller part",
+                        form,
+                        format!("{} items without a name", part.len()),
+                    ),
+                ))
+            }
+        };
+        let n_items = match kind.as_str() {
+            "feedforward" => 3..=4,
+            "pd" => 5..=5,
+            _ => 0..=usize::MAX,
+        };
+        if !n_items.contains(&part.len()) {
+            return Err(to_py(
+                py,
+                Error::invalid(
+                    format!("controller part {kind:?}"),
+                    form,
+                    format!("{} items", part.len()),
+                ),
+            ));
+        }
+        let law = match kind.as_str() {
+            "feedforward" => {
+                let tt: PyReadonlyArrayDyn<f64> = part[1].extract()?;
+                let uu: PyReadonlyArrayDyn<f64> = part[2].extract()?;
+                let tt = array(py, "feed-forward t", &tt, &[-1])?;
+                let uu = array(py, "feed-forward u", &uu, &[tt.len() as isize, 2])?;
+                // Optional 4th item: the break times of a cubic table (None: linear).
+                let breaks = match part.get(3) {
+                    Some(b) if !b.is_none() => Some(real_vec(py, "breaks", b)?),
+                    _ => None,
+                };
+                match breaks {
+                    None => Controller::feedforward(tt, uu).py_err(py)?,
+                    Some(b) => {
+                        Controller::feedforward_with(tt, uu, Interpolation::Cubic { breaks: b })
+                            .py_err(py)?
+                    }
+                }
+            }
+            "pd" => {
+                let kp = pair(py, "kp", &part[1])?;
+                let kd = pair(py, "kd", &part[2])?;
+                let tt: PyReadonlyArrayDyn<f64> = part[3].extract()?;
+                let rr: PyReadonlyArrayDyn<f64> = part[4].extract()?;
+                let tt = array(py, "PD reference t", &tt, &[-1])?;
+                let rr = array(py, "PD reference", &rr, &[tt.len() as isize, 4])?;
+                Controller::joint_pd(kp, kd, tt, rr).py_err(py)?
+            }
+            other => {
+                return Err(to_py(
+                    py,
+                    Error::invalid("controller part", "\"feedforward\" or \"pd\"", other),
+                ))
+            }
+        };
+        laws.push(law);
+    }
+    Ok(match laws.len() {
+        0 => Controller::Zero,
+        1 => laws.remove(0),
+        _ => Controller::Sum(laws),
+    })
+}
+
+/// The integration method: "rk45" with its tolerances and step limits, or
+/// "rk4" with the fixed step `max_step` (its step budget is checked by the
+/// integrator itself).
+pub(super) fn integration_method(
+    py: Python<'_>,
+    method: &str,
+    rtol: f64,
+    atol: f64,
+    max_step: f64,
+    max_steps: usize,
+) -> PyResult<Method> {
+    match method {
+        "rk45" => Ok(Method::Rk45(Rk45Options {
+            rtol,
+            atol,
+            max_step,
+            max_steps,
+        })),
+        "rk4" => Ok(Method::Rk4 { step: max_step }),
+        other => Err(to_py(
+            py,
+            Error::invalid("method", "\"rk45\" or \"rk4\"", format!("{other:?}")),
+        )),
+    }
+}

@@ -1,0 +1,579 @@
+//! The `Robot` class: the model's evaluations, simulations and the stable
+//! inverses, each converting its arguments, calling one core function with
+//! the GIL released, and converting the result.
+#![allow(non_snake_case)]
+
+use nalgebra::DMatrix;
+use numpy::ndarray::Array1;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArrayDyn};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use super::controllers::{controller, integration_method};
+use super::convert::{
+    array, arrayd, checked, concat, detached, int_arg, mat, pair, samples_dict, to_py, vec1, vec2,
+    IntoPy,
+};
+use super::zero_dynamics::PyZeroDynamics;
+use crate::error::Error;
+use crate::family::OutputFamily;
+use crate::inversion::nonlinear::{nonlinear_stable_inverse, NonlinearOptions};
+use crate::inversion::{stable_inverse, stable_inverse_many, TorqueModel};
+use crate::limits::MAX_NODES;
+use crate::model::params::{RobotParams, RootConvention};
+use crate::model::Robot;
+use crate::simulate::batch::simulate_many;
+use crate::simulate::integrate::Rk45Options;
+use crate::simulate::{simulate, Model};
+use crate::zero_dynamics::ZeroDynamics;
+
+/// The robot's dynamics (Rust core). Build it from `flexspace_rs.Robot`.
+#[pyclass(name = "Robot", module = "flexspace_rs._core", frozen)]
+pub struct PyRobot {
+    pub(super) inner: Robot,
+}
+
+impl PyRobot {
+    /// `psi`, `dpsi` as (n_dof,) vectors, shapes and finiteness checked.
+    fn state(
+        &self,
+        py: Python<'_>,
+        psi: &PyReadonlyArrayDyn<'_, f64>,
+        dpsi: &PyReadonlyArrayDyn<'_, f64>,
+    ) -> PyResult<(Vec<f64>, Vec<f64>)> {
+        let nd = self.inner.n_dof() as isize;
+        Ok((
+            array(py, "psi", psi, &[nd])?,
+            array(py, "dpsi", dpsi, &[nd])?,
+        ))
+    }
+}
+
+#[pymethods]
+impl PyRobot {
+    #[new]
+    #[pyo3(signature = (link_length, link_density, link_EI, tip_mass, hub_inertia, station_mass, station_inertia, mount_offset, n_modes, zeta, root_convention))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        link_length: Bound<'_, PyAny>,
+        link_density: Bound<'_, PyAny>,
+        link_EI: Bound<'_, PyAny>,
+        tip_mass: Bound<'_, PyAny>,
+        hub_inertia: Bound<'_, PyAny>,
+        station_mass: f64,
+        station_inertia: f64,
+        mount_offset: Bound<'_, PyAny>,
+        n_modes: &Bound<'_, PyAny>,
+        zeta: f64,
+        root_convention: &str,
+    ) -> PyResult<Self> {
+        let n_modes = int_arg(
+            py,
+            "n_modes",
+            n_modes,
+            1,
+            crate::model::params::MAX_MODES as i64,
+        )?;
+        let params = RobotParams {
+            link_length: pair(py, "link_length", &link_length)?,
+            link_density: pair(py, "link_density", &link_density)?,
+            link_EI: pair(py, "link_EI", &link_EI)?,
+            tip_mass: pair(py, "tip_mass", &tip_mass)?,
+            hub_inertia: pair(py, "hub_inertia", &hub_inertia)?,
+            station_mass,
+            station_inertia,
+            mount_offset: pair(py, "mount_offset", &mount_offset)?,
+            n_modes: n_modes as usize,
+            zeta,
+            root_convention: RootConvention::parse(root_convention).py_err(py)?,
+        };
+        Ok(PyRobot {
+            inner: Robot::new(params).py_err(py)?,
+        })
+    }
+
+    #[getter]
+    fn n_dof(&self) -> usize {
+        self.inner.n_dof()
+    }
+
+    fn mass_matrix<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let nd = self.inner.n_dof() as isize;
+        let psi = array(py, "psi", &psi, &[nd])?;
+        let m = self.inner.mass_matrix(&psi).py_err(py)?;
+        checked(py, "mass_matrix", m.as_slice(), &[&psi])?;
+        mat(py, &m)
+    }
+
+    fn bias_forces<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+        dpsi: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
+        let h = self.inner.bias_forces(&psi, &dpsi).py_err(py)?;
+        Ok(vec1(
+            py,
+            checked(py, "bias_forces", h.as_slice().to_vec(), &[&psi, &dpsi])?,
+        ))
+    }
+
+    fn inverse_dynamics<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+        dpsi: PyReadonlyArrayDyn<'py, f64>,
+        ddpsi: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
+        let ddpsi = array(py, "ddpsi", &ddpsi, &[self.inner.n_dof() as isize])?;
+        let f = self
+            .inner
+            .inverse_dynamics(&psi, &dpsi, &ddpsi)
+            .py_err(py)?;
+        let f = checked(
+            py,
+            "inverse_dynamics",
+            f.as_slice().to_vec(),
+            &[&psi, &dpsi, &ddpsi],
+        )?;
+        Ok(vec1(py, f))
+    }
+
+    fn accelerations<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+        dpsi: PyReadonlyArrayDyn<'py, f64>,
+        u: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
+        let u = array(py, "u", &u, &[2])?;
+        let a = self.inner.accelerations(&psi, &dpsi, &u).py_err(py)?;
+        Ok(vec1(
+            py,
+            checked(
+                py,
+                "accelerations",
+                a.as_slice().to_vec(),
+                &[&psi, &dpsi, &u],
+            )?,
+        ))
+    }
+
+    fn damping_matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        mat(py, self.inner.damping_matrix())
+    }
+
+    fn stiffness_matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        mat(py, self.inner.stiffness_matrix())
+    }
+
+    fn input_matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        mat(py, self.inner.input_matrix())
+    }
+
+    fn output_matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        mat(py, self.inner.output_matrix())
+    }
+
+    fn output<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
+        let y = self.inner.output(&psi).py_err(py)?;
+        Ok(vec1(py, checked(py, "output", y, &[&psi])?.to_vec()))
+    }
+
+    fn kinetic_energy(
+        &self,
+        py: Python<'_>,
+        psi: PyReadonlyArrayDyn<'_, f64>,
+        dpsi: PyReadonlyArrayDyn<'_, f64>,
+    ) -> PyResult<f64> {
+        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
+        let e = self.inner.kinetic_energy(&psi, &dpsi).py_err(py)?;
+        Ok(checked(py, "kinetic_energy", [e], &[&psi, &dpsi])?[0])
+    }
+
+    fn potential_energy(&self, py: Python<'_>, psi: PyReadonlyArrayDyn<'_, f64>) -> PyResult<f64> {
+        let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
+        let e = self.inner.potential_energy(&psi).py_err(py)?;
+        Ok(checked(py, "potential_energy", [e], &[&psi])?[0])
+    }
+
+    fn linear_momentum<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+        dpsi: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
+        Ok(vec1(
+            py,
+            checked(
+                py,
+                "linear_momentum",
+                self.inner.linear_momentum(&psi, &dpsi).py_err(py)?,
+                &[&psi, &dpsi],
+            )?
+            .to_vec(),
+        ))
+    }
+
+    fn angular_momentum(
+        &self,
+        py: Python<'_>,
+        psi: PyReadonlyArrayDyn<'_, f64>,
+        dpsi: PyReadonlyArrayDyn<'_, f64>,
+    ) -> PyResult<f64> {
+        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
+        let h = self.inner.angular_momentum(&psi, &dpsi).py_err(py)?;
+        Ok(checked(py, "angular_momentum", [h], &[&psi, &dpsi])?[0])
+    }
+
+    fn center_of_mass<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
+        Ok(vec1(
+            py,
+            checked(
+                py,
+                "center_of_mass",
+                self.inner.center_of_mass(&psi).py_err(py)?,
+                &[&psi],
+            )?
+            .to_vec(),
+        ))
+    }
+
+    fn free_vibration_frequencies<'py>(
+        &self,
+        py: Python<'py>,
+        psi: PyReadonlyArrayDyn<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
+        Ok(vec1(
+            py,
+            checked(
+                py,
+                "free_vibration_frequencies",
+                self.inner.free_vibration_frequencies(&psi).py_err(py)?,
+                &[&psi],
+            )?,
+        ))
+    }
+
+    fn beam_frequencies<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        vec1(py, self.inner.beam_frequencies().to_vec())
+    }
+
+    /// `parts`: a list of `("feedforward", t, u)` and `("pd", kp, kd, t, ref)` tuples.
+    #[pyo3(signature = (t, psi0, dpsi0, parts, method, rtol, atol, max_step, linear_psi_ref=None, max_steps=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn simulate<'py>(
+        &self,
+        py: Python<'py>,
+        t: PyReadonlyArrayDyn<'py, f64>,
+        psi0: PyReadonlyArrayDyn<'py, f64>,
+        dpsi0: PyReadonlyArrayDyn<'py, f64>,
+        parts: Vec<Bound<'py, PyAny>>,
+        method: &str,
+        rtol: f64,
+        atol: f64,
+        max_step: f64,
+        linear_psi_ref: Option<PyReadonlyArrayDyn<'py, f64>>,
+        max_steps: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let nd = self.inner.n_dof() as isize;
+        let max_steps = match max_steps {
+            None => Rk45Options::default().max_steps,
+            Some(m) => int_arg(py, "max_steps", m, 1, 1_000_000_000)? as usize,
+        };
+        let t = array(py, "t", &t, &[-1])?;
+        let psi0 = array(py, "psi0", &psi0, &[nd])?;
+        let dpsi0 = array(py, "dpsi0", &dpsi0, &[nd])?;
+        let controller = controller(py, parts)?;
+        let method = integration_method(py, method, rtol, atol, max_step, max_steps)?;
+        let model = match linear_psi_ref {
+            None => Model::Nonlinear,
+            Some(p) => Model::Linear {
+                psi_ref: array(py, "psi_ref", &p, &[nd])?,
+            },
+        };
+        let robot = &self.inner;
+        let sim = detached(py, || {
+            simulate(robot, &t, &psi0, &dpsi0, &controller, &model, &method)
+        })?;
+        let nd = nd as usize;
+        let d = PyDict::new(py);
+        d.set_item("t", vec1(py, sim.t))?;
+        d.set_item("psi", vec2(py, sim.psi, nd)?)?;
+        d.set_item("dpsi", vec2(py, sim.dpsi, nd)?)?;
+        d.set_item("u", vec2(py, sim.u, 2)?)?;
+        d.set_item("y", vec2(py, sim.y, 2)?)?;
+        d.set_item("steps", sim.stats.steps)?;
+        d.set_item("rejected", sim.stats.rejected)?;
+        d.set_item("evaluations", sim.stats.evaluations)?;
+        Ok(d)
+    }
+
+    /// The nonlinear stable inverse on its own uniform grid; returns a dict of
+    /// arrays plus the iteration record and the warm-start state (rho, th0).
+    /// `directions` (n_c, p): also the directional derivatives of the signals
+    /// along its columns (dq_dc, dv_dc, ddv_dc, du_dc with p columns).
+    #[pyo3(signature = (zd, y0, yf, tf, coeffs, nodes, tol, max_iter, anderson, warm_rho=None, warm_th0=None, family="harmonic", directions=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn nonlinear_stable_inverse<'py>(
+        &self,
+        py: Python<'py>,
+        zd: &PyZeroDynamics,
+        y0: Bound<'py, PyAny>,
+        yf: Bound<'py, PyAny>,
+        tf: f64,
+        coeffs: PyReadonlyArrayDyn<'py, f64>,
+        nodes: &Bound<'py, PyAny>,
+        tol: f64,
+        max_iter: &Bound<'py, PyAny>,
+        anderson: &Bound<'py, PyAny>,
+        warm_rho: Option<PyReadonlyArrayDyn<'py, f64>>,
+        warm_th0: Option<PyReadonlyArrayDyn<'py, f64>>,
+        family: &str,
+        directions: Option<PyReadonlyArrayDyn<'py, f64>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (y0, yf) = (pair(py, "y0", &y0)?, pair(py, "yf", &yf)?);
+        let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
+        let nc = c.len();
+        let directions = match directions {
+            None => None,
+            Some(d) => {
+                let flat = array(py, "directions", &d, &[nc as isize, -1])?;
+                let p = if nc == 0 { 0 } else { flat.len() / nc };
+                Some(DMatrix::from_row_slice(nc, p, &flat))
+            }
+        };
+        let family = OutputFamily::new(family, y0, yf, tf, c).py_err(py)?;
+        let opt = NonlinearOptions {
+            nodes: int_arg(py, "nodes", nodes, 16, MAX_NODES as i64)? as usize,
+            tol,
+            max_iter: int_arg(py, "max_iter", max_iter, 1, 1_000_000)? as usize,
+            anderson: int_arg(py, "anderson", anderson, 0, 50)? as usize,
+        };
+        let warm = match (warm_rho, warm_th0) {
+            (Some(r), Some(t)) => Some((
+                array(py, "warm_rho", &r, &[-1, -1])?,
+                array(py, "warm_th0", &t, &[-1])?,
+            )),
+            (None, None) => None,
+            _ => {
+                return Err(to_py(
+                    py,
+                    Error::invalid("warm start", "both rho and th0, or neither", "one of them"),
+                ))
+            }
+        };
+        let (robot, zd) = (&self.inner, &zd.inner);
+        let mut sol = detached(py, || {
+            let w = warm.as_ref().map(|(r, t)| (r.as_slice(), t.as_slice()));
+            nonlinear_stable_inverse(robot, zd, &family, &opt, w, directions.as_ref())
+        })?;
+        let t = std::mem::take(&mut sol.samples.t);
+        let d = samples_dict(py, vec![sol.samples], t, directions.is_some(), false)?;
+        d.set_item("tangent_iterations", sol.tangent_iterations)?;
+        d.set_item("rho", vec2(py, sol.rho, zd.n_q())?)?;
+        d.set_item("th0", vec1(py, sol.th0))?;
+        d.set_item("iterations", sol.iterations)?;
+        d.set_item("history", vec1(py, sol.history))?;
+        d.set_item("residual_v", sol.residual_v)?;
+        d.set_item("residual_q", sol.residual_q)?;
+        Ok(d)
+    }
+
+    /// Simulations from the initial states `psi0`, `dpsi0` ((n, n_dof) each) in
+    /// parallel, sampled at the shared times `t`; `parts` holds one controller
+    /// (a parts list as for `simulate`) shared by all, or one per state.
+    /// Returns a dict of stacked arrays: psi, dpsi (n, m, n_dof), u, y (n, m, 2),
+    /// steps, rejected, evaluations (n,).
+    #[pyo3(signature = (t, psi0, dpsi0, parts, method, rtol, atol, max_step, linear_psi_ref=None, max_steps=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn simulate_many<'py>(
+        &self,
+        py: Python<'py>,
+        t: PyReadonlyArrayDyn<'py, f64>,
+        psi0: PyReadonlyArrayDyn<'py, f64>,
+        dpsi0: PyReadonlyArrayDyn<'py, f64>,
+        parts: Vec<Vec<Bound<'py, PyAny>>>,
+        method: &str,
+        rtol: f64,
+        atol: f64,
+        max_step: f64,
+        linear_psi_ref: Option<PyReadonlyArrayDyn<'py, f64>>,
+        max_steps: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let nd = self.inner.n_dof();
+        let max_steps = match max_steps {
+            None => Rk45Options::default().max_steps,
+            Some(m) => int_arg(py, "max_steps", m, 1, 1_000_000_000)? as usize,
+        };
+        let t = array(py, "t", &t, &[-1])?;
+        let psi0 = array(py, "psi0", &psi0, &[-1, nd as isize])?;
+        let n = psi0.len() / nd;
+        let dpsi0 = array(py, "dpsi0", &dpsi0, &[n as isize, nd as isize])?;
+        if !(parts.len() == 1 || parts.len() == n) {
+            return Err(to_py(
+                py,
+                Error::shape(
+                    "controllers",
+                    format!("1 or {n} (one per initial state)"),
+                    format!("{}", parts.len()),
+                ),
+            ));
+        }
+        let laws = parts
+            .into_iter()
+            .map(|p| controller(py, p))
+            .collect::<PyResult<Vec<_>>>()?;
+        let method = integration_method(py, method, rtol, atol, max_step, max_steps)?;
+        let model = match linear_psi_ref {
+            None => Model::Nonlinear,
+            Some(p) => Model::Linear {
+                psi_ref: array(py, "psi_ref", &p, &[nd as isize])?,
+            },
+        };
+        let robot = &self.inner;
+        let sims = detached(py, || {
+            simulate_many(robot, &t, &psi0, &dpsi0, &laws, &model, &method)
+        })?;
+        let m = t.len();
+        let cat = |f: &dyn Fn(&crate::simulate::Trajectory) -> &Vec<f64>| -> Vec<f64> {
+            concat(sims.iter().map(|s| f(s).as_slice()))
+        };
+        let d = PyDict::new(py);
+        d.set_item("t", vec1(py, t.clone()))?;
+        d.set_item("psi", arrayd(py, cat(&|s| &s.psi), &[n, m, nd])?)?;
+        d.set_item("dpsi", arrayd(py, cat(&|s| &s.dpsi), &[n, m, nd])?)?;
+        d.set_item("u", arrayd(py, cat(&|s| &s.u), &[n, m, 2])?)?;
+        d.set_item("y", arrayd(py, cat(&|s| &s.y), &[n, m, 2])?)?;
+        let count = |f: &dyn Fn(&crate::simulate::integrate::Stats) -> usize| -> Vec<i64> {
+            sims.iter().map(|s| f(&s.stats) as i64).collect()
+        };
+        d.set_item(
+            "steps",
+            Array1::from_vec(count(&|s| s.steps)).into_pyarray(py),
+        )?;
+        d.set_item(
+            "rejected",
+            Array1::from_vec(count(&|s| s.rejected)).into_pyarray(py),
+        )?;
+        d.set_item(
+            "evaluations",
+            Array1::from_vec(count(&|s| s.evaluations)).into_pyarray(py),
+        )?;
+        Ok(d)
+    }
+
+    /// Stable inverses of n trajectories of one family in parallel, sampled at
+    /// the shared times `t`: trajectory i has `y0s[i]`, `yfs[i]` (n, 2), `tfs[i]`
+    /// (n,), `coeffs[i]` (n, k, 2) and is inverted on `zds[i]` (or on `zds[0]`
+    /// for all). Returns a dict of the arrays of `stable_inverse` stacked along
+    /// a leading axis of length n, and horizon (n, 2).
+    #[pyo3(signature = (zds, y0s, yfs, tfs, coeffs, t, torque, derivatives, family))]
+    #[allow(clippy::too_many_arguments)]
+    fn stable_inverse_many<'py>(
+        &self,
+        py: Python<'py>,
+        zds: Vec<PyRef<'py, PyZeroDynamics>>,
+        y0s: PyReadonlyArrayDyn<'py, f64>,
+        yfs: PyReadonlyArrayDyn<'py, f64>,
+        tfs: PyReadonlyArrayDyn<'py, f64>,
+        coeffs: PyReadonlyArrayDyn<'py, f64>,
+        t: PyReadonlyArrayDyn<'py, f64>,
+        torque: &str,
+        derivatives: bool,
+        family: &str,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let tfs = array(py, "tfs", &tfs, &[-1])?;
+        let n = tfs.len();
+        let y0s = array(py, "y0s", &y0s, &[n as isize, 2])?;
+        let yfs = array(py, "yfs", &yfs, &[n as isize, 2])?;
+        let c = array(py, "coeffs", &coeffs, &[n as isize, -1, 2])?;
+        let t = array(py, "t", &t, &[-1])?;
+        let torque = TorqueModel::parse(torque).py_err(py)?;
+        if !(zds.len() == 1 || zds.len() == n) {
+            return Err(to_py(
+                py,
+                Error::shape(
+                    "zero dynamics",
+                    format!("1 or {n} (one per trajectory)"),
+                    format!("{}", zds.len()),
+                ),
+            ));
+        }
+        let width = if n == 0 { 0 } else { c.len() / n };
+        let mut items = Vec::with_capacity(n);
+        for i in 0..n {
+            let zd = &zds[if zds.len() == 1 { 0 } else { i }];
+            let family = OutputFamily::new(
+                family,
+                [y0s[2 * i], y0s[2 * i + 1]],
+                [yfs[2 * i], yfs[2 * i + 1]],
+                tfs[i],
+                c[i * width..(i + 1) * width].to_vec(),
+            )
+            .py_err(py)?;
+            items.push((&zd.inner, family));
+        }
+        let robot = &self.inner;
+        let all = detached(py, || {
+            stable_inverse_many(robot, &items, &t, torque, derivatives)
+        })?;
+        samples_dict(py, all, t, derivatives, true)
+    }
+
+    fn zero_dynamics(&self, py: Python<'_>, y_ref: Bound<'_, PyAny>) -> PyResult<PyZeroDynamics> {
+        let y_ref = pair(py, "y_ref", &y_ref)?;
+        let robot = &self.inner;
+        Ok(PyZeroDynamics {
+            inner: detached(py, || ZeroDynamics::new(robot, y_ref))?,
+        })
+    }
+
+    /// The closed-form stable inverse at times `t`; returns a dict of arrays.
+    #[pyo3(signature = (zd, y0, yf, tf, coeffs, t, torque, derivatives, family="harmonic"))]
+    #[allow(clippy::too_many_arguments)]
+    fn stable_inverse<'py>(
+        &self,
+        py: Python<'py>,
+        zd: &PyZeroDynamics,
+        y0: Bound<'py, PyAny>,
+        yf: Bound<'py, PyAny>,
+        tf: f64,
+        coeffs: PyReadonlyArrayDyn<'py, f64>,
+        t: PyReadonlyArrayDyn<'py, f64>,
+        torque: &str,
+        derivatives: bool,
+        family: &str,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (y0, yf) = (pair(py, "y0", &y0)?, pair(py, "yf", &yf)?);
+        let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
+        let t = array(py, "t", &t, &[-1])?;
+        let torque = TorqueModel::parse(torque).py_err(py)?;
+        let family = OutputFamily::new(family, y0, yf, tf, c).py_err(py)?;
+        let (robot, zd) = (&self.inner, &zd.inner);
+        let s = detached(py, || {
+            stable_inverse(robot, zd, &family, &t, torque, derivatives)
+        })?;
+        samples_dict(py, vec![s], t, derivatives, false)
+    }
+}
