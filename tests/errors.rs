@@ -441,3 +441,52 @@ fn a_nan_time_in_a_table_gives_nan_not_a_panic() {
     tab.eval(f64::NAN, &mut o);
     assert!(o[0].is_nan());
 }
+
+/// Outputs past `MAX_OUTPUT_VALUES` are refused before anything is
+/// integrated or allocated (issue 19): a 6-mode simulation at more times than
+/// the cap allows, and 1000 states x 1e6 times. Only the times exist.
+#[test]
+fn outputs_past_the_memory_cap_are_refused_at_once() {
+    use flexspace_rs::limits::MAX_OUTPUT_VALUES;
+    use flexspace_rs::simulate::batch::simulate_many;
+    use flexspace_rs::simulate::values_per_time;
+    let robot = Robot::new(RobotParams {
+        n_modes: 6,
+        ..Default::default()
+    })
+    .unwrap();
+    let nd = robot.n_dof();
+    let m = MAX_OUTPUT_VALUES / values_per_time(nd) + 1;
+    let t: Vec<f64> = (0..m).map(|i| i as f64 * 1e-3).collect();
+    let rest = vec![0.0; nd];
+    let method = Method::Rk45(Rk45Options::default());
+    let start = std::time::Instant::now();
+    let (e, msg_) = msg(simulate(
+        &robot,
+        &t,
+        &rest,
+        &rest,
+        &Controller::Zero,
+        &Model::Nonlinear,
+        &method,
+    ));
+    assert!(matches!(e, Error::InvalidParameter { .. }));
+    assert!(
+        msg_.starts_with("t must be small enough for at most 268435456 output values (2 GiB), got"),
+        "{msg_}"
+    );
+    assert!(msg_.contains(&format!("{m} times of 39 values each")), "{msg_}");
+    let n = 1000;
+    let (psi0, dpsi0) = (vec![0.0; n * nd], vec![0.0; n * nd]);
+    let (_, msg_) = msg(simulate_many(
+        &robot,
+        &t[..1_000_000],
+        &psi0,
+        &dpsi0,
+        &[Controller::Zero],
+        &Model::Nonlinear,
+        &method,
+    ));
+    assert!(msg_.contains("1000 states x 1000000 times of 39 values each"), "{msg_}");
+    assert!(start.elapsed().as_secs_f64() < 1.0);
+}
