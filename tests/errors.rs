@@ -475,7 +475,10 @@ fn outputs_past_the_memory_cap_are_refused_at_once() {
         msg_.starts_with("t must be small enough for at most 268435456 output values (2 GiB), got"),
         "{msg_}"
     );
-    assert!(msg_.contains(&format!("{m} times of 39 values each")), "{msg_}");
+    assert!(
+        msg_.contains(&format!("{m} times of 39 values each")),
+        "{msg_}"
+    );
     let n = 1000;
     let (psi0, dpsi0) = (vec![0.0; n * nd], vec![0.0; n * nd]);
     let (_, msg_) = msg(simulate_many(
@@ -487,6 +490,9 @@ fn outputs_past_the_memory_cap_are_refused_at_once() {
         &Model::Nonlinear,
         &method,
     ));
-    assert!(msg_.contains("1000 states x 1000000 times of 39 values each"), "{msg_}");
+    assert!(
+        msg_.contains("1000 states x 1000000 times of 39 values each"),
+        "{msg_}"
+    );
     assert!(start.elapsed().as_secs_f64() < 1.0);
 }

@@ -64,7 +64,7 @@ fn invariant_bases_are_invariant_and_decouple() {
         "{r_s} {r_u}"
     );
     // J_s's eigenvalues are exactly A's stable ones.
-    let es = flexspace_rs::zero_dynamics::eigenvalues(&zd.J_s).unwrap();
+    let es = flexspace_rs::linalg::spectral::eigenvalues(&zd.J_s).unwrap();
     assert!(es.iter().all(|z| z.re < 0.0));
     let X = DMatrix::from_columns(
         &zd.X_s

@@ -2,8 +2,10 @@
 //! torque, on the linearized zero dynamics (the paper's (11)-(15)) or on the
 //! full nonlinear ones ([`nonlinear`]).
 //!
-//! - [`harmonic`]: the closed form for the harmonics (5), (11)-(13);
-//! - [`spline`]: the exact span-by-span inverse of the splines;
+//! - `harmonic`: the closed form for the harmonics (5), (11)-(13);
+//! - `spline`: the exact span-by-span inverse of the splines, (11)-(13);
+//! - `evaluate`: any such family to psi* (14) and the torque (15) at every time;
+//! - `psi_torque`: the maps of (14) and (15), values and coefficient columns;
 //! - [`samples`]: the one struct of inverse samples and its signal list;
 //! - [`nonlinear`]: the nonlinear inverse on a uniform grid.
 //!
@@ -11,13 +13,17 @@
 //! times) that check their own preconditions (the robot the zero dynamics
 //! belong to, the output size, the exponent window) and return `Err`.
 
+mod evaluate;
 mod harmonic;
 pub mod nonlinear;
+mod psi_torque;
 pub mod samples;
 mod spline;
 
-pub(crate) use harmonic::row_major;
-pub use harmonic::{evaluate_family, FamilyColumns, OutputBuf, OutputColumns, StableInverse};
+pub use evaluate::{evaluate_family, FamilyColumns, OutputBuf, OutputColumns};
+pub use harmonic::StableInverse;
+pub(crate) use psi_torque::row_major;
+pub use psi_torque::TorqueModel;
 pub use samples::InverseSamples;
 pub use spline::{phi, SplineInverse};
 
@@ -28,29 +34,6 @@ use crate::family::OutputFamily;
 use crate::limits::check_output_size;
 use crate::model::Robot;
 use crate::zero_dynamics::{ZeroDynamics, TAIL_DECAY};
-
-/// How the torque of (15) is computed from the inverse's psi*.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TorqueModel {
-    /// The theta rows of the nonlinear equations (1): `[M(psi) psi'' + H(psi, psi')]_theta`.
-    Nonlinear,
-    /// The theta rows of the linearized equations: `[M_ref psi'']_theta`.
-    Linear,
-}
-
-impl TorqueModel {
-    pub fn parse(s: &str) -> Result<Self> {
-        match s {
-            "nonlinear" => Ok(TorqueModel::Nonlinear),
-            "linear" => Ok(TorqueModel::Linear),
-            other => Err(Error::invalid(
-                "torque",
-                "\"nonlinear\" or \"linear\"",
-                format!("{other:?}"),
-            )),
-        }
-    }
-}
 
 /// Largest `|J| t` a matrix exponential of the inverse may see: beyond ~1e30
 /// nalgebra's scaling-and-squaring overflows and never returns.

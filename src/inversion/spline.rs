@@ -124,7 +124,7 @@ impl<'a> SplineInverse<'a> {
     fn modal_parts(&self) -> Option<[ModalPart; 2]> {
         let (ds, du) = (self.zd.diag_s.as_ref()?, self.zd.diag_u.as_ref()?);
         let cplx = |m: &DMatrix<f64>| m.map(|x| Complex::new(x, 0.0));
-        let part = |d: &crate::zero_dynamics::Diagonalization,
+        let part = |d: &crate::linalg::spectral::Diagonalization,
                     sign: f64,
                     B: &DMatrix<f64>,
                     z: &[DMatrix<f64>]| ModalPart {
