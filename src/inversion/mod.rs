@@ -22,7 +22,6 @@ mod spline;
 
 pub use evaluate::{evaluate_family, FamilyColumns, OutputBuf, OutputColumns};
 pub use harmonic::StableInverse;
-pub(crate) use psi_torque::row_major;
 pub use psi_torque::TorqueModel;
 pub use samples::InverseSamples;
 pub use spline::{phi, SplineInverse};

@@ -8,6 +8,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::error::{check_finite, Error, Result};
 use crate::linalg::dual::Dual;
+use crate::linalg::row_major;
 use crate::model::{Robot, MAX_DOF, TH1, TH2};
 use crate::zero_dynamics::ZeroDynamics;
 
@@ -56,11 +57,6 @@ pub(super) struct RowMajor {
     S_y: Vec<f64>,
     G: Vec<f64>,
     T_y: Vec<f64>,
-}
-
-/// Row-major copy of a matrix (for the hot loops that index it by hand).
-pub(crate) fn row_major(m: &DMatrix<f64>) -> Vec<f64> {
-    m.transpose().as_slice().to_vec()
 }
 
 impl<'z> Maps<'z> {

@@ -1,8 +1,14 @@
 //! The nonlinear stable inverse: the bounded solution of the full nonlinear
 //! zero dynamics of (1) on a uniform grid, by a fixed point of the linear
-//! solution operator on the nonlinear remainder (see [`fixed_point`]).
+//! solution operator on the nonlinear remainder.
+//!
+//! - [`grid`]: the uniform grid and the remainder's solution operator;
+//! - `node_map`: the nonlinear map of one node and its Jacobian;
+//! - `fixed_point`: the Picard/Anderson iteration and its tangents (GMRES).
 
 mod fixed_point;
+pub mod grid;
+mod node_map;
 
 pub use fixed_point::*;
 
