@@ -1,5 +1,5 @@
 //! The one error type of the core. Every fallible public function returns
-//! `Result<_, Error>`; `python.rs` maps each variant to a Python exception class.
+//! `Result<_, Error>`; `python/convert.rs` maps each variant to a Python exception class.
 
 use thiserror::Error;
 

@@ -2,11 +2,27 @@
 //! space robot by stable inversion (the paper in `shared/paper/`, pinned down
 //! by `shared/design/MODEL.md`).
 //!
-//! The data flow one way: [`params`] -> [`modes`] -> [`dynamics`] ->
-//! [`zero_dynamics`] -> [`inversion`], with [`integrate`], [`control`] and
-//! [`simulate`] on the side to verify by simulation; [`batch`] runs many
-//! simulations or inversions across the cores. [`python`] is the pyo3
-//! boundary and nothing here depends on it.
+//! The data flow one way, one folder per stage:
+//!
+//! ```text
+//! model -> zero_dynamics -> inversion(family) ;  model -> simulate
+//! ```
+//!
+//! - [`model`]: parameters, modes and the equations of motion (1), output (3),
+//!   energies and momenta, one algorithm a file;
+//! - [`linalg`]: dual numbers, the Van Loan exponential, spectral tools,
+//!   GMRES and Anderson mixing (nothing physical);
+//! - [`family`]: the desired-output families (harmonic (5), spline): plain
+//!   data, samples and rest-to-rest rules;
+//! - [`zero_dynamics`]: the linearized zero dynamics (6)-(10), their
+//!   hyperbolic split and tail lengths;
+//! - [`inversion`]: the stable inverse of each family (11)-(15), the one
+//!   struct of inverse samples, and the nonlinear inverse;
+//! - [`simulate`]: integrators, controllers, runs and batches;
+//! - [`limits`]: the caps on memory and work every entry point checks;
+//! - [`parallel`]: items across the cores, first error by index;
+//! - [`error`]: the one error type;
+//! - `python` (feature `python`): the pyo3 boundary; nothing here depends on it.
 
 pub mod error;
 pub mod family;

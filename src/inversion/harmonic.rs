@@ -271,14 +271,14 @@ impl<'a> StableInverse<'a> {
         (-pre, self.traj.tf + post)
     }
 
-    /// Harmonic i's share of q~1(s), n_s x 2, given `e^{J_sf s}`.
+    /// (11): harmonic i's share of q~1(s), n_s x 2, given `e^{J_sf s}`.
     fn q1_harmonic(&self, i: usize, s: f64, exp_s: &DMatrix<f64>) -> DMatrix<f64> {
         let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
         let (P, Pp) = &self.ps[i];
         exp_s * P - P * (w * s).cos() - Pp * (w * s).sin()
     }
 
-    /// Harmonic i's share of q~2(s), n_u x 2, given `e^{J_uf (s - 1)}`.
+    /// (12): harmonic i's share of q~2(s), n_u x 2, given `e^{J_uf (s - 1)}`.
     fn q2_harmonic(&self, i: usize, s: f64, exp_u: &DMatrix<f64>) -> DMatrix<f64> {
         let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
         let (P, Pp) = &self.pu[i];

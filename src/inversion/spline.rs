@@ -184,9 +184,11 @@ impl<'a> SplineInverse<'a> {
         (&p.V * w).map(|x| x.re)
     }
 
-    /// `sum_m a_m m! K_m B` per coefficient for span l (or a part of it: the
-    /// length is in K), the acceleration polynomial taken from the span's left
-    /// end (forward) or, reversed, from its right end (backward).
+    /// The convolutions of (11) (forward, stable part) and (12) (backward,
+    /// unstable part) over one knot span: `sum_m a_m m! K_m B` per
+    /// coefficient for span l (or a part of it: the length is in K), the
+    /// acceleration polynomial taken from the span's left end (forward) or,
+    /// reversed, from its right end (backward).
     fn forced(
         &self,
         K: &[DMatrix<f64>; 4],
