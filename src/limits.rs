@@ -31,7 +31,7 @@ pub fn check_output_size(what: &str, items: &str, count: f64, per_item: usize) -
         what,
         format!(
             "small enough for at most {MAX_OUTPUT_VALUES} output values ({} GiB)",
-            MAX_OUTPUT_VALUES * 8 >> 30
+            (MAX_OUTPUT_VALUES * 8) >> 30
         ),
         format!(
             "{items} of {per_item} values each: {values:.3e} values ({:.3e} GB)",

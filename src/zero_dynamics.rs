@@ -252,6 +252,7 @@ impl ZeroDynamics {
     /// return a singular vector off by 1e-2, which made the inverse silently
     /// wrong; until the split is made robust this turns it into a
     /// ConvergenceError.)
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // a NaN must fail the check too
     fn check_invariant(&self) -> Result<()> {
         let scale = self.A.amax();
         for (name, X, J) in [

@@ -42,6 +42,7 @@ pub const MAX_EXPONENT: f64 = 1e20;
 /// 60 tail lengths past the horizon every tail is below 1e-360, i.e. exactly
 /// zero in f64 (the tails are submultiplicative: ||e^{J k T}|| <= ||e^{J T}||^k).
 /// Fails when tf itself is too long for the matrix exponential.
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // a NaN must fail the check too
 pub fn exponent_window(zd: &ZeroDynamics, tf: f64) -> Result<(f64, f64)> {
     let jn = zd.J_s.norm().max(zd.J_u.norm());
     if !(jn * tf <= MAX_EXPONENT) {

@@ -118,6 +118,7 @@ fn check_state(t: f64, y: &[f64]) -> Result<()> {
 /// Classical RK4 with fixed step: each interval between output times is cut
 /// into `ceil(dt / step)` equal steps. Returns the states at `t_out`, starting
 /// from `y0` at `t_out[0]`.
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // a NaN must fail the check too
 pub fn rk4<F: OdeRhs>(f: &mut F, t_out: &[f64], y0: &[f64], step: f64) -> Result<Solution> {
     check_times(t_out)?;
     if !(step.is_finite() && step > 0.0) {

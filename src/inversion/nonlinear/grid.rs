@@ -32,6 +32,7 @@ pub fn uniform_grid(tf: f64, pre: f64, post: f64, nodes: usize) -> (Vec<f64>, us
 /// more than [`MAX_NODES`] nodes, an output of `per_node` values a node
 /// within [`crate::limits::MAX_OUTPUT_VALUES`], and each tail, if any, at
 /// least 3 steps long (a cubic stencil must fit in it).
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // a NaN must fail the check too
 pub fn check_grid(tf: f64, pre: f64, post: f64, nodes: usize, per_node: usize) -> Result<()> {
     let span = pre + tf + post;
     let m = ((nodes as f64 - 1.0) * tf / span).round().max(8.0);
