@@ -119,6 +119,33 @@ pub fn stable_inverse_many(
     })
 }
 
+/// The exact linear inverse of the family's desired output as maps of its
+/// flat coefficients, and those coefficients: what both the linear and the
+/// nonlinear inverse evaluate.
+pub fn linear_inverse<'a>(
+    robot: &'a Robot,
+    zd: &'a ZeroDynamics,
+    family: &OutputFamily,
+    torque: TorqueModel,
+) -> Result<(Box<dyn FamilyColumns + 'a>, DVector<f64>)> {
+    Ok(match family {
+        OutputFamily::Harmonic(h) => (
+            Box::new(StableInverse::new(robot, zd, h.clone(), torque)?),
+            DVector::from_iterator(2 * h.n_harmonics(), h.coeffs.iter().flatten().copied()),
+        ),
+        OutputFamily::Spline {
+            basis,
+            y0,
+            yf,
+            tf,
+            coeffs,
+        } => (
+            Box::new(SplineInverse::new(zd, basis.clone(), *y0, *yf, *tf)?),
+            DVector::from_column_slice(coeffs),
+        ),
+    })
+}
+
 /// The inverse at `t` clamped into the exponent window, every signal finite.
 fn inverse_in_window(
     robot: &Robot,
@@ -134,31 +161,19 @@ fn inverse_in_window(
     // matrix exponentials of huge arguments (which never return).
     let (lo, hi) = exponent_window(zd, tf)?;
     let inside: Vec<f64> = t.iter().map(|&x| x.clamp(lo, hi)).collect();
-    let s = match family {
-        OutputFamily::Harmonic(h) => {
-            StableInverse::new(robot, zd, h.clone(), torque)?.evaluate(&inside, derivatives)
-        }
-        OutputFamily::Spline {
-            basis,
-            y0,
-            yf,
-            tf,
-            coeffs,
-        } => {
-            let inv = SplineInverse::new(zd, basis.clone(), *y0, *yf, *tf)?;
-            let (pre, post) = zd.tail_lengths(TAIL_DECAY);
-            evaluate_family(
-                robot,
-                zd,
-                &inv,
-                &DVector::from_column_slice(coeffs),
-                &inside,
-                torque,
-                derivatives,
-                (-pre, tf + post),
-            )
-        }
-    };
+    let (pre, post) = zd.tail_lengths(TAIL_DECAY);
+    let s = linear_inverse(robot, zd, family, torque).and_then(|(inv, c)| {
+        evaluate_family(
+            robot,
+            zd,
+            inv.as_ref(),
+            &c,
+            &inside,
+            torque,
+            derivatives,
+            (-pre, tf + post),
+        )
+    });
     s.and_then(|s| s.check_finite().map(|_| s))
         .map_err(|e| match e {
             // Every input was finite: a NaN inside is an overflow of the maneuver's scale.

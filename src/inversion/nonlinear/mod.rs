@@ -12,14 +12,14 @@ mod node_map;
 
 pub use fixed_point::*;
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 
 use crate::error::{check_finite, Error, Result};
 use crate::family::OutputFamily;
 use crate::model::Robot;
 use crate::zero_dynamics::ZeroDynamics;
 
-use super::{FamilyColumns, SplineInverse, StableInverse, TorqueModel};
+use super::{linear_inverse, TorqueModel};
 
 /// The nonlinear stable inverse of `family` on its grid, using the linear
 /// operator of `zd`; with `directions` (n_c x p), also the tangents of every
@@ -39,27 +39,11 @@ pub fn nonlinear_stable_inverse(
     if let Some(d) = directions {
         check_finite("directions", d.as_slice())?;
     }
-    let run = |fam: &dyn FamilyColumns, c: DVector<f64>| match directions {
-        None => nonlinear_stable_inverse_of(robot, zd, fam, &c, opt, warm),
-        Some(d) => nonlinear_stable_inverse_with_tangents(robot, zd, fam, &c, opt, warm, d),
-    };
-    let sol = match family {
-        OutputFamily::Harmonic(h) => {
-            let inv = StableInverse::new(robot, zd, h.clone(), TorqueModel::Linear)?;
-            run(
-                &inv,
-                DVector::from_iterator(2 * h.n_harmonics(), h.coeffs.iter().flatten().copied()),
-            )
-        }
-        OutputFamily::Spline {
-            basis,
-            y0,
-            yf,
-            tf,
-            coeffs,
-        } => {
-            let inv = SplineInverse::new(zd, basis.clone(), *y0, *yf, *tf)?;
-            run(&inv, DVector::from_column_slice(coeffs))
+    let (inv, c) = linear_inverse(robot, zd, family, TorqueModel::Linear)?;
+    let sol = match directions {
+        None => nonlinear_stable_inverse_of(robot, zd, inv.as_ref(), &c, opt, warm),
+        Some(d) => {
+            nonlinear_stable_inverse_with_tangents(robot, zd, inv.as_ref(), &c, opt, warm, d)
         }
     };
     sol.and_then(|sol| sol.samples.check_finite().map(|_| sol))
