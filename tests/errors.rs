@@ -2,13 +2,14 @@
 //! public API, with its message checked: what was expected and what came.
 #![allow(non_snake_case)]
 
-use flexspace_rs::control::{Controller, Interpolation, Table};
-use flexspace_rs::integrate::Rk45Options;
+use flexspace_rs::family::harmonic::Harmonic;
+use flexspace_rs::family::OutputFamily;
+use flexspace_rs::inversion::nonlinear::{nonlinear_stable_inverse, NonlinearOptions};
 use flexspace_rs::inversion::{StableInverse, TorqueModel};
-use flexspace_rs::nonlinear_inversion::{nonlinear_stable_inverse, NonlinearOptions};
-use flexspace_rs::params::SCALE_RANGE;
+use flexspace_rs::model::params::SCALE_RANGE;
+use flexspace_rs::simulate::control::{Controller, Interpolation, Table};
+use flexspace_rs::simulate::integrate::Rk45Options;
 use flexspace_rs::simulate::{simulate, Method, Model};
-use flexspace_rs::trajectory::Harmonic;
 use flexspace_rs::zero_dynamics::ZeroDynamics;
 use flexspace_rs::{Error, Robot, RobotParams, RootConvention};
 
@@ -250,11 +251,15 @@ fn dimension_mismatch_gives_both_shapes() {
         nodes: 64,
         ..Default::default()
     };
-    let (_, m) =
-        msg(
-            nonlinear_stable_inverse(&robot, &zd, &traj, &opt, Some((&[0.0; 4], &[0.0; 1])))
-                .map(|_| ()),
-        );
+    let (_, m) = msg(nonlinear_stable_inverse(
+        &robot,
+        &zd,
+        &OutputFamily::Harmonic(traj),
+        &opt,
+        Some((&[0.0; 4], &[0.0; 1])),
+        None,
+    )
+    .map(|_| ()));
     assert!(
         m.starts_with("warm_start (from a solve on the same grid) must have shape rho ("),
         "{m}"
@@ -355,7 +360,11 @@ fn no_convergence_gives_the_residual_reached() {
         max_iter: 1,
         anderson: 0,
     };
-    let (e, m) = msg(nonlinear_stable_inverse(&robot, &zd, &traj, &opt, None).map(|_| ()));
+    let (e, m) =
+        msg(
+            nonlinear_stable_inverse(&robot, &zd, &OutputFamily::Harmonic(traj), &opt, None, None)
+                .map(|_| ()),
+        );
     assert!(matches!(e, Error::NoConvergence { .. }));
     assert!(
         m.starts_with("nonlinear stable inversion did not converge: relative residual "),
@@ -431,4 +440,59 @@ fn a_nan_time_in_a_table_gives_nan_not_a_panic() {
         .unwrap();
     tab.eval(f64::NAN, &mut o);
     assert!(o[0].is_nan());
+}
+
+/// Outputs past `MAX_OUTPUT_VALUES` are refused before anything is
+/// integrated or allocated (issue 19): a 6-mode simulation at more times than
+/// the cap allows, and 1000 states x 1e6 times. Only the times exist.
+#[test]
+fn outputs_past_the_memory_cap_are_refused_at_once() {
+    use flexspace_rs::limits::MAX_OUTPUT_VALUES;
+    use flexspace_rs::simulate::batch::simulate_many;
+    use flexspace_rs::simulate::values_per_time;
+    let robot = Robot::new(RobotParams {
+        n_modes: 6,
+        ..Default::default()
+    })
+    .unwrap();
+    let nd = robot.n_dof();
+    let m = MAX_OUTPUT_VALUES / values_per_time(nd) + 1;
+    let t: Vec<f64> = (0..m).map(|i| i as f64 * 1e-3).collect();
+    let rest = vec![0.0; nd];
+    let method = Method::Rk45(Rk45Options::default());
+    let start = std::time::Instant::now();
+    let (e, msg_) = msg(simulate(
+        &robot,
+        &t,
+        &rest,
+        &rest,
+        &Controller::Zero,
+        &Model::Nonlinear,
+        &method,
+    ));
+    assert!(matches!(e, Error::InvalidParameter { .. }));
+    assert!(
+        msg_.starts_with("t must be small enough for at most 268435456 output values (2 GiB), got"),
+        "{msg_}"
+    );
+    assert!(
+        msg_.contains(&format!("{m} times of 39 values each")),
+        "{msg_}"
+    );
+    let n = 1000;
+    let (psi0, dpsi0) = (vec![0.0; n * nd], vec![0.0; n * nd]);
+    let (_, msg_) = msg(simulate_many(
+        &robot,
+        &t[..1_000_000],
+        &psi0,
+        &dpsi0,
+        &[Controller::Zero],
+        &Model::Nonlinear,
+        &method,
+    ));
+    assert!(
+        msg_.contains("1000 states x 1000000 times of 39 values each"),
+        "{msg_}"
+    );
+    assert!(start.elapsed().as_secs_f64() < 1.0);
 }

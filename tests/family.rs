@@ -1,7 +1,8 @@
 //! The spline output family and its exact piecewise-polynomial stable inverse.
 #![allow(non_snake_case)]
 
-use flexspace_rs::family::{BSplineBasis, SplineInverse};
+use flexspace_rs::family::spline::BSplineBasis;
+use flexspace_rs::inversion::SplineInverse;
 use flexspace_rs::zero_dynamics::ZeroDynamics;
 use flexspace_rs::{Robot, RobotParams};
 use nalgebra::{DMatrix, DVector};
@@ -65,7 +66,7 @@ fn quadrature(
     tf: f64,
     t: f64,
 ) -> (DVector<f64>, DVector<f64>) {
-    let (x, w) = flexspace_rs::modes::gauss_legendre(16);
+    let (x, w) = flexspace_rs::model::modes::gauss_legendre(16);
     let dy = [YF[0] - Y0[0], YF[1] - Y0[1]];
     let ydd = |tau: f64| {
         let v = b.eval(tau / tf, 2);
@@ -145,10 +146,10 @@ fn spline_inverse_matches_quadrature_of_11_12() {
 
 #[test]
 fn phi_series_and_closed_form_agree_across_their_switch() {
-    use flexspace_rs::family::phi;
+    use flexspace_rs::inversion::phi;
     use nalgebra::Complex;
     // phi_k(x) = int_0^1 e^{x (1 - s)} s^(k-1) / (k-1)! ds, by Gauss-Legendre.
-    let (gx, gw) = flexspace_rs::modes::gauss_legendre(40);
+    let (gx, gw) = flexspace_rs::model::modes::gauss_legendre(40);
     for k in 1..=4 {
         for x in [
             Complex::new(1.999, 0.0),

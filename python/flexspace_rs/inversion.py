@@ -18,7 +18,7 @@ from .trajectory import Trajectory
 from .zero_dynamics import HYPERBOLIC_TOL, TAIL_DECAY, LinearizeAt, ZeroDynamics, linearization_point, robot_core  # noqa: F401 (re-exported)
 
 #: Most grid nodes of the nonlinear inverse (about 4 kB each; the core refuses more).
-MAX_NODES = 1_000_000
+MAX_NODES = _core.MAX_NODES
 
 
 def reference_output(trajectory: Trajectory, linearize_at: LinearizeAt) -> tuple[float, float]:

@@ -1,0 +1,519 @@
+//! The paper's closed-form stable inverse (11)-(15) for the harmonic family (5)
+//! (MODEL.md Sec. 6), with pre- and post-actuation, the station motion from
+//! momentum, the torque, and the derivatives of everything with respect to the
+//! coefficients.
+//!
+//! In scaled time `s = t / tf`, `J_f = tf J`, `B_f = B / tf` and
+//! `y_d''(s) = sum_i C_i sin(w_i s)`, `w_i = 2 pi i`, `C_i = diag(dy) w_i c_i`.
+//! With `R_i = (I + J_f^2 / w_i^2)^-1`, the bounded solutions of (10) are
+//!
+//! ```text
+//! q~1(s) = sum_i R_i [ (e^{J_sf s}     - cos(w_i s)) B_sf - J_sf B_sf sin(w_i s) / w_i ] diag(dy) c_i   (11), q~1(0) = 0
+//! q~2(s) = sum_i R_i [ (e^{J_uf (s-1)} - cos(w_i s)) B_uf - J_uf B_uf sin(w_i s) / w_i ] diag(dy) c_i   (12), q~2(1) = 0
+//! ```
+//!
+//! and (13): `qbar = X_u e^{J_u t} q~2(0)` before 0 (pre-actuation),
+//! `X_s q~1 + X_u q~2` on [0, tf], `X_s e^{J_s (t - tf)} q~1(1)` after tf
+//! (post-actuation). Everything is linear in c except the torque (15), so each
+//! signal is stored as a base plus one column per coefficient; the columns are
+//! the exact derivatives. The torque's derivatives are exact too: the
+//! nonlinear theta rows of (1) are evaluated once on dual numbers carrying
+//! every coefficient direction ([`crate::linalg::dual`]).
+//!
+//! With `J = V diag(lambda) V^-1` ([`crate::linalg::spectral::Diagonalization`]),
+//! `X e^{J t} W = sum_k Re(e^{lambda_k t} (X V)_k (V^-1 W)_k)`: every phase of
+//! (13) is a short sum of complex exponentials with coefficient rows formed
+//! once per trajectory, so a sample costs a few exponentials and small
+//! products, and nothing is allocated per sample.
+#![allow(non_snake_case)]
+
+use nalgebra::{Complex, DMatrix, DVector};
+
+use crate::error::{Error, Result};
+use crate::family::harmonic::Harmonic;
+use crate::linalg::spectral::Diagonalization;
+use crate::model::Robot;
+use crate::zero_dynamics::{ZeroDynamics, TAIL_DECAY};
+
+use super::{
+    evaluate_family, FamilyColumns, InverseSamples, OutputBuf, OutputColumns, TorqueModel,
+};
+
+/// The closed-form stable inverse of one trajectory.
+pub struct StableInverse<'a> {
+    robot: &'a Robot,
+    zd: &'a ZeroDynamics,
+    traj: Harmonic,
+    torque: TorqueModel,
+    /// Per harmonic: `P_i = R_i B_f diag(dy)` and `P'_i = R_i J_f B_f diag(dy) / w_i`, stable and unstable.
+    ps: Vec<(DMatrix<f64>, DMatrix<f64>)>,
+    pu: Vec<(DMatrix<f64>, DMatrix<f64>)>,
+    /// q~1(1) and q~2(0) per harmonic (n_s x 2 and n_u x 2 blocks).
+    q1_end: Vec<DMatrix<f64>>,
+    q2_start: Vec<DMatrix<f64>>,
+    /// The phases of (13) as sums of exponentials, when J_s and J_u diagonalize.
+    modal: Option<ModalInverse>,
+}
+
+/// `Re sum_k w_k e^{lambda_k (t - shift)} a_k b_k^T`: the `X e^{J (t - shift)} W`
+/// of one phase of (13) through the eigenvectors, one term per eigenvalue in
+/// the upper half-plane (weight 2 for a complex pair).
+#[derive(Debug, Clone)]
+struct ExpSum {
+    shift: f64,
+    lambda: Vec<Complex<f64>>,
+    /// Real and imaginary parts of `w_k a_k b_k^T` (2 nq x n_c, column-major)
+    /// and of `w_k a_k (b_k . c)` at the trajectory's coefficients (2 nq),
+    /// with `a_k = (X V)[:, k]`, `b_k = (V^-1 W)[k, :]`.
+    ab: Vec<(Vec<f64>, Vec<f64>)>,
+    abc: Vec<(Vec<f64>, Vec<f64>)>,
+}
+
+impl ExpSum {
+    /// No terms (an empty stable or unstable part).
+    fn new_empty(shift: f64) -> Self {
+        ExpSum {
+            shift,
+            lambda: vec![],
+            ab: vec![],
+            abc: vec![],
+        }
+    }
+
+    /// `X e^{J t'} W` through the diagonalization `d` of J.
+    fn new(
+        d: &Diagonalization,
+        X: &DMatrix<f64>,
+        W: &DMatrix<f64>,
+        c: &DVector<f64>,
+        shift: f64,
+    ) -> Self {
+        let XV = X.map(|x| Complex::new(x, 0.0)) * &d.V;
+        let VW = &d.V_inv * W.map(|x| Complex::new(x, 0.0));
+        let cc = c.map(|x| Complex::new(x, 0.0));
+        let mut out = ExpSum::new_empty(shift);
+        let split = |v: &mut dyn Iterator<Item = Complex<f64>>| -> (Vec<f64>, Vec<f64>) {
+            v.map(|z| (z.re, z.im)).unzip()
+        };
+        for (k, &l) in d.lambda.iter().enumerate() {
+            // Conjugate pairs are adjacent, upper half-plane first.
+            if l.im < 0.0 {
+                continue;
+            }
+            let w = Complex::new(if l.im > 0.0 { 2.0 } else { 1.0 }, 0.0);
+            let a = XV.column(k) * w;
+            let b = VW.row(k);
+            let ab = &a * b;
+            let bc = b.transpose().dot(&cc);
+            out.lambda.push(l);
+            out.ab.push(split(&mut ab.iter().copied()));
+            out.abc.push(split(&mut a.iter().map(|z| z * bc)));
+        }
+        out
+    }
+
+    /// `out += Re sum_k ...` at the coefficients (2 nq,).
+    #[inline]
+    fn add_values(&self, t: f64, out: &mut [f64]) {
+        for (l, (re, im)) in self.lambda.iter().zip(&self.abc) {
+            let e = (l * (t - self.shift)).exp();
+            for ((o, a), b) in out.iter_mut().zip(re).zip(im) {
+                *o += e.re * a - e.im * b;
+            }
+        }
+    }
+
+    /// `out += Re sum_k ...` as columns (2 nq x n_c).
+    #[inline]
+    fn add_columns(&self, t: f64, out: &mut DMatrix<f64>) {
+        let out = out.as_mut_slice();
+        for (l, (re, im)) in self.lambda.iter().zip(&self.ab) {
+            let e = (l * (t - self.shift)).exp();
+            for ((o, a), b) in out.iter_mut().zip(re).zip(im) {
+                *o += e.re * a - e.im * b;
+            }
+        }
+    }
+}
+
+/// The harmonic inverse of (13) in modal form.
+#[derive(Debug, Clone)]
+struct ModalInverse {
+    /// 0 < t < tf: `X_s e^{J_s t} [P_i]` and `X_u e^{J_u (t - tf)} [P^u_i]`.
+    inside: [ExpSum; 2],
+    /// t <= 0: `X_u e^{J_u t} [q~2(0)_i]`; t >= tf: `X_s e^{J_s (t - tf)} [q~1(1)_i]`.
+    pre: ExpSum,
+    post: ExpSum,
+    /// Per harmonic, the trigonometric part inside: `-(X_s P_i + X_u P^u_i)`
+    /// (times cos) and `-(X_s P'_i + X_u P'^u_i)` (times sin), 2 nq x 2, and
+    /// the same times the harmonic's two coefficients.
+    trig: Vec<(DMatrix<f64>, DMatrix<f64>)>,
+    trig_c: Vec<(Vec<f64>, Vec<f64>)>,
+}
+
+impl<'a> StableInverse<'a> {
+    pub fn new(
+        robot: &'a Robot,
+        zd: &'a ZeroDynamics,
+        traj: Harmonic,
+        torque: TorqueModel,
+    ) -> Result<Self> {
+        if zd.n_q() != 2 * robot.n_modes() {
+            return Err(Error::shape(
+                "zero dynamics",
+                format!("{} elastic coordinates", 2 * robot.n_modes()),
+                format!("{}", zd.n_q()),
+            ));
+        }
+        let tf = traj.tf;
+        let d = traj.delta();
+        let Dy = DMatrix::from_diagonal(&DVector::from_column_slice(&d));
+        let coeffs =
+            |J: &DMatrix<f64>, B: &DMatrix<f64>| -> Result<Vec<(DMatrix<f64>, DMatrix<f64>)>> {
+                let (Jf, Bf) = (J * tf, B / tf);
+                let n = J.nrows();
+                (0..traj.n_harmonics())
+                    .map(|i| {
+                        let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
+                        let R = (DMatrix::identity(n, n) + &Jf * &Jf / (w * w))
+                            .try_inverse()
+                            .ok_or_else(|| Error::Singular {
+                                what: format!("I + J_f^2 / w_{}^2 (resonance)", i + 1),
+                            })?;
+                        let P = &R * &Bf * &Dy;
+                        let Pp = &R * &Jf * &Bf * &Dy / w;
+                        Ok((P, Pp))
+                    })
+                    .collect()
+            };
+        let ps = coeffs(&zd.J_s, &zd.B_s)?;
+        let pu = coeffs(&zd.J_u, &zd.B_u)?;
+        let mut inv = StableInverse {
+            robot,
+            zd,
+            traj,
+            torque,
+            ps,
+            pu,
+            q1_end: vec![],
+            q2_start: vec![],
+            modal: None,
+        };
+        inv.q1_end = (0..inv.traj.n_harmonics())
+            .map(|i| inv.q1_harmonic(i, 1.0, &(&zd.J_s * tf).exp()))
+            .collect();
+        let eu = (&zd.J_u * (-tf)).exp();
+        inv.q2_start = (0..inv.traj.n_harmonics())
+            .map(|i| inv.q2_harmonic(i, 0.0, &eu))
+            .collect();
+        inv.modal = inv.modal_form();
+        Ok(inv)
+    }
+
+    /// The sums of exponentials of (13), when both J_s and J_u diagonalize
+    /// (an empty part needs none).
+    fn modal_form(&self) -> Option<ModalInverse> {
+        let zd = self.zd;
+        let (ns, nu) = (zd.J_s.nrows(), zd.J_u.nrows());
+        let n2 = zd.A.nrows();
+        let tf = self.traj.tf;
+        let c = self.flat_coeffs();
+        let stack = |blocks: &[DMatrix<f64>], rows: usize| {
+            let mut m = DMatrix::zeros(rows, 2 * blocks.len());
+            for (i, b) in blocks.iter().enumerate() {
+                m.columns_mut(2 * i, 2).copy_from(b);
+            }
+            m
+        };
+        let part = |d: &Option<Diagonalization>, X: &DMatrix<f64>, W: DMatrix<f64>, shift: f64| {
+            if X.ncols() == 0 {
+                return Some(ExpSum::new_empty(shift));
+            }
+            Some(ExpSum::new(d.as_ref()?, X, &W, &c, shift))
+        };
+        let P_s: Vec<DMatrix<f64>> = self.ps.iter().map(|p| p.0.clone()).collect();
+        let P_u: Vec<DMatrix<f64>> = self.pu.iter().map(|p| p.0.clone()).collect();
+        let inside = [
+            part(&zd.diag_s, &zd.X_s, stack(&P_s, ns), 0.0)?,
+            part(&zd.diag_u, &zd.X_u, stack(&P_u, nu), tf)?,
+        ];
+        let pre = part(&zd.diag_u, &zd.X_u, stack(&self.q2_start, nu), 0.0)?;
+        let post = part(&zd.diag_s, &zd.X_s, stack(&self.q1_end, ns), tf)?;
+        let mut trig = Vec::with_capacity(self.ps.len());
+        let mut trig_c = Vec::with_capacity(self.ps.len());
+        for (i, ((P, Pp), (Pu, Ppu))) in self.ps.iter().zip(&self.pu).enumerate() {
+            let cos = -(&zd.X_s * P + &zd.X_u * Pu);
+            let sin = -(&zd.X_s * Pp + &zd.X_u * Ppu);
+            let ci = DVector::from_column_slice(&[c[2 * i], c[2 * i + 1]]);
+            debug_assert_eq!(cos.nrows(), n2);
+            trig_c.push((
+                (&cos * &ci).as_slice().to_vec(),
+                (&sin * &ci).as_slice().to_vec(),
+            ));
+            trig.push((cos, sin));
+        }
+        Some(ModalInverse {
+            inside,
+            pre,
+            post,
+            trig,
+            trig_c,
+        })
+    }
+
+    pub fn trajectory(&self) -> &Harmonic {
+        &self.traj
+    }
+
+    /// `(t_start, t_end)` of the horizon: `-t_pre` and `tf + t_post`.
+    pub fn horizon(&self) -> (f64, f64) {
+        let (pre, post) = self.zd.tail_lengths(TAIL_DECAY);
+        (-pre, self.traj.tf + post)
+    }
+
+    /// (11): harmonic i's share of q~1(s), n_s x 2, given `e^{J_sf s}`.
+    fn q1_harmonic(&self, i: usize, s: f64, exp_s: &DMatrix<f64>) -> DMatrix<f64> {
+        let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
+        let (P, Pp) = &self.ps[i];
+        exp_s * P - P * (w * s).cos() - Pp * (w * s).sin()
+    }
+
+    /// (12): harmonic i's share of q~2(s), n_u x 2, given `e^{J_uf (s - 1)}`.
+    fn q2_harmonic(&self, i: usize, s: f64, exp_u: &DMatrix<f64>) -> DMatrix<f64> {
+        let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
+        let (P, Pp) = &self.pu[i];
+        exp_u * P - P * (w * s).cos() - Pp * (w * s).sin()
+    }
+
+    /// `(q~1, q~2)` at time t for the trajectory's coefficients (for tests).
+    pub fn decoupled(&self, t: f64) -> (DVector<f64>, DVector<f64>) {
+        let c = self.flat_coeffs();
+        let (a, b) = self.decoupled_columns(t);
+        (&a * &c, &b * &c)
+    }
+
+    fn flat_coeffs(&self) -> DVector<f64> {
+        DVector::from_iterator(
+            2 * self.traj.n_harmonics(),
+            self.traj.coeffs.iter().flatten().copied(),
+        )
+    }
+
+    /// `q~1` and `q~2` as (n_s x n_c) and (n_u x n_c) maps from the flat coefficients.
+    fn decoupled_columns(&self, t: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+        let zd = self.zd;
+        let tf = self.traj.tf;
+        let nh = self.traj.n_harmonics();
+        let (ns, nu) = (zd.J_s.nrows(), zd.J_u.nrows());
+        let mut a = DMatrix::zeros(ns, 2 * nh);
+        let mut b = DMatrix::zeros(nu, 2 * nh);
+        let s = t / tf;
+        if s <= 0.0 {
+            let e = (&zd.J_u * t).exp();
+            for i in 0..nh {
+                b.columns_mut(2 * i, 2).copy_from(&(&e * &self.q2_start[i]));
+            }
+        } else if s >= 1.0 {
+            let e = (&zd.J_s * (t - tf)).exp();
+            for i in 0..nh {
+                a.columns_mut(2 * i, 2).copy_from(&(&e * &self.q1_end[i]));
+            }
+        } else {
+            let es = (&zd.J_s * t).exp();
+            let eu = (&zd.J_u * (t - tf)).exp();
+            for i in 0..nh {
+                a.columns_mut(2 * i, 2)
+                    .copy_from(&self.q1_harmonic(i, s, &es));
+                b.columns_mut(2 * i, 2)
+                    .copy_from(&self.q2_harmonic(i, s, &eu));
+            }
+        }
+        (a, b)
+    }
+
+    /// `qbar(t)` as a (2 nq x n_c) map from the flat coefficients.
+    fn qbar_columns(&self, t: f64) -> DMatrix<f64> {
+        let (a, b) = self.decoupled_columns(t);
+        &self.zd.X_s * a + &self.zd.X_u * b
+    }
+
+    /// Evaluate everything at the times `t` [s], with coefficient derivatives
+    /// when `derivatives` is set.
+    pub fn evaluate(&self, t: &[f64], derivatives: bool) -> Result<InverseSamples> {
+        let c = self.flat_coeffs();
+        evaluate_family(
+            self.robot,
+            self.zd,
+            self,
+            &c,
+            t,
+            self.torque,
+            derivatives,
+            self.horizon(),
+        )
+    }
+}
+
+impl FamilyColumns for StableInverse<'_> {
+    fn n_c(&self) -> usize {
+        2 * self.traj.n_harmonics()
+    }
+
+    fn tf(&self) -> f64 {
+        self.traj.tf
+    }
+
+    fn y0(&self) -> [f64; 2] {
+        self.traj.y0
+    }
+
+    fn output_columns(&self, ti: f64) -> OutputColumns {
+        let nh = self.traj.n_harmonics();
+        let nc = 2 * nh;
+        let tf = self.traj.tf;
+        let d = self.traj.delta();
+        let s = ti / tf;
+        let inside = s > 0.0 && s < 1.0;
+        // Output: base + columns (2 x n_c) for y - y0, y', y''.
+        let (mut Y, mut dY, mut ddY) = (
+            DMatrix::zeros(2, nc),
+            DMatrix::zeros(2, nc),
+            DMatrix::zeros(2, nc),
+        );
+        let mut y_base = DVector::from_column_slice(&if s >= 1.0 { d } else { [0.0, 0.0] });
+        let mut dy_base = DVector::zeros(2);
+        if inside {
+            y_base = DVector::from_column_slice(&[d[0] * s, d[1] * s]);
+            dy_base = DVector::from_column_slice(&[d[0] / tf, d[1] / tf]);
+            for i in 0..nh {
+                let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
+                let (sn, cs) = (w * s).sin_cos();
+                for k in 0..2 {
+                    Y[(k, 2 * i + k)] = -d[k] * sn / w;
+                    dY[(k, 2 * i + k)] = -d[k] / tf * cs;
+                    ddY[(k, 2 * i + k)] = d[k] / (tf * tf) * w * sn;
+                }
+            }
+        }
+        (y_base, dy_base, Y, dY, ddY)
+    }
+
+    fn qbar_columns(&self, t: f64) -> DMatrix<f64> {
+        StableInverse::qbar_columns(self, t)
+    }
+
+    fn output_values(&self, ti: f64, c: &DVector<f64>) -> [[f64; 2]; 3] {
+        // (5) directly: y - y0 = dy (s - sum_i c_i sin(w_i s) / w_i), and derivatives.
+        let tf = self.traj.tf;
+        let d = self.traj.delta();
+        let s = ti / tf;
+        if s <= 0.0 {
+            return [[0.0; 2]; 3];
+        }
+        if s >= 1.0 {
+            return [d, [0.0; 2], [0.0; 2]];
+        }
+        let (mut y, mut dy, mut ddy) = ([s; 2], [1.0; 2], [0.0; 2]);
+        for i in 0..self.traj.n_harmonics() {
+            let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
+            let (sn, cs) = (w * s).sin_cos();
+            for k in 0..2 {
+                let cik = c[2 * i + k];
+                y[k] -= cik * sn / w;
+                dy[k] -= cik * cs;
+                ddy[k] += cik * w * sn;
+            }
+        }
+        for k in 0..2 {
+            y[k] *= d[k];
+            dy[k] *= d[k] / tf;
+            ddy[k] *= d[k] / (tf * tf);
+        }
+        [y, dy, ddy]
+    }
+
+    fn output_columns_into(&self, ti: f64, out: &mut OutputBuf) {
+        let tf = self.traj.tf;
+        let d = self.traj.delta();
+        let s = ti / tf;
+        out.Y.fill(0.0);
+        out.dY.fill(0.0);
+        out.ddY.fill(0.0);
+        out.dy_base = [0.0; 2];
+        out.y_base = if s >= 1.0 { d } else { [0.0; 2] };
+        if s > 0.0 && s < 1.0 {
+            out.y_base = [d[0] * s, d[1] * s];
+            out.dy_base = [d[0] / tf, d[1] / tf];
+            for i in 0..self.traj.n_harmonics() {
+                let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
+                let (sn, cs) = (w * s).sin_cos();
+                for k in 0..2 {
+                    out.Y[(k, 2 * i + k)] = -d[k] * sn / w;
+                    out.dY[(k, 2 * i + k)] = -d[k] / tf * cs;
+                    out.ddY[(k, 2 * i + k)] = d[k] / (tf * tf) * w * sn;
+                }
+            }
+        }
+    }
+
+    fn qbar_values_into(&self, t: f64, c: &DVector<f64>, out: &mut [f64]) {
+        let Some(m) = &self.modal else {
+            out.copy_from_slice((self.qbar_columns(t) * c).as_slice());
+            return;
+        };
+        if !c
+            .iter()
+            .zip(self.traj.coeffs.iter().flatten())
+            .all(|(a, b)| a == b)
+        {
+            // Coefficients other than the trajectory's own: through the columns.
+            let mut cols = DMatrix::zeros(out.len(), c.len());
+            self.qbar_columns_into(t, &mut cols);
+            out.copy_from_slice((cols * c).as_slice());
+            return;
+        }
+        out.fill(0.0);
+        let s = t / self.traj.tf;
+        if s <= 0.0 {
+            m.pre.add_values(t, out);
+        } else if s >= 1.0 {
+            m.post.add_values(t, out);
+        } else {
+            m.inside[0].add_values(t, out);
+            m.inside[1].add_values(t, out);
+            for (i, (cc, sc)) in m.trig_c.iter().enumerate() {
+                let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
+                let (sn, cs) = (w * s).sin_cos();
+                for ((o, a), b) in out.iter_mut().zip(cc).zip(sc) {
+                    *o += a * cs + b * sn;
+                }
+            }
+        }
+    }
+
+    fn qbar_columns_into(&self, t: f64, out: &mut DMatrix<f64>) {
+        let Some(m) = &self.modal else {
+            out.copy_from(&self.qbar_columns(t));
+            return;
+        };
+        out.fill(0.0);
+        let s = t / self.traj.tf;
+        if s <= 0.0 {
+            m.pre.add_columns(t, out);
+        } else if s >= 1.0 {
+            m.post.add_columns(t, out);
+        } else {
+            m.inside[0].add_columns(t, out);
+            m.inside[1].add_columns(t, out);
+            for (i, (cm, sm)) in m.trig.iter().enumerate() {
+                let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
+                let (sn, cs) = (w * s).sin_cos();
+                for r in 0..out.nrows() {
+                    for k in 0..2 {
+                        out[(r, 2 * i + k)] += cm[(r, k)] * cs + sm[(r, k)] * sn;
+                    }
+                }
+            }
+        }
+    }
+}

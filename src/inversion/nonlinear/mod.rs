@@ -1,0 +1,60 @@
+//! The nonlinear stable inverse: the bounded solution of the full nonlinear
+//! zero dynamics of (1) on a uniform grid, by a fixed point of the linear
+//! solution operator on the nonlinear remainder.
+//!
+//! - [`grid`]: the uniform grid and the remainder's solution operator;
+//! - `node_map`: the nonlinear map of one node and its Jacobian;
+//! - `fixed_point`: the Picard/Anderson iteration and its tangents (GMRES).
+
+mod fixed_point;
+pub mod grid;
+mod node_map;
+
+pub use fixed_point::*;
+
+use nalgebra::DMatrix;
+
+use crate::error::{check_finite, Error, Result};
+use crate::family::OutputFamily;
+use crate::model::Robot;
+use crate::zero_dynamics::ZeroDynamics;
+
+use super::{linear_inverse, TorqueModel};
+
+/// The nonlinear stable inverse of `family` on its grid, using the linear
+/// operator of `zd`; with `directions` (n_c x p), also the tangents of every
+/// signal along its columns. `warm` is a previous solution's (rho, th0) on
+/// the same grid. Checks the robot, the exponent window and the grid (size
+/// and tails) before allocating; a NaN inside (every input was finite) is
+/// reported as a diverged iteration.
+pub fn nonlinear_stable_inverse(
+    robot: &Robot,
+    zd: &ZeroDynamics,
+    family: &OutputFamily,
+    opt: &NonlinearOptions,
+    warm: Option<(&[f64], &[f64])>,
+    directions: Option<&DMatrix<f64>>,
+) -> Result<NonlinearSolution> {
+    zd.check_robot(robot)?;
+    if let Some(d) = directions {
+        check_finite("directions", d.as_slice())?;
+    }
+    let (inv, c) = linear_inverse(robot, zd, family, TorqueModel::Linear)?;
+    let sol = match directions {
+        None => nonlinear_stable_inverse_of(robot, zd, inv.as_ref(), &c, opt, warm),
+        Some(d) => {
+            nonlinear_stable_inverse_with_tangents(robot, zd, inv.as_ref(), &c, opt, warm, d)
+        }
+    };
+    sol.and_then(|sol| sol.samples.check_finite().map(|_| sol))
+        .map_err(|e| match e {
+            // Every input was finite: a NaN inside means the iteration ran away.
+            Error::NotFinite { what, found } => Error::NoConvergence {
+                what: "nonlinear stable inversion".into(),
+                detail: format!(
+                    "the iteration diverged ({what} became {found}); try a longer tf, a smaller maneuver or method='linear'"
+                ),
+            },
+            other => other,
+        })
+}

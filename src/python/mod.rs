@@ -1,0 +1,35 @@
+//! The pyo3 boundary: registration of the `_core` module, one binding file
+//! per area, the conversions and the error mapping in one place
+//! ([`convert`]). No numerics and no domain logic live here: every check of
+//! a precondition is in the core function it guards.
+//!
+//! - [`convert`]: numpy arrays in and out, errors and panics to exceptions;
+//! - [`robot`]: the `Robot` class (model, simulations, inverses);
+//! - [`zero_dynamics`]: the `ZeroDynamics` class;
+//! - [`controllers`]: torque laws and integration methods of a simulation;
+//! - [`family`]: samples of a desired output.
+
+mod controllers;
+mod convert;
+mod family;
+mod robot;
+mod zero_dynamics;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<robot::PyRobot>()?;
+    m.add_class::<zero_dynamics::PyZeroDynamics>()?;
+    m.add_function(wrap_pyfunction!(family::trajectory_samples, m)?)?;
+    // Constants shared with Python: read from here, never copied.
+    m.add("HYPERBOLIC_TOL", crate::zero_dynamics::HYPERBOLIC_TOL)?;
+    m.add("TAIL_DECAY", crate::zero_dynamics::TAIL_DECAY)?;
+    m.add("INVARIANCE_TOL", crate::zero_dynamics::INVARIANCE_TOL)?;
+    m.add("MAX_OUTPUT_VALUES", crate::limits::MAX_OUTPUT_VALUES)?;
+    m.add("MAX_NODES", crate::limits::MAX_NODES)?;
+    m.add("MAX_RK4_STEPS", crate::limits::MAX_RK4_STEPS)?;
+    m.add("MAX_EXPONENT", crate::inversion::MAX_EXPONENT)?;
+    m.add("MAX_MODES", crate::model::params::MAX_MODES)?;
+    Ok(())
+}
