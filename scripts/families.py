@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 
 import flexspace_rs as fs
+from flexspace_rs.compare import flown_peak
 from flexspace_rs.planning import plan_family_sweep
 
 HARMONICS = (1, 3, 5, 8, 12)
@@ -71,8 +72,10 @@ def main() -> None:
         plan_family_sweep(paper, SPLINES, family="spline", progress=_progress),
     ]
     if not args.no_nonlinear:
-        sweeps.append(plan_family_sweep(paper, NONLINEAR_HARMONICS, "nonlinear", family="harmonic", progress=_progress))
-        sweeps.append(plan_family_sweep(paper, NONLINEAR_SPLINES, "nonlinear", family="spline", progress=_progress))
+        sweeps.append(plan_family_sweep(paper, NONLINEAR_HARMONICS, "nonlinear", family="harmonic", progress=_progress,
+                                        fly=flown_peak))
+        sweeps.append(plan_family_sweep(paper, NONLINEAR_SPLINES, "nonlinear", family="spline", progress=_progress,
+                                        fly=flown_peak))
     for sw in sweeps:
         print(sw.table())
         print()

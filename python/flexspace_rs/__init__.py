@@ -20,7 +20,17 @@ from .params import RobotParams
 from .robot import Controller, FeedforwardTorque, JointPD, Robot, Simulation
 from .trajectory import Trajectory
 from .scenario import Scenario
-from .planning import ActiveConstraint, Plan, PlannerOptions, TfEvaluation, Verification, energy_cost, plan
+from .planning import (
+    ActiveConstraint,
+    BestPlan,
+    Plan,
+    PlannerOptions,
+    TfEvaluation,
+    Verification,
+    energy_cost,
+    plan,
+    plan_best,
+)
 from .compare import (
     CycloidComparison,
     EnergyComparison,
@@ -37,6 +47,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ActiveConstraint",
+    "BestPlan",
     "CycloidComparison",
     "EnergyComparison",
     "NonlinearCheck",
@@ -54,6 +65,7 @@ __all__ = [
     "energy_cost",
     "nonlinear_check",
     "plan",
+    "plan_best",
     "plan_many",
     "study",
     "ConvergenceError",

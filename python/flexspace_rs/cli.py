@@ -27,11 +27,19 @@ one with the least tf + J_e) whose link vibration q, joint torques u and
 station motion v, v' stay within bounds at all times, pre- and
 post-actuation included; then it compares it with the heuristic cycloid, redoes
 the paper's Table 2 and flies the plan on the nonlinear model.
+
+With no options, `flexspace plan` gives the fastest maneuver of the paper's
+case that holds every bound on the nonlinear robot (quintic B-splines and the
+exact nonlinear inverse, the size grown by nested continuation within
+--budget seconds), flown open loop on the simulated nonlinear robot, next to
+the paper's own method (3 harmonics, linearized inverse) flown the same way.
 """
 
 _PLAN_EPILOG = """\
 examples:
-  flexspace plan                          the paper's case (tf* about 12.05 s)
+  flexspace plan                          the paper's case: the fastest plan the robot can fly, and the paper's method
+  flexspace plan --inverse linear --family harmonic --size 3   the paper's method alone (tf* about 12.05 s)
+  flexspace plan --family spline --size 40 --inverse nonlinear   one family and size, nonlinear inverse
   flexspace plan my.toml --out results    a scenario from a TOML file
   flexspace plan --harmonics 5 --no-figures --json plan.json
   flexspace plan --family spline --size 14   the paper's case with 14 quintic B-splines per tip angle
@@ -44,7 +52,8 @@ files (keys ending in _deg, _deg_s). Bounds are component-wise, |x(t)| <= eps.
 outputs (in --out, default ./plan-out; an existing non-empty folder is kept
 unless --force): report.md, PNG figures, plan.json (every number), written
 into a staging folder and moved into place only when complete. Progress goes to stderr, the summary to stdout.
-exit codes: 0 planned, 2 infeasible scenario or bad input, 1 internal error.
+exit codes: 0 planned, 2 infeasible scenario, no plan found or bad input (the
+message says why and what to try), 1 internal error.
 """
 
 _SCENARIO_EPILOG = """\
@@ -82,10 +91,18 @@ def _parser() -> argparse.ArgumentParser:
                     help="dense-grid spacing [s] for the bounds (default: 0.01; peaks are refined between samples)")
     pl.add_argument("--quiet", action="store_true", help="no progress on stderr")
     pl.add_argument("--force", action="store_true", help="replace the contents of an existing, non-empty --out folder")
-    pl.add_argument("--inverse", choices=("linear", "nonlinear", "both"), default="linear",
-                    help="linear: the paper's closed-form inverse of the linearized zero dynamics (default); "
+    pl.add_argument("--inverse", choices=("linear", "nonlinear", "both"),
+                    help="linear: the paper's closed-form inverse of the linearized zero dynamics; "
                          "nonlinear: the exact inverse of the nonlinear zero dynamics, so that the bounds hold "
-                         "on the nonlinear robot (slower, ~10 s); both: plan with each and compare them side by side")
+                         "on the nonlinear robot (slower); both: plan with each and compare them side by side. "
+                         "Default: with --family/--size, nonlinear; with a scenario file, linear; with neither, "
+                         "the fastest plan the robot can fly next to the paper's method")
+    pl.add_argument("--best", action="store_true",
+                    help="plan the fastest maneuver that holds on the nonlinear robot (nested spline continuation) "
+                         "also for a scenario file, next to the paper's method on it (the default without a file)")
+    pl.add_argument("--budget", type=float, default=None, metavar="S",
+                    help=f"time budget [s] of the size continuation of the default / --best plan (default: "
+                         f"{_BEST_BUDGET:g}); the first size is always planned")
 
     sc = sub.add_parser("scenario", help="print a scenario as TOML", epilog=_SCENARIO_EPILOG,
                         formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -154,6 +171,8 @@ def _cmd_scenario(args) -> int:  # noqa: ANN001
 
 #: Size of the spline family when --family spline switches a harmonic scenario without --size.
 _DEFAULT_SPLINE_SIZE = 10
+#: Default --budget [s] (planning.continuation.BEST_BUDGET; not imported here to keep --help fast).
+_BEST_BUDGET = 40.0
 
 
 def _family_of(s, args):  # noqa: ANN001, ANN202
@@ -175,13 +194,31 @@ def _family_of(s, args):  # noqa: ANN001, ANN202
     return s.replace(family=family, n_harmonics=size)
 
 
+def _best_mode(args) -> bool:  # noqa: ANN001
+    """Whether ``flexspace plan`` plans the fastest flyable maneuver next to the paper's method."""
+    overrides = (args.family, args.size, args.harmonics, args.inverse)
+    if args.best:
+        if any(x is not None for x in overrides):
+            from .errors import InvalidParameterError
+
+            raise InvalidParameterError("--best picks the family, size and inverse itself: drop --family/--size/--harmonics/--inverse")
+        return True
+    return args.scenario is None and all(x is None for x in overrides)
+
+
 def _cmd_plan(args) -> int:  # noqa: ANN001
     from .errors import InvalidParameterError
     from .planning import PlannerOptions
     from .scenario import Scenario
 
     s = Scenario.paper() if args.scenario is None else Scenario.load(args.scenario)
-    s = _family_of(s, args)
+    best = _best_mode(args)
+    if not best:
+        if args.inverse is None:
+            args.inverse = "linear" if args.scenario is not None and args.family is None and args.size is None and args.harmonics is None else "nonlinear"
+        s = _family_of(s, args)
+    if args.budget is not None and not (args.budget > 0 and args.budget < float("inf")):
+        raise InvalidParameterError(f"--budget must be a positive number of seconds, got {args.budget}")
     options = PlannerOptions(search=args.search, spacing=args.spacing)
     out = os.path.abspath(args.out)
     if os.path.isdir(out) and os.listdir(out) and not args.force:
@@ -199,53 +236,89 @@ def _cmd_plan(args) -> int:  # noqa: ANN001
     except OSError as e:
         raise InvalidParameterError(f"--out: cannot create folder {args.out!r}: {e.strerror}") from None
     try:
+        if best:
+            return _best_into(args, s, options, out, stage)
         return _plan_into(args, s, options, out, stage)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 
 
-def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
-    from . import compare, report
+def _write_outputs(args, stage: str, out: str, st, extra_json=(), figures=(), headline: str | None = None) -> list[str]:  # noqa: ANN001
+    """plan.json, report.md and the figures of study ``st`` (plus extra JSON
+    files (name, study) and figure writers), staged, then moved to --out."""
+    from . import report
     from .errors import InvalidParameterError
-    from .planning import PlannerOptions, plan
 
     json_path = args.json or os.path.join(stage, "plan.json")
+    try:
+        report.write_json(json_path, st)
+        paths = report.write_report(stage, st, figures=not args.no_figures, headline=headline)
+        for name, other in extra_json:
+            report.write_json(os.path.join(stage, name), other)
+            paths.append(os.path.join(stage, name))
+        if not args.no_figures:
+            paths += [draw(stage) for draw in figures]
+        _replace_folder(stage, out)
+    except OSError as e:
+        raise InvalidParameterError(f"cannot write the outputs: {e}") from None
+    return paths
+
+
+def _best_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
+    """The fastest plan the nonlinear robot can fly, next to the paper's method."""
+    from . import compare, report
+    from .planning import plan, plan_best
+
+    t0 = time.perf_counter()
+    kp, kd = args.pd if args.pd else (compare.PD_KP, compare.PD_KD)
+    source = "the paper's case" if args.scenario is None else args.scenario
+    budget = _BEST_BUDGET if args.budget is None else args.budget
+    _say(f"flexspace: the paper's method on {source} (3 harmonics, linear inverse) ...", args.quiet)
+    paper_sc = s.replace(family="harmonic", n_harmonics=3)
+    paper = compare.study(plan(paper_sc, options=options), kp, kd, args.check_pd[0], args.check_pd[1])
+    _say(f"flexspace: tf* = {paper.plan.tf:.4f} s; now the fastest plan that holds on the nonlinear robot "
+         f"(quintic B-splines, nonlinear inverse, sizes grown within {budget:g} s) ...", args.quiet)
+
+    def show(step) -> None:  # noqa: ANN001
+        _say(f"  {step.size} splines: tf* = {step.tf:.4f} s in {step.wall_time:.1f} s ({step.evaluations} tf evaluations)",
+             args.quiet)
+
+    found = plan_best(s, budget=budget, options=options, progress=show)
+    best = compare.study(found.plan, kp, kd, args.check_pd[0], args.check_pd[1])
+    head = report.headline_text(best, paper, found)
+    sys.stdout.write(head + "\n" + report.summary_text(best) + "\nThe paper's method in full:\n" + report.summary_text(paper))
+    paths = _write_outputs(args, stage, out, best, extra_json=(("plan_paper.json", paper),),
+                           figures=(lambda d: report.write_inverse_comparison(d, paper, best),), headline=head)
+    shown = args.json or os.path.join(args.out, "plan.json")
+    _say(f"flexspace: wrote {shown} and {len(paths)} files in {args.out} ({time.perf_counter() - t0:.1f} s in all)", args.quiet)
+    return EXIT_OK
+
+
+def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
+    from . import compare, report
+    from .planning import plan
+
+    t0 = time.perf_counter()
     source = "the paper's case" if args.scenario is None else args.scenario
     _say(f"flexspace: planning {source} ({s.family} family, n = {s.n_harmonics}) ...", args.quiet)
     kp, kd = args.pd if args.pd else (compare.PD_KP, compare.PD_KD)
     studies = {}
     for inverse in (("linear", "nonlinear") if args.inverse == "both" else (args.inverse,)):
-        seed = studies.get("linear")
-        if inverse == "nonlinear" and seed is None:
-            _say("flexspace: the linear plan first, to start the nonlinear search from it ...", args.quiet)
-            seed_plan = plan(s, options=options)
-        else:
-            seed_plan = None if seed is None else seed.plan
-        opts = options if seed_plan is None else PlannerOptions(search=args.search, spacing=args.spacing, tf_guess=seed_plan.tf)
         _say(f"flexspace: planning with the {inverse} inverse ...", args.quiet)
-        p = plan(s, options=opts, progress=_progress(args.quiet), inverse=inverse,
-                 initial_coeffs=None if seed_plan is None else seed_plan.coeffs)
+        p = plan(s, options=options, progress=_progress(args.quiet), inverse=inverse)
         _say(f"flexspace: tf* = {p.tf:.4f} s in {p.wall_time:.2f} s; comparing (cycloid, Table 2, nonlinear check) ...", args.quiet)
         studies[inverse] = compare.study(p, kp, kd, args.check_pd[0], args.check_pd[1])
     st = studies[args.inverse] if args.inverse != "both" else studies["linear"]
     text = report.summary_text(st)
+    extra, figs = (), ()
     if args.inverse == "both":
         text += report.inverse_comparison_text(studies["linear"], studies["nonlinear"])
+        extra = (("plan_nonlinear.json", studies["nonlinear"]),)
+        figs = (lambda d: report.write_inverse_comparison(d, studies["linear"], studies["nonlinear"]),)
     sys.stdout.write(text)
-    t0 = time.perf_counter()
-    try:
-        report.write_json(json_path, st)
-        paths = report.write_report(stage, st, figures=not args.no_figures)
-        if args.inverse == "both":
-            report.write_json(os.path.join(stage, "plan_nonlinear.json"), studies["nonlinear"])
-            paths.append(os.path.join(stage, "plan_nonlinear.json"))
-            if not args.no_figures:
-                paths.append(report.write_inverse_comparison(stage, studies["linear"], studies["nonlinear"]))
-        _replace_folder(stage, out)
-    except OSError as e:
-        raise InvalidParameterError(f"cannot write the outputs: {e}") from None
+    paths = _write_outputs(args, stage, out, st, extra_json=extra, figures=figs)
     shown = args.json or os.path.join(args.out, "plan.json")
-    _say(f"flexspace: wrote {shown} and {len(paths)} files in {args.out} ({time.perf_counter() - t0:.1f} s)", args.quiet)
+    _say(f"flexspace: wrote {shown} and {len(paths)} files in {args.out} ({time.perf_counter() - t0:.1f} s in all)", args.quiet)
     return EXIT_OK
 
 
@@ -311,7 +384,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("flexspace: interrupted", file=sys.stderr)
         return 130
-    except (FlexspaceError, Exception) as e:  # noqa: BLE001 (never a traceback unless --debug)
+    except FlexspaceError as e:
+        # Any other library error (e.g. a ConvergenceError): no plan was found,
+        # for a reason the message states; never an "internal error".
+        print(f"flexspace: no plan found ({type(e).__name__}): {e}\n  what to try: looser bounds or a larger tf_max in "
+              f"the scenario, a smaller --size, or the other --inverse", file=sys.stderr)
+        return EXIT_BAD
+    except Exception as e:  # noqa: BLE001 (never a traceback unless --debug)
         if args.debug:
             raise
         print(f"flexspace: internal error ({type(e).__name__}): {e} (run with --debug for the traceback)", file=sys.stderr)

@@ -291,6 +291,12 @@ def nonlinear_check(plan: Plan, kp: Any = 0.0, kd: Any = 0.0, spacing: float = D
     )
 
 
+def flown_peak(plan: Plan) -> float:
+    """The largest |x| / eps of any bounded signal of ``plan`` flown open loop
+    on the simulated nonlinear robot (:func:`nonlinear_check`); <= 1: every bound holds there."""
+    return max(float(v.max()) for v in nonlinear_check(plan).simulated.values())
+
+
 # ------------------------------------------------------------------ together
 
 

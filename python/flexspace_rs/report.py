@@ -96,6 +96,53 @@ def summary_text(st: Study) -> str:
     return "\n".join(L) + "\n"
 
 
+#: A bound is "active" in a plan's headline when its peak is within this fraction of it.
+ACTIVE_WITHIN = 1e-3
+
+
+def _flat(peaks: dict[str, np.ndarray], comps: Components) -> list[tuple[str, float]]:
+    """(component name, peak / bound) of every bounded component."""
+    return [(comps.names[k], float(peaks[comps.groups[k]][comps.index[k]])) for k in range(comps.size)]
+
+
+def _breaks(st: Study) -> str:
+    """What the plan's flight on the nonlinear robot does to the bounds, in words."""
+    bad = [(k, v) for k, v in _flat(st.check.simulated, Components.of(st.plan.scenario)) if v > 1.0]
+    if not bad:
+        return "holds every bound"
+    return "breaks " + ", ".join(f"{k} by {v:.2f}x" for k, v in sorted(bad, key=lambda x: -x[1]))
+
+
+def headline_text(best: Study, paper: Study, found: Any = None) -> str:
+    """The first lines of the main job's summary and report.md: the plan
+    (family, size, tf*, active bounds), its flight on the simulated nonlinear
+    robot, and the paper's method (3 harmonics, linear inverse) beside it."""
+    p, sc = best.plan, best.plan.scenario
+    comps = Components.of(sc)
+    fam = "quintic B-splines" if sc.family == "spline" else "harmonics"
+    active = [f"{k} ({v:.4f})" for k, v in _flat(p.peaks, comps) if v >= 1 - ACTIVE_WITHIN]
+    flown = max(v for _, v in _flat(best.check.simulated, comps))
+    pre, post = -p.inverse.horizon[0], p.inverse.horizon[1] - p.tf
+    L = [f"Fastest plan that holds on the nonlinear robot: {sc.n_harmonics} {fam} per tip angle, {p.inverse.method} inverse: "
+         f"tf* = {p.tf:.4f} s (whole actuation window {pre + p.tf + post:.3f} s with pre-/post-actuation "
+         f"{pre:.3f} / {post:.3f} s)",
+         f"  active bounds: {', '.join(active) if active else p.active.label}"]
+    if found is not None:
+        sizes = ", ".join(f"{s.size}: {s.tf:.4f} s" for s in found.sweep.steps)
+        L.append(f"  sizes planned (nested, each from the last): {sizes}; stopped: {found.stopped} "
+                 f"({found.wall_time:.1f} s)")
+    L.append(f"  flown open loop on the simulated nonlinear robot (u* fed forward, model (1)): largest peak/bound "
+             f"{flown:.4f}: it {_breaks(best)}")
+    pp = paper.plan
+    L.append(f"The paper's method ({pp.scenario.n_harmonics} harmonics, linear inverse): tf* = {pp.tf:.4f} s "
+             f"(paper: {PAPER_TF} s); flown on the nonlinear robot it {_breaks(paper)}")
+    t2 = paper.table2_paper_tf or paper.table2
+    L.append(f"  Table 2 at tf = {t2.tf:.2f} s: stable inversion ||q||_2 = {t2.si_q * 1e3:.2f}e-3, ||u||_2 = {t2.si_u:.3f}; "
+             f"PD ||q||_2 = {t2.pd_q * 1e3:.2f}e-3, ||u||_2 = {t2.pd_u:.3f} (paper: {PAPER_TABLE2['stable_inversion'][0] * 1e3:.1f}e-3, "
+             f"{PAPER_TABLE2['stable_inversion'][1]:.2f}; {PAPER_TABLE2['pd'][0] * 1e3:.1f}e-3, {PAPER_TABLE2['pd'][1]:.2f})")
+    return "\n".join(L) + "\n"
+
+
 def write_json(path: str, st: Study) -> None:
     """Every number of the study as JSON, written atomically."""
     write_text_atomic(path, json.dumps(st.to_dict(), indent=2, default=_jsonable) + "\n")
@@ -370,24 +417,28 @@ def write_figures(out_dir: str, st: Study) -> list[Figure]:
     return written
 
 
-def report_markdown(st: Study, figures: list[Figure]) -> str:
-    """report.md: the summary and the figures."""
+def report_markdown(st: Study, figures: list[Figure], headline: str | None = None) -> str:
+    """report.md: the headline (when given: :func:`headline_text`), the summary and the figures."""
     p = st.plan
     L = [f"# Optimal motion plan, tf* = {p.tf:.4f} s", ""]
-    L.append("Stable-inversion planning of the flexible space robot (closed-form inverse of the linearized "
-             "zero dynamics, MODEL.md Secs. 5-7). Every number below is also in the JSON file.")
+    if headline:
+        L += ["```text", headline.rstrip(), "```", ""]
+    which = ("exact inverse of the nonlinear zero dynamics" if p.inverse.method == "nonlinear"
+             else "closed-form inverse of the linearized zero dynamics")
+    L.append(f"Stable-inversion planning of the flexible space robot ({which}, MODEL.md Secs. 5-7). "
+             "Every number below is also in the JSON file.")
     L += ["", "```text", summary_text(st).rstrip(), "```", ""]
     for f in figures:
         L += [f"## {f.title}", "", f"![{f.title}]({f.name})", ""]
     return "\n".join(L)
 
 
-def write_report(out_dir: str, st: Study, figures: bool = True) -> list[str]:
-    """Write the figures (unless ``figures`` is False) and report.md into out_dir; returns the paths."""
+def write_report(out_dir: str, st: Study, figures: bool = True, headline: str | None = None) -> list[str]:
+    """Write the figures (unless ``figures`` is False) and report.md (``headline`` first) into out_dir; returns the paths."""
     os.makedirs(out_dir, exist_ok=True)
     figs = write_figures(out_dir, st) if figures else []
     md = os.path.join(out_dir, "report.md")
-    write_text_atomic(md, report_markdown(st, figs))
+    write_text_atomic(md, report_markdown(st, figs, headline))
     return [os.path.join(out_dir, f.name) for f in figs] + [md]
 
 

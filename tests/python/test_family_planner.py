@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import flexspace_rs as fs
-from flexspace_rs.compare import nonlinear_check
+from flexspace_rs.compare import flown_peak, nonlinear_check
 from flexspace_rs.errors import InvalidParameterError
 from flexspace_rs.planning import lift_coeffs, plan, plan_family_sweep
 from flexspace_rs.planning.nonlinear_provider import constraint_free_directions
@@ -123,7 +123,7 @@ def test_nonlinear_splines_reach_the_causal_optimum(paper):
     10.0 s (a causal direct-collocation optimum of the nonlinear model sits at
     9.95 s), every bound held on the dense and the 4x grid and, flown open loop,
     on the simulated nonlinear robot (~35 s)."""
-    step = plan_family_sweep(paper, [14], "nonlinear", family="spline").steps[0]
+    step = plan_family_sweep(paper, [14], "nonlinear", family="spline", fly=flown_peak).steps[0]
     assert step.plan.inverse.method == "nonlinear"
     assert step.verified
     print(f"\n14 splines, nonlinear inverse: tf* = {step.tf:.4f} s, flown peak {step.flown_peak:.6f}")

@@ -2,7 +2,9 @@
 
 The pipeline, one module each:
 
-- :mod:`.provider`: the planner's one window on the stable inverse.
+- :mod:`.signals`: the :class:`~.signals.InverseProvider` protocol and what providers share.
+- :mod:`.provider`, :mod:`.nonlinear_provider`: the planner's window on the stable inverse.
+- :mod:`.splines`: the spline family's knots, its smooth start, knot insertion.
 - :mod:`.components`: the bounded components (q, u, v, v') in one table.
 - :mod:`.grid`: dense grids, their 4x refinement, peaks between samples.
 - :mod:`.fixed_tf`: the problem at one tf: affine maps, peaks, working set.
@@ -10,10 +12,11 @@ The pipeline, one module each:
 - :mod:`.scp`: the sequential convex loop at fixed tf.
 - :mod:`.search`: the searches over tf.
 - :mod:`.result`, :mod:`.plan`: ``plan(scenario) -> Plan``.
-- :mod:`.continuation`: ``plan_family_sweep``: growing family sizes, warm-started.
+- :mod:`.continuation`: ``plan_family_sweep``: growing family sizes, warm-started;
+  ``plan_best``: the fastest plan the nonlinear robot can fly (nested spline sizes).
 """
 
-from .continuation import FamilyStep, FamilySweep, lift_coeffs, plan_family_sweep
+from .continuation import BestPlan, FamilyStep, FamilySweep, lift_coeffs, plan_best, plan_family_sweep
 from .plan import PlannerOptions, energy_cost, plan, station_floor
 from .provider import inverse_provider
 from .result import BOUND_TOL, ActiveConstraint, Plan, TfEvaluation, Verification
@@ -22,6 +25,7 @@ from .scp import LoopOptions
 __all__ = [
     "BOUND_TOL",
     "ActiveConstraint",
+    "BestPlan",
     "FamilyStep",
     "FamilySweep",
     "LoopOptions",
@@ -33,6 +37,7 @@ __all__ = [
     "inverse_provider",
     "lift_coeffs",
     "plan",
+    "plan_best",
     "plan_family_sweep",
     "station_floor",
 ]

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..scenario import GROUPS, Scenario
-from .provider import Signals
+from .signals import Signals
 
 #: Names of the components of v and v'.
 STATION = ("x0", "y0", "th0")

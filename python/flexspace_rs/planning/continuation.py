@@ -1,17 +1,24 @@
 """Continuation in the size of the output family: plan a scenario for growing
 family sizes, each plan warm-started from the previous one.
 
-The family of size n' holds (for harmonics exactly, for splines nearly) the
-plan of size n < n', so the previous plan is a good start: its coefficients
-lifted to size n' and its tf bracket as the first guess of the search
-(:func:`~flexspace_rs.planning.plan.plan`'s ``initial_coeffs`` and
-``initial_bracket``).
+The family of size n' holds (for harmonics and nested splines exactly, for
+other splines nearly) the plan of size n < n', so the previous plan is a good
+start: its coefficients lifted to size n' and its tf bracket as the first guess
+of the search (:func:`~flexspace_rs.planning.plan.plan`'s ``initial_coeffs``
+and ``initial_bracket``). Where the lift is exact, the previous plan is
+feasible at its tf* in the larger family too, so tf* cannot increase.
 
 - harmonics: the coefficients padded with zero rows (the same trajectory).
-- splines: the previous normalized output sigma_k(s) = (y_k(s tf) - y0_k) / dy_k
+- nested splines (n - 5 divides n' - 5): knot insertion (:func:`~.splines.embed`,
+  the same trajectory).
+- other splines: the previous normalized output sigma_k(s) = (y_k(s tf) - y0_k) / dy_k
   evaluated at the Greville abscissae of the n' B-splines (Schoenberg's
   variation-diminishing approximation, exact for the linear part), with the
   six rest-to-rest entries re-fixed to 0 and 1.
+
+:func:`plan_best` is the continuation the main job runs: nested spline sizes
+(the spans doubling: 10, 15, 25, 45 splines) with the nonlinear inverse until
+tf* improves by less than 0.1% per doubling or a time budget is spent.
 """
 
 from __future__ import annotations
@@ -22,14 +29,19 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from .._validate import as_int
+from .._validate import as_float, as_int
 from ..errors import InvalidParameterError
 from ..limits import MotionTimeLimit, motion_time_limit
 from ..scenario import MAX_SPLINE_SIZE, Scenario
 from ..trajectory import MIN_SPLINE_SIZE, spline_greville
 from .plan import PlannerOptions, plan
-from .provider import model_of
 from .result import Plan
+from .signals import model_of
+from .splines import embed, nested
+
+#: A function flying a plan on the simulated nonlinear robot, returning its
+#: largest |x| / eps there (e.g. :func:`flexspace_rs.compare.flown_peak`).
+Fly = Callable[[Plan], float]
 
 
 @dataclass(frozen=True)
@@ -45,10 +57,10 @@ class FamilyStep:
         verified: the plan holds every bound on the dense and the 4x grid.
         warm: whether it started from the previous size's plan.
         plan: the :class:`Plan`.
-        flown_peak: nonlinear-inverse plans only: the largest |x| / eps of any
-            bounded signal when the plan's torque is flown open loop on the
-            simulated nonlinear robot (:func:`flexspace_rs.compare.nonlinear_check`);
-            every bound holds there when it is <= 1. None for linear plans.
+        flown_peak: the largest |x| / eps of any bounded signal when the plan's
+            torque is flown open loop on the simulated nonlinear robot (the
+            sweep's ``fly``, e.g. :func:`flexspace_rs.compare.flown_peak`);
+            every bound holds there when it is <= 1. None when not flown.
     """
 
     size: int
@@ -115,11 +127,43 @@ def lift_coeffs(prev: Plan, size: int) -> np.ndarray:
         c = np.zeros((size, 2))
         c[:n] = traj.coeffs
         return c
+    if nested(n, size):
+        return embed(traj.coeffs, size)
     s = spline_greville(size)
     y = traj.y_d(s * traj.tf)
     c = (y - np.asarray(traj.y0)) / traj.delta
     c[:3], c[-3:] = 0.0, 1.0
     return c
+
+
+def _sizes(fam: str, sizes: Iterable[int]) -> list[int]:
+    lo, hi = (1, 12) if fam == "harmonic" else (MIN_SPLINE_SIZE, MAX_SPLINE_SIZE)
+    try:
+        ns = [as_int("sizes[]", n, lo, hi) for n in sizes]
+    except TypeError:
+        raise InvalidParameterError(f"sizes must be an iterable of integers, got {sizes!r}") from None
+    if not ns:
+        raise InvalidParameterError("sizes must not be empty")
+    if any(b <= a for a, b in zip(ns, ns[1:])):
+        raise InvalidParameterError(f"sizes must be strictly increasing, got {ns}")
+    return ns
+
+
+def _step(sc: Scenario, prev: Plan | None, opt: PlannerOptions, inverse: str, fly: Fly | None) -> FamilyStep:
+    """Plan one size, warm-started from the previous size's plan when given."""
+    kw = {}
+    t0 = time.perf_counter()
+    if prev is not None:
+        kw["initial_coeffs"] = lift_coeffs(prev, sc.n_harmonics)
+        a, b = prev.tf_bracket if prev.tf_bracket is not None else (prev.tf, prev.tf)
+        kw["initial_bracket"] = (max(opt.tf_min, a), min(opt.tf_max, b))
+    p = plan(sc, options=opt, inverse=inverse, **kw)
+    wall = time.perf_counter() - t0
+    return FamilyStep(
+        size=sc.n_harmonics, tf=p.tf, wall_time=wall, iterations=sum(e.iterations for e in p.history),
+        evaluations=len(p.history), verified=bool(p.verification.passed), warm=prev is not None, plan=p,
+        flown_peak=None if fly is None else float(fly(p)),
+    )
 
 
 def plan_family_sweep(
@@ -131,11 +175,12 @@ def plan_family_sweep(
     options: PlannerOptions | None = None,
     warm: bool = True,
     progress: Callable[[FamilyStep], None] | None = None,
+    fly: Fly | None = None,
 ) -> FamilySweep:
     """Plan ``scenario`` for each family size in ``sizes`` (strictly increasing),
     each warm-started from the previous plan (coefficients lifted by
-    :func:`lift_coeffs`, the previous tf bracket as the first bracket). With
-    the nonlinear inverse the first size starts from its linear plan.
+    :func:`lift_coeffs`, the previous tf bracket as the first bracket). The
+    first size is planned cold (:func:`plan` starts a nonlinear search itself).
 
     Args:
         scenario: the problem; its ``family`` unless ``family`` is given.
@@ -144,54 +189,112 @@ def plan_family_sweep(
         options: the planner's options.
         warm: False plans every size from the cold start (for comparison).
         progress: called with each :class:`FamilyStep` as it is done.
+        fly: flies each plan on the simulated nonlinear robot and returns its
+            largest bound ratio there (``FamilyStep.flown_peak``), e.g.
+            :func:`flexspace_rs.compare.flown_peak`.
     """
     if not isinstance(scenario, Scenario):
         raise InvalidParameterError(f"scenario must be a flexspace_rs.Scenario, got {type(scenario).__name__}")
     fam = scenario.family if family is None else family
-    lo, hi = (1, 12) if fam == "harmonic" else (MIN_SPLINE_SIZE, MAX_SPLINE_SIZE)
-    try:
-        ns = [as_int("sizes[]", n, lo, hi) for n in sizes]
-    except TypeError:
-        raise InvalidParameterError(f"sizes must be an iterable of integers, got {sizes!r}") from None
-    if not ns:
-        raise InvalidParameterError("sizes must not be empty")
-    if any(b <= a for a, b in zip(ns, ns[1:])):
-        raise InvalidParameterError(f"sizes must be strictly increasing, got {ns}")
+    ns = _sizes(fam, sizes)
     opt = PlannerOptions() if options is None else options
     _, zd = model_of(scenario)
     limit = motion_time_limit(zd, scenario.y0, scenario.yf, scenario.eps_q)
     steps: list[FamilyStep] = []
-    prev: Plan | None = None
     for n in ns:
-        sc = scenario.replace(family=fam, n_harmonics=n)
-        kw = {}
-        t0 = time.perf_counter()
-        seed = prev if warm else None
-        if seed is None and inverse != "linear":
-            # The nonlinear inverse starts from the linear plan (a cold nonlinear
-            # search may ask for trajectories the nonlinear inverse cannot follow).
-            seed = plan(sc, options=opt)
-        if seed is not None:
-            kw["initial_coeffs"] = lift_coeffs(seed, n)
-            a, b = seed.tf_bracket if seed.tf_bracket is not None else (seed.tf, seed.tf)
-            kw["initial_bracket"] = (max(opt.tf_min, a), min(opt.tf_max, b))
-        p = plan(sc, options=opt, inverse=inverse, **kw)
-        wall = time.perf_counter() - t0
-        flown = None
-        if inverse == "nonlinear":
-            from ..compare import nonlinear_check
-
-            flown = max(float(v.max()) for v in nonlinear_check(p).simulated.values())
-        step = FamilyStep(
-            size=n, tf=p.tf, wall_time=wall, iterations=sum(e.iterations for e in p.history),
-            evaluations=len(p.history), verified=bool(p.verification.passed), warm=prev is not None and warm, plan=p,
-            flown_peak=flown,
-        )
+        prev = steps[-1].plan if steps and warm else None
+        step = _step(scenario.replace(family=fam, n_harmonics=n), prev, opt, inverse, fly)
         steps.append(step)
         if progress is not None:
             progress(step)
-        prev = p
     return FamilySweep(family=fam, inverse=inverse, steps=tuple(steps), limit=limit)
 
 
-__all__: Sequence[str] = ("FamilyStep", "FamilySweep", "lift_coeffs", "plan_family_sweep")
+#: The sizes :func:`plan_best` tries, in order: nested spline families (5, 10,
+#: 20, 40 spans), each holding the previous one's plans exactly.
+BEST_SIZES = (10, 15, 25, 45)
+#: :func:`plan_best` stops when a doubling of the spans improves tf* by less than this fraction.
+BEST_IMPROVEMENT = 1e-3
+#: Default time budget of :func:`plan_best` [s].
+BEST_BUDGET = 40.0
+
+
+@dataclass(frozen=True)
+class BestPlan:
+    """The fastest plan :func:`plan_best` found, and how it got there.
+
+    Attributes:
+        plan: the fastest plan (the last size planned).
+        sweep: every size planned, in order (tf* non-increasing: nested families).
+        stopped: why the continuation stopped: "converged" (the last doubling
+            improved tf* by less than ``improvement``), "budget" (the next size
+            would not fit in the time budget) or "largest size".
+        wall_time: [s] of the whole continuation.
+    """
+
+    plan: Plan
+    sweep: FamilySweep
+    stopped: str
+    wall_time: float
+
+
+def plan_best(
+    scenario: Scenario,
+    *,
+    budget: float = BEST_BUDGET,
+    improvement: float = BEST_IMPROVEMENT,
+    sizes: Sequence[int] = BEST_SIZES,
+    options: PlannerOptions | None = None,
+    progress: Callable[[FamilyStep], None] | None = None,
+    fly: Fly | None = None,
+) -> BestPlan:
+    """The fastest maneuver of ``scenario`` that holds every bound on the nonlinear robot.
+
+    Plans the scenario with quintic B-splines and the nonlinear stable inverse
+    for growing nested sizes (``sizes``: each size's knots hold the previous
+    one's, so each plan starts from the previous one exactly and tf* never
+    increases), until a size improves tf* by less than ``improvement`` (0.1%)
+    or the next size would overrun ``budget`` seconds (estimated as twice the
+    last size's time). The scenario's own family and size are not used.
+
+    Args:
+        scenario: the problem, e.g. ``Scenario.paper()``.
+        budget: [s] wall-time budget (the first size is always planned).
+        improvement: relative tf* improvement per size below which it stops.
+        sizes: nested spline sizes, strictly increasing.
+        options, progress, fly: as for :func:`plan_family_sweep`.
+    """
+    if not isinstance(scenario, Scenario):
+        raise InvalidParameterError(f"scenario must be a flexspace_rs.Scenario, got {type(scenario).__name__}")
+    budget = as_float("budget", budget, positive=True)
+    improvement = as_float("improvement", improvement, positive=True)
+    ns = _sizes("spline", sizes)
+    opt = PlannerOptions() if options is None else options
+    t0 = time.perf_counter()
+    _, zd = model_of(scenario)
+    limit = motion_time_limit(zd, scenario.y0, scenario.yf, scenario.eps_q)
+    steps: list[FamilyStep] = []
+    stopped = "largest size"
+    for n in ns:
+        if steps:
+            gain = (steps[-2].tf - steps[-1].tf) / steps[-2].tf if len(steps) > 1 else np.inf
+            if gain < improvement:
+                stopped = "converged"
+                break
+            if time.perf_counter() - t0 + 2 * steps[-1].wall_time > budget:
+                stopped = "budget"
+                break
+        prev = steps[-1].plan if steps else None
+        step = _step(scenario.replace(family="spline", n_harmonics=n), prev, opt, "nonlinear", fly)
+        steps.append(step)
+        if progress is not None:
+            progress(step)
+    else:
+        if len(steps) > 1 and (steps[-2].tf - steps[-1].tf) / steps[-2].tf < improvement:
+            stopped = "converged"
+    sweep = FamilySweep(family="spline", inverse="nonlinear", steps=tuple(steps), limit=limit)
+    best = min(steps, key=lambda s: s.tf)
+    return BestPlan(plan=best.plan, sweep=sweep, stopped=stopped, wall_time=time.perf_counter() - t0)
+
+
+__all__: Sequence[str] = ("BestPlan", "FamilyStep", "FamilySweep", "lift_coeffs", "plan_best", "plan_family_sweep")

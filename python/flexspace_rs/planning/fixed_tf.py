@@ -16,7 +16,7 @@ import numpy as np
 from ..scenario import GROUPS
 from .components import Components
 from .grid import dense_grid, local_peaks, refine_peaks
-from .provider import LinearizedInverse
+from .signals import InverseProvider
 
 
 @dataclass
@@ -98,7 +98,7 @@ class FixedTf:
         c_ref: (2 n,) where the affine maps are evaluated (any valid coefficients).
     """
 
-    def __init__(self, provider: LinearizedInverse, components: Components, spacing: float, c_ref: np.ndarray) -> None:
+    def __init__(self, provider: InverseProvider, components: Components, spacing: float, c_ref: np.ndarray) -> None:
         self.provider = provider
         self.comps = components
         self.tf = provider.tf
@@ -120,6 +120,9 @@ class FixedTf:
         else:  # an inverse with nothing affine: every group is re-evaluated
             X, J = np.zeros((self.grid.size, 0)), np.zeros((self.grid.size, 0, self.p))
         self._X_ref, self._J_ref = X, J  # (m, k_aff), (m, k_aff, p)
+        #: (c, values (m, k_other), Jacobian (m, k_other, p)): the other groups
+        #: linearized on the dense grid at c (:meth:`set_model`), or None.
+        self._model: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     # ---------------------------------------------------------------- signals
 
@@ -138,6 +141,22 @@ class FixedTf:
         if not self.other_groups:
             return np.zeros((self.grid.size, 0))
         return self._call(c, self.grid, False, self.other_groups)[1]
+
+    def set_model(self, c: np.ndarray, X_other: np.ndarray | None = None) -> None:
+        """Linearize the non-affine groups on the whole dense grid at c (one
+        evaluation with derivatives): the exchange then finds every grid sample
+        a subproblem's solution violates on this model, as it does for the
+        affine groups, before the true signals are evaluated."""
+        c = np.asarray(c, dtype=float).ravel().copy()
+        _, X, J = self._call(c, self.grid, True, self.other_groups)
+        self._model = (c, X if X_other is None else X_other, J)
+
+    def model_dense(self, c: np.ndarray) -> np.ndarray | None:
+        """The non-affine groups (m, k_other) on the dense grid at c by the model of :meth:`set_model` (None without one)."""
+        if self._model is None:
+            return None
+        c_m, X, J = self._model
+        return X + J @ (np.asarray(c).ravel() - c_m)
 
     def group_values(self, g: str, X_aff: np.ndarray, X_other: np.ndarray) -> np.ndarray:
         """Group g's columns (m, k) out of dense affine and other values."""
@@ -224,12 +243,22 @@ class FixedTf:
         return Survey(cols, ratios, times, t_pk, cols[kk], f_pk, h, G)
 
     def dense_rows(self, c_lin: np.ndarray, idx: np.ndarray, col: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(t, h, G) of affine components ``col`` at grid samples ``idx``, linearized (exactly) at c_lin."""
-        k = np.searchsorted(self.affine_cols, col)
-        eps = self.comps.eps[col]
-        J = self._J_ref[idx, k, :]
-        x = self._X_ref[idx, k] + J @ (np.asarray(c_lin).ravel() - self.c_ref)
-        return self.grid[idx], x / eps, J / eps[:, None]
+        """(t, h, G) of components ``col`` at grid samples ``idx``, linearized at
+        c_lin: affine ones exactly, the others by the model of :meth:`set_model`
+        (made at c_lin)."""
+        h, G = np.zeros(idx.size), np.zeros((idx.size, self.p))
+        for affine in (True, False):
+            sel = self.affine[col] == affine
+            if not np.any(sel):
+                continue
+            cols, (X0, J0, c0) = (self.affine_cols, (self._X_ref, self._J_ref, self.c_ref)) if affine else \
+                (self.other_cols, (self._model[1], self._model[2], self._model[0]))
+            k = np.searchsorted(cols, col[sel])
+            eps = self.comps.eps[col[sel]]
+            J = J0[idx[sel], k, :]
+            x = X0[idx[sel], k] + J @ (np.asarray(c_lin).ravel() - c0)
+            h[sel], G[sel] = x / eps, J / eps[:, None]
+        return self.grid[idx], h, G
 
     # ------------------------------------------------------------------- rows
 

@@ -13,11 +13,17 @@ from typing import Callable
 
 import numpy as np
 
+from ..errors import InvalidParameterError
+
 #: Default spacing of the dense grid [s]; the peaks are refined between its samples.
 DEFAULT_SPACING = 0.01
 #: At most this many intervals in the middle of [0, tf] (long maneuvers get a
 #: coarser middle; the edges, where the fast tail dynamics act, keep the spacing).
 MAX_MIDDLE_INTERVALS = 3000
+#: The planner refuses a dense grid of more samples than this (estimated from
+#: the horizon and the spacing before anything is allocated): the affine maps
+#: hold (samples x components x coefficients) numbers, ~1 GB at the cap.
+MAX_GRID_POINTS = 100_000
 
 
 #: Samples per period of the fastest tail mode still alive (the floor is ``spacing``).
@@ -31,6 +37,32 @@ def _segment(a: float, b: float, h: float, min_intervals: int = 4) -> np.ndarray
         return np.array([a])
     n = max(min_intervals, math.ceil((b - a) / h - 1e-9))
     return np.linspace(a, b, n + 1)
+
+
+def _tail_segments(length: float, spacing: float, modes: np.ndarray | None) -> list[tuple[float, float, float, int]]:
+    """The pieces (a, b, h, min_intervals) of :func:`tail_offsets`, without allocating them."""
+    if length <= 0:
+        return []
+    if modes is None or np.size(modes) == 0:
+        return [(0.0, length, spacing, 4)]
+    lam = np.asarray(modes, dtype=complex)
+    rate = np.maximum(np.abs(lam.real), 1e-300)
+    alive_until = np.minimum(TAIL_E_FOLDINGS / rate, length)
+    freq = np.abs(lam.imag)
+    oscillates = freq > 1e-12 * np.abs(lam)
+    need = 1.0 / (4 * rate)
+    need[oscillates] = 2 * math.pi / (SAMPLES_PER_PERIOD * freq[oscillates])
+    cuts = np.unique(np.concatenate([[0.0, length], alive_until]))
+    out = []
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        alive = alive_until > a
+        h = max(spacing, float(need[alive].min())) if np.any(alive) else max(spacing, (b - a) / 8)
+        out.append((float(a), float(b), h, 1))
+    return out
+
+
+def _intervals(a: float, b: float, h: float, min_intervals: int) -> int:
+    return max(min_intervals, math.ceil((b - a) / h - 1e-9)) if b > a else 0
 
 
 def tail_offsets(length: float, spacing: float, modes: np.ndarray | None) -> np.ndarray:
@@ -50,19 +82,9 @@ def tail_offsets(length: float, spacing: float, modes: np.ndarray | None) -> np.
         return np.array([0.0])
     if modes is None or np.size(modes) == 0:
         return _segment(0.0, length, spacing)
-    lam = np.asarray(modes, dtype=complex)
-    rate = np.maximum(np.abs(lam.real), 1e-300)
-    alive_until = np.minimum(TAIL_E_FOLDINGS / rate, length)
-    freq = np.abs(lam.imag)
-    oscillates = freq > 1e-12 * np.abs(lam)
-    need = 1.0 / (4 * rate)
-    need[oscillates] = 2 * math.pi / (SAMPLES_PER_PERIOD * freq[oscillates])
-    cuts = np.unique(np.concatenate([[0.0, length], alive_until]))
     parts = [np.array([0.0])]
-    for a, b in zip(cuts[:-1], cuts[1:]):
-        alive = alive_until > a
-        h = max(spacing, float(need[alive].min())) if np.any(alive) else max(spacing, (b - a) / 8)
-        parts.append(_segment(a, b, h, min_intervals=1)[1:])
+    for a, b, h, k in _tail_segments(length, spacing, modes):
+        parts.append(_segment(a, b, h, min_intervals=k)[1:])
     return np.concatenate(parts)
 
 
@@ -86,6 +108,7 @@ def constraint_grid(
     t0, t1 = horizon
     e = min(edge, tf / 3)
     h_mid = max(spacing, (tf - 2 * e) / MAX_MIDDLE_INTERVALS)
+    check_grid_size(horizon, tf, spacing, edge, tail_modes)
     pre_modes, post_modes = tail_modes if tail_modes is not None else (None, None)
     parts = [
         (-tail_offsets(-t0, spacing, pre_modes))[::-1],
@@ -96,6 +119,34 @@ def constraint_grid(
     ]
     parts[0][-1] = 0.0  # not -0.0
     return np.concatenate([parts[0]] + [p[1:] for p in parts[1:]])
+
+
+def grid_size(horizon: tuple[float, float], tf: float, spacing: float = DEFAULT_SPACING, edge: float = 2.0,
+              tail_modes: tuple[np.ndarray, np.ndarray] | None = None) -> int:
+    """The number of samples :func:`constraint_grid` makes, counted without allocating them."""
+    t0, t1 = horizon
+    e = min(edge, tf / 3)
+    h_mid = max(spacing, (tf - 2 * e) / MAX_MIDDLE_INTERVALS)
+    pre_modes, post_modes = tail_modes if tail_modes is not None else (None, None)
+    n = 1 + _intervals(0.0, e, spacing, 4) + _intervals(e, tf - e, h_mid, 4) + _intervals(tf - e, tf, spacing, 4)
+    for length, modes in ((-t0, pre_modes), (t1 - tf, post_modes)):
+        n += sum(_intervals(a, b, h, k) for a, b, h, k in _tail_segments(length, spacing, modes))
+    return int(n)
+
+
+def check_grid_size(horizon: tuple[float, float], tf: float, spacing: float = DEFAULT_SPACING, edge: float = 2.0,
+                    tail_modes: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+    """Raise InvalidParameterError (naming ``spacing``, the size and the cap)
+    when the dense grid would have more than :data:`MAX_GRID_POINTS` samples."""
+    n = grid_size(horizon, tf, spacing, edge, tail_modes)
+    if n > MAX_GRID_POINTS:
+        t0, t1 = horizon
+        raise InvalidParameterError(
+            f"spacing = {spacing:g} s would make a dense grid of {n:,} samples over the horizon [{t0:.4g}, {t1:.4g}] s "
+            f"(pre-actuation {-t0:.4g} s, tf = {tf:.4g} s, post-actuation {t1 - tf:.4g} s), past the planner's cap of "
+            f"{MAX_GRID_POINTS:,} samples: use a larger spacing, or (long tails: slowly decaying zero dynamics) a "
+            f"stiffer or more damped arm"
+        )
 
 
 def dense_grid(provider, spacing: float = DEFAULT_SPACING) -> np.ndarray:

@@ -28,7 +28,7 @@ from ..inversion import StableInverse, stable_inverse
 from ..scenario import GROUPS, Scenario
 from ..trajectory import Trajectory, rest_to_rest_constraints
 from .programs import null_basis
-from .provider import Signals, family_constraints, family_trajectory, model_of
+from .signals import Signals, family_constraints, family_trajectory, model_of
 
 #: The derivative solves of a coefficient set are reused for any other set
 #: within this distance (max norm): the sequential convex loop's late steps are
@@ -98,12 +98,21 @@ class NonlinearInverse:
     Attributes:
         tf, horizon, n_harmonics, family, constraints: as for the linearized provider.
         affine_groups: empty: no group is affine in c.
+        resolution: peak-ratio changes below this are not resolved (the
+            sequential convex loop's convergence floor).
         nodes: grid nodes of each nonlinear solve.
         solves: how many nonlinear solves this provider has run.
         tangent_solves: how many solves with tangents it has run (derivatives).
     """
 
     affine_groups: frozenset = frozenset()
+    #: The smallest change of a peak ratio the sequential convex loop resolves
+    #: on these signals: the solve's residual (1e-11), the interpolation
+    #: between its nodes and the reused Jacobian (:data:`JACOBIAN_REUSE`) leave
+    #: the true peak ratios of nearby trials scattered by a few 1e-7 and the
+    #: model's prediction biased by ~2e-6 near convergence (measured on the
+    #: paper's case, 10 splines). 1e-5 in r is ~5e-5 s in tf.
+    resolution = 1e-5
 
     def __init__(self, scenario: Scenario, tf: float, nodes: int = 1201) -> None:
         self.scenario = scenario

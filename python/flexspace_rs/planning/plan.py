@@ -23,8 +23,12 @@ from .provider import family_constraints, inverse_provider, model_of
 from .result import BOUND_TOL, ActiveConstraint, Plan, TfEvaluation, Verification
 from .scp import LoopOptions, LoopResult, energy, minimize_energy, minimize_peak
 from .search import minimize_objective, smallest_feasible_tf
+from .splines import embed, nested_sizes, smooth_start
 
 Progress = Callable[[TfEvaluation], None]
+#: Times the W = 0 search re-evaluates the infeasible end of its bracket from
+#: the feasible plan above it (see :func:`plan`).
+MAX_RECHECKS = 3
 
 
 @dataclass(frozen=True)
@@ -99,11 +103,13 @@ def _cycloid(n: int) -> np.ndarray:
     return c.ravel()
 
 
-def initial_guess(scenario: Scenario, tf: float = 1.0) -> np.ndarray:
+def initial_guess(scenario: Scenario) -> np.ndarray:
     """(2 n,) the cold start of the scenario's family: the cycloid (harmonics) or
-    the spline ramp of :meth:`Trajectory.spline` (the Greville abscissae)."""
+    the quintic rest-to-rest profile 10 s^3 - 15 s^4 + 6 s^5 (splines,
+    :func:`~.splines.smooth_start`: no steep ends, so that the nonlinear
+    inverse converges on it at every size)."""
     if scenario.family == "spline":
-        return Trajectory.spline(scenario.y0, scenario.yf, tf, scenario.n_harmonics).coeffs.ravel().copy()
+        return smooth_start(scenario.n_harmonics).ravel()
     return _cycloid(scenario.n_harmonics)
 
 
@@ -200,6 +206,52 @@ def _warm_bracket(evaluate: Callable[[float, str], TfEvaluation], bracket: tuple
     return hi.tf, lo.tf if lo is not None else opt.tf_min
 
 
+def _nonlinear_start(scenario: Scenario, opt: PlannerOptions) -> tuple[np.ndarray, str, tuple[float, float]] | None:
+    """(coefficients, their name, initial bracket) of a cold nonlinear search,
+    or None to start from the family's default start at ``tf_guess``.
+
+    Splines with a nested smaller family (its knots a subset of this one's,
+    :func:`~.splines.nested`): that family's nonlinear plan (planned cold the
+    same way), knot-inserted. It is the same trajectory, so it is feasible here
+    at its tf*, which therefore bounds this family's tf* from above; the search
+    starts there. (Not the linear plan: flown on the nonlinear inverse it
+    breaks the bounds by far, e.g. 1.72x for 10 splines, a worse start than
+    the default.)
+    """
+    n = scenario.n_harmonics
+    smaller = nested_sizes(n) if scenario.family == "spline" else []
+    if not smaller:
+        return None
+    m = smaller[-1]
+    try:
+        small = plan(scenario.replace(n_harmonics=m), options=opt, inverse="nonlinear")
+    except InfeasibleError:
+        return None
+    lo = small.tf_bracket[0] if small.tf_bracket is not None else small.tf
+    return embed(small.coeffs, n).ravel(), f"the {m}-spline plan (knot-inserted)", (max(opt.tf_min, lo), small.tf)
+
+
+def _infeasible_message(scenario: Scenario, comps: Components, opt: PlannerOptions, res: LoopResult, tf: float,
+                        history: list[TfEvaluation], inverse: str) -> str:
+    """Why no tf up to tf_max was shown feasible: the bound that forces it, and what to try."""
+    failed = sorted({e.status for e in history if e.status in ("subproblem_failed", "start_diverged", "row_limit")})
+    note = ""
+    if failed:
+        note = (f" Some fixed-tf loops ended early ({', '.join(failed)}; see Plan.history): those tf were not shown "
+                f"feasible, not proven infeasible.")
+    if not np.isfinite(res.r):
+        return (f"no maneuver time up to tf_max = {opt.tf_max:g} s was shown feasible: at tf = {tf:.6g} s the "
+                f"{inverse} stable inverse could not "
+                f"follow any start of the family ({scenario.family}, n = {scenario.n_harmonics}). Try a larger tf_max, "
+                f"a smaller maneuver or the linear inverse." + note)
+    k = int(np.argmax(res.ratios))
+    return (
+        f"no maneuver time up to tf_max = {opt.tf_max:g} s satisfies the bounds: at tf = {tf:.6g} s the best "
+        f"trajectory of the family ({scenario.family}, n = {scenario.n_harmonics}) still puts {comps.label(k)} at "
+        f"{res.ratios[k]:.4f} of its bound (peak at t = {res.times[k]:.3f} s). Loosen that bound or raise tf_max." + note
+    )
+
+
 def _active(comps: Components, ratios: np.ndarray, times: np.ndarray) -> ActiveConstraint:
     k = int(np.argmax(ratios))
     return ActiveConstraint(comps.groups[k], int(comps.index[k]), comps.names[k], comps.label(k), float(ratios[k]), float(times[k]))
@@ -274,24 +326,51 @@ def plan(
     opt = PlannerOptions() if options is None else options
     if not isinstance(opt, PlannerOptions):
         raise InvalidParameterError(f"options must be a PlannerOptions, got {type(opt).__name__}")
+    if progress is not None and not callable(progress):
+        raise InvalidParameterError(f"progress must be a callable taking a TfEvaluation, got {type(progress).__name__}")
     inverse_provider(scenario, 1.0, inverse)  # validates ``inverse`` early
-    c_start = _initial_coeffs(scenario, initial_coeffs)
-    bracket0 = None if initial_bracket is None else _initial_bracket(initial_bracket, opt)
     comps = Components.of(scenario)
     check_station_floor(scenario, comps)
+    dense_grid(inverse_provider(scenario, opt.tf_max, "linear"), opt.spacing)  # refuses a grid past its cap, before any work
+    c_start = _initial_coeffs(scenario, initial_coeffs)
+    start_name = "the given coefficients" if initial_coeffs is not None else "the family's default start"
+    bracket0 = None if initial_bracket is None else _initial_bracket(initial_bracket, opt)
+    tf_guess0 = min(opt.tf_max, max(opt.tf_min, opt.tf_guess))
+    if inverse == "nonlinear" and initial_coeffs is None and initial_bracket is None:
+        seed = _nonlinear_start(scenario, opt)
+        if seed is not None:
+            c_start, start_name, bracket0 = seed
     results: dict[float, tuple[TfEvaluation, LoopResult]] = {}
     history: list[TfEvaluation] = []
 
-    def warm_start(tf: float, want_feasible: bool) -> np.ndarray:
-        cands = [(abs(t - tf), r.c) for t, (e, r) in results.items() if e.feasible or not want_feasible]
-        return min(cands, key=lambda x: x[0])[1] if cands else c_start
+    def starts(tf: float, want_feasible: bool) -> list[tuple[str, np.ndarray]]:
+        """Where the loop at tf may start, best first: the feasible plan at the
+        nearest larger tf (time-scaled: the same coefficients), the nearest plan,
+        the plan's start, the family's default start (when the inverse cannot
+        follow one, the next is tried)."""
+        out: list[tuple[str, np.ndarray]] = []
+        above = [(t, r.c) for t, (e, r) in results.items() if e.feasible and t >= tf]
+        if above:
+            t, c = min(above, key=lambda x: x[0])
+            out.append((f"the feasible plan at tf = {t:.6g} s, time-scaled", c))
+        near = [(t, r.c) for t, (e, r) in results.items() if (e.feasible or not want_feasible) and np.isfinite(e.r)]
+        if near:
+            t, c = min(near, key=lambda x: abs(x[0] - tf))
+            out.append((f"the plan at tf = {t:.6g} s", c))
+        out.append((start_name, c_start))
+        out.append(("the family's default start", initial_guess(scenario)))
+        unique: list[tuple[str, np.ndarray]] = []
+        for name, c in out:
+            if not any(np.array_equal(c, u) for _, u in unique):
+                unique.append((name, c))
+        return unique
 
-    def record(tf: float, phase: str, res: LoopResult) -> TfEvaluation:
+    def record(tf: float, phase: str, res: LoopResult, start: str) -> TfEvaluation:
         J = res.J_e if res.J_e is not None else 0.0
         k = int(np.argmax(res.ratios))
         ev = TfEvaluation(
             tf=tf, r=res.r, feasible=res.r <= 1.0, J_e=J, objective=tf + J, active=comps.label(k), status=res.status,
-            phase=phase, iterations=res.iterations, subproblems=res.subproblems, wall_time=res.wall_time,
+            phase=phase, iterations=res.iterations, subproblems=res.subproblems, wall_time=res.wall_time, start=start,
         )
         results[tf] = (ev, res)
         history.append(ev)
@@ -299,26 +378,39 @@ def plan(
             progress(ev)
         return ev
 
+    def run(tf: float, phase: str, want_feasible: bool, loop: Callable[[FixedTf, np.ndarray], LoopResult]) -> TfEvaluation:
+        prov = inverse_provider(scenario, tf, inverse)
+        prob = None
+        for name, c0 in starts(tf, want_feasible):
+            prob = prob or FixedTf(prov, comps, opt.spacing, c0)
+            res = loop(prob, c0)
+            if res.status != "start_diverged":
+                break
+        return record(tf, phase, res, name)
+
     def fastest(tf: float, phase: str) -> TfEvaluation:
-        c0 = warm_start(tf, False)
-        prob = FixedTf(inverse_provider(scenario, tf, inverse), comps, opt.spacing, c0)
-        return record(tf, phase, minimize_peak(prob, c0, opt.loop))
+        return run(tf, phase, False, lambda prob, c0: minimize_peak(prob, c0, opt.loop))
 
     def fastest_once(tf: float, phase: str) -> TfEvaluation:
         return results[tf][0] if tf in results else fastest(tf, phase)
 
-    tf_guess, tf_floor = (opt.tf_guess, opt.tf_min) if bracket0 is None else _warm_bracket(fastest_once, bracket0, opt)
-    hi, lo, status = smallest_feasible_tf(
-        fastest_once, tf_guess, opt.tf_tol, opt.tf_max, tf_floor, opt.search, opt.max_evaluations
-    )
-    if hi is None:
-        res = results[lo.tf][1]
-        k = int(np.argmax(res.ratios))
-        raise InfeasibleError(
-            f"no maneuver time up to tf_max = {opt.tf_max:g} s satisfies the bounds: at tf = {lo.tf:.6g} s the best "
-            f"trajectory of the family ({scenario.family}, n = {scenario.n_harmonics}) still puts {comps.label(k)} at "
-            f"{res.ratios[k]:.4f} of its bound (peak at t = {res.times[k]:.3f} s). Loosen that bound or raise tf_max."
+    tf_guess, tf_floor = (tf_guess0, opt.tf_min) if bracket0 is None else _warm_bracket(fastest_once, bracket0, opt)
+    for _ in range(MAX_RECHECKS + 1):
+        hi, lo, status = smallest_feasible_tf(
+            fastest_once, tf_guess, opt.tf_tol, opt.tf_max, tf_floor, opt.search, opt.max_evaluations
         )
+        if hi is None or lo is None or lo.start.startswith("the feasible plan at"):
+            break
+        # The infeasible end of the bracket was not started from the feasible
+        # plan above it: its verdict may be the start's, not the tf's. Start it
+        # again from that plan, time-scaled; if feasible, search on below it.
+        del results[lo.tf]
+        again = fastest(lo.tf, "recheck")
+        if not again.feasible:
+            break
+        tf_guess = lo.tf
+    if hi is None:
+        raise InfeasibleError(_infeasible_message(scenario, comps, opt, results[lo.tf][1], lo.tf, history, inverse))
     bracket = (lo.tf, hi.tf) if lo is not None else None
     best_tf = hi.tf
     if scenario.weighted:
@@ -331,13 +423,16 @@ def plan(
                 prob = FixedTf(inverse_provider(scenario, tf, inverse), comps, opt.spacing, fastest_c)
                 res = results[hi.tf][1]
                 J = energy(prob, prob.affine_dense(fastest_c), prob.other_dense(fastest_c), scenario.W_q, scenario.W_u)
-                return record(tf, phase, LoopResult(fastest_c, res.r, res.ratios, res.times, J, res.status, 0, 0, 0, 0.0))
-            c0 = warm_start(tf, True)
-            prob = FixedTf(inverse_provider(scenario, tf, inverse), comps, opt.spacing, c0)
-            start = minimize_peak(prob, c0, opt.loop)
-            if start.r > 1.0:
-                return record(tf, phase, start)
-            return record(tf, phase, minimize_energy(prob, start.c, scenario.W_q, scenario.W_u, opt.loop))
+                return record(tf, phase, LoopResult(fastest_c, res.r, res.ratios, res.times, J, res.status, 0, 0, 0, 0.0),
+                              "the fastest plan")
+
+            def peak_then_energy(prob: FixedTf, c0: np.ndarray) -> LoopResult:
+                start = minimize_peak(prob, c0, opt.loop)
+                if start.r > 1.0:
+                    return start
+                return minimize_energy(prob, start.c, scenario.W_q, scenario.W_u, opt.loop)
+
+            return run(tf, phase, True, peak_then_energy)
 
         best, st = minimize_objective(cheapest, hi.tf, opt.weighted_tol, opt.tf_max, opt.max_evaluations)
         best_tf = best.tf

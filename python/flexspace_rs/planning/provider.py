@@ -3,60 +3,33 @@
 The planner never calls :func:`flexspace_rs.stable_inverse` itself: it asks
 :func:`inverse_provider` for an object that, at one final time tf, maps the
 coefficients c of the trajectory family (5) to the bounded signals q, u, v, v'
-(and their derivatives with respect to c) at any times. Today that object is
-the paper's closed-form inverse of the linearized zero dynamics (MODEL.md
-Sec. 6), for which q, v and v' are exactly affine in c at fixed tf (13)-(14)
-and only u (15) is nonlinear; a nonlinear inverse can later slot in behind the
-same call with ``affine_groups`` empty.
+(and their derivatives with respect to c) at any times: an
+:class:`~.signals.InverseProvider`. Either the paper's closed-form inverse of
+the linearized zero dynamics (:class:`LinearizedInverse`, MODEL.md Sec. 6), for
+which q, v and v' are exactly affine in c at fixed tf (13)-(14) and only u (15)
+is nonlinear, or the exact inverse of the nonlinear zero dynamics
+(:class:`~.nonlinear_provider.NonlinearInverse`, nothing affine). The module
+graph runs one way: signals <- nonlinear_provider <- provider.
 """
 
 from __future__ import annotations
 
-import functools
-from dataclasses import dataclass
 from typing import Iterable
 
 import numpy as np
 
-from ..inversion import StableInverse, ZeroDynamics, stable_inverse
-from ..robot import Robot
-from ..scenario import GROUPS, Scenario
-from ..trajectory import Trajectory, rest_to_rest_constraints
 from ..errors import InvalidParameterError
+from ..inversion import StableInverse, stable_inverse
+from ..scenario import GROUPS, Scenario
+from ..trajectory import Trajectory
+from .nonlinear_provider import NonlinearInverse
+from .signals import InverseProvider, Signals, scenario_model, family_constraints, family_trajectory, model_of
+
+__all__ = ["INVERSES", "InverseProvider", "LinearizedInverse", "Signals", "family_constraints", "family_trajectory",
+           "inverse_provider", "model_of"]
 
 #: The inverses a provider can be built on.
 INVERSES = ("linear", "nonlinear")
-
-
-@dataclass(frozen=True)
-class Signals:
-    """The bounded signals at times ``t`` for one coefficient set.
-
-    Attributes:
-        t: (m,) times [s].
-        values: group name -> (m, k) array: "q" (m, 2 n_modes) [m], "u" (m, 2)
-            [N m], "v" (m, 3) [m, m, rad], "dv" (m, 3) [m/s, m/s, rad/s].
-        jacobians: group name -> (m, k, 2 n) derivative with respect to
-            c.ravel() (index 2 i + k for c[i, k]), or empty without derivatives.
-    """
-
-    t: np.ndarray
-    values: dict[str, np.ndarray]
-    jacobians: dict[str, np.ndarray]
-
-
-class _Model:
-    """What does not depend on tf: the robot, its zero dynamics and tail lengths."""
-
-    def __init__(self, scenario: Scenario) -> None:
-        self.robot = Robot(scenario.robot)
-        self.zero_dynamics = ZeroDynamics(self.robot, scenario.reference_output())
-        self.t_pre, self.t_post = self.zero_dynamics.tail_lengths()
-
-
-@functools.lru_cache(maxsize=8)
-def _model(scenario: Scenario) -> _Model:
-    return _Model(scenario)
 
 
 class LinearizedInverse:
@@ -80,7 +53,7 @@ class LinearizedInverse:
     def __init__(self, scenario: Scenario, tf: float) -> None:
         self.scenario = scenario
         self.tf = float(tf)
-        self._m = _model(scenario)
+        self._m = scenario_model(scenario)
         self.robot = self._m.robot
         self.zero_dynamics = self._m.zero_dynamics
         self.horizon = (-self._m.t_pre, self.tf + self._m.t_post)
@@ -121,17 +94,7 @@ class LinearizedInverse:
         )
 
 
-def family_constraints(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """(A, b): the rest-to-rest equalities A c.ravel() = b of the scenario's family."""
-    return rest_to_rest_constraints(scenario.family, scenario.n_harmonics)
-
-
-def family_trajectory(scenario: Scenario, tf: float, c: np.ndarray) -> Trajectory:
-    """The trajectory of the scenario's family with coefficients c ((n, 2) or (2 n,)) at tf [s]."""
-    return Trajectory(scenario.y0, scenario.yf, tf, np.reshape(c, (scenario.n_harmonics, 2)), scenario.family)
-
-
-def inverse_provider(scenario: Scenario, tf: float, inverse: str = "linear"):
+def inverse_provider(scenario: Scenario, tf: float, inverse: str = "linear") -> InverseProvider:
     """The stable inverse of ``scenario`` at final time tf [s], as the planner uses it.
 
     Args:
@@ -146,13 +109,7 @@ def inverse_provider(scenario: Scenario, tf: float, inverse: str = "linear"):
             f"linearized zero dynamics, or the exact inverse of the nonlinear ones), got {inverse!r}"
         )
     if inverse == "nonlinear":
-        from .nonlinear_provider import NonlinearInverse
-
         return NonlinearInverse(scenario, tf)
     return LinearizedInverse(scenario, tf)
 
 
-def model_of(scenario: Scenario) -> tuple[Robot, ZeroDynamics]:
-    """The (cached) robot and zero dynamics of a scenario."""
-    m = _model(scenario)
-    return m.robot, m.zero_dynamics

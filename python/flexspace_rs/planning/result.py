@@ -25,9 +25,10 @@ class TfEvaluation:
         tf: [s]. r: the smallest peak ratio reached (<= 1 is feasible).
         feasible: r <= 1. J_e: energy part of the cost (4) (0 when W = 0).
         objective: tf + J_e [s]. active: label of the component at r.
-        status: the fixed-tf loop's status. phase: "bracket", "illinois",
-        "bisection" or "weighted". iterations, subproblems: of the loop.
-        wall_time: [s].
+        status: what stopped the fixed-tf loop (see :class:`~.scp.LoopResult`).
+        phase: "bracket", "warm", "brent", "bisection" or "weighted".
+        iterations, subproblems: of the loop. wall_time: [s].
+        start: where the loop started (e.g. the feasible plan at a larger tf, time-scaled).
     """
 
     tf: float
@@ -41,6 +42,7 @@ class TfEvaluation:
     iterations: int
     subproblems: int
     wall_time: float
+    start: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -110,7 +112,9 @@ class Plan:
         trajectory: the planned :class:`Trajectory`.
         inverse: its :class:`StableInverse` on the planner's dense grid
             (pre- and post-actuation included).
-        status: "optimal" (the search converged) or "evaluation_limit".
+        status: what stopped the tf search: "optimal" (its bracket is
+            narrower than ``tf_tol``) or "evaluation_limit"; what stopped each
+            fixed-tf loop is in ``history`` (``TfEvaluation.status``).
         active: the bound the plan touches (its ratio is the plan's peak).
         peaks: group -> (k,) each component's peak |x| / eps (continuous
             maxima between grid samples included); margins are 1 - peaks.

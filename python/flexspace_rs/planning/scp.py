@@ -31,7 +31,8 @@ class LoopOptions:
     """Tuning of the sequential convex loop.
 
     Attributes:
-        max_iterations: SCP iterations per tf.
+        max_iterations: SCP iterations per tf (a safety cap: the loops stop
+            on their measured criteria, ``tol`` and the stall test, long before).
         max_exchanges: exchange rounds per iteration.
         delta0: initial trust-region half-width on the coefficients.
         delta_min: the loop stops when the trust region is smaller.
@@ -50,9 +51,15 @@ class LoopOptions:
             rows at or above prune * r (0: keep every row). The exchange adds
             back any sample a later solution violates, so this only keeps the
             subproblems small (their cost grows like rows x coefficients^2).
+        stall_window, stall_tol: the loop stops ("stalled") when its last
+            ``stall_window`` accepted steps improved the objective by less than
+            ``stall_tol`` of it (an inexact model's floor, e.g. a reused
+            nonlinear Jacobian, where the predicted decrease never vanishes).
+        max_rows: the loop stops ("row_limit") when its working set grows past
+            this many rows (a bound on its work and memory).
     """
 
-    max_iterations: int = 30
+    max_iterations: int = 60
     max_exchanges: int = 12
     delta0: float = 2.0
     delta_min: float = 1e-7
@@ -65,6 +72,9 @@ class LoopOptions:
     delta_max: float = 10.0
     quadrature_points: int = 200
     prune: float = 0.5
+    stall_window: int = 3
+    stall_tol: float = 1e-6
+    max_rows: int = 20_000
 
 
 @dataclass
@@ -74,7 +84,9 @@ class LoopResult:
     Attributes:
         c: (2 n,) the final iterate. r: its peak ratio. ratios, times: (K,)
         per component. J_e: the quadrature J_e at c (None for minimax).
-        status: "converged", "iteration_limit" or "trust_region_collapsed".
+        status: what stopped the loop: "converged", "stalled",
+            "trust_region_collapsed", "subproblem_failed", "row_limit",
+            "iteration_limit" or "start_diverged" (the inverse cannot follow the start).
         iterations: SCP iterations; subproblems: convex solves; rejected: rejected trials.
         trace: (iteration, accepted, r or J_e, predicted, delta, rows) per trial.
     """
@@ -110,10 +122,13 @@ def _per_component(prob: FixedTf, s: Survey) -> tuple[np.ndarray, np.ndarray]:
     return ratios, times
 
 
-def _grid_violations(prob: FixedTf, X: np.ndarray, level: float, floor: float | None = None, halo: int = 0):
-    """Grid samples (idx, col) of the affine components at their local peaks above
-    ``level`` (or ``floor``), each with ``halo`` neighbours on both sides."""
-    eps = prob.comps.eps[prob.affine_cols]
+def _grid_violations(prob: FixedTf, X: np.ndarray, level: float, floor: float | None = None, halo: int = 0,
+                     cols: np.ndarray | None = None):
+    """Grid samples (idx, col) of components ``cols`` (default: the affine ones),
+    dense values X (m, len(cols)), at their local peaks above ``level`` (or
+    ``floor``), each with ``halo`` neighbours on both sides."""
+    cols = prob.affine_cols if cols is None else cols
+    eps = prob.comps.eps[cols]
     R = X / eps
     thr = level * (1 + 1e-9) + 1e-12 if floor is None else floor
     idx, col = [], []
@@ -124,7 +139,7 @@ def _grid_violations(prob: FixedTf, X: np.ndarray, level: float, floor: float | 
             continue
         around = np.unique(np.clip(pk[:, None] + np.arange(-halo, halo + 1)[None, :], 0, m - 1))
         idx.append(around)
-        col.append(np.full(around.size, prob.affine_cols[k]))
+        col.append(np.full(around.size, cols[k]))
     if not idx:
         return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
     return np.concatenate(idx), np.concatenate(col)
@@ -137,22 +152,34 @@ def _add_grid_rows(prob: FixedTf, rows: Rows, c_lin: np.ndarray, idx: np.ndarray
     return rows.add(t, col, h, G)
 
 
-def _exchange(prob: FixedTf, rows: Rows, c_lin: np.ndarray, solve, level_of, opt: LoopOptions):
-    """Solve; add the affine samples the solution violates; repeat.
+def _dense_violations(prob: FixedTf, c: np.ndarray, level: float, floor: float | None = None):
+    """Grid samples (idx, col) where c violates ``level`` on the affine maps and
+    (when set, :meth:`FixedTf.set_model`) on the model of the other groups."""
+    idx, col = _grid_violations(prob, prob.affine_dense(c), level, floor)
+    Xm = prob.model_dense(c)
+    if Xm is None:
+        return idx, col
+    i2, c2 = _grid_violations(prob, Xm, level, floor, cols=prob.other_cols)
+    return np.concatenate([idx, i2]), np.concatenate([col, c2])
 
-    First on the dense grid (exact rows from the affine maps, no inverse call),
-    then at the continuous peaks between its samples (refined by the inverse).
-    Returns (solution, affine survey at it with derivatives, number of solves).
+
+def _exchange(prob: FixedTf, rows: Rows, c_lin: np.ndarray, solve, level_of, opt: LoopOptions):
+    """Solve; add the samples the solution violates; repeat.
+
+    First on the dense grid (exact rows from the affine maps, and rows of the
+    model of the other groups when one is set; no inverse call), then at the
+    continuous peaks of the affine groups between its samples (refined by the
+    inverse). Returns (solution, affine survey at it with derivatives, number of solves).
     """
     n = 0
     while True:
         sol = solve()
         n += 1
         level = level_of(sol)
-        X = prob.affine_dense(sol.c)
-        idx, col = _grid_violations(prob, X, level)
+        idx, col = _dense_violations(prob, sol.c, level)
         if idx.size and n < opt.max_exchanges and _add_grid_rows(prob, rows, c_lin, idx, col):
             continue
+        X = prob.affine_dense(sol.c)
         sv = prob.survey(sol.c, X, prob.affine_cols, floor=0.9 * level, derivatives=True)
         bad = sv.above(level * (1 + opt.exchange_tol) + 1e-12)
         if not np.any(bad) or n >= opt.max_exchanges:
@@ -162,13 +189,66 @@ def _exchange(prob: FixedTf, rows: Rows, c_lin: np.ndarray, solve, level_of, opt
 
 
 def _seed_rows(prob: FixedTf, rows: Rows, c: np.ndarray, floor: float) -> None:
-    """Rows at the grid peaks of the affine components of c above ``floor``, with neighbours."""
-    idx, col = _grid_violations(prob, prob.affine_dense(c), 0.0, floor=floor)
+    """Rows at the grid peaks of c above ``floor`` (affine maps, and the model when set)."""
+    idx, col = _dense_violations(prob, c, 0.0, floor=floor)
     _add_grid_rows(prob, rows, c, idx, col)
 
 
+def _accepted(f_k: float, f_true: float, f_pred: float, eta: float) -> tuple[bool, float]:
+    """The trust-region test of a trial: accepted when its true decrease of the
+    objective is at least ``eta`` of the decrease its model predicted. Returns
+    (accepted, rho = true / predicted decrease); a first iterate (f_k = inf) is accepted."""
+    if not np.isfinite(f_k):
+        return True, 1.0
+    rho = (f_k - f_true) / max(f_k - f_pred, 1e-300)
+    return bool(f_k - f_true >= eta * (f_k - f_pred)), float(rho)
+
+
+def _radius(delta: float, step: float, accepted: bool, rho: float, shrink: bool, opt: LoopOptions) -> float:
+    """The next trust-region half-width: doubled after a good, full step
+    (rho > 0.75 at the boundary), halved below the step after a rejection
+    whose model (not working set) was wrong (``shrink``), else kept."""
+    if accepted:
+        return min(2 * delta, opt.delta_max) if rho > 0.75 and step > 0.9 * delta else delta
+    return 0.5 * min(delta, step) if shrink else delta
+
+
+def _stalled(values: list[float], opt: LoopOptions) -> bool:
+    """Whether the last ``opt.stall_window`` accepted steps together improved
+    the objective by less than ``opt.stall_tol`` of it (a measured stall;
+    rejected trials shrink the trust region instead, down to ``delta_min``)."""
+    w = opt.stall_window
+    return len(values) > w and values[-1 - w] - values[-1] <= opt.stall_tol * max(abs(values[-1]), 1e-12)
+
+
+def _result_at(prob: FixedTf, c: np.ndarray, X_other: np.ndarray | None, status: str, it: int, n_sub: int, n_rej: int,
+               t_start: float, trace: list) -> LoopResult:
+    """The loop's result at c, every component's peak refined (None X_other: evaluated here)."""
+    X_other = prob.other_dense(c) if X_other is None else X_other
+    final = _full_survey(prob, c, prob.affine_dense(c), X_other, None)
+    ratios, times = _per_component(prob, final)
+    return LoopResult(c, float(ratios.max()), ratios, times, None, status, it, n_sub, n_rej,
+                      time.perf_counter() - t_start, trace)
+
+
+def _diverged_start(prob: FixedTf, c0: np.ndarray, t_start: float) -> LoopResult:
+    """The result of a loop whose start the inverse cannot follow: r = inf (not shown feasible)."""
+    K = prob.comps.size
+    return LoopResult(c0, np.inf, np.full(K, np.inf), np.zeros(K), None, "start_diverged", 0, 0, 0,
+                      time.perf_counter() - t_start, [])
+
+
 def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions()) -> LoopResult:
-    """min over c of the peak ratio r(c) = max_k,t |x_k(t; c)| / eps_k at this tf."""
+    """min over c of the peak ratio r(c) = max_k,t |x_k(t; c)| / eps_k at this tf.
+
+    Stops (``LoopResult.status``) when the predicted decrease is below
+    ``opt.tol`` or the provider's ``resolution`` ("converged"), when the last ``opt.stall_window`` trials
+    improved r by less than ``opt.stall_tol`` ("stalled"), when the trust region
+    collapses, when a convex subproblem fails ("subproblem_failed": the best
+    iterate so far is returned), or at ``opt.max_iterations``. A start that the
+    (nonlinear) inverse cannot follow gives r = inf ("start_diverged"); a trial
+    it cannot follow is a rejected step.
+    """
     t_start = time.perf_counter()
     c0 = np.asarray(c0, dtype=float).ravel()
     rows = Rows(prob.p)
@@ -178,21 +258,33 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
     c_lin, c_k, r_k, X_other_k = c0, None, np.inf, None
     if prob.affine_cols.size == 0:
         # Nothing exact to start the working set from: start at c0 itself.
-        X_other_k = prob.other_dense(c0)
-        s0 = prob.survey(c0, X_other_k, prob.other_cols, floor=0.0, derivatives=True)
+        try:
+            X_other_k = prob.other_dense(c0)
+            s0 = prob.survey(c0, X_other_k, prob.other_cols, floor=0.0, derivatives=True)
+        except ConvergenceError:
+            return _diverged_start(prob, c0, t_start)
         c_k, r_k = c0, s0.r
         prob.add_survey_rows(rows, c0, s0, s0.peak_ratio >= opt.keep * r_k, c0)
+        prob.set_model(c0, X_other_k)
+        _seed_rows(prob, rows, c0, opt.seed * r_k)
     delta = opt.delta0
+    # Converged when the model predicts less than the inverse can resolve.
+    tol = max(opt.tol, getattr(prob.provider, "resolution", 0.0))
     n_sub = n_rej = 0
     status = "iteration_limit"
-    trace = []
+    trace: list[tuple] = []
+    best: list[float] = []
     it = 0
     for it in range(1, opt.max_iterations + 1):
-        sol, sv_aff, n = _exchange(prob, rows, c_lin, lambda: solve_minimax(rows.G, rows.h, c_lin, delta, prob.eq),
-                                   lambda s: s.value, opt)
+        try:
+            sol, sv_aff, n = _exchange(prob, rows, c_lin, lambda: solve_minimax(rows.G, rows.h, c_lin, delta, prob.eq),
+                                       lambda s: s.value, opt)
+        except ConvergenceError:
+            status = "subproblem_failed"
+            break
         n_sub += n
         r_pred = sol.value
-        if c_k is not None and r_k - r_pred <= opt.tol * max(1.0, r_k):
+        if c_k is not None and r_k - r_pred <= tol * max(1.0, r_k):
             status = "converged"
             trace.append((it, None, r_k, r_pred, delta, rows.size))
             break
@@ -202,21 +294,16 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
             sv_other = None
             if prob.other_cols.size:
                 sv_other = prob.survey(sol.c, X_other, prob.other_cols, floor=opt.keep * r_pred, derivatives=True)
+            r_true = max(sv_aff.r, sv_other.r if sv_other else 0.0)
         except ConvergenceError:
             # An inverse that cannot follow the step's trajectory (the nonlinear
-            # one, far from the last iterate): reject the step and shrink.
-            if c_k is None:
-                raise
-            n_rej += 1
-            delta = 0.5 * min(delta, step)
-            trace.append((it, False, np.inf, r_pred, delta, rows.size))
-            if delta < opt.delta_min:
-                status = "trust_region_collapsed"
-                break
-            continue
-        r_true = max(sv_aff.r, sv_other.r if sv_other else 0.0)
-        if c_k is None or r_k - r_true >= opt.eta * (r_k - r_pred):
-            rho = 1.0 if c_k is None else (r_k - r_true) / max(r_k - r_pred, 1e-300)
+            # one, far from the last iterate): a rejected step.
+            X_other, sv_other, r_true = None, None, np.inf
+        ok, rho = _accepted(r_k, r_true, r_pred, opt.eta)
+        shrink = False
+        if ok:
+            if prob.affine_cols.size == 0:
+                prob.set_model(sol.c, X_other)
             prob.relinearize(rows, c_lin, sol.c)
             c_k, r_k, X_other_k = sol.c, r_true, X_other
             if opt.prune > 0:
@@ -224,23 +311,31 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
             if sv_other is not None:
                 prob.add_survey_rows(rows, c_k, sv_other, sv_other.peak_ratio >= opt.keep * r_k, c_k)
             c_lin = c_k
-            if rho > 0.75 and step > 0.9 * delta:
-                delta = min(2 * delta, opt.delta_max)
-            trace.append((it, True, r_true, r_pred, delta, rows.size))
         else:
             n_rej += 1
             added = prob.add_survey_rows(rows, c_lin, sv_other, sv_other.above(r_pred), sol.c) if sv_other else 0
-            if not added:  # the model, not the working set, was wrong: shrink
-                delta = 0.5 * min(delta, step)
-            trace.append((it, False, r_true, r_pred, delta, rows.size))
-            if delta < opt.delta_min:
-                status = "trust_region_collapsed"
-                break
+            # Shrink when the model, not the working set, was wrong, and after
+            # two rejections in a row whatever their rows (so the loop ends).
+            shrink = not added or (trace and trace[-1][1] is False)
+        delta = _radius(delta, step, ok, rho, shrink, opt)
+        trace.append((it, ok, r_true, r_pred, delta, rows.size))
+        if ok:
+            best.append(r_k)
+        if delta < opt.delta_min:
+            status = "trust_region_collapsed"
+            break
+        if _stalled(best, opt):
+            status = "stalled"
+            break
+        if rows.size > opt.max_rows:
+            status = "row_limit"
+            break
+    if c_k is None:  # no iterate accepted (a subproblem failed at once): report the start
+        c_k = c0
     # Every component's peak at the final iterate, refined.
-    final = _full_survey(prob, c_k, prob.affine_dense(c_k), X_other_k, None)
-    ratios, times = _per_component(prob, final)
-    r = max(r_k, float(ratios.max()))
-    return LoopResult(c_k, r, ratios, times, None, status, it, n_sub, n_rej, time.perf_counter() - t_start, trace)
+    res = _result_at(prob, c_k, X_other_k, status, it, n_sub, n_rej, t_start, trace)
+    res.r = max(r_k, res.r) if np.isfinite(r_k) else res.r
+    return res
 
 
 def _quadrature_indices(m: int, points: int) -> tuple[np.ndarray, int]:
@@ -306,43 +401,58 @@ def minimize_energy(prob: FixedTf, c0: np.ndarray, W_q: float, W_u: float, opt: 
     delta = opt.delta0 / 4
     n_sub = n_rej = 0
     status = "iteration_limit"
-    trace = []
+    trace: list[tuple] = []
+    best: list[float] = []
     it = 0
     for it in range(1, opt.max_iterations + 1):
-        sol, sv_aff, n = _exchange(prob, rows, c_k, lambda: solve_energy(rows.G, rows.h, c_k, delta, quad, level, prob.eq),
-                                   lambda s: level, opt)
+        try:
+            sol, sv_aff, n = _exchange(prob, rows, c_k, lambda: solve_energy(rows.G, rows.h, c_k, delta, quad, level, prob.eq),
+                                       lambda s: level, opt)
+        except ConvergenceError:
+            status = "subproblem_failed"
+            break
         n_sub += n
         J_pred = sol.value
         if J_k - J_pred <= opt.energy_tol * max(J_k, 1e-12):
             status = "converged"
             trace.append((it, None, J_k, J_pred, delta, rows.size))
             break
-        Xo = prob.other_dense(sol.c)
-        sv_other = None
-        if prob.other_cols.size:
-            sv_other = prob.survey(sol.c, Xo, prob.other_cols, floor=opt.keep, derivatives=True)
-        r_true = max(sv_aff.r, sv_other.r if sv_other else 0.0)
-        J_true = J_of(prob.affine_dense(sol.c), Xo)
         step = float(np.max(np.abs(sol.c - c_k)))
-        if r_true <= 1.0 and J_k - J_true >= opt.eta * (J_k - J_pred):
-            rho = (J_k - J_true) / max(J_k - J_pred, 1e-300)
+        try:
+            Xo = prob.other_dense(sol.c)
+            sv_other = None
+            if prob.other_cols.size:
+                sv_other = prob.survey(sol.c, Xo, prob.other_cols, floor=opt.keep, derivatives=True)
+            r_true = max(sv_aff.r, sv_other.r if sv_other else 0.0)
+            J_true = J_of(prob.affine_dense(sol.c), Xo)
+        except ConvergenceError:  # the inverse cannot follow the trial: rejected
+            Xo, sv_other, r_true, J_true = None, None, np.inf, np.inf
+        ok, rho = _accepted(J_k, J_true, J_pred, opt.eta)
+        ok = ok and r_true <= 1.0
+        shrink = False
+        if ok:
             prob.relinearize(rows, c_k, sol.c)
             c_k, J_k, Xo_k = sol.c, J_true, Xo
             if sv_other is not None:
                 prob.add_survey_rows(rows, c_k, sv_other, sv_other.peak_ratio >= opt.keep, c_k)
             quad = quadrature(c_k)
-            if rho > 0.75 and step > 0.9 * delta:
-                delta = min(2 * delta, opt.delta_max)
-            trace.append((it, True, J_true, J_pred, delta, rows.size))
         else:
             n_rej += 1
             added = prob.add_survey_rows(rows, c_k, sv_other, sv_other.above(level), sol.c) if sv_other else 0
-            if not added:  # the model, not the working set, was wrong: shrink
-                delta = 0.5 * min(delta, step)
-            trace.append((it, False, J_true, J_pred, delta, rows.size))
-            if delta < opt.delta_min:
-                status = "trust_region_collapsed"
-                break
+            shrink = not added or (trace and trace[-1][1] is False)  # as in minimize_peak
+        delta = _radius(delta, step, ok, rho, shrink, opt)
+        trace.append((it, ok, J_true, J_pred, delta, rows.size))
+        if ok:
+            best.append(J_k)
+        if delta < opt.delta_min:
+            status = "trust_region_collapsed"
+            break
+        if _stalled(best, opt):
+            status = "stalled"
+            break
+        if rows.size > opt.max_rows:
+            status = "row_limit"
+            break
     final = _full_survey(prob, c_k, prob.affine_dense(c_k), Xo_k, None)
     ratios, times = _per_component(prob, final)
     J_dense = energy(prob, prob.affine_dense(c_k), Xo_k, W_q, W_u)

@@ -5,9 +5,9 @@ peak ratio reachable at tf (:func:`scp.minimize_peak`), tf is feasible iff
 r*(tf) <= 1. The search first brackets the root of g(tf) = r*(tf) - 1 (steps
 guided by r ~ 1 / tf^2, the scaling of the dynamic signals), then shrinks the
 bracket [infeasible, feasible] until it is narrower than ``tol`` (1e-3 s), by
-bisection or, by default, by the Illinois variant of regula falsi (a bracketing
-method like bisection, whose bracket also shrinks to zero, but superlinearly;
-a bisection step is forced whenever the bracket fails to halve in two steps).
+bisection or, by default, by Brent's method (scipy's ``brentq``: a bracketing
+method like bisection, whose bracket also shrinks to zero, but superlinearly),
+finished by bisection if it stops early.
 The result is the feasible end of the final bracket.
 
 W > 0: the minimum of F(tf) = tf + J_e*(tf) over tf >= tf*_0 (the W = 0
@@ -31,6 +31,9 @@ import numpy as np
 from ..errors import ConvergenceError
 
 GOLDEN = (1 + math.sqrt(5)) / 2
+#: Peak ratios above this enter Brent's interpolation as this (e.g. r = inf, a
+#: tf whose fixed-tf loop could not start).
+R_CAP = 4.0
 
 
 class Evaluation(Protocol):
@@ -99,13 +102,15 @@ def smallest_feasible_tf(
         seen = [a, b]
 
         def g(tf: float) -> float:
+            # A loop that could not start (r = inf) counts as r = R_CAP: only the
+            # sign matters to the bracket, and the interpolation stays finite.
             if tf == a.tf or tf == b.tf:
-                return (a if tf == a.tf else b).r - 1.0
+                return min((a if tf == a.tf else b).r, R_CAP) - 1.0
             if n >= max_evaluations:
                 raise _Stop
             e = ev(tf, "brent")
             seen.append(e)
-            return e.r - 1.0
+            return min(e.r, R_CAP) - 1.0
 
         try:
             brentq(g, a.tf, b.tf, xtol=tol, rtol=4 * np.finfo(float).eps, maxiter=max_evaluations)
