@@ -26,8 +26,10 @@ def test_scenario_checks_a_file(tmp_path, capsys):
 
 
 def test_plan_end_to_end_writes_every_output(tmp_path, capsys):
+    """The paper's method alone (the default plan is the nonlinear one beside it:
+    tests/python/test_best_plan.py)."""
     out = tmp_path / "out"
-    assert main(["plan", "--out", str(out)]) == EXIT_OK
+    assert main(["plan", "--inverse", "linear", "--family", "harmonic", "--size", "3", "--out", str(out)]) == EXIT_OK
     cap = capsys.readouterr()
     assert "tf* = 12.0" in cap.out and "Table 2" in cap.out and "active constraint" in cap.out
     assert "[  bracket]" in cap.err  # progress on stderr

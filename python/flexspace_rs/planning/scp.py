@@ -55,6 +55,9 @@ class LoopOptions:
             ``stall_window`` accepted steps improved the objective by less than
             ``stall_tol`` of it (an inexact model's floor, e.g. a reused
             nonlinear Jacobian, where the predicted decrease never vanishes).
+        stall_gap: :func:`minimize_peak` also stops ("stalled") when those
+            steps improved r by less than ``stall_gap`` of |r - 1|: the
+            feasibility verdict would not change within 1 / stall_gap such steps.
         max_rows: the loop stops ("row_limit") when its working set grows past
             this many rows (a bound on its work and memory).
     """
@@ -74,6 +77,7 @@ class LoopOptions:
     prune: float = 0.5
     stall_window: int = 3
     stall_tol: float = 1e-6
+    stall_gap: float = 0.01
     max_rows: int = 20_000
 
 
@@ -213,12 +217,21 @@ def _radius(delta: float, step: float, accepted: bool, rho: float, shrink: bool,
     return 0.5 * min(delta, step) if shrink else delta
 
 
-def _stalled(values: list[float], opt: LoopOptions) -> bool:
+def _stalled(values: list[float], opt: LoopOptions, level: float | None = None) -> bool:
     """Whether the last ``opt.stall_window`` accepted steps together improved
     the objective by less than ``opt.stall_tol`` of it (a measured stall;
-    rejected trials shrink the trust region instead, down to ``delta_min``)."""
+    rejected trials shrink the trust region instead, down to ``delta_min``),
+    or, with a ``level`` (the peak ratio 1 that decides feasibility), by less
+    than ``opt.stall_gap`` of its distance to that level: at that rate the
+    verdict r <= 1 would not change within 1 / stall_gap more such steps."""
     w = opt.stall_window
-    return len(values) > w and values[-1 - w] - values[-1] <= opt.stall_tol * max(abs(values[-1]), 1e-12)
+    if len(values) <= w:
+        return False
+    gain = values[-1 - w] - values[-1]
+    floor = opt.stall_tol * max(abs(values[-1]), 1e-12)
+    if level is not None:
+        floor = max(floor, opt.stall_gap * abs(values[-1] - level))
+    return gain <= floor
 
 
 def _result_at(prob: FixedTf, c: np.ndarray, X_other: np.ndarray | None, status: str, it: int, n_sub: int, n_rej: int,
@@ -324,7 +337,7 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
         if delta < opt.delta_min:
             status = "trust_region_collapsed"
             break
-        if _stalled(best, opt):
+        if _stalled(best, opt, level=1.0):
             status = "stalled"
             break
         if rows.size > opt.max_rows:
