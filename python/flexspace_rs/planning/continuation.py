@@ -149,6 +149,15 @@ def _sizes(fam: str, sizes: Iterable[int]) -> list[int]:
     return ns
 
 
+def _predecessor(steps: list[FamilyStep], n: int) -> Plan | None:
+    """The plan to start size n from: the fastest earlier plan that the n-family
+    holds exactly (harmonics: any smaller size; splines: nested knots), else the last one."""
+    if not steps:
+        return None
+    exact = [s for s in steps if s.plan.scenario.family == "harmonic" or nested(s.size, n)]
+    return min(exact, key=lambda s: s.tf).plan if exact else steps[-1].plan
+
+
 def _step(sc: Scenario, prev: Plan | None, opt: PlannerOptions, inverse: str, fly: Fly | None) -> FamilyStep:
     """Plan one size, warm-started from the previous size's plan when given."""
     kw = {}
@@ -178,9 +187,11 @@ def plan_family_sweep(
     fly: Fly | None = None,
 ) -> FamilySweep:
     """Plan ``scenario`` for each family size in ``sizes`` (strictly increasing),
-    each warm-started from the previous plan (coefficients lifted by
-    :func:`lift_coeffs`, the previous tf bracket as the first bracket). The
-    first size is planned cold (:func:`plan` starts a nonlinear search itself).
+    each warm-started from an earlier plan (coefficients lifted by
+    :func:`lift_coeffs`, its tf bracket as the first bracket): the fastest one
+    the size holds exactly (any smaller harmonic size; a spline size with
+    nested knots), so that tf* cannot increase from it, else the previous one.
+    The first size is planned cold (:func:`plan` starts a nonlinear search itself).
 
     Args:
         scenario: the problem; its ``family`` unless ``family`` is given.
@@ -202,7 +213,7 @@ def plan_family_sweep(
     limit = motion_time_limit(zd, scenario.y0, scenario.yf, scenario.eps_q)
     steps: list[FamilyStep] = []
     for n in ns:
-        prev = steps[-1].plan if steps and warm else None
+        prev = _predecessor(steps, n) if warm else None
         step = _step(scenario.replace(family=fam, n_harmonics=n), prev, opt, inverse, fly)
         steps.append(step)
         if progress is not None:

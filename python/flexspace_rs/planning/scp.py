@@ -234,6 +234,29 @@ def _stalled(values: list[float], opt: LoopOptions, level: float | None = None) 
     return gain <= floor
 
 
+def _shrinks(added: int, trace: list[tuple]) -> bool:
+    """Whether a rejected trial shrinks the trust region: when the model, not
+    the working set, was wrong (no rows added), and after two rejections in a
+    row whatever their rows (so that the loop ends)."""
+    return not added or bool(trace and trace[-1][1] is False)
+
+
+def _close_trial(trace: list[tuple], best: list[float], entry: tuple, f_k: float, rows: Rows, opt: LoopOptions,
+                 level: float | None = None) -> str | None:
+    """Record a trial ``entry`` = (iteration, accepted, true, predicted, delta,
+    rows); return what stops the loop after it, or None to go on."""
+    trace.append(entry)
+    if entry[1]:
+        best.append(f_k)
+    if entry[4] < opt.delta_min:
+        return "trust_region_collapsed"
+    if _stalled(best, opt, level):
+        return "stalled"
+    if rows.size > opt.max_rows:
+        return "row_limit"
+    return None
+
+
 def _result_at(prob: FixedTf, c: np.ndarray, X_other: np.ndarray | None, status: str, it: int, n_sub: int, n_rej: int,
                t_start: float, trace: list) -> LoopResult:
     """The loop's result at c, every component's peak refined (None X_other: evaluated here)."""
@@ -327,21 +350,11 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
         else:
             n_rej += 1
             added = prob.add_survey_rows(rows, c_lin, sv_other, sv_other.above(r_pred), sol.c) if sv_other else 0
-            # Shrink when the model, not the working set, was wrong, and after
-            # two rejections in a row whatever their rows (so the loop ends).
-            shrink = not added or (trace and trace[-1][1] is False)
+            shrink = _shrinks(added, trace)
         delta = _radius(delta, step, ok, rho, shrink, opt)
-        trace.append((it, ok, r_true, r_pred, delta, rows.size))
-        if ok:
-            best.append(r_k)
-        if delta < opt.delta_min:
-            status = "trust_region_collapsed"
-            break
-        if _stalled(best, opt, level=1.0):
-            status = "stalled"
-            break
-        if rows.size > opt.max_rows:
-            status = "row_limit"
+        stop = _close_trial(trace, best, (it, ok, r_true, r_pred, delta, rows.size), r_k, rows, opt, level=1.0)
+        if stop:
+            status = stop
             break
     if c_k is None:  # no iterate accepted (a subproblem failed at once): report the start
         c_k = c0
@@ -452,19 +465,11 @@ def minimize_energy(prob: FixedTf, c0: np.ndarray, W_q: float, W_u: float, opt: 
         else:
             n_rej += 1
             added = prob.add_survey_rows(rows, c_k, sv_other, sv_other.above(level), sol.c) if sv_other else 0
-            shrink = not added or (trace and trace[-1][1] is False)  # as in minimize_peak
+            shrink = _shrinks(added, trace)
         delta = _radius(delta, step, ok, rho, shrink, opt)
-        trace.append((it, ok, J_true, J_pred, delta, rows.size))
-        if ok:
-            best.append(J_k)
-        if delta < opt.delta_min:
-            status = "trust_region_collapsed"
-            break
-        if _stalled(best, opt):
-            status = "stalled"
-            break
-        if rows.size > opt.max_rows:
-            status = "row_limit"
+        stop = _close_trial(trace, best, (it, ok, J_true, J_pred, delta, rows.size), J_k, rows, opt)
+        if stop:
+            status = stop
             break
     final = _full_survey(prob, c_k, prob.affine_dense(c_k), Xo_k, None)
     ratios, times = _per_component(prob, final)
