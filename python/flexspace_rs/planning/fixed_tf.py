@@ -142,6 +142,14 @@ class FixedTf:
             return np.zeros((self.grid.size, 0))
         return self._call(c, self.grid, False, self.other_groups)[1]
 
+    @property
+    def trial_derivatives(self) -> bool:
+        """Whether trial points are surveyed with derivatives: not when nothing
+        is affine (a nonlinear inverse, where a derivative solve costs one
+        linear solve per direction; a rejected trial's would be wasted, and an
+        accepted one's rows are evaluated at it afterwards)."""
+        return bool(self.affine_groups)
+
     def set_model(self, c: np.ndarray, X_other: np.ndarray | None = None) -> None:
         """Linearize the non-affine groups on the whole dense grid at c (one
         evaluation with derivatives): the exchange then finds every grid sample
@@ -287,10 +295,14 @@ class FixedTf:
         return rows.add(t, col, h, G)
 
     def add_survey_rows(self, rows: Rows, c_lin: np.ndarray, s: Survey, mask: np.ndarray, c_s: np.ndarray) -> int:
-        """Add the survey's peaks ``mask`` as rows linearized at c_lin (the survey was made at c_s)."""
+        """Add the survey's peaks ``mask`` as rows linearized at c_lin (the survey
+        was made at c_s; without derivatives, every row is evaluated at c_lin)."""
         if not np.any(mask):
             return 0
         t, col = s.peak_t[mask], s.peak_col[mask]
+        if s.peak_G is None:
+            h, G = self.rows_at(c_lin, t, col)
+            return rows.add(t, col, h, G)
         G = s.peak_G[mask].copy()
         h = s.peak_h[mask] + G @ (np.asarray(c_lin) - np.asarray(c_s))  # exact for affine rows
         other = ~self.affine[col]

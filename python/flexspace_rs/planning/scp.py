@@ -329,7 +329,8 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
             X_other = prob.other_dense(sol.c)
             sv_other = None
             if prob.other_cols.size:
-                sv_other = prob.survey(sol.c, X_other, prob.other_cols, floor=opt.keep * r_pred, derivatives=True)
+                sv_other = prob.survey(sol.c, X_other, prob.other_cols, floor=opt.keep * r_pred,
+                                       derivatives=prob.trial_derivatives)
             r_true = max(sv_aff.r, sv_other.r if sv_other else 0.0)
         except ConvergenceError:
             # An inverse that cannot follow the step's trajectory (the nonlinear
@@ -448,7 +449,7 @@ def minimize_energy(prob: FixedTf, c0: np.ndarray, W_q: float, W_u: float, opt: 
             Xo = prob.other_dense(sol.c)
             sv_other = None
             if prob.other_cols.size:
-                sv_other = prob.survey(sol.c, Xo, prob.other_cols, floor=opt.keep, derivatives=True)
+                sv_other = prob.survey(sol.c, Xo, prob.other_cols, floor=opt.keep, derivatives=prob.trial_derivatives)
             r_true = max(sv_aff.r, sv_other.r if sv_other else 0.0)
             J_true = J_of(prob.affine_dense(sol.c), Xo)
         except ConvergenceError:  # the inverse cannot follow the trial: rejected
