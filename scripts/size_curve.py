@@ -27,6 +27,7 @@ import flexspace_rs as fs
 from flexspace_rs.compare import nonlinear_check
 from flexspace_rs.planning import plan_family_sweep
 from flexspace_rs.planning.components import Components
+from flexspace_rs.planning.splines import nested
 
 COMMAND = "python3 scripts/size_curve.py"
 #: A signal is "acting" in a tail when above this fraction of its bound.
@@ -45,6 +46,13 @@ def used_tails(p) -> tuple[float, float]:
     before = t[(t < 0) & (R > ACTING)]
     after = t[(t > p.tf) & (R > ACTING)]
     return (float(-before.min()) if before.size else 0.0, float(after.max() - p.tf) if after.size else 0.0)
+
+
+def _write(out: str, rows: list[dict], t0: float) -> None:
+    d = {"command": COMMAND, "scenario": "Scenario.paper(), quintic B-splines, nonlinear inverse",
+         "acting_fraction": ACTING, "active_within": ACTIVE, "total_wall_s": time.perf_counter() - t0, "plans": rows}
+    with open(out + ".json", "w") as f:
+        json.dump(d, f, indent=1)
 
 
 def main() -> None:
@@ -67,7 +75,8 @@ def main() -> None:
         row = {
             "size": step.size, "tf_s": p.tf, "tf_bracket_s": list(p.tf_bracket) if p.tf_bracket else None,
             "wall_s": step.wall_time, "tf_evaluations": step.evaluations, "warm": step.warm,
-            "start": p.history[0].start if p.history else "",
+            "start": (f"the {step.start_size}-spline plan" + (" (knot-inserted)" if nested(step.start_size, step.size) else
+                      " (Greville lift)")) if step.start_size else "cold",
             "verified_dense_and_4x": bool(p.verification.passed),
             "dense_max_ratio": p.verification.max_ratio, "fine_max_ratio": p.verification.fine_max_ratio,
             "flown_max_ratio": max(flown.values()), "flown_holds": bool(chk.holds),
@@ -78,16 +87,13 @@ def main() -> None:
             "coeffs": p.coeffs.tolist(),
         }
         rows.append(row)
+        _write(args.out, rows, t0)  # after every size: a long run leaves its numbers as it goes
         print(f"  n = {step.size:2d}: tf* = {p.tf:.4f} s ({step.wall_time:6.1f} s, {step.evaluations} tf evals, from "
               f"{row['start']}); verified {row['verified_dense_and_4x']}, flown max {row['flown_max_ratio']:.5f}; "
               f"active {', '.join(row['active_bounds'])}; pre/post used {pre_used:.3f} / {post_used:.3f} s of "
               f"{pre:.3f} / {post:.3f} s; window {row['window_s']:.3f} s", flush=True)
 
     plan_family_sweep(paper, args.sizes, "nonlinear", family="spline", progress=record)
-    out = {"command": COMMAND, "scenario": "Scenario.paper(), quintic B-splines, nonlinear inverse",
-           "acting_fraction": ACTING, "active_within": ACTIVE, "total_wall_s": time.perf_counter() - t0, "plans": rows}
-    with open(args.out + ".json", "w") as f:
-        json.dump(out, f, indent=1)
     import matplotlib
 
     matplotlib.use("Agg")

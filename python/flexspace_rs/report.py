@@ -98,6 +98,9 @@ def summary_text(st: Study) -> str:
 
 #: A bound is "active" in a plan's headline when its peak is within this fraction of it.
 ACTIVE_WITHIN = 1e-3
+#: A flown peak counts as breaking its bound above 1 + FLOWN_TOL: the open-loop
+#: replay of a nonlinear plan matches it to ~1e-6 of its bounds (the simulation's accuracy).
+FLOWN_TOL = 1e-4
 
 
 def _flat(peaks: dict[str, np.ndarray], comps: Components) -> list[tuple[str, float]]:
@@ -107,7 +110,7 @@ def _flat(peaks: dict[str, np.ndarray], comps: Components) -> list[tuple[str, fl
 
 def _breaks(st: Study) -> str:
     """What the plan's flight on the nonlinear robot does to the bounds, in words."""
-    bad = [(k, v) for k, v in _flat(st.check.simulated, Components.of(st.plan.scenario)) if v > 1.0]
+    bad = [(k, v) for k, v in _flat(st.check.simulated, Components.of(st.plan.scenario)) if v > 1.0 + FLOWN_TOL]
     if not bad:
         return "holds every bound"
     return "breaks " + ", ".join(f"{k} by {v:.2f}x" for k, v in sorted(bad, key=lambda x: -x[1]))

@@ -55,7 +55,7 @@ class FamilyStep:
         iterations: SCP iterations over all tf evaluations of this size.
         evaluations: tf evaluations.
         verified: the plan holds every bound on the dense and the 4x grid.
-        warm: whether it started from the previous size's plan.
+        warm: whether it started from an earlier size's plan (``start_size``).
         plan: the :class:`Plan`.
         flown_peak: the largest |x| / eps of any bounded signal when the plan's
             torque is flown open loop on the simulated nonlinear robot (the
@@ -72,6 +72,7 @@ class FamilyStep:
     warm: bool
     plan: Plan
     flown_peak: float | None = None
+    start_size: int | None = None
 
 
 @dataclass(frozen=True)
@@ -171,7 +172,7 @@ def _step(sc: Scenario, prev: Plan | None, opt: PlannerOptions, inverse: str, fl
     return FamilyStep(
         size=sc.n_harmonics, tf=p.tf, wall_time=wall, iterations=sum(e.iterations for e in p.history),
         evaluations=len(p.history), verified=bool(p.verification.passed), warm=prev is not None, plan=p,
-        flown_peak=None if fly is None else float(fly(p)),
+        flown_peak=None if fly is None else float(fly(p)), start_size=None if prev is None else prev.scenario.n_harmonics,
     )
 
 
