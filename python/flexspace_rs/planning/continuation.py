@@ -250,6 +250,14 @@ class BestPlan:
     wall_time: float
 
 
+def _next_cost(last: FamilyStep, n: int) -> float:
+    """[s] the expected wall time of size n after ``last``: its time scaled by
+    the square of the ratio of free coefficients (the tangent solves grow with
+    them, and so do the iterations; measured: 10 -> 15 splines cost ~8x)."""
+    free = lambda m: max(m - 6, 1)  # noqa: E731 (six coefficients per output are fixed)
+    return last.wall_time * (free(n) / free(last.size)) ** 2
+
+
 def plan_best(
     scenario: Scenario,
     *,
@@ -266,8 +274,9 @@ def plan_best(
     for growing nested sizes (``sizes``: each size's knots hold the previous
     one's, so each plan starts from the previous one exactly and tf* never
     increases), until a size improves tf* by less than ``improvement`` (0.1%)
-    or the next size would overrun ``budget`` seconds (estimated as twice the
-    last size's time). The scenario's own family and size are not used.
+    or the next size would overrun ``budget`` seconds (estimated from the last
+    size's time and the square of the ratio of free coefficients). The
+    scenario's own family and size are not used.
 
     Args:
         scenario: the problem, e.g. ``Scenario.paper()``.
@@ -293,7 +302,7 @@ def plan_best(
             if gain < improvement:
                 stopped = "converged"
                 break
-            if time.perf_counter() - t0 + 2 * steps[-1].wall_time > budget:
+            if time.perf_counter() - t0 + _next_cost(steps[-1], n) > budget:
                 stopped = "budget"
                 break
         prev = steps[-1].plan if steps else None
