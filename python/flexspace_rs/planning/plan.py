@@ -183,7 +183,10 @@ def _warm_bracket(evaluate: Callable[[float, str], TfEvaluation], bracket: tuple
             break
         last, prev = seen[-1], seen[-2] if len(seen) > 1 else None
         factor = math.sqrt(max(last.r, 1e-12))
-        if prev is not None and prev.tf != last.tf and abs(math.log(last.r / prev.r)) < 0.25 * abs(math.log(last.tf / prev.tf)):
+        # Only r*(tf) of converged loops tells whether tf moves the peak at all.
+        settled = prev is not None and last.status == prev.status == "converged" and \
+            math.isfinite(last.r) and math.isfinite(prev.r) and min(last.r, prev.r) > 0
+        if settled and prev.tf != last.tf and abs(math.log(last.r / prev.r)) < 0.25 * abs(math.log(last.tf / prev.tf)):
             factor = 0.5 if last.feasible else 2.0  # r does not move with tf: a bound tf cannot change is the peak
         p = last.tf * min(2.0, max(0.5, factor))
         if len(seen) == 1 and last.feasible and a < b and p >= a:

@@ -297,11 +297,11 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
         try:
             X_other_k = prob.other_dense(c0)
             s0 = prob.survey(c0, X_other_k, prob.other_cols, floor=0.0, derivatives=True)
-        except ConvergenceError:
+            prob.set_model(c0, X_other_k)
+        except ConvergenceError:  # the values or their tangents at c0
             return _diverged_start(prob, c0, t_start)
         c_k, r_k = c0, s0.r
         prob.add_survey_rows(rows, c0, s0, s0.peak_ratio >= opt.keep * r_k, c0)
-        prob.set_model(c0, X_other_k)
         _seed_rows(prob, rows, c0, opt.seed * r_k)
     delta = opt.delta0
     # Converged when the model predicts less than the inverse can resolve.
@@ -337,10 +337,13 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
             # one, far from the last iterate): a rejected step.
             X_other, sv_other, r_true = None, None, np.inf
         ok, rho = _accepted(r_k, r_true, r_pred, opt.eta)
+        if ok and prob.affine_cols.size == 0:
+            try:
+                prob.set_model(sol.c, X_other)
+            except ConvergenceError:  # no tangents at the trial: a rejected step
+                ok, sv_other, r_true = False, None, np.inf
         shrink = False
         if ok:
-            if prob.affine_cols.size == 0:
-                prob.set_model(sol.c, X_other)
             prob.relinearize(rows, c_lin, sol.c)
             c_k, r_k, X_other_k = sol.c, r_true, X_other
             if opt.prune > 0:
