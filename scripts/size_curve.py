@@ -59,7 +59,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[10, 15, 20, 25, 30, 35, 40, 45])
     ap.add_argument("--out", default="docs/size_curve")
+    ap.add_argument("--plot-only", action="store_true", help="redraw OUT.png from OUT.json (no planning)")
     args = ap.parse_args()
+    if args.plot_only:
+        with open(args.out + ".json") as f:
+            _plot(args.out, json.load(f)["plans"])
+        return
     paper = fs.Scenario.paper()
     rows = []
     t0 = time.perf_counter()
@@ -94,6 +99,11 @@ def main() -> None:
               f"{pre:.3f} / {post:.3f} s; window {row['window_s']:.3f} s", flush=True)
 
     plan_family_sweep(paper, args.sizes, "nonlinear", family="spline", progress=record)
+    _plot(args.out, rows)
+    print(f"wrote {args.out}.json and {args.out}.png ({time.perf_counter() - t0:.0f} s)")
+
+
+def _plot(out: str, rows: list[dict]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -118,8 +128,7 @@ def main() -> None:
     fig.suptitle(f"Paper's case, quintic B-splines, nonlinear inverse, every plan flown on the nonlinear robot\n{COMMAND}",
                  fontsize=9)
     fig.tight_layout()
-    fig.savefig(args.out + ".png", dpi=110)
-    print(f"wrote {args.out}.json and {args.out}.png ({time.perf_counter() - t0:.0f} s)")
+    fig.savefig(out + ".png", dpi=110)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ from ._validate import as_float, as_pair
 from .errors import InvalidParameterError
 from .inversion import StableInverse
 from .planning.grid import DEFAULT_SPACING, dense_grid, subdivide
+from .planning.nonlinear_provider import FINE_NODES
 from .planning.provider import inverse_provider, model_of
 from .planning.result import Plan
 from .robot import FeedforwardTorque, JointPD, Simulation
@@ -267,9 +268,10 @@ def nonlinear_check(plan: Plan, kp: Any = 0.0, kd: Any = 0.0, spacing: float = D
 
     if plan.inverse.method == "nonlinear":
         # The plan promises the nonlinear inverse: fly its own torque, on its
-        # own uniform grid (0 and tf are nodes), about as fine as the spacing.
+        # own uniform grid (0 and tf are nodes), at least as fine as the one
+        # the plan was refined and verified on.
         pre, post = zd.tail_lengths()
-        nodes = int(min(20001, max(2001, (pre + plan.tf + post) / spacing)))
+        nodes = int(min(20001, max(FINE_NODES, (pre + plan.tf + post) / spacing)))
         ref = stable_inverse(robot, plan.trajectory, method="nonlinear", nodes=nodes, zero_dynamics=zd)
     else:
         t = _fine_times(sc, plan.tf, spacing)

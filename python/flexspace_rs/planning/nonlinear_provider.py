@@ -30,6 +30,14 @@ from ..trajectory import Trajectory, rest_to_rest_constraints
 from .programs import null_basis
 from .signals import Signals, family_constraints, family_trajectory, model_of
 
+#: Nodes of the planner's nonlinear solves during the tf search.
+SEARCH_NODES = 1201
+#: Nodes of the solve a nonlinear plan is refined and verified on: on the
+#: paper's case the peaks of the 40-spline plan move by 8e-5 from 1,201 to
+#: 2,001 nodes and 1.5e-5 from 2,001 to 4,001 (fourth order: ~1e-6 left at
+#: 4,001); the 20-spline plan's by 1e-9.
+FINE_NODES = 4001
+
 #: The derivative solves of a coefficient set are reused for any other set
 #: within this distance (max norm): the sequential convex loop's late steps are
 #: short, its values are always exact, and the trust region absorbs the
@@ -114,7 +122,7 @@ class NonlinearInverse:
     #: paper's case, 10 splines). 1e-5 in r is ~5e-5 s in tf.
     resolution = 1e-5
 
-    def __init__(self, scenario: Scenario, tf: float, nodes: int = 1201) -> None:
+    def __init__(self, scenario: Scenario, tf: float, nodes: int = SEARCH_NODES) -> None:
         self.scenario = scenario
         self.tf = float(tf)
         self.robot, self.zero_dynamics = model_of(scenario)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -18,11 +18,11 @@ from ..scenario import GROUPS, Scenario
 from .components import Components
 from .fixed_tf import FixedTf
 from .grid import DEFAULT_SPACING, dense_grid, subdivide
-from ..trajectory import Trajectory
 from .provider import family_constraints, inverse_provider, model_of
 from .result import BOUND_TOL, ActiveConstraint, Plan, TfEvaluation, Verification
 from .scp import LoopOptions, LoopResult, energy, minimize_energy, minimize_peak
 from .search import minimize_objective, smallest_feasible_tf
+from .nonlinear_provider import FINE_NODES, NonlinearInverse
 from .splines import embed, nested_sizes, smooth_start
 
 Progress = Callable[[TfEvaluation], None]
@@ -209,6 +209,34 @@ def _warm_bracket(evaluate: Callable[[float, str], TfEvaluation], bracket: tuple
     return hi.tf, lo.tf if lo is not None else opt.tf_min
 
 
+#: Times :func:`_refine` may lengthen tf to hold the bounds on the finer solve.
+MAX_REFINEMENTS = 3
+
+
+def _refine(scenario: Scenario, comps: Components, opt: PlannerOptions, tf: float, c: np.ndarray,
+            record: Callable[[float, str, LoopResult, str], TfEvaluation]) -> float:
+    """The nonlinear plan at tf, checked on the finer solve (FINE_NODES): when
+    its peaks there exceed the bounds (by the search solve's discretization
+    error, ~1e-4 for 40 splines), the fixed-tf loop runs on the finer solve
+    from it until r <= 1, at tf and, if that is not enough, at tf lengthened by
+    the r ~ tf^-2 scaling. Returns the refined tf (recorded in the history,
+    phase "refine"); the search's plan when it already holds."""
+    loop = replace(opt.loop, target=1.0)
+    eps = scenario.bounds()
+    for k in range(MAX_REFINEMENTS + 1):
+        prov = NonlinearInverse(scenario, tf, nodes=FINE_NODES)
+        prob = FixedTf(prov, comps, opt.spacing, c)
+        s = prov.signals(c, subdivide(prob.grid, 4))
+        if k == 0 and max(float((np.abs(s.values[g]) / eps[g]).max()) for g in GROUPS) <= 1 + BOUND_TOL:
+            return tf
+        res = minimize_peak(prob, c, loop)
+        record(tf, "refine", res, f"the plan on {FINE_NODES} nodes")
+        if res.r <= 1.0 or k == MAX_REFINEMENTS:
+            return tf  # (not holding after the last: the plan's verification says so)
+        tf, c = min(opt.tf_max, tf * math.sqrt(res.r) + 0.5 * opt.tf_tol), res.c
+    return tf
+
+
 def _nonlinear_start(scenario: Scenario, opt: PlannerOptions) -> tuple[np.ndarray, str, tuple[float, float]] | None:
     """(coefficients, their name, initial bracket) of a cold nonlinear search,
     or None to start from the family's default start at ``tf_guess``.
@@ -274,7 +302,8 @@ def energy_cost(scenario: Scenario, tf: float, coeffs: np.ndarray, spacing: floa
 
 
 def _verify(scenario: Scenario, comps: Components, tf: float, c: np.ndarray, spacing: float, inverse: str):
-    prov = inverse_provider(scenario, tf, inverse)
+    # A nonlinear plan is verified on the finer solve it was refined on.
+    prov = NonlinearInverse(scenario, tf, nodes=FINE_NODES) if inverse == "nonlinear" else inverse_provider(scenario, tf, inverse)
     grid = dense_grid(prov, spacing)
     inv = prov.inverse(c, grid)
     fine = prov.signals(c, subdivide(grid, 4))
@@ -414,8 +443,10 @@ def plan(
         tf_guess = lo.tf
     if hi is None:
         raise InfeasibleError(_infeasible_message(scenario, comps, opt, results[lo.tf][1], lo.tf, history, inverse))
-    bracket = (lo.tf, hi.tf) if lo is not None else None
     best_tf = hi.tf
+    if inverse == "nonlinear" and not scenario.weighted:
+        best_tf = _refine(scenario, comps, opt, hi.tf, results[hi.tf][1].c, record)
+    bracket = (lo.tf, best_tf) if lo is not None else None
     if scenario.weighted:
         fastest_c = results[hi.tf][1].c
 

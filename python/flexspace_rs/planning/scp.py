@@ -60,6 +60,8 @@ class LoopOptions:
             feasibility verdict would not change within 1 / stall_gap such steps.
         max_rows: the loop stops ("row_limit") when its working set grows past
             this many rows (a bound on its work and memory).
+        target: :func:`minimize_peak` stops ("target_reached") at the first
+            iterate with r <= target (None: minimize r).
     """
 
     max_iterations: int = 60
@@ -79,6 +81,7 @@ class LoopOptions:
     stall_tol: float = 1e-6
     stall_gap: float = 0.01
     max_rows: int = 20_000
+    target: float | None = None
 
 
 @dataclass
@@ -248,6 +251,8 @@ def _close_trial(trace: list[tuple], best: list[float], entry: tuple, f_k: float
     trace.append(entry)
     if entry[1]:
         best.append(f_k)
+        if level is not None and opt.target is not None and f_k <= opt.target:
+            return "target_reached"
     if entry[4] < opt.delta_min:
         return "trust_region_collapsed"
     if _stalled(best, opt, level):
