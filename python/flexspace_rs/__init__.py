@@ -26,7 +26,17 @@ from .zero_dynamics import ZeroDynamics
 from .inversion import StableInverse, StableInverseBatch, stable_inverse, stable_inverse_many
 from .trajectory import Trajectory
 from .scenario import Scenario
-from .planning import ActiveConstraint, Plan, PlannerOptions, TfEvaluation, Verification, energy_cost, plan
+from .planning import (
+    ActiveConstraint,
+    BestPlan,
+    Plan,
+    PlannerOptions,
+    TfEvaluation,
+    Verification,
+    energy_cost,
+    plan,
+    plan_best,
+)
 from .compare import (
     CycloidComparison,
     EnergyComparison,
@@ -44,6 +54,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ActiveConstraint",
+    "BestPlan",
     "CycloidComparison",
     "EnergyComparison",
     "NonlinearCheck",
@@ -61,6 +72,7 @@ __all__ = [
     "energy_cost",
     "nonlinear_check",
     "plan",
+    "plan_best",
     "plan_many",
     "load_plan",
     "study",

@@ -167,7 +167,7 @@ def written(tmp_path_factory):
 
     buf = stdio.StringIO()
     with contextlib.redirect_stdout(buf):
-        assert main(["plan", "--out", str(out), "--quiet"]) == EXIT_OK
+        assert main(["plan", "--inverse", "linear", "--family", "harmonic", "--size", "3", "--out", str(out), "--quiet"]) == EXIT_OK
     return out, buf.getvalue()
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -19,13 +19,18 @@ from .components import Components
 from .fixed_tf import FixedTf
 from ..quadrature import trapezoid_weights
 from .grid import DEFAULT_SPACING, dense_grid, subdivide
-from ..trajectory import GUESS_TOL, Trajectory, check_rest_to_rest
+from ..trajectory import GUESS_TOL, check_rest_to_rest
 from .provider import family_constraints, inverse_provider, model_of
 from .result import BOUND_TOL, ActiveConstraint, Plan, TfEvaluation, Verification
 from .scp import LoopOptions, LoopResult, energy, minimize_energy, minimize_peak
 from .search import minimize_objective, smallest_feasible_tf
+from .nonlinear_provider import FINE_NODES, NonlinearInverse
+from .splines import embed, nested_sizes, smooth_start
 
 Progress = Callable[[TfEvaluation], None]
+#: Times the W = 0 search re-evaluates the infeasible end of its bracket from
+#: the feasible plan above it (see :func:`plan`).
+MAX_RECHECKS = 3
 
 
 @dataclass(frozen=True)
@@ -100,11 +105,13 @@ def _cycloid(n: int) -> np.ndarray:
     return c.ravel()
 
 
-def initial_guess(scenario: Scenario, tf: float = 1.0) -> np.ndarray:
+def initial_guess(scenario: Scenario) -> np.ndarray:
     """(2 n,) the cold start of the scenario's family: the cycloid (harmonics) or
-    the spline ramp of :meth:`Trajectory.spline` (the Greville abscissae)."""
+    the quintic rest-to-rest profile 10 s^3 - 15 s^4 + 6 s^5 (splines,
+    :func:`~.splines.smooth_start`: no steep ends, so that the nonlinear
+    inverse converges on it at every size)."""
     if scenario.family == "spline":
-        return Trajectory.spline(scenario.y0, scenario.yf, tf, scenario.n_harmonics).coeffs.ravel().copy()
+        return smooth_start(scenario.n_harmonics).ravel()
     return _cycloid(scenario.n_harmonics)
 
 
@@ -167,7 +174,10 @@ def _warm_bracket(evaluate: Callable[[float, str], TfEvaluation], bracket: tuple
             break
         last, prev = seen[-1], seen[-2] if len(seen) > 1 else None
         factor = math.sqrt(max(last.r, 1e-12))
-        if prev is not None and prev.tf != last.tf and abs(math.log(last.r / prev.r)) < 0.25 * abs(math.log(last.tf / prev.tf)):
+        # Only r*(tf) of converged loops tells whether tf moves the peak at all.
+        settled = prev is not None and last.status == prev.status == "converged" and \
+            math.isfinite(last.r) and math.isfinite(prev.r) and min(last.r, prev.r) > 0
+        if settled and prev.tf != last.tf and abs(math.log(last.r / prev.r)) < 0.25 * abs(math.log(last.tf / prev.tf)):
             factor = 0.5 if last.feasible else 2.0  # r does not move with tf: a bound tf cannot change is the peak
         p = last.tf * min(2.0, max(0.5, factor))
         if len(seen) == 1 and last.feasible and a < b and p >= a:
@@ -190,6 +200,80 @@ def _warm_bracket(evaluate: Callable[[float, str], TfEvaluation], bracket: tuple
     return hi.tf, lo.tf if lo is not None else opt.tf_min
 
 
+#: Times :func:`_refine` may lengthen tf to hold the bounds on the finer solve.
+MAX_REFINEMENTS = 3
+
+
+def _refine(scenario: Scenario, comps: Components, opt: PlannerOptions, tf: float, c: np.ndarray,
+            record: Callable[[float, str, LoopResult, str], TfEvaluation]) -> float:
+    """The nonlinear plan at tf, checked on the finer solve (FINE_NODES): when
+    its peaks there exceed the bounds (by the search solve's discretization
+    error, ~1e-4 for 40 splines), the fixed-tf loop runs on the finer solve
+    from it until r <= 1, at tf and, if that is not enough, at tf lengthened by
+    the r ~ tf^-2 scaling. Returns the refined tf (recorded in the history,
+    phase "refine"); the search's plan when it already holds."""
+    loop = replace(opt.loop, target=1.0)
+    eps = scenario.bounds()
+    for k in range(MAX_REFINEMENTS + 1):
+        prov = NonlinearInverse(scenario, tf, nodes=FINE_NODES)
+        prob = FixedTf(prov, comps, opt.spacing, c)
+        s = prov.signals(c, subdivide(prob.grid, 4))
+        if k == 0 and max(float((np.abs(s.values[g]) / eps[g]).max()) for g in GROUPS) <= 1 + BOUND_TOL:
+            return tf
+        res = minimize_peak(prob, c, loop)
+        record(tf, "refine", res, f"the plan on {FINE_NODES} nodes")
+        if res.r <= 1.0 or k == MAX_REFINEMENTS:
+            return tf  # (not holding after the last: the plan's verification says so)
+        tf, c = min(opt.tf_max, tf * math.sqrt(res.r) + 0.5 * opt.tf_tol), res.c
+    return tf
+
+
+def _nonlinear_start(scenario: Scenario, opt: PlannerOptions) -> tuple[np.ndarray, str, tuple[float, float]] | None:
+    """(coefficients, their name, initial bracket) of a cold nonlinear search,
+    or None to start from the family's default start at ``tf_guess``.
+
+    Splines with a nested smaller family (its knots a subset of this one's,
+    :func:`~.splines.nested`): that family's nonlinear plan (planned cold the
+    same way), knot-inserted. It is the same trajectory, so it is feasible here
+    at its tf*, which therefore bounds this family's tf* from above; the search
+    starts there. (Not the linear plan: flown on the nonlinear inverse it
+    breaks the bounds by far, e.g. 1.72x for 10 splines, a worse start than
+    the default.)
+    """
+    n = scenario.n_harmonics
+    smaller = nested_sizes(n) if scenario.family == "spline" else []
+    if not smaller:
+        return None
+    m = smaller[-1]
+    try:
+        small = plan(scenario.replace(n_harmonics=m), options=opt, inverse="nonlinear")
+    except InfeasibleError:
+        return None
+    lo = small.tf_bracket[0] if small.tf_bracket is not None else small.tf
+    return embed(small.coeffs, n).ravel(), f"the {m}-spline plan (knot-inserted)", (max(opt.tf_min, lo), small.tf)
+
+
+def _infeasible_message(scenario: Scenario, comps: Components, opt: PlannerOptions, res: LoopResult, tf: float,
+                        history: list[TfEvaluation], inverse: str) -> str:
+    """Why no tf up to tf_max was shown feasible: the bound that forces it, and what to try."""
+    failed = sorted({e.status for e in history if e.status in ("subproblem_failed", "start_diverged", "row_limit")})
+    note = ""
+    if failed:
+        note = (f" Some fixed-tf loops ended early ({', '.join(failed)}; see Plan.history): those tf were not shown "
+                f"feasible, not proven infeasible.")
+    if not np.isfinite(res.r):
+        return (f"no maneuver time up to tf_max = {opt.tf_max:g} s was shown feasible: at tf = {tf:.6g} s the "
+                f"{inverse} stable inverse could not "
+                f"follow any start of the family ({scenario.family}, n = {scenario.n_harmonics}). Try a larger tf_max, "
+                f"a smaller maneuver or the linear inverse." + note)
+    k = int(np.argmax(res.ratios))
+    return (
+        f"no maneuver time up to tf_max = {opt.tf_max:g} s satisfies the bounds: at tf = {tf:.6g} s the best "
+        f"trajectory of the family ({scenario.family}, n = {scenario.n_harmonics}) still puts {comps.label(k)} at "
+        f"{res.ratios[k]:.4f} of its bound (peak at t = {res.times[k]:.3f} s). Loosen that bound or raise tf_max." + note
+    )
+
+
 def _active(comps: Components, ratios: np.ndarray, times: np.ndarray) -> ActiveConstraint:
     k = int(np.argmax(ratios))
     return ActiveConstraint(comps.groups[k], int(comps.index[k]), comps.names[k], comps.label(k), float(ratios[k]), float(times[k]))
@@ -206,7 +290,8 @@ def energy_cost(scenario: Scenario, tf: float, coeffs: np.ndarray, spacing: floa
 
 
 def _verify(scenario: Scenario, comps: Components, tf: float, c: np.ndarray, spacing: float, inverse: str):
-    prov = inverse_provider(scenario, tf, inverse)
+    # A nonlinear plan is verified on the finer solve it was refined on.
+    prov = NonlinearInverse(scenario, tf, nodes=FINE_NODES) if inverse == "nonlinear" else inverse_provider(scenario, tf, inverse)
     grid = dense_grid(prov, spacing)
     inv = prov.inverse(c, grid)
     fine = prov.signals(c, subdivide(grid, 4))
@@ -266,23 +351,48 @@ def plan(
     if not isinstance(inverse, str):
         raise InvalidParameterError(f"inverse must be \"linear\" or \"nonlinear\", got {inverse!r}"[:200])
     inverse_provider(scenario, 1.0, inverse)  # validates ``inverse`` early
-    c_start = _initial_coeffs(scenario, initial_coeffs)
-    bracket0 = None if initial_bracket is None else _initial_bracket(initial_bracket, opt)
     comps = Components.of(scenario)
     check_station_floor(scenario, comps)
+    dense_grid(inverse_provider(scenario, opt.tf_max, "linear"), opt.spacing)  # refuses a grid past its cap, before any work
+    c_start = _initial_coeffs(scenario, initial_coeffs)
+    start_name = "the given coefficients" if initial_coeffs is not None else "the family's default start"
+    bracket0 = None if initial_bracket is None else _initial_bracket(initial_bracket, opt)
+    tf_guess0 = min(opt.tf_max, max(opt.tf_min, opt.tf_guess))
+    if inverse == "nonlinear" and initial_coeffs is None and initial_bracket is None:
+        seed = _nonlinear_start(scenario, opt)
+        if seed is not None:
+            c_start, start_name, bracket0 = seed
     results: dict[float, tuple[TfEvaluation, LoopResult]] = {}
     history: list[TfEvaluation] = []
 
-    def warm_start(tf: float, want_feasible: bool) -> np.ndarray:
-        cands = [(abs(t - tf), r.c) for t, (e, r) in results.items() if e.feasible or not want_feasible]
-        return min(cands, key=lambda x: x[0])[1] if cands else c_start
+    def starts(tf: float, want_feasible: bool) -> list[tuple[str, np.ndarray]]:
+        """Where the loop at tf may start, best first: the feasible plan at the
+        nearest larger tf (time-scaled: the same coefficients), the nearest plan,
+        the plan's start, the family's default start (when the inverse cannot
+        follow one, the next is tried)."""
+        out: list[tuple[str, np.ndarray]] = []
+        above = [(t, r.c) for t, (e, r) in results.items() if e.feasible and t >= tf]
+        if above:
+            t, c = min(above, key=lambda x: x[0])
+            out.append((f"the feasible plan at tf = {t:.6g} s, time-scaled", c))
+        near = [(t, r.c) for t, (e, r) in results.items() if (e.feasible or not want_feasible) and np.isfinite(e.r)]
+        if near:
+            t, c = min(near, key=lambda x: abs(x[0] - tf))
+            out.append((f"the plan at tf = {t:.6g} s", c))
+        out.append((start_name, c_start))
+        out.append(("the family's default start", initial_guess(scenario)))
+        unique: list[tuple[str, np.ndarray]] = []
+        for name, c in out:
+            if not any(np.array_equal(c, u) for _, u in unique):
+                unique.append((name, c))
+        return unique
 
-    def record(tf: float, phase: str, res: LoopResult) -> TfEvaluation:
+    def record(tf: float, phase: str, res: LoopResult, start: str) -> TfEvaluation:
         J = res.J_e if res.J_e is not None else 0.0
         k = int(np.argmax(res.ratios))
         ev = TfEvaluation(
             tf=tf, r=res.r, feasible=res.r <= 1.0, J_e=J, objective=tf + J, active=comps.label(k), status=res.status,
-            phase=phase, iterations=res.iterations, subproblems=res.subproblems, wall_time=res.wall_time,
+            phase=phase, iterations=res.iterations, subproblems=res.subproblems, wall_time=res.wall_time, start=start,
         )
         results[tf] = (ev, res)
         history.append(ev)
@@ -290,28 +400,43 @@ def plan(
             progress(ev)
         return ev
 
+    def run(tf: float, phase: str, want_feasible: bool, loop: Callable[[FixedTf, np.ndarray], LoopResult]) -> TfEvaluation:
+        prov = inverse_provider(scenario, tf, inverse)
+        prob = None
+        for name, c0 in starts(tf, want_feasible):
+            prob = prob or FixedTf(prov, comps, opt.spacing, c0)
+            res = loop(prob, c0)
+            if res.status != "start_diverged":
+                break
+        return record(tf, phase, res, name)
+
     def fastest(tf: float, phase: str) -> TfEvaluation:
-        c0 = warm_start(tf, False)
-        prob = FixedTf(inverse_provider(scenario, tf, inverse), comps, opt.spacing, c0)
-        return record(tf, phase, minimize_peak(prob, c0, opt.loop))
+        return run(tf, phase, False, lambda prob, c0: minimize_peak(prob, c0, opt.loop))
 
     def fastest_once(tf: float, phase: str) -> TfEvaluation:
         return results[tf][0] if tf in results else fastest(tf, phase)
 
-    tf_guess, tf_floor = (opt.tf_guess, opt.tf_min) if bracket0 is None else _warm_bracket(fastest_once, bracket0, opt)
-    hi, lo, status = smallest_feasible_tf(
-        fastest_once, tf_guess, opt.tf_tol, opt.tf_max, tf_floor, opt.search, opt.max_evaluations
-    )
-    if hi is None:
-        res = results[lo.tf][1]
-        k = int(np.argmax(res.ratios))
-        raise InfeasibleError(
-            f"no maneuver time up to tf_max = {opt.tf_max:g} s satisfies the bounds: at tf = {lo.tf:.6g} s the best "
-            f"trajectory of the family ({scenario.family}, n = {scenario.n_harmonics}) still puts {comps.label(k)} at "
-            f"{res.ratios[k]:.4f} of its bound (peak at t = {res.times[k]:.3f} s). Loosen that bound or raise tf_max."
+    tf_guess, tf_floor = (tf_guess0, opt.tf_min) if bracket0 is None else _warm_bracket(fastest_once, bracket0, opt)
+    for _ in range(MAX_RECHECKS + 1):
+        hi, lo, status = smallest_feasible_tf(
+            fastest_once, tf_guess, opt.tf_tol, opt.tf_max, tf_floor, opt.search, opt.max_evaluations
         )
-    bracket = (lo.tf, hi.tf) if lo is not None else None
+        if hi is None or lo is None or lo.start.startswith("the feasible plan at"):
+            break
+        # The infeasible end of the bracket was not started from the feasible
+        # plan above it: its verdict may be the start's, not the tf's. Start it
+        # again from that plan, time-scaled; if feasible, search on below it.
+        del results[lo.tf]
+        again = fastest(lo.tf, "recheck")
+        if not again.feasible:
+            break
+        tf_guess = lo.tf
+    if hi is None:
+        raise InfeasibleError(_infeasible_message(scenario, comps, opt, results[lo.tf][1], lo.tf, history, inverse))
     best_tf = hi.tf
+    if inverse == "nonlinear" and not scenario.weighted:
+        best_tf = _refine(scenario, comps, opt, hi.tf, results[hi.tf][1].c, record)
+    bracket = (lo.tf, best_tf) if lo is not None else None
     if scenario.weighted:
         fastest_c = results[hi.tf][1].c
 
@@ -322,13 +447,16 @@ def plan(
                 prob = FixedTf(inverse_provider(scenario, tf, inverse), comps, opt.spacing, fastest_c)
                 res = results[hi.tf][1]
                 J = energy(prob, prob.affine_dense(fastest_c), prob.other_dense(fastest_c), scenario.W_q, scenario.W_u)
-                return record(tf, phase, LoopResult(fastest_c, res.r, res.ratios, res.times, J, res.status, 0, 0, 0, 0.0))
-            c0 = warm_start(tf, True)
-            prob = FixedTf(inverse_provider(scenario, tf, inverse), comps, opt.spacing, c0)
-            start = minimize_peak(prob, c0, opt.loop)
-            if start.r > 1.0:
-                return record(tf, phase, start)
-            return record(tf, phase, minimize_energy(prob, start.c, scenario.W_q, scenario.W_u, opt.loop))
+                return record(tf, phase, LoopResult(fastest_c, res.r, res.ratios, res.times, J, res.status, 0, 0, 0, 0.0),
+                              "the fastest plan")
+
+            def peak_then_energy(prob: FixedTf, c0: np.ndarray) -> LoopResult:
+                start = minimize_peak(prob, c0, opt.loop)
+                if start.r > 1.0:
+                    return start
+                return minimize_energy(prob, start.c, scenario.W_q, scenario.W_u, opt.loop)
+
+            return run(tf, phase, True, peak_then_energy)
 
         best, st = minimize_objective(cheapest, hi.tf, opt.weighted_tol, opt.tf_max, opt.max_evaluations)
         best_tf = best.tf
