@@ -95,7 +95,7 @@ def test_the_graph_sees_relative_and_lazy_imports():
 #: Circles being removed elsewhere: planning/'s two inverse providers import each
 #: other until they meet behind one Protocol (the planner's part of issue 16).
 #: Nothing may join this list; empty it when that lands.
-KNOWN_CIRCLES = [["flexspace_rs.planning.nonlinear_provider", "flexspace_rs.planning.provider"]]
+KNOWN_CIRCLES: list[list[str]] = []
 
 
 def test_no_import_circles():
@@ -162,7 +162,7 @@ ORDER = ["_startup", "_core", "errors", "_validate", "params", "quadrature", "tr
          "inversion", "scenario", "limits", "planning", "compare", "studies", "output_folder", "sweeps", "io", "report", "cli", "__main__", ""]
 #: Upward reaches being removed elsewhere: planning/continuation's lazy import of
 #: compare.nonlinear_check (the planner's part of issue 16). Nothing may join.
-KNOWN_UPWARD = {("flexspace_rs.planning.continuation", "flexspace_rs.compare")}
+KNOWN_UPWARD: set[tuple[str, str]] = set()
 
 
 def _group(module: str) -> str:
