@@ -140,23 +140,25 @@ def test_core_robot_constructor():
     _fuzz(_core.Robot, ROBOT_ARGS)
 
 
-@pytest.mark.parametrize(
-    "method, args",
-    [
-        ("mass_matrix", dict(psi=PSI)),
-        ("bias_forces", dict(psi=PSI, dpsi=PSI)),
-        ("inverse_dynamics", dict(psi=PSI, dpsi=PSI, ddpsi=PSI)),
-        ("accelerations", dict(psi=PSI, dpsi=PSI, u=np.ones(2))),
-        ("output", dict(psi=PSI)),
-        ("kinetic_energy", dict(psi=PSI, dpsi=PSI)),
-        ("potential_energy", dict(psi=PSI)),
-        ("linear_momentum", dict(psi=PSI, dpsi=PSI)),
-        ("angular_momentum", dict(psi=PSI, dpsi=PSI)),
-        ("center_of_mass", dict(psi=PSI)),
-        ("free_vibration_frequencies", dict(psi=PSI)),
-        ("zero_dynamics", dict(y_ref=[0.0, 1.0])),
-    ],
-)
+#: The robot's state methods and good arguments, the same for the core's Robot
+#: and the public wrapper (which adds rest_state).
+ROBOT_METHODS = [
+    ("mass_matrix", dict(psi=PSI)),
+    ("bias_forces", dict(psi=PSI, dpsi=PSI)),
+    ("inverse_dynamics", dict(psi=PSI, dpsi=PSI, ddpsi=PSI)),
+    ("accelerations", dict(psi=PSI, dpsi=PSI, u=np.ones(2))),
+    ("output", dict(psi=PSI)),
+    ("kinetic_energy", dict(psi=PSI, dpsi=PSI)),
+    ("potential_energy", dict(psi=PSI)),
+    ("linear_momentum", dict(psi=PSI, dpsi=PSI)),
+    ("angular_momentum", dict(psi=PSI, dpsi=PSI)),
+    ("center_of_mass", dict(psi=PSI)),
+    ("free_vibration_frequencies", dict(psi=PSI)),
+    ("zero_dynamics", dict(y_ref=[0.0, 1.0])),
+]
+
+
+@pytest.mark.parametrize("method, args", ROBOT_METHODS)
 def test_core_robot_methods(core, method, args):
     _fuzz(getattr(core[0], method), args)
 
@@ -231,21 +233,7 @@ def test_public_robot_params():
 
 
 def test_public_robot_methods(robot):
-    for method, args in [
-        ("mass_matrix", dict(psi=PSI)),
-        ("bias_forces", dict(psi=PSI, dpsi=PSI)),
-        ("inverse_dynamics", dict(psi=PSI, dpsi=PSI, ddpsi=PSI)),
-        ("accelerations", dict(psi=PSI, dpsi=PSI, u=np.ones(2))),
-        ("output", dict(psi=PSI)),
-        ("kinetic_energy", dict(psi=PSI, dpsi=PSI)),
-        ("potential_energy", dict(psi=PSI)),
-        ("linear_momentum", dict(psi=PSI, dpsi=PSI)),
-        ("angular_momentum", dict(psi=PSI, dpsi=PSI)),
-        ("center_of_mass", dict(psi=PSI)),
-        ("free_vibration_frequencies", dict(psi=PSI)),
-        ("rest_state", dict(y=[0.0, 1.0])),
-        ("zero_dynamics", dict(y_ref=[0.0, 1.0])),
-    ]:
+    for method, args in ROBOT_METHODS + [("rest_state", dict(y=[0.0, 1.0]))]:
         _fuzz(getattr(robot, method), args)
     _call(fs.Robot, "params")
 
