@@ -22,7 +22,7 @@ import numpy as np
 from ._validate import as_array, as_choice, as_float, as_int, as_pair, to_float
 from .errors import InvalidParameterError
 from .params import RobotParams
-from .trajectory import FAMILIES, MIN_SPLINE_SIZE
+from .trajectory import FAMILIES, MIN_SPLINE_SIZE, Maneuver
 from .zero_dynamics import REFERENCES, linearization_point
 
 #: Largest spline family a scenario takes.
@@ -39,7 +39,7 @@ DEG = math.pi / 180.0
 
 
 @dataclass(frozen=True)
-class Scenario:
+class Scenario(Maneuver):
     """One optimal-motion-planning problem, SI units, angles in radians.
 
     Attributes:
@@ -140,16 +140,6 @@ class Scenario:
     def size(self) -> int:
         """Number of basis functions per output of the trajectory family (= family_size)."""
         return self.family_size
-
-    @property
-    def n_harmonics(self) -> int:
-        """The old name of :attr:`family_size` (it holds the spline size too)."""
-        return self.family_size
-
-    @property
-    def delta(self) -> np.ndarray:
-        """yf - y0 [rad], (2,)."""
-        return np.subtract(self.yf, self.y0)
 
     def bounds(self) -> dict[str, np.ndarray]:
         """The bounds by group name ("q", "u", "v", "dv"), each a float array."""

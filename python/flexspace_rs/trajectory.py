@@ -80,8 +80,24 @@ def spline_greville(n: int) -> np.ndarray:
     return np.array([knots[j + 1 : j + 6].mean() for j in range(n)])
 
 
+class Maneuver:
+    """What a :class:`Trajectory` and a :class:`~flexspace_rs.scenario.Scenario`
+    say alike about their rest-to-rest maneuver from ``y0`` to ``yf``, given
+    their ``size`` (basis functions per output)."""
+
+    @property
+    def n_harmonics(self) -> int:
+        """The old name of ``size`` (it counts B-splines too)."""
+        return self.size
+
+    @property
+    def delta(self) -> np.ndarray:
+        """yf - y0 [rad], (2,)."""
+        return np.subtract(self.yf, self.y0)
+
+
 @dataclass(frozen=True, eq=False)
-class Trajectory:
+class Trajectory(Maneuver):
     """A rest-to-rest maneuver of the tip angles from y0 to yf in tf seconds.
 
     Args:
@@ -138,16 +154,6 @@ class Trajectory:
     def constraints(self) -> tuple[np.ndarray, np.ndarray]:
         """The family's rest-to-rest conditions ``A @ c.ravel() = b``."""
         return rest_to_rest_constraints(self.family, self.size)
-
-    @property
-    def n_harmonics(self) -> int:
-        """The old name of :attr:`size` (it counts B-splines too)."""
-        return self.size
-
-    @property
-    def delta(self) -> np.ndarray:
-        """yf - y0 [rad], (2,)."""
-        return np.subtract(self.yf, self.y0)
 
     def sample(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(y_d, dy_d, ddy_d) at times t [s], each (m, 2); constant outside [0, tf]."""
