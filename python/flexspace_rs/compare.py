@@ -29,7 +29,7 @@ from .planning.provider import inverse_provider, model_of
 from .planning.result import Plan
 from .control import FeedforwardTorque, JointPD
 from .robot import Simulation, rigid_joint_angles
-from .scenario import GROUPS, Scenario
+from .scenario import GROUPS, Scenario, margins
 from .trajectory import Trajectory
 
 #: Default PD gains of Table 2's comparison: kp [N m/rad], kd [N m s/rad] per
@@ -227,11 +227,13 @@ class NonlinearCheck:
 
     @property
     def planned_margins(self) -> dict[str, np.ndarray]:
-        return {g: 1.0 - v for g, v in self.planned.items()}
+        """:func:`~flexspace_rs.scenario.margins` of the planned peaks."""
+        return margins(self.planned)
 
     @property
     def simulated_margins(self) -> dict[str, np.ndarray]:
-        return {g: 1.0 - v for g, v in self.simulated.items()}
+        """:func:`~flexspace_rs.scenario.margins` of the flown peaks."""
+        return margins(self.simulated)
 
     @property
     def holds(self) -> bool:

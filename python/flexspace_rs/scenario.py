@@ -35,6 +35,13 @@ LinearizeAt = Union[str, tuple[float, float]]
 #: Names of the bounded signal groups, in the order they are reported.
 GROUPS = ("q", "u", "v", "dv")
 
+
+def margins(ratios: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """group -> 1 - peak / bound for each component (negative: violated), from
+    group -> peak / bound."""
+    return {g: 1.0 - v for g, v in ratios.items()}
+
+
 DEG = math.pi / 180.0
 
 

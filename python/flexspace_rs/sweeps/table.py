@@ -55,7 +55,7 @@ def row_of(spec: SweepSpec, point: Point, o: Outcome) -> dict[str, str]:
     r["warm"] = int(o.warm)
     r["error"] = "" if o.error is None else str(o.error).replace("\n", " ")
     if p is not None:
-        margins = {g: 1.0 - v for g, v in p.peaks.items()}
+        margins = p.margins
         flat = np.concatenate([margins[g] for g in GROUPS])
         r.update(tf=repr(p.tf), J_e=repr(p.J_e), objective=repr(p.objective), int_q=repr(p.int_q), int_u=repr(p.int_u),
                  active=p.active.name, active_ratio=repr(p.active.ratio), min_margin=repr(float(flat.min())),
