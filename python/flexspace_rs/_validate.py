@@ -3,8 +3,9 @@ expected and what came."""
 
 from __future__ import annotations
 
+import inspect
 import math
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -100,3 +101,15 @@ def as_choice(name: str, x: Any, choices: tuple[str, ...]) -> str:
     if not isinstance(x, str) or x not in choices:
         raise InvalidParameterError(f"{name} must be one of {', '.join(repr(c) for c in choices)}, got {_short(x)}")
     return x
+
+
+def shared_options(caller: str, single: Callable, names: tuple[str, ...], options: dict[str, Any]) -> dict[str, Any]:
+    """The keyword ``options`` a batched function shares with its single-call
+    twin ``single``, completed with ``single``'s defaults for ``names``: the
+    defaults live in one signature. An unknown keyword is Python's TypeError,
+    naming ``caller``."""
+    unknown = sorted(set(options) - set(names))
+    if unknown:
+        raise TypeError(f"{caller}() got an unexpected keyword argument {unknown[0]!r}")
+    defaults = inspect.signature(single).parameters
+    return {n: options.get(n, defaults[n].default) for n in names}

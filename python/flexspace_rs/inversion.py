@@ -12,7 +12,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import _core
-from ._validate import as_array, as_choice, as_float, as_int, as_pair, as_vector
+from ._validate import as_array, as_choice, as_float, as_int, as_pair, as_vector, shared_options
 from .errors import InvalidParameterError
 from .trajectory import Trajectory
 from .zero_dynamics import HYPERBOLIC_TOL, TAIL_DECAY, LinearizeAt, ZeroDynamics, linearization_point, robot_core  # noqa: F401 (re-exported)
@@ -70,6 +70,10 @@ class InverseSamples:
     ddv_dc: np.ndarray | None = None
     du_dc: np.ndarray | None = None
 
+
+#: The options of stable_inverse's closed form, which stable_inverse_many shares
+#: (with stable_inverse's defaults).
+BATCH_OPTIONS = ("linearize_at", "torque", "derivatives", "zero_dynamics", "n_samples")
 
 #: The sampled signals and their coefficient derivatives (None when not asked for).
 SIGNALS = tuple(f.name for f in dataclasses.fields(InverseSamples) if not f.name.endswith("_dc"))
@@ -177,16 +181,8 @@ def stable_inverse(
     robot_core(robot)
     if not isinstance(trajectory, Trajectory):
         raise InvalidParameterError(f"trajectory must be a flexspace_rs.Trajectory, got {type(trajectory).__name__}")
-    torque = as_choice("torque", torque, ("nonlinear", "linear"))
     method = as_choice("method", method, ("linear", "nonlinear"))
-    if not isinstance(derivatives, (bool, np.bool_)):
-        raise InvalidParameterError(f"derivatives must be True or False, got {derivatives!r}"[:120])
-    if zero_dynamics is None:
-        zero_dynamics = ZeroDynamics(robot, reference_output(trajectory, linearize_at))
-    elif not isinstance(zero_dynamics, ZeroDynamics):
-        raise InvalidParameterError(f"zero_dynamics must be a ZeroDynamics or None, got {type(zero_dynamics).__name__}")
-    elif zero_dynamics.robot is not robot:
-        raise InvalidParameterError("zero_dynamics was built for another robot")
+    torque, (zero_dynamics,) = _torque_and_zero_dynamics(robot, (trajectory,), linearize_at, torque, derivatives, zero_dynamics)
     if method == "nonlinear":
         if torque != "nonlinear":
             raise InvalidParameterError("torque='linear' is for method='linear'; the nonlinear method always uses the nonlinear equations")
@@ -203,6 +199,30 @@ def stable_inverse(
         trajectory.family,
     )
     return StableInverse(trajectory=trajectory, zero_dynamics=zero_dynamics, torque=torque, **d)
+
+
+def _torque_and_zero_dynamics(robot, trajectories, linearize_at, torque, derivatives,
+                              zero_dynamics) -> tuple[str, list[ZeroDynamics]]:
+    """The checked torque and the zero dynamics of each trajectory, for
+    stable_inverse and stable_inverse_many: ``zero_dynamics`` for all, or each
+    trajectory's own at ``linearize_at``, built once per distinct reference."""
+    torque = as_choice("torque", torque, ("nonlinear", "linear"))
+    if not isinstance(derivatives, (bool, np.bool_)):
+        raise InvalidParameterError(f"derivatives must be True or False, got {derivatives!r}"[:120])
+    if zero_dynamics is None:
+        built: dict[tuple[float, float], ZeroDynamics] = {}
+        zds = []
+        for tr in trajectories:
+            y_ref = reference_output(tr, linearize_at)
+            if y_ref not in built:
+                built[y_ref] = ZeroDynamics(robot, y_ref)
+            zds.append(built[y_ref])
+        return torque, zds
+    if not isinstance(zero_dynamics, ZeroDynamics):
+        raise InvalidParameterError(f"zero_dynamics must be a ZeroDynamics or None, got {type(zero_dynamics).__name__}")
+    if zero_dynamics.robot is not robot:
+        raise InvalidParameterError("zero_dynamics was built for another robot")
+    return torque, [zero_dynamics] * len(trajectories)
 
 
 def _nonlinear(robot, trajectory, t, zd, derivatives, nodes, tol, max_iter, anderson, warm_start, directions) -> StableInverse:
@@ -260,11 +280,7 @@ def stable_inverse_many(
     robot: Any,
     trajectories: Sequence[Trajectory],
     t: Any = None,
-    linearize_at: LinearizeAt = "midpoint",
-    torque: str = "nonlinear",
-    derivatives: bool = False,
-    zero_dynamics: ZeroDynamics | None = None,
-    n_samples: int = 2001,
+    **options: Any,
 ) -> StableInverseBatch:
     """:func:`stable_inverse` (the closed form) of many trajectories in one call,
     in parallel across the cores with the GIL released; exactly the loop of
@@ -275,10 +291,13 @@ def stable_inverse_many(
             of coefficients (for example other coefficients or other tf).
         t: (m,) times [s] shared by all; default ``n_samples`` points over the
             union of their horizons.
-        zero_dynamics: one ZeroDynamics for all; default, each trajectory's
-            own at ``linearize_at`` (built once per distinct reference).
-        linearize_at, torque, derivatives, n_samples: as for :func:`stable_inverse`.
+        options: the closed form's options of :func:`stable_inverse`
+            (linearize_at, torque, derivatives, zero_dynamics, n_samples) with
+            its defaults; ``zero_dynamics`` is one ZeroDynamics for all, by
+            default each trajectory's own at ``linearize_at`` (built once per
+            distinct reference).
     """
+    options = shared_options("stable_inverse_many", stable_inverse, BATCH_OPTIONS, options)
     robot_core(robot)
     trajectories = tuple(trajectories) if isinstance(trajectories, (list, tuple)) else (trajectories,)
     if not trajectories or not all(isinstance(tr, Trajectory) for tr in trajectories):
@@ -290,25 +309,10 @@ def stable_inverse_many(
                 f"trajectories must share one family and coefficient shape to be stacked: trajectory {i} is "
                 f"{tr.family} {tr.coeffs.shape}, trajectory 0 {first.family} {first.coeffs.shape}"
             )
-    torque = as_choice("torque", torque, ("nonlinear", "linear"))
-    if not isinstance(derivatives, (bool, np.bool_)):
-        raise InvalidParameterError(f"derivatives must be True or False, got {derivatives!r}"[:120])
-    if zero_dynamics is None:
-        built: dict[tuple[float, float], ZeroDynamics] = {}
-        zds = []
-        for tr in trajectories:
-            y_ref = reference_output(tr, linearize_at)
-            if y_ref not in built:
-                built[y_ref] = ZeroDynamics(robot, y_ref)
-            zds.append(built[y_ref])
-    elif not isinstance(zero_dynamics, ZeroDynamics):
-        raise InvalidParameterError(f"zero_dynamics must be a ZeroDynamics or None, got {type(zero_dynamics).__name__}")
-    elif zero_dynamics.robot is not robot:
-        raise InvalidParameterError("zero_dynamics was built for another robot")
-    else:
-        zds = [zero_dynamics] * len(trajectories)
+    torque, zds = _torque_and_zero_dynamics(robot, trajectories, options["linearize_at"], options["torque"],
+                                            options["derivatives"], options["zero_dynamics"])
     if t is None:
-        n = as_int("n_samples", n_samples, 2, 10_000_000)
+        n = as_int("n_samples", options["n_samples"], 2, 10_000_000)
         pre = max(zd.tail_lengths()[0] for zd in zds)
         end = max(tr.tf + zd.tail_lengths()[1] for tr, zd in zip(trajectories, zds))
         t = np.linspace(-pre, end, n)
@@ -317,6 +321,6 @@ def stable_inverse_many(
         [zd._core for zd in zds],
         np.array([tr.y0 for tr in trajectories]), np.array([tr.yf for tr in trajectories]),
         np.array([tr.tf for tr in trajectories]), np.ascontiguousarray([tr.coeffs for tr in trajectories]),
-        t, torque, bool(derivatives), first.family,
+        t, torque, bool(options["derivatives"]), first.family,
     )
     return StableInverseBatch(trajectories=trajectories, zero_dynamics=tuple(zds), torque=torque, **d)

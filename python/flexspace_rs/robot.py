@@ -10,7 +10,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import _core
-from ._validate import as_array, as_choice, as_float, as_int, as_pair
+from ._validate import as_array, as_choice, as_float, as_int, as_pair, shared_options
 from .errors import InvalidParameterError
 from .control import Controller, FeedforwardTorque, JointPD, SumController, check_controller, check_increasing  # noqa: F401 (re-exported)
 from .params import RobotParams
@@ -19,6 +19,10 @@ from .zero_dynamics import ZeroDynamics
 
 #: T_y of theta = T_y y - G q (MODEL.md Sec. 5): the joint angles of tip angles y at q = 0.
 T_Y = np.array([[1.0, 0.0], [-1.0, 1.0]])
+
+#: The integration options of Robot.simulate, which simulate_many shares (with
+#: simulate's defaults).
+INTEGRATION_OPTIONS = ("method", "rtol", "atol", "max_step", "step", "linearize_at", "max_steps")
 
 
 def rigid_joint_angles(y: Any) -> np.ndarray:
@@ -212,13 +216,7 @@ class Robot:
         psi0: Any,
         dpsi0: Any | None = None,
         controller: Controller | Sequence[Controller] | None = None,
-        method: str = "rk45",
-        rtol: float = 1e-8,
-        atol: float = 1e-10,
-        max_step: float = np.inf,
-        step: float | None = None,
-        linearize_at: Any | None = None,
-        max_steps: int = 1_000_000,
+        **options: Any,
     ) -> Simulation:
         """:meth:`simulate` from many initial states in one call, in parallel
         across the cores (the GIL released): exactly the loop of single calls.
@@ -227,11 +225,15 @@ class Robot:
             psi0, dpsi0: (n, n_dof) initial states; dpsi0 defaults to rest.
             controller: None (zero torque), one law for every state, or a
                 sequence of n laws, one per state.
-            t and the rest: as for :meth:`simulate`, shared by all.
+            t: as for :meth:`simulate`, shared by all.
+            options: the integration options of :meth:`simulate` (method,
+                rtol, atol, max_step, step, linearize_at, max_steps) with its
+                defaults, shared by all.
 
         Returns:
             A :class:`Simulation` whose arrays have a leading axis of length n.
         """
+        options = shared_options("simulate_many", Robot.simulate, INTEGRATION_OPTIONS, options)
         t = as_array("t", t, (None,))
         check_increasing("t", t)
         psi0 = as_array("psi0", psi0, (None, self.n_dof))
@@ -244,7 +246,7 @@ class Robot:
             raise InvalidParameterError(f"controller must be one law or a sequence of {n} (one per initial state), got {len(laws)}")
         for law in laws:
             check_controller(law)
-        method, rtol, atol, h, ref, max_steps = self._integration(t, method, rtol, atol, max_step, step, linearize_at, max_steps)
+        method, rtol, atol, h, ref, max_steps = self._integration(t, **options)
         parts = [[] if law is None else law._parts() for law in laws]
         d = self._core.simulate_many(t, psi0, dpsi0, parts, method, rtol, atol, h, ref, max_steps)
         return Simulation(**d)

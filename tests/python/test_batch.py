@@ -105,3 +105,29 @@ def test_stable_inverse_many_refuses_bad_batches(robot):
         fs.stable_inverse_many(robot, [], [0.0])
     with pytest.raises(fs.InvalidParameterError, match="another robot"):
         fs.stable_inverse_many(robot, [c3], [0.0], zero_dynamics=fs.Robot().zero_dynamics((0.0, 1.0)))
+
+
+def test_the_batches_share_the_single_calls_options_and_defaults(robot):
+    """simulate_many and stable_inverse_many take the options of simulate and
+    stable_inverse's closed form by keyword, with the same defaults (the loop
+    tests above leave them out), and no others."""
+    psi0, dpsi0 = _states(robot, 2)
+    t = np.linspace(0.0, 0.5, 11)
+    c3 = fs.Trajectory.cycloidal(tuple(Y0), tuple(YF), 12.0, 3)
+    for name in ("rtoll", "t0"):
+        with pytest.raises(TypeError, match=rf"simulate_many\(\) got an unexpected keyword argument '{name}'"):
+            robot.simulate_many(t, psi0, dpsi0, **{name: 1e-8})
+    for name in ("method", "nodes", "torq"):
+        with pytest.raises(TypeError, match=rf"stable_inverse_many\(\) got an unexpected keyword argument '{name}'"):
+            fs.stable_inverse_many(robot, [c3], [0.0], **{name: "linear"})
+    with pytest.raises(fs.InvalidParameterError, match="torque must be one of"):
+        fs.stable_inverse_many(robot, [c3], [0.0], torque="cubic")
+    batch = fs.stable_inverse_many(robot, [c3])
+    one = fs.stable_inverse(robot, c3, t=batch.t)
+    assert batch.t.size == 2001 and batch.du_dc is None and batch.torque == one.torque == "nonlinear"
+    assert batch.zero_dynamics[0].y_ref == one.zero_dynamics.y_ref
+    np.testing.assert_array_equal(batch.u[0], one.u)
+    linear = fs.stable_inverse_many(robot, [c3], batch.t, torque="linear", linearize_at="start", derivatives=True)
+    one = fs.stable_inverse(robot, c3, t=batch.t, torque="linear", linearize_at="start", derivatives=True)
+    np.testing.assert_array_equal(linear.u[0], one.u)
+    np.testing.assert_array_equal(linear.du_dc[0], one.du_dc)
