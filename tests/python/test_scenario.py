@@ -91,23 +91,46 @@ def test_toml_round_trip_keeps_a_pair_linearization_point_and_weights():
 _PAPER = Scenario.paper().to_toml()
 
 
+def _set_key(text: str, key: str, value) -> str:
+    """The TOML text with the line of ``key`` set to ``value`` (a number or a list)."""
+    lines = text.splitlines()
+    i = next(i for i, line in enumerate(lines) if line.startswith(f"{key} = "))
+    lines[i] = f"{key} = {value!r}"
+    return "\n".join(lines) + "\n"
+
+
+def _assert_the_error_names(text: str, key: str) -> None:
+    with pytest.raises(fs.InvalidParameterError) as e:
+        Scenario.from_toml(text, "case.toml")
+    assert key in str(e.value) and "case.toml" in str(e.value)
+
+
+@pytest.mark.parametrize(
+    "file_key, value, key",
+    [
+        ("eps_u_Nm", [10.0, -6.0], "bounds.eps_u_Nm[1]"),
+        ("eps_q", [0.06, 0.06], "bounds.eps_q"),
+        ("eps_th0_deg", -1.0, "bounds.eps_th0_deg"),
+        ("eps_dv_m_s", ["a", 0.003], "bounds.eps_dv_m_s[0]"),
+        ("link_EI", [120.0, 0.0], "robot.link_EI"),
+        ("W_q", -2.0, "weights.W_q"),
+        ("family_size", 40, "planner.family_size"),
+        ("torque", "cubic", "planner.torque"),
+        ("linearize_at", [1.0], "planner.linearize_at"),
+        ("y0_deg", [-45.0], "maneuver.y0_deg"),
+        ("yf_deg", [-45.0, 45.0], "maneuver.yf_deg"),
+    ],
+)
+def test_a_bad_value_in_a_file_is_named_by_its_key(file_key, value, key):
+    _assert_the_error_names(_set_key(_PAPER, file_key, value), key)
+
+
 @pytest.mark.parametrize(
     "edit, key",
     [
-        (("eps_u_Nm = [10.0, 6.0]", "eps_u_Nm = [10.0, -6.0]"), "bounds.eps_u_Nm[1]"),
-        (("eps_q = [0.06, 0.06, 0.06, 0.06]", "eps_q = [0.06, 0.06]"), "bounds.eps_q"),
-        (("eps_th0_deg = ", "eps_th0_deg = -"), "bounds.eps_th0_deg"),
-        (("eps_dv_m_s = [0.01, 0.003]", 'eps_dv_m_s = ["a", 0.003]'), "bounds.eps_dv_m_s[0]"),
         (("zeta = 0.01", "zetta = 0.01"), "robot.zetta"),
-        (("link_EI = [120.0, 120.0]", "link_EI = [120.0, 0.0]"), "robot.link_EI"),
         (("[weights]", "[weight]"), "[weight]"),
-        (("W_q = 0.0", "W_q = -2.0"), "weights.W_q"),
-        (("family_size = 3", "family_size = 40"), "planner.family_size"),
         (("family_size = 3", "n_harmonics = 40"), "planner.n_harmonics"),  # the old name still reads, and errors name it
-        (('torque = "nonlinear"', 'torque = "cubic"'), "planner.torque"),
-        (('linearize_at = "midpoint"', "linearize_at = [1.0]"), "planner.linearize_at"),
-        (("y0_deg = [-45.0, 45.0]", "y0_deg = [-45.0]"), "maneuver.y0_deg"),
-        (("yf_deg = [40.0, 140.0]", "yf_deg = [-45.0, 45.0]"), "maneuver.yf_deg"),
         (("eps_v_m = [0.042, 0.015]", "# eps_v_m = [0.042, 0.015]"), "missing key bounds.eps_v_m"),
         (("[planner]", "[planner\n"), "not valid TOML"),
     ],
@@ -115,9 +138,7 @@ _PAPER = Scenario.paper().to_toml()
 def test_toml_errors_name_the_key(edit, key):
     old, new = edit
     assert old in _PAPER
-    with pytest.raises(fs.InvalidParameterError) as e:
-        Scenario.from_toml(_PAPER.replace(old, new, 1), "case.toml")
-    assert key in str(e.value) and "case.toml" in str(e.value)
+    _assert_the_error_names(_PAPER.replace(old, new, 1), key)
 
 
 def test_only_the_required_keys_are_needed():
@@ -178,14 +199,6 @@ def test_family_size_and_its_old_name_n_harmonics():
     assert Scenario.from_toml(text.replace("family_size = 4", "n_harmonics = 4")).family_size == 4  # older files
     with pytest.raises(fs.InvalidParameterError, match="give one of them"):
         Scenario.from_toml(text.replace("family_size = 4", "family_size = 4\nn_harmonics = 4"))
-
-
-def _set_key(text: str, key: str, value) -> str:
-    """The TOML text with the line of ``key`` set to ``value`` (a number or a list)."""
-    lines = text.splitlines()
-    i = next(i for i, line in enumerate(lines) if line.startswith(f"{key} = "))
-    lines[i] = f"{key} = {value!r}"
-    return "\n".join(lines) + "\n"
 
 
 @pytest.mark.parametrize("key", [k for k in KEYS if k.kind == "number"], ids=lambda k: k.name)
