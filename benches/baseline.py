@@ -37,7 +37,11 @@ TY = np.array([[1.0, 0.0], [-1.0, 1.0]])  # theta = TY y  (rigid part)
 
 @dataclasses.dataclass(frozen=True)
 class Params:
-    """Physical parameters, defaults = paper's Table 1 (SI units)."""
+    """Physical parameters, defaults = paper's Table 1 (SI units).
+
+    Typed again from MODEL.md's table rather than imported from the package:
+    the oracle shares nothing with what it checks, and a drift in either
+    table fails tests/python/test_baseline.py."""
     link_length: tuple = (5.0, 5.0)
     link_density: tuple = (0.2, 0.2)
     link_EI: tuple = (120.0, 120.0)

@@ -6,6 +6,7 @@ computations."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import pathlib
 import sys
@@ -55,6 +56,17 @@ def _states(n, count=5, seed=0):
     for _ in range(count):
         psi = np.concatenate([rng.uniform(-1, 1, 2), rng.uniform(-3, 3, 3), rng.uniform(-0.3, 0.3, n - 5)])
         yield psi, rng.uniform(-1, 1, n), rng.uniform(-5, 5, 2)
+
+
+def test_both_models_default_to_table_1():
+    """The baseline keeps its own copy of Table 1 (it shares no code with the
+    package); the two copies and MODEL.md's numbers agree."""
+    table_1 = dict(link_length=(5.0, 5.0), link_density=(0.2, 0.2), link_EI=(120.0, 120.0), tip_mass=(0.1, 0.1),
+                   hub_inertia=(20.0, 20.0), station_mass=330.0, station_inertia=3125.0, mount_offset=(1.0, 1.0))
+    ours, theirs = fs.RobotParams().to_dict(), dataclasses.asdict(bl.Params())
+    assert ours == theirs
+    assert {k: ours[k] for k in table_1} == table_1
+    assert bl.Params().total_mass == pytest.approx(332.2, rel=1e-15)
 
 
 @pytest.mark.parametrize("case", list(CASES))
