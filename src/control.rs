@@ -162,6 +162,8 @@ pub enum Controller {
     },
     /// The sum of several laws.
     Sum(Vec<Controller>),
+    /// Full-state feedback about a planned trajectory ([`crate::tracking`]).
+    Tracking(crate::tracking::TrackingFeedback),
 }
 
 impl Controller {
@@ -218,6 +220,8 @@ impl Controller {
                 let u = c.torque(t, theta, dtheta);
                 [acc[0] + u[0], acc[1] + u[1]]
             }),
+            // Needs the whole state: simulations call torque_of_state.
+            Controller::Tracking(_) => [f64::NAN; 2],
         }
     }
 }

@@ -20,6 +20,7 @@ pub mod modes;
 pub mod nonlinear_inversion;
 pub mod params;
 pub mod simulate;
+pub mod tracking;
 pub mod trajectory;
 pub mod zero_dynamics;
 

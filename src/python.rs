@@ -870,6 +870,7 @@ fn controller_and_method<'py>(
         let n_items = match kind.as_str() {
             "feedforward" => 3..=4,
             "pd" => 5..=5,
+            "tracking" => 6..=6,
             _ => 0..=usize::MAX,
         };
         if !n_items.contains(&part.len()) {
@@ -909,6 +910,20 @@ fn controller_and_method<'py>(
                 let tt = array(py, "PD reference t", &tt, &[-1])?;
                 let rr = array(py, "PD reference", &rr, &[tt.len() as isize, 4])?;
                 Controller::joint_pd(kp, kd, tt, rr).py_err(py)?
+            }
+            // ("tracking", t, x_ref (m, nx), gains (m, 2 nx), index (nx,), breaks): crate::tracking.
+            "tracking" => {
+                let tt: PyReadonlyArrayDyn<f64> = part[1].extract()?;
+                let tt = array(py, "tracking t", &tt, &[-1])?;
+                let index = real_vec(py, "tracking index", &part[4])?;
+                let (m, nx) = (tt.len() as isize, index.len() as isize);
+                let xx: PyReadonlyArrayDyn<f64> = part[2].extract()?;
+                let kk: PyReadonlyArrayDyn<f64> = part[3].extract()?;
+                let xx = array(py, "tracking x_ref", &xx, &[m, nx])?;
+                let kk = array(py, "tracking gains", &kk, &[m, 2 * nx])?;
+                let breaks = real_vec(py, "breaks", &part[5])?;
+                let law = crate::tracking::TrackingFeedback::new(tt, xx, kk, index, breaks);
+                Controller::Tracking(law.py_err(py)?)
             }
             other => {
                 return Err(to_py(

@@ -88,8 +88,7 @@ impl<'a> RobotOde<'a> {
     }
 
     fn torque(&self, t: f64, psi: &[f64], dpsi: &[f64]) -> [f64; 2] {
-        self.controller
-            .torque(t, [psi[TH1], psi[TH2]], [dpsi[TH1], dpsi[TH2]])
+        self.controller.torque_of_state(t, psi, dpsi)
     }
 }
 

@@ -39,6 +39,10 @@ from .compare import (
 )
 from .studies import Outcome, PlanFailure, PlanSummary, plan_many
 from .io import load_plan
+from .uncertainty import Uncertainty
+from .tracking import TrackingController, tracking_controller
+from .flights import Flight, Flights, fly
+from .robustness import RobustPlan, Robustness, robust_plan
 
 __version__ = "0.1.0"
 
@@ -83,4 +87,13 @@ __all__ = [
     "ZeroDynamics",
     "stable_inverse",
     "stable_inverse_many",
+    "Uncertainty",
+    "TrackingController",
+    "tracking_controller",
+    "Flight",
+    "Flights",
+    "fly",
+    "RobustPlan",
+    "Robustness",
+    "robust_plan",
 ]

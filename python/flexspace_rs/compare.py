@@ -251,16 +251,9 @@ class NonlinearCheck:
         }
 
 
-def nonlinear_check(plan: Plan, kp: Any = 0.0, kd: Any = 0.0, spacing: float = DEFAULT_SPACING, rtol: float = 1e-8) -> NonlinearCheck:
-    """Fly the plan's u* on the nonlinear model from psi*, dpsi* at the start of pre-actuation.
-
-    Args:
-        plan: a :class:`Plan`.
-        kp, kd: optional PD on the planned joint angles theta*(t) (0: feed-forward only).
-    """
-    if not isinstance(plan, Plan):
-        raise InvalidParameterError(f"plan must be a flexspace_rs.Plan, got {type(plan).__name__}")
-    kp, kd = _gains("kp", kp), _gains("kd", kd)
+def flight_reference(plan: Plan, spacing: float = DEFAULT_SPACING) -> StableInverse:
+    """The planned inverse a flight of the plan follows: its u*, and psi*, dpsi*
+    from the start of pre-actuation, on a grid about as fine as ``spacing``."""
     sc = plan.scenario
     robot, zd = model_of(sc)
     from .inversion import stable_inverse
@@ -274,6 +267,22 @@ def nonlinear_check(plan: Plan, kp: Any = 0.0, kd: Any = 0.0, spacing: float = D
     else:
         t = _fine_times(sc, plan.tf, spacing)
         ref = stable_inverse(robot, plan.trajectory, t=t, torque=sc.torque, zero_dynamics=zd)
+    return ref
+
+
+def nonlinear_check(plan: Plan, kp: Any = 0.0, kd: Any = 0.0, spacing: float = DEFAULT_SPACING, rtol: float = 1e-8) -> NonlinearCheck:
+    """Fly the plan's u* on the nonlinear model from psi*, dpsi* at the start of pre-actuation.
+
+    Args:
+        plan: a :class:`Plan`.
+        kp, kd: optional PD on the planned joint angles theta*(t) (0: feed-forward only).
+    """
+    if not isinstance(plan, Plan):
+        raise InvalidParameterError(f"plan must be a flexspace_rs.Plan, got {type(plan).__name__}")
+    kp, kd = _gains("kp", kp), _gains("kd", kd)
+    sc = plan.scenario
+    robot, _ = model_of(sc)
+    ref = flight_reference(plan, spacing)
     ctrl = FeedforwardTorque(ref.t, ref.u, interpolation="cubic", breaks=(0.0, plan.tf))
     if kp[0] > 0 or kp[1] > 0 or kd[0] > 0 or kd[1] > 0:
         ctrl = ctrl + JointPD(kp, kd, ref.t, ref.theta, ref.dpsi[:, 3:5])

@@ -23,6 +23,7 @@ from ._validate import as_array, as_choice, as_float, as_int, as_pair, to_float
 from .errors import InvalidParameterError
 from .params import RobotParams
 from .trajectory import FAMILIES, MIN_SPLINE_SIZE
+from .uncertainty import Uncertainty, check_uncertainty
 from .zero_dynamics import REFERENCES, linearization_point
 
 #: Largest spline family a scenario takes.
@@ -61,6 +62,9 @@ class Scenario:
         family: the output family, linear in its coefficients: "harmonic" (the
             paper's (5), default) or "spline" (clamped quintic B-splines); see
             :mod:`flexspace_rs.trajectory`.
+        uncertainty: None (plan for the model as given) or an
+            :class:`Uncertainty`: the set of robots the plan must hold on
+            (``plan(..., inverse="nonlinear")`` then returns a robust plan).
 
     Every bound holds component-wise at all times, pre- and post-actuation
     included (the paper's infinity norms).
@@ -79,6 +83,7 @@ class Scenario:
     linearize_at: LinearizeAt = "midpoint"
     torque: str = field(default="nonlinear")
     family: str = "harmonic"
+    uncertainty: Uncertainty | None = None
 
     def __post_init__(self) -> None:
         put = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen)
@@ -103,6 +108,9 @@ class Scenario:
         else:
             put("linearize_at", as_pair("linearize_at", self.linearize_at))
         put("torque", as_choice("torque", self.torque, ("nonlinear", "linear")))
+        check_uncertainty(self.uncertainty)
+        if self.uncertainty is not None:
+            self.uncertainty.check_model(self.robot)
 
     # ------------------------------------------------------------------ cases
 
@@ -332,6 +340,21 @@ KEYS = (
     Key("planner", "linearize_at", "linearize_at", 0, 2, DEG, "", "rad", '"midpoint", "start", "end" or [y1_deg, y2_deg]',
         "linearization tip angle y{k}", "reference"),
     Key("planner", "torque", "torque", 0, 0, 1.0, "", "", '"nonlinear" or "linear" torque of the stable inverse', "torque", "text"),
+    # The optional [uncertainty] table: fields of Scenario.uncertainty (kind "uncertainty", not swept).
+    Key("uncertainty", "EI", "EI", 0, 0, 1.0, "", "", "relative range r of link EI (factor uniform in [1-r, 1+r])",
+        "EI range", "uncertainty"),
+    Key("uncertainty", "density", "density", 0, 0, 1.0, "", "", "relative range of link density", "density range",
+        "uncertainty"),
+    Key("uncertainty", "tip_mass", "tip_mass", 0, 0, 1.0, "", "", "relative range of tip masses", "tip-mass range",
+        "uncertainty"),
+    Key("uncertainty", "hub_inertia", "hub_inertia", 0, 0, 1.0, "", "", "relative range of hub inertias",
+        "hub-inertia range", "uncertainty"),
+    Key("uncertainty", "zeta", "zeta", 0, 2, 1.0, "", "", "[lo, hi] range of the modal damping ratio", "zeta range",
+        "uncertainty"),
+    Key("uncertainty", "truth_modes", "truth_modes", 0, 0, 1.0, "", "", "modes per link of the truth models",
+        "truth modes", "uncertainty"),
+    Key("uncertainty", "torque_margin", "torque_margin", 0, 0, 1.0, "", "",
+        "fraction of eps_u left to the feedback", "torque margin", "uncertainty"),
 )
 #: Old names still accepted for a key (in a file, as a sweep quantity, as a Scenario keyword): old -> new.
 ALIASES = {"n_harmonics": "family_size"}
@@ -407,6 +430,11 @@ def _file_value(s: Scenario, k: Key) -> Any:
 def _to_toml(s: Scenario) -> str:
     values = {"robot": s.robot.to_dict()}
     for k in KEYS:
+        if k.kind == "uncertainty":
+            x = None if s.uncertainty is None else getattr(s.uncertainty, k.field)
+            if x is not None:
+                values.setdefault(k.table, {})[k.key] = list(x) if isinstance(x, tuple) else x
+            continue
         values.setdefault(k.table, {})[k.key] = _file_value(s, k)
     lines = [
         "# flexspace_rs scenario: optimal motion planning of a flexible space robot.",
@@ -414,8 +442,10 @@ def _to_toml(s: Scenario) -> str:
         "# Bounds hold component-wise at all times, pre- and post-actuation included.",
     ]
     for table, docs in _TABLES.items():
+        if table not in values:  # [uncertainty] without one
+            continue
         lines += ["", f"[{table}]"]
-        rows = [(f"{k} = {_fmt_value(values[table][k])}", docs[k]) for k in docs]
+        rows = [(f"{k} = {_fmt_value(values[table][k])}", docs[k]) for k in docs if k in values[table]]
         width = max(len(r[0]) for r in rows)
         lines += [f"{r.ljust(width)}  # {d}" for r, d in rows]
     return "\n".join(lines) + "\n"
@@ -464,7 +494,11 @@ def _from_toml(text: str, source: str) -> Scenario:
     n_q = 2 * robot.n_modes
     fields: dict[str, Any] = {"robot": robot}
     used: dict[str, str] = {}  # field -> the file's name of the key that set it
+    if "uncertainty" in doc:
+        fields["uncertainty"] = _uncertainty(doc["uncertainty"], source)
     for k in KEYS:
+        if k.kind == "uncertainty":
+            continue
         table = doc.get(k.table, {})
         old = next((o for o, new in ALIASES.items() if new == k.key and o in table), None)
         name = k.name if old is None else f"{k.table}.{old}"
@@ -497,6 +531,17 @@ def _from_toml(text: str, source: str) -> Scenario:
             if msg.startswith(f):
                 raise InvalidParameterError(f"{source}: {key}: {msg}") from None
         raise InvalidParameterError(f"{source}: {msg}") from None
+
+
+def _uncertainty(table: dict[str, Any], source: str) -> Uncertainty:
+    """The [uncertainty] table (its keys are the Uncertainty fields)."""
+    kw = {k: tuple(v) if isinstance(v, list) else v for k, v in table.items()}
+    try:
+        return Uncertainty(**kw)
+    except InvalidParameterError as e:
+        msg = str(e)
+        key = next((k.key for k in KEYS if k.kind == "uncertainty" and msg.startswith(k.key)), None)
+        raise InvalidParameterError(f"{source}: uncertainty.{key}: {msg}" if key else f"{source}: [uncertainty]: {msg}") from None
 
 
 def _robot_params(kw: dict[str, Any], source: str) -> RobotParams:

@@ -14,6 +14,7 @@ The pipeline, one module each:
 """
 
 from .continuation import FamilyStep, FamilySweep, lift_coeffs, plan_family_sweep
+from . import plan as plan_module
 from .plan import PlannerOptions, energy_cost, plan, station_floor
 from .provider import inverse_provider
 from .result import BOUND_TOL, ActiveConstraint, Plan, TfEvaluation, Verification

@@ -217,6 +217,11 @@ def _verify(scenario: Scenario, comps: Components, tf: float, c: np.ndarray, spa
     return inv, Verification(grid.size, fine.t.size, peaks, fine_peaks, ok)
 
 
+#: The robust planner, registered by flexspace_rs.robustness on import: plan()
+#: hands it every scenario with an uncertainty (issue 15).
+ROBUST_PLANNER: Callable[..., Plan] | None = None
+
+
 def plan(
     scenario: Scenario,
     *,
@@ -248,7 +253,9 @@ def plan(
             same to ``options.tf_tol``; only the number of evaluations differs.
 
     Returns:
-        a :class:`Plan`.
+        a :class:`Plan`; with ``scenario.uncertainty`` set, a
+        :class:`~flexspace_rs.robustness.RobustPlan` (bounds tightened
+        until its tracking controller holds them on a Monte Carlo of the set).
 
     Raises:
         InfeasibleError: no tf up to ``options.tf_max`` satisfies the bounds;
@@ -258,6 +265,8 @@ def plan(
     t_start = time.perf_counter()
     if not isinstance(scenario, Scenario):
         raise InvalidParameterError(f"scenario must be a flexspace_rs.Scenario, got {type(scenario).__name__}")
+    if scenario.uncertainty is not None and ROBUST_PLANNER is not None:  # issue 15: flexspace_rs/robustness.py
+        return ROBUST_PLANNER(scenario, options=options, progress=progress, inverse=inverse)
     opt = PlannerOptions() if options is None else options
     if not isinstance(opt, PlannerOptions):
         raise InvalidParameterError(f"options must be a PlannerOptions, got {type(opt).__name__}")

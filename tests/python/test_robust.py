@@ -1,0 +1,187 @@
+"""Issue 15: uncertainty in the scenario, Monte Carlo flights and the
+tracking controller (the robust plans' 200-model verdict is in scripts/)."""
+
+import math
+import re
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+import flexspace_rs as fs
+from flexspace_rs.compare import flight_reference, nonlinear_check
+from flexspace_rs.flights import fly
+from flexspace_rs.tracking import TrackingController, linearization, measured_index, riccati_sweep, tracking_controller
+from flexspace_rs.uncertainty import Uncertainty
+
+TARGET = Uncertainty(EI=0.1, tip_mass=0.1, zeta=(0.0, 0.02), truth_modes=3)
+
+
+@pytest.fixture(scope="module")
+def linear_plan():
+    return fs.plan(fs.Scenario.paper())
+
+
+@pytest.fixture(scope="module")
+def controller(linear_plan):
+    return tracking_controller(linear_plan)
+
+
+# ------------------------------------------------------------ uncertainty
+
+
+def test_samples_are_reproducible_and_inside_the_set():
+    a, b = TARGET.sample(16, seed=3), TARGET.sample(16, seed=3)
+    assert a == b
+    assert TARGET.sample(4, seed=3) == a[:4]  # model i does not depend on n
+    assert TARGET.sample(16, seed=4) != a
+    nominal = fs.RobotParams()
+    for p in a:
+        assert p.n_modes == 3
+        assert 0.0 <= p.zeta <= 0.02
+        for k in range(2):
+            assert abs(p.link_EI[k] / nominal.link_EI[k] - 1) <= 0.1
+            assert abs(p.tip_mass[k] / nominal.tip_mass[k] - 1) <= 0.1
+            assert p.link_density[k] == nominal.link_density[k]
+    ratios = np.array([p.link_EI[0] / 120.0 for p in TARGET.sample(400, seed=0)])
+    assert ratios.min() < 0.92 and ratios.max() > 1.08  # the whole range is drawn
+
+
+def test_uncertainty_in_the_scenario_and_its_toml():
+    s = fs.Scenario.paper(uncertainty=TARGET)
+    text = s.to_toml()
+    assert "[uncertainty]" in text and "truth_modes = 3" in text
+    assert fs.Scenario.from_toml(text) == s
+    assert "[uncertainty]" not in fs.Scenario.paper().to_toml()
+    assert fs.Scenario.from_toml(fs.Scenario.paper().to_toml()).uncertainty is None
+    from flexspace_rs.scenario import KEYS
+
+    assert {k.key for k in KEYS if k.table == "uncertainty"} == set(TARGET.to_dict())
+
+
+@pytest.mark.parametrize("kw, name", [
+    (dict(EI=-0.1), "EI"), (dict(tip_mass=math.nan), "tip_mass"), (dict(density=1.0), "density"),
+    (dict(zeta=(0.02, 0.0)), "zeta"), (dict(zeta=(-0.01, 0.02)), "zeta[0]"), (dict(truth_modes=0), "truth_modes"),
+    (dict(torque_margin=-0.5), "torque_margin"),
+])
+def test_bad_ranges_are_refused_by_name(kw, name):
+    with pytest.raises(fs.InvalidParameterError, match="^" + re.escape(name) + " "):
+        Uncertainty(**kw)
+
+
+def test_truth_with_fewer_modes_and_zero_samples_are_refused():
+    with pytest.raises(fs.InvalidParameterError, match="truth_modes"):
+        fs.Scenario.paper(robot=fs.RobotParams(n_modes=3), eps_q=(0.06,) * 6, uncertainty=Uncertainty(truth_modes=2))
+    with pytest.raises(fs.InvalidParameterError, match="^n must"):
+        TARGET.sample(0, seed=1)
+    with pytest.raises(fs.InvalidParameterError, match="^seed"):
+        TARGET.sample(3, seed=-1)
+    bad = fs.Scenario.paper(uncertainty=TARGET).to_toml().replace("EI = 0.1", "EI = -0.1")
+    with pytest.raises(fs.InvalidParameterError, match="uncertainty.EI"):
+        fs.Scenario.from_toml(bad)
+
+
+# ------------------------------------------------------------- LQR gains
+
+
+def test_riccati_sweep_tends_to_the_algebraic_riccati_solution():
+    # A time-invariant case (constant linearization) over a long horizon: the
+    # gain at the start is the infinite-horizon LQR gain of the CARE.
+    rng = np.random.default_rng(7)
+    n = 6
+    A = rng.normal(size=(n, n)) - 0.5 * np.eye(n)
+    B = rng.normal(size=(n, 2))
+    Q = np.diag(rng.uniform(0.5, 2.0, n))
+    R = np.diag([0.3, 2.0])
+    t = np.linspace(0.0, 30.0, 3001)
+    K = riccati_sweep(t, np.repeat(A[None], t.size, 0), np.repeat(B[None], t.size, 0), Q, R, np.zeros((n, n)))
+    P = scipy.linalg.solve_continuous_are(A, B, Q, R)
+    K_are = np.linalg.solve(R, B.T @ P)
+    assert np.abs(K[0] - K_are).max() < 1e-8 * np.abs(K_are).max()
+    assert np.abs(K[-1]).max() == 0.0  # P(t_end) = Qf = 0
+    assert np.all(np.linalg.eigvals(A - B @ K[0]).real < 0)
+
+
+def test_linearization_input_matrix_is_exact(linear_plan):
+    robot = fs.Robot(linear_plan.scenario.robot)
+    ref = flight_reference(linear_plan)
+    i = ref.t.size // 3
+    A, B = linearization(robot, ref.psi[i], ref.dpsi[i], ref.u[i])
+    nd = robot.n_dof
+    for k in range(2):  # psi'' is affine in u: a unit torque step is exact
+        e = np.eye(2)[k]
+        step = robot.accelerations(ref.psi[i], ref.dpsi[i], ref.u[i] + e) - robot.accelerations(ref.psi[i], ref.dpsi[i], ref.u[i])
+        assert np.allclose(B[nd:, k], step, rtol=1e-9, atol=1e-12)
+    # A against a wider central difference (second-order: the two agree to h^2).
+    j = 5  # q11
+    h = 1e-4
+    e = np.zeros(nd)
+    e[j] = h
+    wide = (robot.accelerations(ref.psi[i] + e, ref.dpsi[i], ref.u[i]) - robot.accelerations(ref.psi[i] - e, ref.dpsi[i], ref.u[i])) / (2 * h)
+    assert np.allclose(A[nd:, j], wide, rtol=1e-5, atol=1e-6)
+
+
+# ------------------------------------------------------ the closed loop
+
+
+def test_feedback_is_zero_on_its_reference(linear_plan, controller):
+    # Track the open-loop flight itself: the feedback is zero on it, so the
+    # closed loop reproduces the open loop to the integrator's accuracy.
+    robot = fs.Robot(linear_plan.scenario.robot)
+    c = controller
+    open_loop = robot.simulate(c.t, c.x_ref[0, :robot.n_dof], c.x_ref[0, robot.n_dof:], controller=c.feedforward, rtol=1e-10, atol=1e-12)
+    on_flight = TrackingController(c.t, c.u_ref, np.hstack([open_loop.psi, open_loop.dpsi]), c.gains, c.planned, c.truth_modes,
+                                   c.breaks)
+    closed = robot.simulate(c.t, open_loop.psi[0], open_loop.dpsi[0], controller=on_flight, rtol=1e-10, atol=1e-12)
+    scale = np.abs(open_loop.psi).max(axis=0) + 1e-3
+    assert (np.abs(closed.psi - open_loop.psi).max(axis=0) / scale).max() < 1e-6
+    assert np.abs(closed.u - open_loop.u).max() < 1e-4 * np.abs(open_loop.u).max()
+
+
+def test_feedback_pulls_a_wrong_model_back_to_the_plan(linear_plan, controller):
+    truth = linear_plan.scenario.robot.replace(link_EI=(108.0, 108.0), n_modes=3)
+    robot = fs.Robot(truth)
+    index = measured_index(linear_plan.scenario.robot, 3).astype(int)
+    y0 = np.zeros(2 * robot.n_dof)
+    y0[index] = controller.x_ref[0]
+    runs = {}
+    for name, law in (("open", controller.feedforward), ("closed", controller.on(truth))):
+        sim = robot.simulate(controller.t, y0[:robot.n_dof], y0[robot.n_dof:], controller=law)
+        runs[name] = np.abs(np.hstack([sim.psi, sim.dpsi])[:, index] - controller.x_ref)[:, 5:9].max()  # q of the planning model
+    assert runs["closed"] < 0.5 * runs["open"], runs
+    with pytest.raises(fs.InvalidParameterError, match="at least"):
+        controller.on(truth.replace(n_modes=1))
+
+
+# ------------------------------------------------------------ flights
+
+
+def test_flights_are_reproducible_and_match_the_single_check(linear_plan, controller):
+    robots = TARGET.sample(4, seed=11)
+    a = fly(linear_plan, robots, controller)
+    b = fly(linear_plan, TARGET.sample(4, seed=11), controller)
+    assert np.array_equal(a.worst, b.worst)
+    assert a.violations == int(np.sum(a.worst > 1))
+    # The nominal model open loop is nonlinear_check's flight (rk45 at its rtol).
+    nominal = fly(linear_plan, [linear_plan.scenario.robot], rtol=1e-8).flights[0]
+    check = nonlinear_check(linear_plan)
+    for g, v in check.simulated.items():
+        assert np.allclose(nominal.peaks[g], v, rtol=1e-9), g
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(2) as pool:
+        c = fly(linear_plan, robots, controller, executor=pool)
+    assert np.array_equal(a.worst, c.worst)
+
+
+def test_fly_refuses_bad_input(linear_plan):
+    with pytest.raises(fs.InvalidParameterError, match="robots"):
+        fly(linear_plan, [])
+    with pytest.raises(fs.InvalidParameterError, match=r"robots\[0\]"):
+        fly(linear_plan, [1.0])
+    with pytest.raises(fs.InvalidParameterError, match="at least"):
+        fly(linear_plan, [fs.RobotParams(n_modes=1)])
+    with pytest.raises(fs.InvalidParameterError, match="plan"):
+        fly("plan.json", [fs.RobotParams()])
+    with pytest.raises(fs.InvalidParameterError, match="controller"):
+        fly(linear_plan, [fs.RobotParams()], controller="lqr")
