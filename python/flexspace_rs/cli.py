@@ -98,6 +98,7 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("file", nargs="?", metavar="SCENARIO.toml", help="a scenario file to check and print")
     _sweep_parser(sub)
     _show_parsers(sub)
+    _fly_parser(sub)
     return p
 
 
@@ -146,6 +147,89 @@ chosen rate, column by column (measured against the inverse). At most
     ex.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="rows per second (default: 100)")
     ex.add_argument("--out", metavar="FILE", help="where to write it (default: beside the plan, PLAN_table.csv / .npz)")
     ex.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+_FLY_EPILOG = """\
+examples:
+  flexspace fly plan-out/plan.json --samples 200 --seed 7                open loop
+  flexspace fly plan-out/plan.json --samples 200 --seed 7 --feedback lqr with the tracking controller
+
+Each model is drawn from the uncertainty set (the plan's scenario's
+[uncertainty] when it has one, else the options below, whose defaults are
+issue 15's: EI and tip masses +-10%, zeta in [0, 0.02], 3 modes per link) and
+flown on the nonlinear model (1) from the planned state at the start of
+pre-actuation. --feedback lqr adds the time-varying LQR about the plan
+(full-state measurement of the planning model's coordinates). Writes
+DIR/flights.json (every model's peaks / bounds and tip error) and
+DIR/flights.png. exit codes: 0 flown (violations are results), 2 bad input,
+1 internal error.
+"""
+
+
+def _fly_parser(sub) -> None:  # noqa: ANN001
+    fl = sub.add_parser("fly", help="fly a plan file on sampled nonlinear models (Monte Carlo), open or closed loop",
+                        description="Monte Carlo flights of a plan on models drawn from an uncertainty set.",
+                        epilog=_FLY_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    fl.add_argument("plan", metavar="PLAN.json", help="a plan file written by `flexspace plan`")
+    fl.add_argument("--samples", type=int, default=50, metavar="N", help="models to fly (default: 50)")
+    fl.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the sample (default: 0)")
+    fl.add_argument("--feedback", choices=("none", "lqr"), default="none", help="none (u* open loop, default) or lqr")
+    fl.add_argument("--EI", type=float, default=0.1, metavar="R", help="relative range of link EI (default: 0.1)")
+    fl.add_argument("--density", type=float, default=0.0, metavar="R", help="relative range of link density (default: 0)")
+    fl.add_argument("--tip-mass", type=float, default=0.1, metavar="R", help="relative range of tip masses (default: 0.1)")
+    fl.add_argument("--hub-inertia", type=float, default=0.0, metavar="R", help="relative range of hub inertias (default: 0)")
+    fl.add_argument("--zeta", type=float, nargs=2, default=(0.0, 0.02), metavar=("LO", "HI"),
+                    help="range of the damping ratio (default: 0 0.02)")
+    fl.add_argument("--truth-modes", type=int, default=3, metavar="N", help="modes per link of the models (default: 3)")
+    fl.add_argument("--out", default="fly-out", metavar="DIR", help="output folder (default: fly-out)")
+    fl.add_argument("--no-figures", action="store_true", help="skip the figure")
+    fl.add_argument("--force", action="store_true", help="replace the contents of an existing, non-empty --out folder")
+    fl.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def _cmd_fly(args) -> int:  # noqa: ANN001
+    import json
+
+    from .errors import InvalidParameterError
+    from .flights import fly
+    from .io import load_plan
+    from .output_folder import mark, replace_folder
+    from .scenario import write_text_atomic
+    from .tracking import tracking_controller
+    from .uncertainty import Uncertainty
+
+    if args.samples < 1:
+        raise InvalidParameterError(f"--samples must be at least 1, got {args.samples}")
+    plan = load_plan(args.plan)
+    unc = plan.scenario.uncertainty or Uncertainty(EI=args.EI, density=args.density, tip_mass=args.tip_mass,
+                                                   hub_inertia=args.hub_inertia, zeta=tuple(args.zeta),
+                                                   truth_modes=args.truth_modes)
+    robots = unc.sample(args.samples, args.seed, plan.scenario.robot)
+    out, stage = _staging(args)
+    try:
+        law = None
+        if args.feedback == "lqr":
+            _say("flexspace: the tracking controller's Riccati sweep ...", args.quiet)
+            law = tracking_controller(plan)
+        _say(f"flexspace: flying {args.samples} models ({unc.describe()}) ...", args.quiet)
+        flights = fly(plan, robots, law)
+        print(f"tf* = {plan.tf:.4f} s; {flights.verdict()}")
+        doc = {"plan": os.path.abspath(args.plan), "tf": plan.tf, "seed": args.seed, "uncertainty": unc.to_dict(),
+               **flights.to_dict()}
+        try:
+            write_text_atomic(os.path.join(stage, "flights.json"), json.dumps(doc, indent=1) + "\n")
+            if not args.no_figures:
+                from .report.flights import flights_figure
+
+                flights_figure(plan, flights, law, os.path.join(stage, "flights.png"))
+            mark(stage, "fly", os.listdir(stage))
+            replace_folder(stage, out)
+        except OSError as e:
+            raise InvalidParameterError(f"cannot write the outputs: {e}") from None
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    _say(f"flexspace: wrote {args.out}", args.quiet)
+    return EXIT_OK
 
 
 def _sweep_parser(sub) -> None:  # noqa: ANN001
@@ -421,7 +505,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         try:
             return {"plan": _cmd_plan, "scenario": _cmd_scenario, "sweep": _cmd_sweep, "show": _cmd_show,
-                    "export": _cmd_export}[args.command](args)
+                    "export": _cmd_export, "fly": _cmd_fly}[args.command](args)
         except InfeasibleError as e:
             print(f"flexspace: infeasible scenario: {e}", file=sys.stderr)
             return EXIT_BAD

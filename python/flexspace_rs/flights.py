@@ -108,8 +108,7 @@ def fly_one(params: RobotParams, planned: RobotParams, t: np.ndarray, psi0: np.n
     y0[index] = np.concatenate([psi0, dpsi0])
     law = controller.on(params) if isinstance(controller, TrackingController) else controller
     sim = robot.simulate(t, y0[:nd], y0[nd:], controller=law, rtol=rtol)
-    n = planned.n_modes
-    q_index = index[5:5 + 2 * n]
+    q_index = index[5:5 + 2 * planned.n_modes]  # the sensor model's q
     values = {"q": sim.psi[:, q_index], "u": sim.u, "v": sim.v, "dv": sim.dpsi[:, :3]}
     peaks = {g: np.abs(values[g]).max(axis=0) / bounds[g] for g in GROUPS}
     flight = Flight(params, peaks, np.abs(sim.y - y_d).max(axis=0))
@@ -152,7 +151,7 @@ def fly(plan: Any, robots: Sequence[RobotParams], controller: Controller | None 
     bounds = design.bounds() if bounds is None else {g: np.asarray(bounds[g], dtype=float) for g in GROUPS}
     ref = flight_reference(plan)
     law = controller if controller is not None else FeedforwardTorque(ref.t, ref.u, interpolation="cubic", breaks=(0.0, plan.tf))
-    args = (plan.scenario.robot, ref.t, ref.psi[0], ref.dpsi[0], ref.y_d, law, bounds, rtol)
+    args: tuple = (plan.scenario.robot, ref.t, ref.psi[0], ref.dpsi[0], ref.y_d, law, bounds, rtol)
     if executor is None:
         with cf.ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
             flights = list(pool.map(lambda r: fly_one(r, *args), robots))
@@ -160,6 +159,19 @@ def fly(plan: Any, robots: Sequence[RobotParams], controller: Controller | None 
         futures = [executor.submit(fly_one, r, *args) for r in robots]
         flights = [f.result() for f in futures]
     return Flights(tuple(flights), "none" if controller is None else type(controller).__name__, bounds)
+
+
+def worst_flight(plan: Any, flights: Flights, controller: Controller | None = None, rtol: float = FLIGHT_RTOL) -> tuple[Flight, Any, Any]:
+    """The flight of the worst model of ``flights`` flown again, kept whole:
+    (its Flight, its Simulation, the planned reference it followed)."""
+    from .compare import flight_reference
+
+    ref = flight_reference(plan)
+    law = controller if controller is not None else FeedforwardTorque(ref.t, ref.u, interpolation="cubic", breaks=(0.0, plan.tf))
+    worst = flights.flights[int(np.argmax(flights.worst))]
+    flight, sim = fly_one(worst.params, plan.scenario.robot, ref.t, ref.psi[0], ref.dpsi[0], ref.y_d, law, flights.bounds,
+                          rtol, keep=True)
+    return flight, sim, ref
 
 
 def design_scenario(plan: Any) -> Any:

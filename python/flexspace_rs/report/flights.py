@@ -1,0 +1,56 @@
+"""The figure of a Monte Carlo flight (:func:`flexspace_rs.fly`): the
+distribution of each model's worst peak / bound, and the worst model's
+signals against their bounds."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from ..flights import Flights, worst_flight
+from ..planning.components import Components
+from ..scenario import GROUPS
+from ..tracking import measured_index
+from .figures import pyplot, save_png
+
+
+def flights_figure(plan: Any, flights: Flights, controller: Any, path: str | os.PathLike) -> None:
+    """Write the PNG: left the histogram of the models' worst peak / bound (the
+    bound at 1), right the worst model's bounded signals / bound over time."""
+    plt = pyplot()
+    flight, sim, _ = worst_flight(plan, flights, controller)
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 4.5))
+    w = flights.worst
+    ax0.hist(w, bins=min(40, max(5, len(w) // 4)), color="tab:blue", alpha=0.8)
+    ax0.axvline(1.0, color="k", ls="--", lw=1, label="bound")
+    ax0.set_xlabel("worst peak / bound of each model")
+    ax0.set_ylabel("models")
+    ax0.set_title(f"{len(w)} models, {flights.violations} violating; feedback: {flights.feedback}")
+    ax0.legend()
+    n = plan.scenario.robot.n_modes
+    q_index = measured_index(plan.scenario.robot, flight.params.n_modes).astype(int)[5:5 + 2 * n]
+    values = {"q": sim.psi[:, q_index], "u": sim.u, "v": sim.v, "dv": sim.dpsi[:, :3]}
+    labels = Components.of(plan.scenario)
+    k = 0
+    for g in GROUPS:
+        ratio = values[g] / flights.bounds[g]
+        for j in range(ratio.shape[1]):
+            peak = np.abs(ratio[:, j]).max()
+            if peak > 0.5:  # the signals near their bounds
+                ax1.plot(sim.t, ratio[:, j], lw=1, label=f"{labels.names[k]}: {peak:.3f}")
+            k += 1
+    for y in (-1.0, 1.0):
+        ax1.axhline(y, color="k", ls="--", lw=1)
+    for t in (0.0, plan.tf):
+        ax1.axvline(t, color="0.6", lw=0.8)
+    ax1.set_xlabel("t [s]")
+    ax1.set_ylabel("signal / bound")
+    ax1.set_title(f"worst model: peak / bound {flight.worst:.3f}")
+    ax1.legend(fontsize=7, ncol=2, loc="lower left")
+    fig.tight_layout()
+    try:
+        save_png(fig, os.fspath(path))
+    finally:
+        plt.close(fig)
