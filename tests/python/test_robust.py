@@ -185,3 +185,28 @@ def test_fly_refuses_bad_input(linear_plan):
         fly("plan.json", [fs.RobotParams()])
     with pytest.raises(fs.InvalidParameterError, match="controller"):
         fly(linear_plan, [fs.RobotParams()], controller="lqr")
+
+
+# ---------------------------------------------------------------- the CLI
+
+
+def test_fly_command_is_reproducible_and_refuses_zero_samples(tmp_path, capsys):
+    import json
+
+    from flexspace_rs.cli import EXIT_BAD, EXIT_OK, main
+
+    assert main(["plan", "--out", str(tmp_path / "p"), "--no-figures", "--quiet"]) == EXIT_OK
+    plan_file = str(tmp_path / "p" / "plan.json")
+    docs = []
+    for k, extra in enumerate(([], ["--no-figures"], ["--no-figures", "--feedback", "lqr"])):
+        out = tmp_path / f"fly{k}"
+        assert main(["fly", plan_file, "--samples", "3", "--seed", "5", "--out", str(out), "--quiet", *extra]) == EXIT_OK
+        docs.append(json.loads((out / "flights.json").read_text()))
+    assert (tmp_path / "fly0" / "flights.png").stat().st_size > 0
+    assert docs[0]["samples"] == 3 and docs[0]["worst"] == docs[1]["worst"]  # the same seed, the same flights
+    assert docs[2]["feedback"] == "TrackingController" and docs[2]["worst"] != docs[0]["worst"]
+    capsys.readouterr()
+    assert main(["fly", plan_file, "--samples", "0", "--out", str(tmp_path / "x"), "--quiet"]) == EXIT_BAD
+    assert "--samples" in capsys.readouterr().err
+    assert main(["fly", plan_file, "--EI", "-0.1", "--out", str(tmp_path / "y"), "--quiet"]) == EXIT_BAD
+    assert "EI" in capsys.readouterr().err
