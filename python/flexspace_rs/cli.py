@@ -13,7 +13,7 @@ import os
 import shutil
 import sys
 import time
-from typing import Sequence
+from typing import Callable, Sequence
 
 from ._startup import EXIT_INTERRUPTED, release_startup_guard
 
@@ -193,7 +193,6 @@ def _cmd_fly(args) -> int:  # noqa: ANN001
     from .errors import InvalidParameterError
     from .flights import fly
     from .io import load_plan
-    from .output_folder import mark, replace_folder
     from .scenario import write_text_atomic
     from .tracking import tracking_controller
     from .uncertainty import Uncertainty
@@ -216,16 +215,15 @@ def _cmd_fly(args) -> int:  # noqa: ANN001
         print(f"tf* = {plan.tf:.4f} s; {flights.verdict()}")
         doc = {"plan": os.path.abspath(args.plan), "tf": plan.tf, "seed": args.seed, "uncertainty": unc.to_dict(),
                **flights.to_dict()}
-        try:
+
+        def write() -> None:
             write_text_atomic(os.path.join(stage, "flights.json"), json.dumps(doc, indent=1) + "\n")
             if not args.no_figures:
                 from .report.flights import flights_figure
 
                 flights_figure(plan, flights, law, os.path.join(stage, "flights.png"))
-            mark(stage, "fly", os.listdir(stage))
-            replace_folder(stage, out)
-        except OSError as e:
-            raise InvalidParameterError(f"cannot write the outputs: {e}") from None
+
+        _publish(write, stage, out, "fly")
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     _say(f"flexspace: wrote {args.out}", args.quiet)
@@ -358,6 +356,19 @@ def _staging(args) -> tuple[str, str]:  # noqa: ANN001
     return out, stage
 
 
+def _publish(write: Callable[[], None], stage: str, out: str, command: str) -> None:
+    """write() into the staging folder, mark it as ``command``'s and move it onto --out."""
+    from .errors import InvalidParameterError
+    from .output_folder import mark, replace_folder
+
+    try:
+        write()
+        mark(stage, command, os.listdir(stage))
+        replace_folder(stage, out)
+    except OSError as e:
+        raise InvalidParameterError(f"cannot write the outputs: {e}") from None
+
+
 def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
     from . import compare, report
     from .errors import InvalidParameterError
@@ -407,9 +418,7 @@ def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
 
 def _cmd_show(args) -> int:  # noqa: ANN001
     from . import compare, report
-    from .errors import InvalidParameterError
     from .io import load_plan_file
-    from .output_folder import mark, replace_folder
 
     _say(f"flexspace: reading {args.plan} and recomputing its inverse ...", args.quiet)
     pf = load_plan_file(args.plan)
@@ -420,13 +429,13 @@ def _cmd_show(args) -> int:  # noqa: ANN001
              "nonlinear check) ...", args.quiet)
         st = compare.study(pf.plan, kp, kd, ckp, ckd)
         sys.stdout.write(report.summary_text(st))
-        try:
+        paths: list = []
+
+        def write() -> None:
             report.write_json(os.path.join(stage, "plan.json"), st, pf.spacing)
-            paths = report.write_report(stage, st, figures=not args.no_figures)
-            mark(stage, "show", os.listdir(stage))
-            replace_folder(stage, out)
-        except OSError as e:
-            raise InvalidParameterError(f"cannot write the outputs: {e}") from None
+            paths.extend(report.write_report(stage, st, figures=not args.no_figures))
+
+        _publish(write, stage, out, "show")
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     _say(f"flexspace: wrote {len(paths) + 1} files in {args.out}", args.quiet)

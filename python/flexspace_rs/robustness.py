@@ -7,7 +7,10 @@ and eps_u scaled by 1 - torque_margin from the start, the torque left to the
 feedback); build the plan's tracking controller; fly the tuning sample; where
 a component's worst peak / original bound exceeds the target 1 - safety, scale
 its factor by target / peak; repeat until none does or the iterations run
-out. Each plan warm-starts from the previous one.
+out. Each plan warm-starts from the previous one. A station bound is never
+tightened below the station's final displacement (the same for every
+trajectory, :func:`~flexspace_rs.planning.plan.station_floor`); when only such
+components are over, the loop stops unconverged and says so.
 
 Not built: step (b) of the issue, corner models as constraints inside the
 fixed-tf subproblems.
@@ -25,7 +28,7 @@ from .errors import InvalidParameterError
 from .flights import fly
 from .planning import plan as plan_function
 from .planning import plan_module
-from .planning.plan import PlannerOptions
+from .planning.plan import PlannerOptions, station_floor
 from .planning.result import Plan
 from .scenario import GROUPS, Scenario
 from .tracking import EMPHASIS, tracking_controller
@@ -138,6 +141,7 @@ def robust_plan(scenario: Scenario, *, samples: int = TUNING_SAMPLES, seed: int 
     factors = {g: np.ones_like(bounds[g]) for g in GROUPS}
     factors["u"] = factors["u"] * (1.0 - unc.torque_margin)
     target = 1.0 - safety
+    floor = np.minimum(1.0, (1.0 + 1e-3) * np.abs(station_floor(scenario)) / bounds["v"])
     iterations: list[RobustIteration] = []
     current: Plan = nominal
     flights = None
@@ -156,8 +160,12 @@ def robust_plan(scenario: Scenario, *, samples: int = TUNING_SAMPLES, seed: int 
         if not any(o.any() for o in over.values()):
             converged = True
             break
-        for g in GROUPS:
-            factors[g] = np.where(over[g], factors[g] * target / worst[g], factors[g])
+        new = {g: np.where(over[g], factors[g] * target / worst[g], factors[g]) for g in GROUPS}
+        # No tighter than the station's final displacement, which every trajectory reaches.
+        new["v"] = np.maximum(new["v"], floor)
+        if all(np.array_equal(new[g], factors[g]) for g in GROUPS):
+            break  # only floored components are over: tightening cannot help
+        factors = new
     feedback = f"time-varying LQR about the plan (tracking_controller, weights {EMPHASIS}), full-state measurement"
     rob = Robustness(scenario, nominal.tf, iterations[-1].factors, tuple(iterations), samples, seed, flights, feedback,
                      converged)

@@ -210,3 +210,25 @@ def test_fly_command_is_reproducible_and_refuses_zero_samples(tmp_path, capsys):
     assert "--samples" in capsys.readouterr().err
     assert main(["fly", plan_file, "--EI", "-0.1", "--out", str(tmp_path / "y"), "--quiet"]) == EXIT_BAD
     assert "EI" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------ robust plans
+
+
+def test_a_robust_plan_holds_on_a_held_out_sample():
+    # Small and fast: the linear inverse, EI and tip masses +-5%; the 200-model
+    # verdict of issue 15's set is scripts/robust_verdict.py.
+    unc = Uncertainty(EI=0.05, tip_mass=0.05, zeta=(0.0, 0.02), truth_modes=3)
+    sc = fs.Scenario.paper(uncertainty=unc)
+    p = fs.plan(sc)
+    assert isinstance(p, fs.RobustPlan) and p.robustness.scenario == sc and p.scenario.uncertainty is None
+    assert p.robustness.converged and p.tf >= p.robustness.nominal_tf
+    held_out = unc.sample(8, seed=2)
+    flights = fly(p, held_out, tracking_controller(p))
+    assert flights.bounds["q"].tolist() == list(sc.eps_q)  # measured against the original bounds
+    assert flights.violations == 0, flights.verdict()
+    # The nominal plan with the same feedback breaks a bound on the same models.
+    nominal = fs.plan(sc.replace(uncertainty=None))
+    assert fly(nominal, held_out, tracking_controller(nominal)).violations > 0
+    text = p.robustness.summary(p.tf)
+    assert "EI +-5%" in text and "LQR" in text and "24 models, 0 violating" in text

@@ -54,3 +54,25 @@ def flights_figure(plan: Any, flights: Flights, controller: Any, path: str | os.
         save_png(fig, os.fspath(path))
     finally:
         plt.close(fig)
+
+
+def price_figure(rows: list[dict[str, Any]], path: str | os.PathLike) -> None:
+    """tf* of the robust plan against the uncertainty size (rows of scripts/price_of_robustness.py)."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    size = [100 * r["size"] for r in rows]
+    ax.plot(size, [r["tf"] for r in rows], "o-", label="robust plan (tracking LQR)")
+    ax.axhline(rows[0]["nominal_tf"], color="0.5", ls="--", label="nominal plan")
+    ax.axhline(1.05 * rows[0]["nominal_tf"], color="tab:red", ls=":", label="nominal + 5%")
+    for s, r in zip(size, rows):
+        ax.annotate(f"{r['held_out']['violations']}/{r['held_out']['samples']}", (s, r["tf"]), textcoords="offset points",
+                    xytext=(0, 6), ha="center", fontsize=8)
+    ax.set_xlabel("uncertainty size r: EI and tip masses +-r [%]")
+    ax.set_ylabel("tf* [s]")
+    ax.set_title("price of robustness (labels: held-out violations)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    try:
+        save_png(fig, os.fspath(path))
+    finally:
+        plt.close(fig)
