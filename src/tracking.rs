@@ -92,7 +92,11 @@ impl TrackingFeedback {
         let nd = psi.len();
         let mut u = [0.0; 2];
         for (j, &i) in self.index.iter().enumerate() {
-            let x = if i < nd { psi[i] } else { dpsi.get(i - nd).copied().unwrap_or(f64::NAN) };
+            let x = if i < nd {
+                psi[i]
+            } else {
+                dpsi.get(i - nd).copied().unwrap_or(f64::NAN)
+            };
             let dx = x - row[j];
             u[0] -= row[nx + j] * dx;
             u[1] -= row[2 * nx + j] * dx;
@@ -138,7 +142,10 @@ mod tests {
         assert_eq!(on, [0.0, 0.0]);
         let ff = Controller::feedforward(vec![0.0], vec![1.0, -1.0]).unwrap();
         let sum = Controller::Sum(vec![ff, Controller::Tracking(law.clone())]);
-        assert_eq!(sum.torque_of_state(0.0, &[0.0, 0.0, 0.0, 1.0, 0.0], &[0.0; 5]), [1.0, -1.0]);
+        assert_eq!(
+            sum.torque_of_state(0.0, &[0.0, 0.0, 0.0, 1.0, 0.0], &[0.0; 5]),
+            [1.0, -1.0]
+        );
         // An index past the state gives NaN, not a panic.
         assert!(law.torque(0.0, &[0.0; 4], &[0.0; 1])[0].is_nan());
     }
@@ -146,9 +153,18 @@ mod tests {
     #[test]
     fn bad_tables_are_refused() {
         let t = vec![0.0, 1.0];
-        assert!(TrackingFeedback::new(t.clone(), vec![0.0; 2], vec![0.0; 4], vec![-1.0], vec![]).is_err());
-        assert!(TrackingFeedback::new(t.clone(), vec![0.0; 2], vec![0.0; 4], vec![0.5], vec![]).is_err());
-        assert!(TrackingFeedback::new(t.clone(), vec![0.0; 3], vec![0.0; 4], vec![0.0], vec![]).is_err());
+        assert!(
+            TrackingFeedback::new(t.clone(), vec![0.0; 2], vec![0.0; 4], vec![-1.0], vec![])
+                .is_err()
+        );
+        assert!(
+            TrackingFeedback::new(t.clone(), vec![0.0; 2], vec![0.0; 4], vec![0.5], vec![])
+                .is_err()
+        );
+        assert!(
+            TrackingFeedback::new(t.clone(), vec![0.0; 3], vec![0.0; 4], vec![0.0], vec![])
+                .is_err()
+        );
         assert!(TrackingFeedback::new(t, vec![0.0; 2], vec![0.0; 4], vec![], vec![]).is_err());
     }
 }

@@ -88,6 +88,9 @@ def summary_text(st: Study) -> str:
     row("paper: stable inversion", PAPER_TF, si[0], si[1])
     row("paper: PD", PAPER_TF, pd[0], pd[1])
     L.append(f"  stable inversion below PD in both norms: {'yes' if t2.si_below_pd else 'NO'}")
+    robustness = getattr(p, "robustness", None)  # a robust plan (flexspace_rs.robustness): its set, feedback, verdict
+    if robustness is not None:
+        L += ["", robustness.summary(p.tf).rstrip()]
     return "\n".join(L) + "\n"
 
 
