@@ -293,6 +293,7 @@ def _history(f: _Fields) -> tuple[TfEvaluation, ...]:
             active=f.string(g("active"), item["active"]), status=f.string(g("status"), item["status"]),
             phase=f.string(g("phase"), item["phase"]), iterations=f.integer(g("iterations"), item["iterations"]),
             subproblems=f.integer(g("subproblems"), item["subproblems"]), wall_time=f.number(g("wall_time"), item["wall_time"]),
+            start=f.string(g("start"), item["start"]) if "start" in item else "",  # optional: where the loop started
         ))
     return tuple(out)
 

@@ -18,7 +18,7 @@ pub(super) fn controller<'py>(
 ) -> PyResult<Controller> {
     let mut laws = Vec::new();
     for part in parts {
-        let form = "a tuple (\"feedforward\", t, u[, breaks]) or (\"pd\", kp, kd, t, ref)";
+        let form = "a tuple (\"feedforward\", t, u[, breaks]), (\"pd\", kp, kd, t, ref) or (\"tracking\", t, x_ref, gains, index, breaks)";
         let part: Vec<Bound<'py, PyAny>> = match part.extract() {
             Ok(items) if !part.is_instance_of::<pyo3::types::PyString>() => items,
             _ => {
@@ -46,6 +46,7 @@ pub(super) fn controller<'py>(
         let n_items = match kind.as_str() {
             "feedforward" => 3..=4,
             "pd" => 5..=5,
+            "tracking" => 6..=6,
             _ => 0..=usize::MAX,
         };
         if !n_items.contains(&part.len()) {
@@ -86,10 +87,24 @@ pub(super) fn controller<'py>(
                 let rr = array(py, "PD reference", &rr, &[tt.len() as isize, 4])?;
                 Controller::joint_pd(kp, kd, tt, rr).py_err(py)?
             }
+            // ("tracking", t, x_ref (m, nx), gains (m, 2 nx), index (nx,), breaks): simulate::tracking.
+            "tracking" => {
+                let tt: PyReadonlyArrayDyn<f64> = part[1].extract()?;
+                let tt = array(py, "tracking t", &tt, &[-1])?;
+                let index = real_vec(py, "tracking index", &part[4])?;
+                let (m, nx) = (tt.len() as isize, index.len() as isize);
+                let xx: PyReadonlyArrayDyn<f64> = part[2].extract()?;
+                let kk: PyReadonlyArrayDyn<f64> = part[3].extract()?;
+                let xx = array(py, "tracking x_ref", &xx, &[m, nx])?;
+                let kk = array(py, "tracking gains", &kk, &[m, 2 * nx])?;
+                let breaks = real_vec(py, "breaks", &part[5])?;
+                let law = crate::simulate::tracking::TrackingFeedback::new(tt, xx, kk, index, breaks);
+                Controller::Tracking(law.py_err(py)?)
+            }
             other => {
                 return Err(to_py(
                     py,
-                    Error::invalid("controller part", "\"feedforward\" or \"pd\"", other),
+                    Error::invalid("controller part", "\"feedforward\", \"pd\" or \"tracking\"", other),
                 ))
             }
         };

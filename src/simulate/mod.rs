@@ -9,6 +9,7 @@
 pub mod batch;
 pub mod control;
 pub mod integrate;
+pub mod tracking;
 mod run;
 
 pub use run::*;
