@@ -31,7 +31,7 @@
 //! ([`nonlinear_stable_inverse_with_tangents`]) are the tangent of the fixed
 //! point `x = g(x, c)` (x = (rho, th0)): `(I - g_x) dx = g_c d` for each
 //! direction d, with `g_x` the grid operator followed by each node's Jacobian
-//! of the nonlinear map (central differences in the node's 3 n_q + 7 inputs)
+//! of the nonlinear map (exact, by dual numbers in the node's 3 n_q + 7 inputs)
 //! and `g_c d` the family's exact linear columns, solved by GMRES.
 #![allow(non_snake_case)]
 
@@ -138,7 +138,7 @@ pub fn nonlinear_stable_inverse_of(
 ///
 /// They are the exact tangent of the fixed point `x = g(x, c)` (not a
 /// difference of solves): `(I - g_x) dx = g_c d`, solved by GMRES, with `g_x` assembled from each node's Jacobian of the nonlinear
-/// map (central differences of the node's few inputs, ~1e-9 relative) and the
+/// map (exact, forward-mode dual numbers in the node's few inputs) and the
 /// grid operator, and `g_c` from the family's exact linear columns.
 pub fn nonlinear_stable_inverse_with_tangents(
     robot: &Robot,
@@ -160,8 +160,8 @@ pub fn nonlinear_stable_inverse_with_tangents(
     fixed_point(robot, zd, fam, c, opt, warm, Some(directions))
 }
 
-/// Relative change of the tangent iteration at which it stops (the node
-/// Jacobians are good to ~1e-9; the planner needs far less).
+/// Relative change of the tangent iteration at which it stops (the planner
+/// needs far less).
 pub const TANGENT_TOL: f64 = 1e-8;
 
 /// The fixed point `rho = rho(psi(rho))` of the module doc on the uniform grid,
@@ -371,13 +371,10 @@ fn fixed_point(
         let qbar_r = op.solve(&x.as_slice()[..n * nq], nq);
         let ws: Vec<Vec<f64>> = (0..n).map(|k| node_inputs(&x, &qbar_r, k)).collect();
         let nin = node.inputs();
-        // Steps of the node Jacobians: 1e-6 of each input's largest value on the grid.
-        let h: Vec<f64> = (0..nin)
-            .map(|i| 1e-6 * ws.iter().map(|w| w[i].abs()).fold(1e-6, f64::max))
-            .collect();
+        // Each node's exact Jacobian (dual numbers).
         let jac: Vec<Vec<f64>> = ws
             .par_iter()
-            .map(|w| node.jacobian(w, &h))
+            .map(|w| node.jacobian_exact(w))
             .collect::<Result<_>>()?;
         // g_c d: each node input's share from the linear inverse, along each
         // direction (q, q' from qbar's columns, q'' from (8), the output's columns).

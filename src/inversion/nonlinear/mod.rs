@@ -3,11 +3,13 @@
 //! solution operator on the nonlinear remainder.
 //!
 //! - [`grid`]: the uniform grid and the remainder's solution operator;
-//! - `node_map`: the nonlinear map of one node and its Jacobian;
+//! - `node_map`: the nonlinear map of one node;
+//! - `node_jacobian`: its exact Jacobian by dual numbers;
 //! - `fixed_point`: the Picard/Anderson iteration and its tangents (GMRES).
 
 mod fixed_point;
 pub mod grid;
+mod node_jacobian;
 mod node_map;
 
 pub use fixed_point::*;

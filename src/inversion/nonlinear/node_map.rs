@@ -1,8 +1,8 @@
 //! The map of one grid node of the nonlinear inverse: from the zero-dynamics
 //! state, the station angle and the output at the node to psi, psi', psi''
 //! (the station from the vanishing momenta), the reduced remainder rho and
-//! the residual of the v and q rows of (1); and its Jacobian by central
-//! differences (the tangents' `g_x`).
+//! the residual of the v and q rows of (1). Its exact Jacobian (the tangents'
+//! `g_x`) is in `node_jacobian`; the central differences here check it.
 #![allow(non_snake_case)]
 
 use nalgebra::DMatrix;
@@ -17,19 +17,19 @@ use crate::zero_dynamics::ZeroDynamics;
 /// psi', psi'' (station from the vanishing momenta), the reduced remainder rho
 /// and the residual of the v and q rows of (1).
 pub(super) struct NodeMap<'a> {
-    robot: &'a Robot,
-    zd: &'a ZeroDynamics,
+    pub(super) robot: &'a Robot,
+    pub(super) zd: &'a ZeroDynamics,
     /// `M_v2 M_v1^-1` (n_q x 3), row-major.
-    elim: Vec<f64>,
+    pub(super) elim: Vec<f64>,
     /// Where the centre of mass stays.
-    c_target: [f64; 2],
+    pub(super) c_target: [f64; 2],
     /// `T_y` (2 x 2), `G` (2 x n_q), `M_ref` (n_dof x n_dof), row-major.
-    T_y: Vec<f64>,
-    G: Vec<f64>,
-    M_ref: Vec<f64>,
+    pub(super) T_y: Vec<f64>,
+    pub(super) G: Vec<f64>,
+    pub(super) M_ref: Vec<f64>,
     /// The diagonals of C and K.
-    c_diag: Vec<f64>,
-    k_diag: Vec<f64>,
+    pub(super) c_diag: Vec<f64>,
+    pub(super) k_diag: Vec<f64>,
 }
 
 pub(super) struct NodeOut {
@@ -157,6 +157,7 @@ impl<'a> NodeMap<'a> {
     }
 
     /// What the tangents follow, `[rho (n_q), th0', v, v', v'' (3 each), u (2)]`.
+    #[cfg(test)]
     pub(super) fn tangent_outputs(&self, w: &[f64]) -> Result<Vec<f64>> {
         let o = self.eval(w)?;
         let mut out = o.rho[..self.zd.n_q()].to_vec();
@@ -169,7 +170,8 @@ impl<'a> NodeMap<'a> {
     }
 
     /// Central-difference Jacobian of [`NodeMap::tangent_outputs`] at w, steps
-    /// `h`: row-major (n_out x n_in).
+    /// `h`: row-major (n_out x n_in); the check of [`NodeMap::jacobian_exact`].
+    #[cfg(test)]
     pub(super) fn jacobian(&self, w: &[f64], h: &[f64]) -> Result<Vec<f64>> {
         let nin = self.inputs();
         let mut jac = Vec::new();
