@@ -1,0 +1,179 @@
+//! The nonlinear inverse's tangents after the speed work (exact node
+//! Jacobians by dual numbers, GMRES in lockstep over groups of directions):
+//! against Richardson-extrapolated differences of tight solves for 1 and 2
+//! modes a link, linear in the direction, and each direction's tangent
+//! independent of which group it was solved in.
+#![allow(non_snake_case)]
+
+use flexspace_rs::family::spline::BSplineBasis;
+use flexspace_rs::family::OutputFamily;
+use flexspace_rs::inversion::nonlinear::{
+    nonlinear_stable_inverse, NonlinearOptions, NonlinearSolution,
+};
+use flexspace_rs::zero_dynamics::ZeroDynamics;
+use flexspace_rs::{Robot, RobotParams};
+use nalgebra::DMatrix;
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+const Y0: [f64; 2] = [-45.0 * DEG, 45.0 * DEG];
+const YF: [f64; 2] = [40.0 * DEG, 140.0 * DEG];
+const TF: f64 = 11.5;
+const PIECES: usize = 9;
+
+fn opt() -> NonlinearOptions {
+    NonlinearOptions {
+        nodes: 601,
+        tol: 1e-13,
+        ..Default::default()
+    }
+}
+
+/// A rest-to-rest spline maneuver (its fixed coefficients in place).
+fn coeffs() -> Vec<f64> {
+    let b = BSplineBasis::new(PIECES).unwrap();
+    let mut c: Vec<f64> = (0..2 * PIECES)
+        .map(|i| 0.5 + 0.2 * ((i as f64) * 0.9).sin())
+        .collect();
+    for (j, v) in b.fixed() {
+        c[2 * j] = v;
+        c[2 * j + 1] = v;
+    }
+    c
+}
+
+struct Case {
+    robot: Robot,
+    zd: ZeroDynamics,
+}
+
+impl Case {
+    fn new(modes: usize) -> Self {
+        let robot = Robot::new(RobotParams {
+            n_modes: modes,
+            ..Default::default()
+        })
+        .unwrap();
+        let zd = ZeroDynamics::new(&robot, [(Y0[0] + YF[0]) / 2.0, (Y0[1] + YF[1]) / 2.0]).unwrap();
+        Case { robot, zd }
+    }
+
+    fn solve(&self, c: &[f64], D: Option<&DMatrix<f64>>) -> NonlinearSolution {
+        let fam = OutputFamily::new("spline", Y0, YF, TF, c.to_vec()).unwrap();
+        nonlinear_stable_inverse(&self.robot, &self.zd, &fam, &opt(), None, D).unwrap()
+    }
+}
+
+/// The tangent signals (q, v, v', u) along direction j, as one vector.
+fn tangent(sol: &NonlinearSolution, j: usize) -> Vec<f64> {
+    let s = &sol.samples;
+    let p = s.n_c;
+    [&s.dq_dc, &s.dv_dc, &s.ddv_dc, &s.du_dc]
+        .iter()
+        .flat_map(|t| (0..t.len() / p).map(move |r| t[r * p + j]))
+        .collect()
+}
+
+/// The signals the tangents follow, as one vector.
+fn signals(sol: &NonlinearSolution) -> Vec<f64> {
+    let s = &sol.samples;
+    [&s.q, &s.v, &s.dv, &s.u]
+        .iter()
+        .flat_map(|v| v.iter().copied())
+        .collect()
+}
+
+fn rel_diff(a: &[f64], b: &[f64]) -> f64 {
+    let scale = b.iter().fold(1e-300f64, |m, x| m.max(x.abs()));
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+        / scale
+}
+
+/// Directions in the free coefficients: two unit ones, a mixed one.
+fn directions() -> DMatrix<f64> {
+    let mut D = DMatrix::zeros(2 * PIECES, 3);
+    D[(8, 0)] = 1.0;
+    D[(11, 1)] = 1.0;
+    D[(6, 2)] = 0.6;
+    D[(9, 2)] = -0.8;
+    D
+}
+
+#[test]
+fn tangents_match_extrapolated_differences_for_every_mode_count() {
+    let c = coeffs();
+    let D = directions();
+    // (3 modes a link: the node Jacobian's own test; its iteration here is slow.)
+    for modes in [1, 2] {
+        let case = Case::new(modes);
+        let sol = case.solve(&c, Some(&D));
+        assert!(sol.tangent_iterations > 0);
+        for j in 0..D.ncols() {
+            // Central differences at h and h/2, extrapolated: O(h^4).
+            let diff = |h: f64| {
+                let at = |sign: f64| {
+                    let cj: Vec<f64> = c
+                        .iter()
+                        .enumerate()
+                        .map(|(i, x)| x + sign * h * D[(i, j)])
+                        .collect();
+                    signals(&case.solve(&cj, None))
+                };
+                let (up, down) = (at(1.0), at(-1.0));
+                up.iter()
+                    .zip(&down)
+                    .map(|(a, b)| (a - b) / (2.0 * h))
+                    .collect::<Vec<_>>()
+            };
+            let (d1, d2) = (diff(2e-3), diff(1e-3));
+            let fd: Vec<f64> = d1
+                .iter()
+                .zip(&d2)
+                .map(|(a, b)| (4.0 * b - a) / 3.0)
+                .collect();
+            let err = rel_diff(&tangent(&sol, j), &fd);
+            assert!(
+                err < 1e-7,
+                "{modes} modes, direction {j}: relative error {err:.2e}"
+            );
+        }
+    }
+}
+
+#[test]
+fn tangents_are_linear_and_independent_of_their_group() {
+    let case = Case::new(2);
+    let c = coeffs();
+    let D3 = directions();
+    // Seven columns (uneven groups whatever the thread count): the three,
+    // their sum, a zero column, the first again, the sum scaled.
+    let mut D = DMatrix::zeros(2 * PIECES, 7);
+    for j in 0..3 {
+        D.set_column(j, &D3.column(j));
+    }
+    let sum = D3.column(0) + D3.column(1) + D3.column(2);
+    D.set_column(3, &sum);
+    D.set_column(5, &D3.column(0));
+    D.set_column(6, &(sum * -2.5));
+    let many = case.solve(&c, Some(&D));
+    let alone = case.solve(&c, Some(&D3));
+    for j in 0..3 {
+        let err = rel_diff(&tangent(&many, j), &tangent(&alone, j));
+        assert!(
+            err < 1e-12,
+            "direction {j} with 7 vs 3 directions: {err:.2e}"
+        );
+    }
+    assert_eq!(tangent(&many, 5), tangent(&many, 0));
+    assert!(tangent(&many, 4).iter().all(|&x| x == 0.0));
+    let parts: Vec<f64> = (0..tangent(&many, 0).len())
+        .map(|r| (0..3).map(|j| tangent(&many, j)[r]).sum())
+        .collect();
+    let err = rel_diff(&tangent(&many, 3), &parts);
+    assert!(err < 1e-7, "sum of directions: {err:.2e}");
+    let scaled: Vec<f64> = parts.iter().map(|x| -2.5 * x).collect();
+    let err = rel_diff(&tangent(&many, 6), &scaled);
+    assert!(err < 1e-7, "scaled sum: {err:.2e}");
+}
