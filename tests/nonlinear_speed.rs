@@ -134,8 +134,9 @@ fn tangents_match_extrapolated_differences_for_every_mode_count() {
                 .map(|(a, b)| (4.0 * b - a) / 3.0)
                 .collect();
             let err = rel_diff(&tangent(&sol, j), &fd);
+            // The tangent iteration stops at a relative change of TANGENT_TOL = 1e-8.
             assert!(
-                err < 1e-7,
+                err < 5e-8,
                 "{modes} modes, direction {j}: relative error {err:.2e}"
             );
         }
