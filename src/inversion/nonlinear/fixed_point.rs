@@ -496,8 +496,13 @@ fn fixed_point(
                 let tv = apply(None, vs);
                 vs.iter().zip(tv).map(|(v, t)| *v - t).collect()
             };
-            loop {
-                let tx = apply(None, &xs.iter().collect::<Vec<_>>());
+            for round in 0.. {
+                // T x (T 0 = 0 before the first solve).
+                let tx = if round == 0 {
+                    vec![DVector::zeros(rows); m]
+                } else {
+                    apply(None, &xs.iter().collect::<Vec<_>>())
+                };
                 let (mut pending, mut rhs) = (Vec::new(), Vec::new());
                 for (c, t) in tx.into_iter().enumerate() {
                     let gx = t + &g0[c];
