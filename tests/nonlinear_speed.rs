@@ -1,8 +1,7 @@
-//! The nonlinear inverse's tangents after the speed work (exact node
-//! Jacobians by dual numbers, GMRES in lockstep over groups of directions):
+//! The nonlinear inverse's tangents with exact node Jacobians (dual numbers):
 //! against Richardson-extrapolated differences of tight solves for 1 and 2
 //! modes a link, linear in the direction, and each direction's tangent
-//! independent of which group it was solved in.
+//! independent of the other directions solved with it.
 #![allow(non_snake_case)]
 
 use flexspace_rs::family::spline::BSplineBasis;
@@ -144,11 +143,11 @@ fn tangents_match_extrapolated_differences_for_every_mode_count() {
 }
 
 #[test]
-fn tangents_are_linear_and_independent_of_their_group() {
+fn tangents_are_linear_and_independent_of_the_other_directions() {
     let case = Case::new(2);
     let c = coeffs();
     let D3 = directions();
-    // Seven columns (uneven groups whatever the thread count): the three,
+    // Seven columns, solved in parallel: the three,
     // their sum, a zero column, the first again, the sum scaled.
     let mut D = DMatrix::zeros(2 * PIECES, 7);
     for j in 0..3 {

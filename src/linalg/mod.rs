@@ -3,7 +3,6 @@
 //! dense helpers for hand-indexed hot loops.
 
 pub mod anderson;
-pub mod block;
 pub mod dual;
 pub mod expm;
 pub mod krylov;

@@ -43,9 +43,8 @@ use crate::inversion::{
     evaluate_family, exponent_window, FamilyColumns, InverseSamples, TorqueModel,
 };
 use crate::linalg::anderson::Anderson;
-use crate::linalg::block::gemm;
-use crate::linalg::krylov::gmres_many;
-use crate::linalg::row_major;
+use crate::linalg::krylov::gmres;
+use crate::linalg::{gemv, row_major};
 use crate::model::{Robot, TH0};
 use crate::zero_dynamics::{ZeroDynamics, TAIL_DECAY};
 
@@ -396,173 +395,118 @@ fn fixed_point(
                 b
             })
             .collect();
-        // dx = g_x dx + g_c d for every direction: the directions split into
-        // one group per thread, each group's GMRES runs in lockstep so that
-        // every step applies g_x to the whole group at once. Blocks are
-        // node-major with the group's directions innermost; during the solve
-        // only the first n_q + 1 output rows (rho, th0') are needed.
+        // dx = g_x dx + g_c d, one direction at a time, in parallel: each
+        // node's input and output tangents (n_in, n_out) and the GMRES steps.
+        // Flat row-major storage; during the solve only the first n_q + 1
+        // output rows (rho, th0') are needed.
         let rows = n * nq + n;
         let nout = nq + 12;
         let (A_flat, N_flat) = (row_major(&A_low), row_major(&N_inv));
-        // Every node's input tangents (n x n_in x m) for the states xs, with
-        // the share g_c d of the directions `dirs` when given.
-        let inputs = |dirs: Option<&[usize]>, xs: &[&DVector<f64>]| -> Vec<f64> {
-            let m = xs.len();
-            let mut rho = vec![0.0; n * nq * m];
-            for (c, x) in xs.iter().enumerate() {
-                for (i, v) in x.as_slice()[..n * nq].iter().enumerate() {
-                    rho[i * m + c] = *v;
-                }
-            }
-            let dqbar = op.solve_many(&rho, nq, m);
-            let mut dw = vec![0.0; n * nin * m];
-            for (k, dwk) in dw.chunks_exact_mut(nin * m).enumerate() {
-                if let Some(dirs) = dirs {
-                    for (c, &j) in dirs.iter().enumerate() {
-                        for i in 0..nin {
-                            dwk[i * m + c] = base[k][(i, j)];
-                        }
-                    }
-                }
-                let qb = &dqbar[k * 2 * nq * m..(k + 1) * 2 * nq * m];
-                for (d, q) in dwk.iter_mut().zip(qb) {
-                    *d += q;
-                }
-                let ddq = &mut dwk[2 * nq * m..3 * nq * m];
-                gemm(&A_flat, qb, ddq, 1.0, m);
-                gemm(&N_flat, &rho[k * nq * m..(k + 1) * nq * m], ddq, -1.0, m);
-                for (c, x) in xs.iter().enumerate() {
-                    dwk[3 * nq * m + c] += x[n * nq + k];
-                }
-            }
-            dw
-        };
-        // Every node's first `width` output tangents (n x width x m) from its inputs'.
-        let outputs = |dw: &[f64], width: usize, m: usize| -> Vec<f64> {
-            let mut o = vec![0.0; n * width * m];
-            for (k, ok) in o.chunks_exact_mut(width * m).enumerate() {
-                gemm(
-                    &jac[k][..width * nin],
-                    &dw[k * nin * m..(k + 1) * nin * m],
-                    ok,
-                    1.0,
-                    m,
-                );
-            }
-            o
-        };
-        // g(xs) = g_x xs (+ g_c d): rho's and th0's tangents, one vector a column.
-        let apply = |dirs: Option<&[usize]>, xs: &[&DVector<f64>]| -> Vec<DVector<f64>> {
-            let m = xs.len();
-            let o = outputs(&inputs(dirs, xs), nq + 1, m);
-            (0..m)
-                .map(|c| {
-                    let mut gx = DVector::zeros(rows);
-                    let mut dth0 = vec![0.0; n];
-                    for k in 0..n {
-                        for i in 0..nq {
-                            gx[k * nq + i] = o[(k * (nq + 1) + i) * m + c];
-                        }
-                        dth0[k] = o[(k * (nq + 1) + nq) * m + c];
-                    }
-                    gx.rows_mut(n * nq, n).copy_from_slice(&op.integrate(&dth0));
-                    gx
-                })
-                .collect()
-        };
-        // Relative change, the rho and th0 blocks apart (th0 against at
-        // least 1e-4 rad per unit step: a direction that hardly turns the
-        // station must not wait for rounding).
-        let change = |gx: &DVector<f64>, x: &DVector<f64>| {
-            [(0, n * nq, 1e-300), (n * nq, n, 1e-4)]
+        let tangent = |j: usize| -> Result<(Vec<(DVector<f64>, DVector<f64>)>, usize)> {
+            let base_j: Vec<f64> = base
                 .iter()
-                .map(|&(a, len, floor)| {
-                    (gx.rows(a, len) - x.rows(a, len)).amax() / gx.rows(a, len).amax().max(floor)
-                })
-                .fold(0.0, f64::max)
-        };
-        // g is affine, g(x) = T x + g(0): solve (I - T) x = g(0) by GMRES (the
-        // plain iteration x <- g(x) need not contract; Anderson with a short
-        // memory stalls on the late coefficients), restarted from its last
-        // iterate until the change g(x) - x is small blockwise. Returns the
-        // group's node input and output tangents and each direction's steps.
-        let solve_group = |dirs: &[usize]| -> Result<(Vec<f64>, Vec<f64>, Vec<usize>)> {
-            let m = dirs.len();
-            let zero = DVector::zeros(rows);
-            let g0 = apply(Some(dirs), &vec![&zero; m]);
-            let mut xs = vec![DVector::zeros(rows); m];
-            let mut used = vec![0; m];
-            let one_minus_T = |vs: &[&DVector<f64>]| -> Vec<DVector<f64>> {
-                let tv = apply(None, vs);
-                vs.iter().zip(tv).map(|(v, t)| *v - t).collect()
+                .flat_map(|b| b.column(j).iter().copied().collect::<Vec<_>>())
+                .collect();
+            // Node k's input tangent for the state x, into dw (n_in).
+            let input = |x: &[f64], dqbar: &[f64], k: usize, dw: &mut [f64]| {
+                dw.copy_from_slice(&base_j[k * nin..(k + 1) * nin]);
+                let qb = &dqbar[k * 2 * nq..(k + 1) * 2 * nq];
+                for i in 0..2 * nq {
+                    dw[i] += qb[i];
+                }
+                gemv(&A_flat, qb, &mut dw[2 * nq..3 * nq], 1.0);
+                gemv(
+                    &N_flat,
+                    &x[k * nq..(k + 1) * nq],
+                    &mut dw[2 * nq..3 * nq],
+                    -1.0,
+                );
+                dw[3 * nq] += x[n * nq + k];
             };
-            for round in 0.. {
-                // T x (T 0 = 0 before the first solve).
-                let tx = if round == 0 {
-                    vec![DVector::zeros(rows); m]
-                } else {
-                    apply(None, &xs.iter().collect::<Vec<_>>())
-                };
-                let (mut pending, mut rhs) = (Vec::new(), Vec::new());
-                for (c, t) in tx.into_iter().enumerate() {
-                    let gx = t + &g0[c];
-                    let rel = change(&gx, &xs[c]);
-                    if rel <= TANGENT_TOL {
-                        continue;
-                    }
-                    if used[c] >= opt.max_iter || !rel.is_finite() {
-                        return Err(Error::NoConvergence {
-                            what: "tangent of the nonlinear stable inverse".into(),
-                            detail: format!(
-                                "direction {}: relative change {rel:.1e} after {} GMRES steps",
-                                dirs[c], used[c]
-                            ),
-                        });
-                    }
-                    pending.push(c);
-                    rhs.push(gx - &xs[c]); // = g(0) - (I - T) x
+            let apply = |x: &DVector<f64>| -> DVector<f64> {
+                let x = x.as_slice();
+                let dqbar = op.solve(&x[..n * nq], nq);
+                let mut gx = DVector::zeros(rows);
+                let mut dth0 = vec![0.0; n];
+                let mut dw = vec![0.0; nin];
+                let mut o = vec![0.0; nq + 1];
+                for k in 0..n {
+                    input(x, &dqbar, k, &mut dw);
+                    o.iter_mut().for_each(|v| *v = 0.0);
+                    gemv(&jac[k][..(nq + 1) * nin], &dw, &mut o, 1.0);
+                    gx.rows_mut(k * nq, nq).copy_from_slice(&o[..nq]);
+                    dth0[k] = o[nq];
                 }
-                if pending.is_empty() {
-                    break;
+                gx.rows_mut(n * nq, n).copy_from_slice(&op.integrate(&dth0));
+                gx
+            };
+            // Every node's (input, output) tangents at x.
+            let nodes_at = |x: &DVector<f64>| -> Vec<(DVector<f64>, DVector<f64>)> {
+                let dqbar = op.solve(&x.as_slice()[..n * nq], nq);
+                (0..n)
+                    .map(|k| {
+                        let mut dw = vec![0.0; nin];
+                        input(x.as_slice(), &dqbar, k, &mut dw);
+                        let mut o = vec![0.0; nout];
+                        gemv(&jac[k], &dw, &mut o, 1.0);
+                        (DVector::from_vec(dw), DVector::from_vec(o))
+                    })
+                    .collect()
+            };
+            // Relative change, the rho and th0 blocks apart (th0 against at
+            // least 1e-4 rad per unit step: a direction that hardly turns the
+            // station must not wait for rounding).
+            let change = |gx: &DVector<f64>, x: &DVector<f64>| {
+                [(0, n * nq, 1e-300), (n * nq, n, 1e-4)]
+                    .iter()
+                    .map(|&(a, len, floor)| {
+                        (gx.rows(a, len) - x.rows(a, len)).amax()
+                            / gx.rows(a, len).amax().max(floor)
+                    })
+                    .fold(0.0, f64::max)
+            };
+            // G is affine, G(x) = T x + G(0): solve (I - T) x = G(0) by GMRES
+            // (the plain iteration x <- G(x) need not contract; Anderson with a
+            // short memory stalls on the late coefficients), restarted from
+            // its last iterate until the change G(x) - x is small blockwise.
+            let g0 = apply(&DVector::zeros(rows));
+            let op = |v: &DVector<f64>| v - (apply(v) - &g0);
+            let mut x = DVector::zeros(rows);
+            let mut used = 0;
+            loop {
+                let gx = apply(&x);
+                let rel = change(&gx, &x);
+                if rel <= TANGENT_TOL {
+                    return Ok((nodes_at(&x), used));
                 }
-                let budget: Vec<usize> = pending.iter().map(|&c| opt.max_iter - used[c]).collect();
-                let steps = gmres_many(&one_minus_T, &rhs, 0.1 * TANGENT_TOL, &budget);
-                for (&c, (dx, k)) in pending.iter().zip(steps) {
-                    xs[c] += dx;
-                    used[c] += k.max(1);
+                if used >= opt.max_iter || !rel.is_finite() {
+                    return Err(Error::NoConvergence {
+                        what: "tangent of the nonlinear stable inverse".into(),
+                        detail: format!(
+                            "direction {j}: relative change {rel:.1e} after {used} GMRES steps"
+                        ),
+                    });
                 }
+                let r = &gx - &x; // = G(0) - (I - T) x
+                let (dx, steps) = gmres(&op, &r, 0.1 * TANGENT_TOL, opt.max_iter - used);
+                x += dx;
+                used += steps.max(1);
             }
-            let dw = inputs(Some(dirs), &xs.iter().collect::<Vec<_>>());
-            let o = outputs(&dw, nout, m);
-            Ok((dw, o, used))
         };
-        let threads = rayon::current_num_threads().clamp(1, p.max(1));
-        let groups: Vec<Vec<usize>> = (0..threads)
-            .map(|g| (g * p / threads..(g + 1) * p / threads).collect())
-            .filter(|d: &Vec<usize>| !d.is_empty())
-            .collect();
-        let solved = groups
-            .par_iter()
-            .map(|dirs| solve_group(dirs))
+        let per_dir = (0..p)
+            .into_par_iter()
+            .map(tangent)
             .collect::<Result<Vec<_>>>()?;
-        tangent_iterations = solved
-            .iter()
-            .flat_map(|(_, _, used)| used.iter().copied())
-            .max()
-            .unwrap_or(0);
+        tangent_iterations = per_dir.iter().map(|d| d.1).max().unwrap_or(0);
         s.n_c = p;
-        // (n, width, p) row-major from the input (dw, n_in a node) or output
-        // (o, n_out a node) tangents.
+        // (n, width, p) row-major from the input (dw) or output (o) tangents.
         let gather = |width: usize, row0: usize, input: bool| {
             let mut v = vec![0.0; n * width * p];
-            for (dirs, (dw, o, _)) in groups.iter().zip(&solved) {
-                let (m, (block, per_node)) =
-                    (dirs.len(), if input { (dw, nin) } else { (o, nout) });
-                for k in 0..n {
+            for (j, (nodes, _)) in per_dir.iter().enumerate() {
+                for (k, (dw, o)) in nodes.iter().enumerate() {
+                    let m = if input { dw } else { o };
                     for i in 0..width {
-                        for (c, &j) in dirs.iter().enumerate() {
-                            v[(k * width + i) * p + j] = block[(k * per_node + row0 + i) * m + c];
-                        }
+                        v[(k * width + i) * p + j] = m[row0 + i];
                     }
                 }
             }

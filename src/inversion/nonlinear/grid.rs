@@ -9,9 +9,8 @@ use nalgebra::DMatrix;
 
 use crate::error::{Error, Result};
 use crate::limits::{check_output_size, MAX_NODES};
-use crate::linalg::block::gemm;
 use crate::linalg::expm::polynomial_step;
-use crate::linalg::row_major;
+use crate::linalg::{gemv, row_major};
 use crate::zero_dynamics::ZeroDynamics;
 
 /// A uniform grid of spacing `h = tf / m` covering `[-pre, tf + post]`, with 0
@@ -190,40 +189,34 @@ impl RemainderOperator {
 
     /// qbar at every node (row-major, n x 2 n_q) for the remainder `rho` (n x n_q).
     pub(super) fn solve(&self, rho: &[f64], nq: usize) -> Vec<f64> {
-        self.solve_many(rho, nq, 1)
-    }
-
-    /// [`RemainderOperator::solve`] for m remainders at once, side by side:
-    /// rho (n x n_q x m) to qbar (n x 2 n_q x m), row-major.
-    pub(super) fn solve_many(&self, rho: &[f64], nq: usize, m: usize) -> Vec<f64> {
         debug_assert_eq!(nq, self.nq);
         let n = self.steps.len() + 1;
         let (ns, nu) = (self.ns, self.nu);
-        let stencil = |s: usize| &rho[s * nq * m..(s + 4) * nq * m];
-        let nz = (ns + nu) * m;
+        let stencil = |s: usize| &rho[s * nq..(s + 4) * nq];
+        // z = [z_s; z_u] per node.
+        let nz = ns + nu;
         let mut z = vec![0.0; n * nz];
         for k in 0..n - 1 {
             let (s, idx) = self.steps[k];
             let (head, tail) = z.split_at_mut((k + 1) * nz);
-            let (prev, next) = (&head[k * nz..k * nz + ns * m], &mut tail[..ns * m]);
-            gemm(&self.E_s, prev, next, 1.0, m);
-            gemm(&self.w_fwd[idx], stencil(s), next, 1.0, m);
+            let (prev, next) = (&head[k * nz..k * nz + ns], &mut tail[..ns]);
+            gemv(&self.E_s, prev, next, 1.0);
+            gemv(&self.w_fwd[idx], stencil(s), next, 1.0);
         }
         for k in (0..n - 1).rev() {
             let (s, idx) = self.steps[k];
             let (head, tail) = z.split_at_mut((k + 1) * nz);
-            let (next, prev) = (&mut head[k * nz + ns * m..(k + 1) * nz], &tail[ns * m..nz]);
-            gemm(&self.E_u, prev, next, 1.0, m);
-            gemm(&self.w_bwd[idx], stencil(s), next, -1.0, m);
+            let (next, prev) = (&mut head[k * nz + ns..(k + 1) * nz], &tail[ns..nz]);
+            gemv(&self.E_u, prev, next, 1.0);
+            gemv(&self.w_bwd[idx], stencil(s), next, -1.0);
         }
-        let mut out = vec![0.0; n * 2 * nq * m];
+        let mut out = vec![0.0; n * 2 * nq];
         for k in 0..n {
-            gemm(
+            gemv(
                 &self.X,
                 &z[k * nz..(k + 1) * nz],
-                &mut out[k * 2 * nq * m..(k + 1) * 2 * nq * m],
+                &mut out[k * 2 * nq..(k + 1) * 2 * nq],
                 1.0,
-                m,
             );
         }
         out
