@@ -11,7 +11,7 @@ use std::time::Duration;
 use criterion::{criterion_group, criterion_main, Criterion};
 use flexspace_rs::family::harmonic::Harmonic;
 use flexspace_rs::family::OutputFamily;
-use flexspace_rs::inversion::{stable_inverse_many, StableInverse, TorqueModel};
+use flexspace_rs::inversion::{stable_inverse_many, HarmonicInverse, TorqueModel};
 use flexspace_rs::simulate::batch::simulate_many;
 use flexspace_rs::simulate::control::Controller;
 use flexspace_rs::simulate::integrate::{rk4, Rk45Options};
@@ -115,7 +115,7 @@ fn inversion(c: &mut Criterion) {
     let zd = ZeroDynamics::new(&robot, mid).unwrap();
     let tf = 12.24;
     let traj = Harmonic::new(Y0, YF, tf, vec![[0.9, 1.2], [0.25, -0.35], [-0.15, 0.15]]).unwrap();
-    let (a, b_) = StableInverse::new(&robot, &zd, traj.clone(), TorqueModel::Nonlinear)
+    let (a, b_) = HarmonicInverse::new(&robot, &zd, traj.clone(), TorqueModel::Nonlinear)
         .unwrap()
         .horizon();
     let m = 2000;
@@ -126,7 +126,7 @@ fn inversion(c: &mut Criterion) {
     for (name, derivatives) in [("values", false), ("with_derivatives", true)] {
         g.bench_function(name, |b| {
             b.iter(|| {
-                let inv = StableInverse::new(
+                let inv = HarmonicInverse::new(
                     &robot,
                     &zd,
                     black_box(traj.clone()),
@@ -208,7 +208,7 @@ fn batches(c: &mut Criterion) {
                     unreachable!()
                 };
                 let inv =
-                    StableInverse::new(&robot, z, tr.clone(), TorqueModel::Nonlinear).unwrap();
+                    HarmonicInverse::new(&robot, z, tr.clone(), TorqueModel::Nonlinear).unwrap();
                 black_box(inv.evaluate(&ts, true).unwrap());
             }
         })

@@ -5,7 +5,7 @@
 use flexspace_rs::family::harmonic::Harmonic;
 use flexspace_rs::family::OutputFamily;
 use flexspace_rs::inversion::nonlinear::{nonlinear_stable_inverse, NonlinearOptions};
-use flexspace_rs::inversion::{StableInverse, TorqueModel};
+use flexspace_rs::inversion::{HarmonicInverse, TorqueModel};
 use flexspace_rs::model::params::SCALE_RANGE;
 use flexspace_rs::simulate::control::{Controller, Interpolation, Table};
 use flexspace_rs::simulate::integrate::Rk45Options;
@@ -239,7 +239,7 @@ fn dimension_mismatch_gives_both_shapes() {
     let zd = ZeroDynamics::new(&other, [0.0, 1.0]).unwrap();
     let traj = Harmonic::cycloidal(Y0, YF, 10.0, 1).unwrap();
     let (e, m) =
-        msg(StableInverse::new(&robot, &zd, traj.clone(), TorqueModel::Linear).map(|_| ()));
+        msg(HarmonicInverse::new(&robot, &zd, traj.clone(), TorqueModel::Linear).map(|_| ()));
     assert!(matches!(e, Error::DimensionMismatch { .. }));
     assert!(
         m.contains("4 elastic coordinates") && m.contains("got 6"),
@@ -290,7 +290,7 @@ fn not_finite_names_the_entry() {
     ));
     assert_eq!(m, "t[1] must be finite, got NaN");
     let zd = ZeroDynamics::new(&robot, [0.0, 1.0]).unwrap();
-    let inv = StableInverse::new(
+    let inv = HarmonicInverse::new(
         &robot,
         &zd,
         Harmonic::cycloidal(Y0, YF, 10.0, 1).unwrap(),

@@ -2,7 +2,7 @@
 #![allow(non_snake_case)]
 
 use flexspace_rs::family::harmonic::Harmonic;
-use flexspace_rs::inversion::{StableInverse, TorqueModel};
+use flexspace_rs::inversion::{HarmonicInverse, TorqueModel};
 use flexspace_rs::zero_dynamics::ZeroDynamics;
 use flexspace_rs::{Error, Robot, RobotParams, RootConvention};
 use nalgebra::{DMatrix, DVector};
@@ -110,7 +110,7 @@ fn quadrature(zd: &ZeroDynamics, tr: &Harmonic, t: f64) -> (DVector<f64>, DVecto
 fn closed_forms_agree_with_quadrature_of_11_12() {
     let (robot, zd) = paper();
     let tr = Harmonic::new(Y0, YF, 12.24, sample_coeffs()).unwrap();
-    let inv = StableInverse::new(&robot, &zd, tr.clone(), TorqueModel::Nonlinear).unwrap();
+    let inv = HarmonicInverse::new(&robot, &zd, tr.clone(), TorqueModel::Nonlinear).unwrap();
     for &t in &[-7.0, -0.5, 0.0, 0.9, 3.3, 6.12, 10.0, 12.24, 13.0, 20.0] {
         let (a, b) = inv.decoupled(t);
         let (qa, qb) = quadrature(&zd, &tr, t);
@@ -136,7 +136,7 @@ fn inverse_satisfies_8_and_is_continuous_at_both_ends() {
     let (robot, zd) = paper();
     let tf = 12.24;
     let tr = Harmonic::new(Y0, YF, tf, sample_coeffs()).unwrap();
-    let inv = StableInverse::new(&robot, &zd, tr, TorqueModel::Nonlinear).unwrap();
+    let inv = HarmonicInverse::new(&robot, &zd, tr, TorqueModel::Nonlinear).unwrap();
     let h = 1e-5;
     let ts: Vec<f64> = vec![-3.0, 2.0, 5.5, 11.0, 15.0];
     let mut all = vec![];
@@ -182,7 +182,7 @@ fn coefficient_derivatives_agree_with_finite_differences() {
     let c0 = sample_coeffs();
     let times: Vec<f64> = vec![-4.0, 1.0, 6.0, 11.5, 14.0];
     for torque in [TorqueModel::Nonlinear, TorqueModel::Linear] {
-        let base = StableInverse::new(
+        let base = HarmonicInverse::new(
             &robot,
             &zd,
             Harmonic::new(Y0, YF, tf, c0.clone()).unwrap(),
@@ -205,12 +205,12 @@ fn coefficient_derivatives_agree_with_finite_differences() {
             cm[i][k] -= eps;
             cm[i2][k] += eps;
             let sp =
-                StableInverse::new(&robot, &zd, Harmonic::new(Y0, YF, tf, cp).unwrap(), torque)
+                HarmonicInverse::new(&robot, &zd, Harmonic::new(Y0, YF, tf, cp).unwrap(), torque)
                     .unwrap()
                     .evaluate(&times, false)
                     .unwrap();
             let sm =
-                StableInverse::new(&robot, &zd, Harmonic::new(Y0, YF, tf, cm).unwrap(), torque)
+                HarmonicInverse::new(&robot, &zd, Harmonic::new(Y0, YF, tf, cm).unwrap(), torque)
                     .unwrap()
                     .evaluate(&times, false)
                     .unwrap();
@@ -240,7 +240,7 @@ fn station_follows_momentum_and_ends_at_its_trajectory_independent_value() {
     let (robot, zd) = paper();
     let tf = 12.24;
     let tr = Harmonic::cycloidal(Y0, YF, tf, 3).unwrap();
-    let inv = StableInverse::new(&robot, &zd, tr, TorqueModel::Nonlinear).unwrap();
+    let inv = HarmonicInverse::new(&robot, &zd, tr, TorqueModel::Nonlinear).unwrap();
     let (_, t_end) = inv.horizon();
     let s = inv.evaluate(&[t_end], false).unwrap();
     let dy = DVector::from_column_slice(&[YF[0] - Y0[0], YF[1] - Y0[1]]);

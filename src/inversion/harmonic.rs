@@ -39,8 +39,9 @@ use super::{
     evaluate_family, FamilyColumns, InverseSamples, OutputBuf, OutputColumns, TorqueModel,
 };
 
-/// The closed-form stable inverse of one trajectory.
-pub struct StableInverse<'a> {
+/// The closed-form stable inverse of one harmonic output (the harmonic
+/// solver; the Python `StableInverse` is a result, [`InverseSamples`]).
+pub struct HarmonicInverse<'a> {
     robot: &'a Robot,
     zd: &'a ZeroDynamics,
     traj: Harmonic,
@@ -151,7 +152,7 @@ struct ModalInverse {
     trig_c: Vec<(Vec<f64>, Vec<f64>)>,
 }
 
-impl<'a> StableInverse<'a> {
+impl<'a> HarmonicInverse<'a> {
     pub fn new(
         robot: &'a Robot,
         zd: &'a ZeroDynamics,
@@ -188,7 +189,7 @@ impl<'a> StableInverse<'a> {
             };
         let ps = coeffs(&zd.J_s, &zd.B_s)?;
         let pu = coeffs(&zd.J_u, &zd.B_u)?;
-        let mut inv = StableInverse {
+        let mut inv = HarmonicInverse {
             robot,
             zd,
             traj,
@@ -354,7 +355,7 @@ impl<'a> StableInverse<'a> {
     }
 }
 
-impl FamilyColumns for StableInverse<'_> {
+impl FamilyColumns for HarmonicInverse<'_> {
     fn n_c(&self) -> usize {
         2 * self.traj.n_harmonics()
     }
@@ -399,7 +400,7 @@ impl FamilyColumns for StableInverse<'_> {
     }
 
     fn qbar_columns(&self, t: f64) -> DMatrix<f64> {
-        StableInverse::qbar_columns(self, t)
+        HarmonicInverse::qbar_columns(self, t)
     }
 
     fn output_values(&self, ti: f64, c: &DVector<f64>) -> [[f64; 2]; 3] {

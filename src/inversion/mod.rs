@@ -21,7 +21,7 @@ pub mod samples;
 mod spline;
 
 pub use evaluate::{evaluate_family, FamilyColumns, OutputBuf, OutputColumns};
-pub use harmonic::StableInverse;
+pub use harmonic::HarmonicInverse;
 pub use psi_torque::TorqueModel;
 pub use samples::InverseSamples;
 pub use spline::{phi, SplineInverse};
@@ -130,7 +130,7 @@ pub fn linear_inverse<'a>(
 ) -> Result<(Box<dyn FamilyColumns + 'a>, DVector<f64>)> {
     Ok(match family {
         OutputFamily::Harmonic(h) => (
-            Box::new(StableInverse::new(robot, zd, h.clone(), torque)?),
+            Box::new(HarmonicInverse::new(robot, zd, h.clone(), torque)?),
             DVector::from_iterator(2 * h.n_harmonics(), h.coeffs.iter().flatten().copied()),
         ),
         OutputFamily::Spline {
@@ -215,7 +215,7 @@ mod tests {
             let OutputFamily::Harmonic(traj) = family else {
                 unreachable!()
             };
-            let one = StableInverse::new(&robot, zd, traj.clone(), TorqueModel::Nonlinear)
+            let one = HarmonicInverse::new(&robot, zd, traj.clone(), TorqueModel::Nonlinear)
                 .unwrap()
                 .evaluate(&ts, true)
                 .unwrap();

@@ -28,9 +28,17 @@ pub struct InverseSamples {
     pub dpsi: Vec<f64>,
     pub ddpsi: Vec<f64>,
     pub u: Vec<f64>,
+    // The `*_dc` names are the keys Python reads; `d` before a signal means a
+    // time derivative everywhere else (`dv` = v'), the `_dc` suffix a
+    // derivative in the family coefficients.
+    /// `d q / d c`: the elastic coordinates' derivative in the coefficients.
     pub dq_dc: Vec<f64>,
+    /// `d v / d c`: the station pose v = (x0, y0, th0) differentiated in the coefficients
+    /// (not a time derivative; that is `dv`).
     pub dv_dc: Vec<f64>,
+    /// `d v' / d c`: the derivative of the time derivative `dv` in the coefficients.
     pub ddv_dc: Vec<f64>,
+    /// `d u / d c`: the torque's derivative in the coefficients.
     pub du_dc: Vec<f64>,
     /// `(t_start, t_end)`: where the tails have decayed to `TAIL_DECAY`.
     pub horizon: (f64, f64),

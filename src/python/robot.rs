@@ -456,7 +456,7 @@ impl PyRobot {
             simulate_many(robot, &t, &psi0, &dpsi0, &laws, &model, &method)
         })?;
         let m = t.len();
-        let cat = |f: &dyn Fn(&crate::simulate::Trajectory) -> &Vec<f64>| -> Vec<f64> {
+        let cat = |f: &dyn Fn(&crate::simulate::Flight) -> &Vec<f64>| -> Vec<f64> {
             concat(sims.iter().map(|s| f(s).as_slice()))
         };
         let d = PyDict::new(py);

@@ -9,7 +9,7 @@ use crate::limits::check_output_size;
 use crate::model::Robot;
 use crate::parallel::map_parallel;
 use crate::simulate::control::Controller;
-use crate::simulate::{simulate, Method, Model, Trajectory};
+use crate::simulate::{simulate, Method, Model, Flight};
 
 /// Simulations from the initial states `psi0`, `dpsi0` (row-major, `n x n_dof`
 /// each), sampled at the shared times `t`; `controllers` holds one law for
@@ -22,7 +22,7 @@ pub fn simulate_many(
     controllers: &[Controller],
     model: &Model,
     method: &Method,
-) -> Result<Vec<Trajectory>> {
+) -> Result<Vec<Flight>> {
     let nd = robot.n_dof();
     if psi0.len() % nd != 0 || dpsi0.len() != psi0.len() {
         return Err(Error::shape(

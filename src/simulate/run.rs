@@ -28,9 +28,10 @@ pub enum Method {
     Rk45(Rk45Options),
 }
 
-/// A sampled simulation, row-major arrays of `t.len()` rows.
+/// One simulated flight of the robot, sampled: row-major arrays of `t.len()`
+/// rows (not the desired output, which is a family member).
 #[derive(Debug, Clone)]
-pub struct Trajectory {
+pub struct Flight {
     pub t: Vec<f64>,
     pub psi: Vec<f64>,
     pub dpsi: Vec<f64>,
@@ -160,7 +161,7 @@ pub fn simulate(
     controller: &Controller,
     model: &Model,
     method: &Method,
-) -> Result<Trajectory> {
+) -> Result<Flight> {
     let nd = robot.n_dof();
     check_len("psi0", psi0, nd)?;
     check_finite("psi0", psi0)?;
@@ -180,7 +181,7 @@ pub fn simulate(
         Method::Rk45(opt) => dopri5(&mut rhs, t, &y0, opt)?,
     };
     let m = t.len();
-    let mut out = Trajectory {
+    let mut out = Flight {
         t: t.to_vec(),
         psi: Vec::with_capacity(m * nd),
         dpsi: Vec::with_capacity(m * nd),
