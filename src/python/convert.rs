@@ -13,6 +13,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict};
 
 use crate::error::{check_finite, Error};
+use crate::family::OutputFamily;
 use crate::inversion::samples::signals;
 use crate::inversion::InverseSamples;
 use crate::parallel::map_parallel;
@@ -47,6 +48,26 @@ impl<T> IntoPy<T> for Result<T, Error> {
     fn py_err(self, py: Python<'_>) -> PyResult<T> {
         self.map_err(|e| to_py(py, e))
     }
+}
+
+/// A NumPy float64 argument, of a shape [`array`] checks.
+pub(super) type InArray<'py> = PyReadonlyArrayDyn<'py, f64>;
+/// A NumPy float64 vector result.
+pub(super) type OutVector<'py> = PyResult<Bound<'py, PyArray1<f64>>>;
+
+/// A member of the named output family from its Python arguments: the `y0`,
+/// `yf` pairs and the (n, 2) `coeffs`.
+pub(super) fn family_member(
+    py: Python<'_>,
+    family: &str,
+    y0: &Bound<'_, PyAny>,
+    yf: &Bound<'_, PyAny>,
+    tf: f64,
+    coeffs: &InArray<'_>,
+) -> PyResult<OutputFamily> {
+    let (y0, yf) = (pair(py, "y0", y0)?, pair(py, "yf", yf)?);
+    let c = array(py, "coeffs", coeffs, &[-1, 2])?;
+    OutputFamily::new(family, y0, yf, tf, c).py_err(py)
 }
 
 /// A float64 array of exactly `shape` (-1 for any length), as a flat row-major vector.

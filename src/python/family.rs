@@ -1,11 +1,10 @@
 //! The desired-output families sampled at given times.
 
-use numpy::{PyArray2, PyReadonlyArrayDyn};
+use numpy::PyArray2;
 use pyo3::prelude::*;
 
-use super::convert::{array, pair, to_py, vec2, IntoPy};
+use super::convert::{array, family_member, to_py, vec2, InArray, IntoPy};
 use crate::error::Error;
-use crate::family::OutputFamily;
 use crate::limits::check_output_size;
 
 /// A trajectory of the family ("harmonic" (5) or "spline") sampled at `t`:
@@ -17,18 +16,16 @@ pub(super) fn trajectory_samples<'py>(
     y0: Bound<'py, PyAny>,
     yf: Bound<'py, PyAny>,
     tf: f64,
-    coeffs: PyReadonlyArrayDyn<'py, f64>,
-    t: PyReadonlyArrayDyn<'py, f64>,
+    coeffs: InArray<'py>,
+    t: InArray<'py>,
     family: &str,
 ) -> PyResult<(
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray2<f64>>,
     Bound<'py, PyArray2<f64>>,
 )> {
-    let (y0, yf) = (pair(py, "y0", &y0)?, pair(py, "yf", &yf)?);
-    let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
+    let traj = family_member(py, family, &y0, &yf, tf, &coeffs)?;
     let t = array(py, "t", &t, &[-1])?;
-    let traj = OutputFamily::new(family, y0, yf, tf, c).py_err(py)?;
     check_output_size("t", &format!("{} times", t.len()), t.len() as f64, 6).py_err(py)?;
     let (mut y, mut dy, mut ddy) = (
         Vec::with_capacity(2 * t.len()),

@@ -3,16 +3,16 @@
 //! the GIL released, and converting the result.
 #![allow(non_snake_case)]
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 use numpy::ndarray::Array1;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArrayDyn};
+use numpy::{IntoPyArray, PyArray1, PyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use super::controllers::{controller, integration_method};
 use super::convert::{
-    array, arrayd, checked, concat, detached, int_arg, mat, pair, samples_dict, to_py, vec1, vec2,
-    IntoPy,
+    array, arrayd, checked, concat, detached, family_member, int_arg, mat, pair, samples_dict,
+    to_py, vec1, vec2, InArray, IntoPy, OutVector,
 };
 use super::zero_dynamics::PyZeroDynamics;
 use crate::error::Error;
@@ -38,14 +38,57 @@ impl PyRobot {
     fn state(
         &self,
         py: Python<'_>,
-        psi: &PyReadonlyArrayDyn<'_, f64>,
-        dpsi: &PyReadonlyArrayDyn<'_, f64>,
+        psi: &InArray<'_>,
+        dpsi: &InArray<'_>,
     ) -> PyResult<(Vec<f64>, Vec<f64>)> {
         let nd = self.inner.n_dof() as isize;
         Ok((
             array(py, "psi", psi, &[nd])?,
             array(py, "dpsi", dpsi, &[nd])?,
         ))
+    }
+    /// `func(psi)` of the model at an (n_dof,) `psi`, every output value checked finite.
+    fn at_psi<T: AsRef<[f64]>>(
+        &self,
+        py: Python<'_>,
+        func: &str,
+        psi: &InArray<'_>,
+        f: impl FnOnce(&Robot, &[f64]) -> crate::error::Result<T>,
+    ) -> PyResult<T> {
+        let psi = array(py, "psi", psi, &[self.inner.n_dof() as isize])?;
+        let out = f(&self.inner, &psi).py_err(py)?;
+        checked(py, func, out, &[&psi])
+    }
+
+    /// `func(psi, dpsi)` of the model at a state, every output value checked finite.
+    fn at_state<T: AsRef<[f64]>>(
+        &self,
+        py: Python<'_>,
+        func: &str,
+        psi: &InArray<'_>,
+        dpsi: &InArray<'_>,
+        f: impl FnOnce(&Robot, &[f64], &[f64]) -> crate::error::Result<T>,
+    ) -> PyResult<T> {
+        let (psi, dpsi) = self.state(py, psi, dpsi)?;
+        let out = f(&self.inner, &psi, &dpsi).py_err(py)?;
+        checked(py, func, out, &[&psi, &dpsi])
+    }
+
+    /// `func(psi, dpsi, x)` of the model with a third vector argument `x` =
+    /// (its name, its array, its length), every output value checked finite.
+    fn at_state_and(
+        &self,
+        py: Python<'_>,
+        func: &str,
+        psi: &InArray<'_>,
+        dpsi: &InArray<'_>,
+        (what, x, len): (&str, &InArray<'_>, isize),
+        f: impl FnOnce(&Robot, &[f64], &[f64], &[f64]) -> crate::error::Result<DVector<f64>>,
+    ) -> PyResult<Vec<f64>> {
+        let (psi, dpsi) = self.state(py, psi, dpsi)?;
+        let x = array(py, what, x, &[len])?;
+        let out = f(&self.inner, &psi, &dpsi, &x).py_err(py)?;
+        checked(py, func, out.as_slice().to_vec(), &[&psi, &dpsi, &x])
     }
 }
 
@@ -101,7 +144,7 @@ impl PyRobot {
     fn mass_matrix<'py>(
         &self,
         py: Python<'py>,
-        psi: PyReadonlyArrayDyn<'py, f64>,
+        psi: InArray<'py>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let nd = self.inner.n_dof() as isize;
         let psi = array(py, "psi", &psi, &[nd])?;
@@ -113,35 +156,31 @@ impl PyRobot {
     fn bias_forces<'py>(
         &self,
         py: Python<'py>,
-        psi: PyReadonlyArrayDyn<'py, f64>,
-        dpsi: PyReadonlyArrayDyn<'py, f64>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
-        let h = self.inner.bias_forces(&psi, &dpsi).py_err(py)?;
-        Ok(vec1(
-            py,
-            checked(py, "bias_forces", h.as_slice().to_vec(), &[&psi, &dpsi])?,
-        ))
+        psi: InArray<'py>,
+        dpsi: InArray<'py>,
+    ) -> OutVector<'py> {
+        let h = self.at_state(py, "bias_forces", &psi, &dpsi, |r, p, d| {
+            Ok(r.bias_forces(p, d)?.as_slice().to_vec())
+        })?;
+        Ok(vec1(py, h))
     }
 
     fn inverse_dynamics<'py>(
         &self,
         py: Python<'py>,
-        psi: PyReadonlyArrayDyn<'py, f64>,
-        dpsi: PyReadonlyArrayDyn<'py, f64>,
-        ddpsi: PyReadonlyArrayDyn<'py, f64>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
-        let ddpsi = array(py, "ddpsi", &ddpsi, &[self.inner.n_dof() as isize])?;
-        let f = self
-            .inner
-            .inverse_dynamics(&psi, &dpsi, &ddpsi)
-            .py_err(py)?;
-        let f = checked(
+        psi: InArray<'py>,
+        dpsi: InArray<'py>,
+        ddpsi: InArray<'py>,
+    ) -> OutVector<'py> {
+        let nd = self.inner.n_dof() as isize;
+        let ddpsi = ("ddpsi", &ddpsi, nd);
+        let f = self.at_state_and(
             py,
             "inverse_dynamics",
-            f.as_slice().to_vec(),
-            &[&psi, &dpsi, &ddpsi],
+            &psi,
+            &dpsi,
+            ddpsi,
+            Robot::inverse_dynamics,
         )?;
         Ok(vec1(py, f))
     }
@@ -149,22 +188,13 @@ impl PyRobot {
     fn accelerations<'py>(
         &self,
         py: Python<'py>,
-        psi: PyReadonlyArrayDyn<'py, f64>,
-        dpsi: PyReadonlyArrayDyn<'py, f64>,
-        u: PyReadonlyArrayDyn<'py, f64>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
-        let u = array(py, "u", &u, &[2])?;
-        let a = self.inner.accelerations(&psi, &dpsi, &u).py_err(py)?;
-        Ok(vec1(
-            py,
-            checked(
-                py,
-                "accelerations",
-                a.as_slice().to_vec(),
-                &[&psi, &dpsi, &u],
-            )?,
-        ))
+        psi: InArray<'py>,
+        dpsi: InArray<'py>,
+        u: InArray<'py>,
+    ) -> OutVector<'py> {
+        let u = ("u", &u, 2);
+        let a = self.at_state_and(py, "accelerations", &psi, &dpsi, u, Robot::accelerations)?;
+        Ok(vec1(py, a))
     }
 
     fn damping_matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
@@ -183,96 +213,64 @@ impl PyRobot {
         mat(py, self.inner.output_matrix())
     }
 
-    fn output<'py>(
-        &self,
-        py: Python<'py>,
-        psi: PyReadonlyArrayDyn<'py, f64>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
-        let y = self.inner.output(&psi).py_err(py)?;
-        Ok(vec1(py, checked(py, "output", y, &[&psi])?.to_vec()))
+    fn output<'py>(&self, py: Python<'py>, psi: InArray<'py>) -> OutVector<'py> {
+        let y = self.at_psi(py, "output", &psi, Robot::output)?;
+        Ok(vec1(py, y.to_vec()))
     }
 
-    fn kinetic_energy(
-        &self,
-        py: Python<'_>,
-        psi: PyReadonlyArrayDyn<'_, f64>,
-        dpsi: PyReadonlyArrayDyn<'_, f64>,
-    ) -> PyResult<f64> {
-        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
-        let e = self.inner.kinetic_energy(&psi, &dpsi).py_err(py)?;
-        Ok(checked(py, "kinetic_energy", [e], &[&psi, &dpsi])?[0])
+    fn kinetic_energy(&self, py: Python<'_>, psi: InArray<'_>, dpsi: InArray<'_>) -> PyResult<f64> {
+        let e = self.at_state(py, "kinetic_energy", &psi, &dpsi, |r, p, d| {
+            Ok([r.kinetic_energy(p, d)?])
+        })?;
+        Ok(e[0])
     }
 
-    fn potential_energy(&self, py: Python<'_>, psi: PyReadonlyArrayDyn<'_, f64>) -> PyResult<f64> {
-        let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
-        let e = self.inner.potential_energy(&psi).py_err(py)?;
-        Ok(checked(py, "potential_energy", [e], &[&psi])?[0])
+    fn potential_energy(&self, py: Python<'_>, psi: InArray<'_>) -> PyResult<f64> {
+        let e = self.at_psi(py, "potential_energy", &psi, |r, p| {
+            Ok([r.potential_energy(p)?])
+        })?;
+        Ok(e[0])
     }
 
     fn linear_momentum<'py>(
         &self,
         py: Python<'py>,
-        psi: PyReadonlyArrayDyn<'py, f64>,
-        dpsi: PyReadonlyArrayDyn<'py, f64>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
-        Ok(vec1(
-            py,
-            checked(
-                py,
-                "linear_momentum",
-                self.inner.linear_momentum(&psi, &dpsi).py_err(py)?,
-                &[&psi, &dpsi],
-            )?
-            .to_vec(),
-        ))
+        psi: InArray<'py>,
+        dpsi: InArray<'py>,
+    ) -> OutVector<'py> {
+        let p = self.at_state(py, "linear_momentum", &psi, &dpsi, Robot::linear_momentum)?;
+        Ok(vec1(py, p.to_vec()))
     }
 
     fn angular_momentum(
         &self,
         py: Python<'_>,
-        psi: PyReadonlyArrayDyn<'_, f64>,
-        dpsi: PyReadonlyArrayDyn<'_, f64>,
+        psi: InArray<'_>,
+        dpsi: InArray<'_>,
     ) -> PyResult<f64> {
-        let (psi, dpsi) = self.state(py, &psi, &dpsi)?;
-        let h = self.inner.angular_momentum(&psi, &dpsi).py_err(py)?;
-        Ok(checked(py, "angular_momentum", [h], &[&psi, &dpsi])?[0])
+        let h = self.at_state(py, "angular_momentum", &psi, &dpsi, |r, p, d| {
+            Ok([r.angular_momentum(p, d)?])
+        })?;
+        Ok(h[0])
     }
 
-    fn center_of_mass<'py>(
-        &self,
-        py: Python<'py>,
-        psi: PyReadonlyArrayDyn<'py, f64>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
-        Ok(vec1(
-            py,
-            checked(
-                py,
-                "center_of_mass",
-                self.inner.center_of_mass(&psi).py_err(py)?,
-                &[&psi],
-            )?
-            .to_vec(),
-        ))
+    fn center_of_mass<'py>(&self, py: Python<'py>, psi: InArray<'py>) -> OutVector<'py> {
+        let c = self.at_psi(py, "center_of_mass", &psi, Robot::center_of_mass)?;
+        Ok(vec1(py, c.to_vec()))
     }
 
     fn free_vibration_frequencies<'py>(
         &self,
         py: Python<'py>,
-        psi: PyReadonlyArrayDyn<'py, f64>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let psi = array(py, "psi", &psi, &[self.inner.n_dof() as isize])?;
-        Ok(vec1(
+        psi: InArray<'py>,
+    ) -> OutVector<'py> {
+        let w = self.at_psi(
             py,
-            checked(
-                py,
-                "free_vibration_frequencies",
-                self.inner.free_vibration_frequencies(&psi).py_err(py)?,
-                &[&psi],
-            )?,
-        ))
+            "free_vibration_frequencies",
+            &psi,
+            Robot::free_vibration_frequencies,
+        )?;
+        Ok(vec1(py, w))
     }
 
     fn beam_frequencies<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -285,15 +283,15 @@ impl PyRobot {
     fn simulate<'py>(
         &self,
         py: Python<'py>,
-        t: PyReadonlyArrayDyn<'py, f64>,
-        psi0: PyReadonlyArrayDyn<'py, f64>,
-        dpsi0: PyReadonlyArrayDyn<'py, f64>,
+        t: InArray<'py>,
+        psi0: InArray<'py>,
+        dpsi0: InArray<'py>,
         parts: Vec<Bound<'py, PyAny>>,
         method: &str,
         rtol: f64,
         atol: f64,
         max_step: f64,
-        linear_psi_ref: Option<PyReadonlyArrayDyn<'py, f64>>,
+        linear_psi_ref: Option<InArray<'py>>,
         max_steps: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let nd = self.inner.n_dof() as isize;
@@ -342,15 +340,15 @@ impl PyRobot {
         y0: Bound<'py, PyAny>,
         yf: Bound<'py, PyAny>,
         tf: f64,
-        coeffs: PyReadonlyArrayDyn<'py, f64>,
+        coeffs: InArray<'py>,
         nodes: &Bound<'py, PyAny>,
         tol: f64,
         max_iter: &Bound<'py, PyAny>,
         anderson: &Bound<'py, PyAny>,
-        warm_rho: Option<PyReadonlyArrayDyn<'py, f64>>,
-        warm_th0: Option<PyReadonlyArrayDyn<'py, f64>>,
+        warm_rho: Option<InArray<'py>>,
+        warm_th0: Option<InArray<'py>>,
         family: &str,
-        directions: Option<PyReadonlyArrayDyn<'py, f64>>,
+        directions: Option<InArray<'py>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let (y0, yf) = (pair(py, "y0", &y0)?, pair(py, "yf", &yf)?);
         let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
@@ -410,15 +408,15 @@ impl PyRobot {
     fn simulate_many<'py>(
         &self,
         py: Python<'py>,
-        t: PyReadonlyArrayDyn<'py, f64>,
-        psi0: PyReadonlyArrayDyn<'py, f64>,
-        dpsi0: PyReadonlyArrayDyn<'py, f64>,
+        t: InArray<'py>,
+        psi0: InArray<'py>,
+        dpsi0: InArray<'py>,
         parts: Vec<Vec<Bound<'py, PyAny>>>,
         method: &str,
         rtol: f64,
         atol: f64,
         max_step: f64,
-        linear_psi_ref: Option<PyReadonlyArrayDyn<'py, f64>>,
+        linear_psi_ref: Option<InArray<'py>>,
         max_steps: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let nd = self.inner.n_dof();
@@ -494,11 +492,11 @@ impl PyRobot {
         &self,
         py: Python<'py>,
         zds: Vec<PyRef<'py, PyZeroDynamics>>,
-        y0s: PyReadonlyArrayDyn<'py, f64>,
-        yfs: PyReadonlyArrayDyn<'py, f64>,
-        tfs: PyReadonlyArrayDyn<'py, f64>,
-        coeffs: PyReadonlyArrayDyn<'py, f64>,
-        t: PyReadonlyArrayDyn<'py, f64>,
+        y0s: InArray<'py>,
+        yfs: InArray<'py>,
+        tfs: InArray<'py>,
+        coeffs: InArray<'py>,
+        t: InArray<'py>,
         torque: &str,
         derivatives: bool,
         family: &str,
@@ -559,17 +557,15 @@ impl PyRobot {
         y0: Bound<'py, PyAny>,
         yf: Bound<'py, PyAny>,
         tf: f64,
-        coeffs: PyReadonlyArrayDyn<'py, f64>,
-        t: PyReadonlyArrayDyn<'py, f64>,
+        coeffs: InArray<'py>,
+        t: InArray<'py>,
         torque: &str,
         derivatives: bool,
         family: &str,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let (y0, yf) = (pair(py, "y0", &y0)?, pair(py, "yf", &yf)?);
-        let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
+        let family = family_member(py, family, &y0, &yf, tf, &coeffs)?;
         let t = array(py, "t", &t, &[-1])?;
         let torque = TorqueModel::parse(torque).py_err(py)?;
-        let family = OutputFamily::new(family, y0, yf, tf, c).py_err(py)?;
         let (robot, zd) = (&self.inner, &zd.inner);
         let s = detached(py, || {
             stable_inverse(robot, zd, &family, &t, torque, derivatives)

@@ -9,7 +9,7 @@ use crate::limits::check_output_size;
 use crate::model::Robot;
 use crate::parallel::map_parallel;
 use crate::simulate::control::Controller;
-use crate::simulate::{simulate, Method, Model, Flight};
+use crate::simulate::{simulate, Flight, Method, Model};
 
 /// Simulations from the initial states `psi0`, `dpsi0` (row-major, `n x n_dof`
 /// each), sampled at the shared times `t`; `controllers` holds one law for
