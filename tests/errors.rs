@@ -9,7 +9,7 @@ use flexspace_rs::inversion::{HarmonicInverse, TorqueModel};
 use flexspace_rs::model::params::SCALE_RANGE;
 use flexspace_rs::simulate::control::{Controller, Interpolation, Table};
 use flexspace_rs::simulate::integrate::Rk45Options;
-use flexspace_rs::simulate::{simulate, Method, Model};
+use flexspace_rs::simulate::{simulate, Flight, Method, Model};
 use flexspace_rs::zero_dynamics::ZeroDynamics;
 use flexspace_rs::{Error, Robot, RobotParams, RootConvention};
 
@@ -25,6 +25,26 @@ fn msg<T: std::fmt::Debug>(r: Result<T, Error>) -> (Error, String) {
     let e = r.unwrap_err();
     let m = e.to_string();
     (e, m)
+}
+
+/// The message `m` begins with `start` and ends with `end`.
+fn assert_says(m: &str, start: &str, end: &str) {
+    assert!(m.starts_with(start), "{m}");
+    assert!(m.ends_with(end), "{m}");
+}
+
+/// The robot left to itself (no torque), integrated by the default RK45.
+fn unforced(robot: &Robot, t: &[f64], psi0: &[f64], dpsi0: &[f64]) -> Result<Flight, Error> {
+    let method = Method::Rk45(Rk45Options::default());
+    simulate(
+        robot,
+        t,
+        psi0,
+        dpsi0,
+        &Controller::Zero,
+        &Model::Nonlinear,
+        &method,
+    )
 }
 
 fn is_invalid(e: &Error) -> bool {
@@ -210,25 +230,9 @@ fn dimension_mismatch_gives_both_shapes() {
         m,
         "feed-forward torque values must have shape (2, 2), got 3 entries"
     );
-    let (_, m) = msg(simulate(
-        &robot,
-        &[0.0, 1.0],
-        &[0.0; 8],
-        &[0.0; 9],
-        &Controller::Zero,
-        &Model::Nonlinear,
-        &Method::Rk45(Rk45Options::default()),
-    ));
+    let (_, m) = msg(unforced(&robot, &[0.0, 1.0], &[0.0; 8], &[0.0; 9]));
     assert_eq!(m, "psi0 must have shape (9,), got (8,)");
-    let (_, m) = msg(simulate(
-        &robot,
-        &[],
-        &[0.0; 9],
-        &[0.0; 9],
-        &Controller::Zero,
-        &Model::Nonlinear,
-        &Method::Rk45(Rk45Options::default()),
-    ));
+    let (_, m) = msg(unforced(&robot, &[], &[0.0; 9], &[0.0; 9]));
     assert_eq!(m, "t must have shape (n,) with n >= 1, got (0,)");
     // Zero dynamics of a robot with another number of modes.
     let other = Robot::new(RobotParams {
@@ -260,11 +264,11 @@ fn dimension_mismatch_gives_both_shapes() {
         None,
     )
     .map(|_| ()));
-    assert!(
-        m.starts_with("warm_start (from a solve on the same grid) must have shape rho ("),
-        "{m}"
+    assert_says(
+        &m,
+        "warm_start (from a solve on the same grid) must have shape rho (",
+        "got 4 and 1 entries",
     );
-    assert!(m.ends_with("got 4 and 1 entries"), "{m}");
 }
 
 #[test]
@@ -279,15 +283,7 @@ fn not_finite_names_the_entry() {
     assert_eq!(m, "y_ref[1] must be finite, got inf");
     let (_, m) = msg(Harmonic::new([0.0, f64::NAN], YF, 10.0, vec![[1.0, 1.0]]));
     assert_eq!(m, "y0[1] must be finite, got NaN");
-    let (_, m) = msg(simulate(
-        &robot,
-        &[0.0, f64::NAN],
-        &[0.0; 9],
-        &[0.0; 9],
-        &Controller::Zero,
-        &Model::Nonlinear,
-        &Method::Rk45(Rk45Options::default()),
-    ));
+    let (_, m) = msg(unforced(&robot, &[0.0, f64::NAN], &[0.0; 9], &[0.0; 9]));
     assert_eq!(m, "t[1] must be finite, got NaN");
     let zd = ZeroDynamics::new(&robot, [0.0, 1.0]).unwrap();
     let inv = HarmonicInverse::new(
@@ -366,11 +362,11 @@ fn no_convergence_gives_the_residual_reached() {
                 .map(|_| ()),
         );
     assert!(matches!(e, Error::NoConvergence { .. }));
-    assert!(
-        m.starts_with("nonlinear stable inversion did not converge: relative residual "),
-        "{m}"
+    assert_says(
+        &m,
+        "nonlinear stable inversion did not converge: relative residual ",
+        "after 1 iterations (tolerance 1.0e-15)",
     );
-    assert!(m.ends_with("after 1 iterations (tolerance 1.0e-15)"), "{m}");
 }
 
 #[test]
@@ -397,18 +393,13 @@ fn integration_failures_give_the_time() {
         Error::Integration { t, .. } => assert!(t > 0.0 && t < 2.0, "t = {t}"),
         other => panic!("unexpected {other}"),
     }
-    assert!(m.starts_with("integration failed at t = "), "{m}");
-    assert!(m.ends_with("more than 20 steps needed (max_steps)"), "{m}");
+    assert_says(
+        &m,
+        "integration failed at t = ",
+        "more than 20 steps needed (max_steps)",
+    );
     // Step-size collapse: velocities that make the dynamics absurdly fast.
-    let (e, m) = msg(simulate(
-        &robot,
-        &t,
-        &rest,
-        &[1e150; 9],
-        &Controller::Zero,
-        &Model::Nonlinear,
-        &Method::Rk45(Rk45Options::default()),
-    ));
+    let (e, m) = msg(unforced(&robot, &t, &rest, &[1e150; 9]));
     assert!(matches!(e, Error::Integration { .. }), "{e}");
     assert!(m.starts_with("integration failed at t = 0: "), "{m}");
     // A torque of 1e12 N m with a fixed step: the state blows up, reported with its time.
