@@ -3,7 +3,7 @@
 
 use flexspace_rs::simulate::control::Controller;
 use flexspace_rs::simulate::integrate::Rk45Options;
-use flexspace_rs::simulate::{simulate, Method, Model};
+use flexspace_rs::simulate::{simulate, Flight, Method, Model};
 use flexspace_rs::{Robot, RobotParams, RootConvention};
 use nalgebra::DMatrix;
 
@@ -26,6 +26,32 @@ impl Lcg {
             })
             .collect()
     }
+}
+
+/// The nonlinear robot under `ctrl` integrated by RK45 at `(rtol, atol)`.
+fn nonlinear_flight(
+    robot: &Robot,
+    t: &[f64],
+    psi0: &[f64],
+    dpsi0: &[f64],
+    ctrl: &Controller,
+    (rtol, atol): (f64, f64),
+) -> Flight {
+    let opt = Rk45Options {
+        rtol,
+        atol,
+        ..Default::default()
+    };
+    simulate(
+        robot,
+        t,
+        psi0,
+        dpsi0,
+        ctrl,
+        &Model::Nonlinear,
+        &Method::Rk45(opt),
+    )
+    .unwrap()
 }
 
 fn robots() -> Vec<Robot> {
@@ -151,21 +177,7 @@ fn energy_is_conserved_without_input_and_damping() {
         let psi0 = rng.state(nd, 0.05);
         let dpsi0: Vec<f64> = rng.state(nd, 0.05).iter().map(|v| 0.1 * v).collect();
         let t: Vec<f64> = (0..=40).map(|i| i as f64 * 0.5).collect();
-        let opt = Rk45Options {
-            rtol: 1e-11,
-            atol: 1e-13,
-            ..Default::default()
-        };
-        let sim = simulate(
-            &robot,
-            &t,
-            &psi0,
-            &dpsi0,
-            &Controller::Zero,
-            &Model::Nonlinear,
-            &Method::Rk45(opt),
-        )
-        .unwrap();
+        let sim = nonlinear_flight(&robot, &t, &psi0, &dpsi0, &Controller::Zero, (1e-11, 1e-13));
         let e0 = total_energy(&robot, &psi0, &dpsi0);
         for i in 0..t.len() {
             let e = total_energy(
@@ -197,21 +209,7 @@ fn momenta_and_centre_of_mass_are_conserved_under_torques_from_rest() {
             .flat_map(|&t| [3.0 * (0.9 * t).sin(), -2.0 * (1.7 * t).cos()])
             .collect();
         let ctrl = Controller::feedforward(tt.clone(), u).unwrap();
-        let opt = Rk45Options {
-            rtol: 1e-10,
-            atol: 1e-12,
-            ..Default::default()
-        };
-        let sim = simulate(
-            &robot,
-            &tt,
-            &psi0,
-            &dpsi0,
-            &ctrl,
-            &Model::Nonlinear,
-            &Method::Rk45(opt),
-        )
-        .unwrap();
+        let sim = nonlinear_flight(&robot, &tt, &psi0, &dpsi0, &ctrl, (1e-10, 1e-12));
         let c0 = robot.center_of_mass(&psi0).unwrap();
         let mut moved = 0.0f64;
         for i in 0..tt.len() {

@@ -17,41 +17,23 @@ macro_rules! with_sizes {
         with_sizes!($n, |$N, $D, _E| $body)
     };
     ($n:expr, |$N:ident, $D:ident, $E:ident| $body:expr) => {
+        // (N, D, E) for each size; the last row also serves any other n.
+        with_sizes!(@rows $n, $N, $D, $E, $body;
+            [1, 7, 6], [2, 9, 7], [3, 11, 8], [4, 13, 9], [5, 15, 10]; [6, 17, 11])
+    };
+    (@rows $n:expr, $N:ident, $D:ident, $E:ident, $body:expr;
+        $([$nv:literal, $dv:literal, $ev:literal]),*; [$nl:literal, $dl:literal, $el:literal]) => {
         match $n {
-            1 => {
-                const $N: usize = 1;
-                const $D: usize = 7;
-                const $E: usize = 6;
+            $($nv => {
+                const $N: usize = $nv;
+                const $D: usize = $dv;
+                const $E: usize = $ev;
                 $body
-            }
-            2 => {
-                const $N: usize = 2;
-                const $D: usize = 9;
-                const $E: usize = 7;
-                $body
-            }
-            3 => {
-                const $N: usize = 3;
-                const $D: usize = 11;
-                const $E: usize = 8;
-                $body
-            }
-            4 => {
-                const $N: usize = 4;
-                const $D: usize = 13;
-                const $E: usize = 9;
-                $body
-            }
-            5 => {
-                const $N: usize = 5;
-                const $D: usize = 15;
-                const $E: usize = 10;
-                $body
-            }
+            })*
             _ => {
-                const $N: usize = 6;
-                const $D: usize = 17;
-                const $E: usize = 11;
+                const $N: usize = $nl;
+                const $D: usize = $dl;
+                const $E: usize = $el;
                 $body
             }
         }
