@@ -1,6 +1,8 @@
 //! The spline output family and its exact piecewise-polynomial stable inverse.
 #![allow(non_snake_case)]
 
+mod common;
+use common::{assert_matches_quadrature, spline_coeffs};
 use flexspace_rs::family::spline::BSplineBasis;
 use flexspace_rs::inversion::SplineInverse;
 use flexspace_rs::zero_dynamics::ZeroDynamics;
@@ -115,13 +117,7 @@ fn spline_inverse_matches_quadrature_of_11_12() {
     let n = 11;
     let b = BSplineBasis::new(n).unwrap();
     let tf = 11.0;
-    let mut c: Vec<f64> = (0..2 * n)
-        .map(|i| 0.5 + 0.3 * ((i as f64) * 0.7).sin())
-        .collect();
-    for (j, v) in b.fixed() {
-        c[2 * j] = v;
-        c[2 * j + 1] = v;
-    }
+    let c = spline_coeffs(&b, n, 0.3, 0.7);
     let inv = SplineInverse::new(&zd, b.clone(), Y0, YF, tf).unwrap();
     let cv = DVector::from_column_slice(&c);
     for &t in &[
@@ -130,17 +126,7 @@ fn spline_inverse_matches_quadrature_of_11_12() {
         let (a, bb) = inv.decoupled_columns(t);
         let (qa, qb) = quadrature(&zd, &b, &c, tf, t);
         let (za, zb) = (&a * &cv, &bb * &cv);
-        let scale = 1.0 + za.amax().max(zb.amax());
-        assert!(
-            (&za - &qa).amax() < 1e-10 * scale,
-            "q~1 at {t}: {}",
-            (&za - &qa).amax()
-        );
-        assert!(
-            (&zb - &qb).amax() < 1e-10 * scale,
-            "q~2 at {t}: {}",
-            (&zb - &qb).amax()
-        );
+        assert_matches_quadrature(t, (&za, &zb), (&qa, &qb));
     }
 }
 

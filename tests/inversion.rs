@@ -1,6 +1,8 @@
 //! The zero dynamics (MODEL.md Sec. 5) and the closed-form stable inverse (Sec. 6).
 #![allow(non_snake_case)]
 
+mod common;
+use common::assert_matches_quadrature;
 use flexspace_rs::family::harmonic::Harmonic;
 use flexspace_rs::inversion::{HarmonicInverse, TorqueModel};
 use flexspace_rs::zero_dynamics::ZeroDynamics;
@@ -114,17 +116,7 @@ fn closed_forms_agree_with_quadrature_of_11_12() {
     for &t in &[-7.0, -0.5, 0.0, 0.9, 3.3, 6.12, 10.0, 12.24, 13.0, 20.0] {
         let (a, b) = inv.decoupled(t);
         let (qa, qb) = quadrature(&zd, &tr, t);
-        let scale = 1.0 + a.amax().max(b.amax());
-        assert!(
-            (&a - &qa).amax() < 1e-10 * scale,
-            "q~1 at {t}: {}",
-            (&a - &qa).amax()
-        );
-        assert!(
-            (&b - &qb).amax() < 1e-10 * scale,
-            "q~2 at {t}: {}",
-            (&b - &qb).amax()
-        );
+        assert_matches_quadrature(t, (&a, &b), (&qa, &qb));
     }
     let (a0, _) = inv.decoupled(0.0);
     let (_, b1) = inv.decoupled(12.24);

@@ -3,6 +3,8 @@
 //! differences of converged solves.
 #![allow(non_snake_case)]
 
+mod common;
+use common::spline_coeffs;
 use flexspace_rs::family::spline::BSplineBasis;
 use flexspace_rs::family::OutputFamily;
 use flexspace_rs::inversion::nonlinear::{nonlinear_stable_inverse, NonlinearOptions};
@@ -74,13 +76,7 @@ fn tangent_error(kind: &str, c: Vec<f64>, tf: f64, D: &DMatrix<f64>) -> f64 {
 fn spline_tangents_match_central_differences() {
     let n = 9;
     let b = BSplineBasis::new(n).unwrap();
-    let mut c: Vec<f64> = (0..2 * n)
-        .map(|i| 0.5 + 0.2 * ((i as f64) * 0.9).sin())
-        .collect();
-    for (j, v) in b.fixed() {
-        c[2 * j] = v;
-        c[2 * j + 1] = v;
-    }
+    let c = spline_coeffs(&b, n, 0.2, 0.9);
     // Two free entries and one mixed direction (the fixed ones stay put).
     let mut D = DMatrix::zeros(2 * n, 3);
     D[(8, 0)] = 1.0;
