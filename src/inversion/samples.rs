@@ -76,26 +76,25 @@ macro_rules! signal {
     };
 }
 
-/// Every signal, in the order Python lists them.
-pub const SIGNALS: [Signal; 18] = [
-    signal!(y_d, Rows::Fixed(2), false),
-    signal!(dy_d, Rows::Fixed(2), false),
-    signal!(ddy_d, Rows::Fixed(2), false),
-    signal!(q, Rows::Q, false),
-    signal!(dq, Rows::Q, false),
-    signal!(ddq, Rows::Q, false),
-    signal!(v, Rows::Fixed(3), false),
-    signal!(dv, Rows::Fixed(3), false),
-    signal!(ddv, Rows::Fixed(3), false),
-    signal!(theta, Rows::Fixed(2), false),
-    signal!(psi, Rows::Dof, false),
-    signal!(dpsi, Rows::Dof, false),
-    signal!(ddpsi, Rows::Dof, false),
-    signal!(u, Rows::Fixed(2), false),
-    signal!(dq_dc, Rows::Q, true),
-    signal!(dv_dc, Rows::Fixed(3), true),
-    signal!(ddv_dc, Rows::Fixed(3), true),
-    signal!(du_dc, Rows::Fixed(2), true),
+/// The [`SIGNALS`] array from rows of `rows, per_coefficient: names`.
+macro_rules! signal_table {
+    ($($rows:expr, $dc:literal: $($name:ident),+;)*) => {
+        [$($(signal!($name, $rows, $dc)),+),*]
+    };
+}
+
+/// Every signal, in the order Python lists them: each row one shape, for a
+/// signal and its time derivatives, or the coefficient derivatives.
+pub const SIGNALS: [Signal; 18] = signal_table![
+    Rows::Fixed(2), false: y_d, dy_d, ddy_d;
+    Rows::Q, false: q, dq, ddq;
+    Rows::Fixed(3), false: v, dv, ddv;
+    Rows::Fixed(2), false: theta;
+    Rows::Dof, false: psi, dpsi, ddpsi;
+    Rows::Fixed(2), false: u;
+    Rows::Q, true: dq_dc;
+    Rows::Fixed(3), true: dv_dc, ddv_dc;
+    Rows::Fixed(2), true: du_dc;
 ];
 
 /// The signals present with or without coefficient derivatives.
