@@ -152,6 +152,35 @@ struct ModalInverse {
     trig_c: Vec<(Vec<f64>, Vec<f64>)>,
 }
 
+impl ModalInverse {
+    /// Adds the pieces of `q~bar` active at `t` into `out`: the pre- or
+    /// post-actuation tail, or inside `(0, tf)` both exponential parts and,
+    /// per harmonic i, `trig(i, cos(w s), sin(w s))` with `w = 2 pi (i + 1)`.
+    fn add_pieces<O: ?Sized>(
+        &self,
+        t: f64,
+        tf: f64,
+        out: &mut O,
+        tail: impl Fn(&ExpSum, &mut O),
+        trig: impl Fn(usize, f64, f64, &mut O),
+    ) {
+        let s = t / tf;
+        if s <= 0.0 {
+            tail(&self.pre, out);
+        } else if s >= 1.0 {
+            tail(&self.post, out);
+        } else {
+            tail(&self.inside[0], out);
+            tail(&self.inside[1], out);
+            for i in 0..self.trig.len() {
+                let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
+                let (sn, cs) = (w * s).sin_cos();
+                trig(i, cs, sn, out);
+            }
+        }
+    }
+}
+
 impl<'a> HarmonicInverse<'a> {
     pub fn new(
         robot: &'a Robot,
@@ -474,22 +503,18 @@ impl FamilyColumns for HarmonicInverse<'_> {
             return;
         }
         out.fill(0.0);
-        let s = t / self.traj.tf;
-        if s <= 0.0 {
-            m.pre.add_values(t, out);
-        } else if s >= 1.0 {
-            m.post.add_values(t, out);
-        } else {
-            m.inside[0].add_values(t, out);
-            m.inside[1].add_values(t, out);
-            for (i, (cc, sc)) in m.trig_c.iter().enumerate() {
-                let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
-                let (sn, cs) = (w * s).sin_cos();
+        m.add_pieces(
+            t,
+            self.traj.tf,
+            out,
+            |e, out| e.add_values(t, out),
+            |i, cs, sn, out| {
+                let (cc, sc) = &m.trig_c[i];
                 for ((o, a), b) in out.iter_mut().zip(cc).zip(sc) {
                     *o += a * cs + b * sn;
                 }
-            }
-        }
+            },
+        );
     }
 
     fn qbar_columns_into(&self, t: f64, out: &mut DMatrix<f64>) {
@@ -498,23 +523,19 @@ impl FamilyColumns for HarmonicInverse<'_> {
             return;
         };
         out.fill(0.0);
-        let s = t / self.traj.tf;
-        if s <= 0.0 {
-            m.pre.add_columns(t, out);
-        } else if s >= 1.0 {
-            m.post.add_columns(t, out);
-        } else {
-            m.inside[0].add_columns(t, out);
-            m.inside[1].add_columns(t, out);
-            for (i, (cm, sm)) in m.trig.iter().enumerate() {
-                let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
-                let (sn, cs) = (w * s).sin_cos();
+        m.add_pieces(
+            t,
+            self.traj.tf,
+            out,
+            |e, out| e.add_columns(t, out),
+            |i, cs, sn, out| {
+                let (cm, sm) = &m.trig[i];
                 for r in 0..out.nrows() {
                     for k in 0..2 {
                         out[(r, 2 * i + k)] += cm[(r, k)] * cs + sm[(r, k)] * sn;
                     }
                 }
-            }
-        }
+            },
+        );
     }
 }
