@@ -155,27 +155,56 @@ struct ModalInverse {
 impl ModalInverse {
     /// Adds the pieces of `q~bar` active at `t` into `out`: the pre- or
     /// post-actuation tail, or inside `(0, tf)` both exponential parts and,
-    /// per harmonic i, `trig(i, cos(w s), sin(w s))` with `w = 2 pi (i + 1)`.
-    fn add_pieces<O: ?Sized>(
-        &self,
-        t: f64,
-        tf: f64,
-        out: &mut O,
-        tail: impl Fn(&ExpSum, &mut O),
-        trig: impl Fn(usize, f64, f64, &mut O),
-    ) {
+    /// per harmonic i, its cos and sin terms at `w = 2 pi (i + 1)`.
+    fn add_pieces<O: Pieces + ?Sized>(&self, t: f64, tf: f64, out: &mut O) {
         let s = t / tf;
         if s <= 0.0 {
-            tail(&self.pre, out);
+            out.add_tail(&self.pre, t);
         } else if s >= 1.0 {
-            tail(&self.post, out);
+            out.add_tail(&self.post, t);
         } else {
-            tail(&self.inside[0], out);
-            tail(&self.inside[1], out);
+            out.add_tail(&self.inside[0], t);
+            out.add_tail(&self.inside[1], t);
             for i in 0..self.trig.len() {
                 let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
                 let (sn, cs) = (w * s).sin_cos();
-                trig(i, cs, sn, out);
+                out.add_harmonic(self, i, cs, sn);
+            }
+        }
+    }
+}
+
+/// Where [`ModalInverse::add_pieces`] adds: the values for the trajectory's
+/// own coefficients, or the coefficient columns.
+trait Pieces {
+    fn add_tail(&mut self, e: &ExpSum, t: f64);
+    /// Harmonic i's term, `cos` and `sin` its phase's.
+    fn add_harmonic(&mut self, m: &ModalInverse, i: usize, cos: f64, sin: f64);
+}
+
+impl Pieces for [f64] {
+    fn add_tail(&mut self, e: &ExpSum, t: f64) {
+        e.add_values(t, self);
+    }
+
+    fn add_harmonic(&mut self, m: &ModalInverse, i: usize, cos: f64, sin: f64) {
+        let (cc, sc) = &m.trig_c[i];
+        for ((o, a), b) in self.iter_mut().zip(cc).zip(sc) {
+            *o += a * cos + b * sin;
+        }
+    }
+}
+
+impl Pieces for DMatrix<f64> {
+    fn add_tail(&mut self, e: &ExpSum, t: f64) {
+        e.add_columns(t, self);
+    }
+
+    fn add_harmonic(&mut self, m: &ModalInverse, i: usize, cos: f64, sin: f64) {
+        let (cm, sm) = &m.trig[i];
+        for r in 0..self.nrows() {
+            for k in 0..2 {
+                self[(r, 2 * i + k)] += cm[(r, k)] * cos + sm[(r, k)] * sin;
             }
         }
     }
@@ -503,18 +532,7 @@ impl FamilyColumns for HarmonicInverse<'_> {
             return;
         }
         out.fill(0.0);
-        m.add_pieces(
-            t,
-            self.traj.tf,
-            out,
-            |e, out| e.add_values(t, out),
-            |i, cs, sn, out| {
-                let (cc, sc) = &m.trig_c[i];
-                for ((o, a), b) in out.iter_mut().zip(cc).zip(sc) {
-                    *o += a * cs + b * sn;
-                }
-            },
-        );
+        m.add_pieces(t, self.traj.tf, out);
     }
 
     fn qbar_columns_into(&self, t: f64, out: &mut DMatrix<f64>) {
@@ -523,19 +541,6 @@ impl FamilyColumns for HarmonicInverse<'_> {
             return;
         };
         out.fill(0.0);
-        m.add_pieces(
-            t,
-            self.traj.tf,
-            out,
-            |e, out| e.add_columns(t, out),
-            |i, cs, sn, out| {
-                let (cm, sm) = &m.trig[i];
-                for r in 0..out.nrows() {
-                    for k in 0..2 {
-                        out[(r, 2 * i + k)] += cm[(r, k)] * cs + sm[(r, k)] * sn;
-                    }
-                }
-            },
-        );
+        m.add_pieces(t, self.traj.tf, out);
     }
 }
