@@ -39,8 +39,9 @@ use super::{
     evaluate_family, FamilyColumns, InverseSamples, OutputBuf, OutputColumns, TorqueModel,
 };
 
-/// The closed-form stable inverse of one trajectory.
-pub struct StableInverse<'a> {
+/// The closed-form stable inverse of one harmonic output (the harmonic
+/// solver; the Python `StableInverse` is a result, [`InverseSamples`]).
+pub struct HarmonicInverse<'a> {
     robot: &'a Robot,
     zd: &'a ZeroDynamics,
     traj: Harmonic,
@@ -151,7 +152,65 @@ struct ModalInverse {
     trig_c: Vec<(Vec<f64>, Vec<f64>)>,
 }
 
-impl<'a> StableInverse<'a> {
+impl ModalInverse {
+    /// Adds the pieces of `q~bar` active at `t` into `out`: the pre- or
+    /// post-actuation tail, or inside `(0, tf)` both exponential parts and,
+    /// per harmonic i, its cos and sin terms at `w = 2 pi (i + 1)`.
+    fn add_pieces<O: Pieces + ?Sized>(&self, t: f64, tf: f64, out: &mut O) {
+        let s = t / tf;
+        if s <= 0.0 {
+            out.add_tail(&self.pre, t);
+        } else if s >= 1.0 {
+            out.add_tail(&self.post, t);
+        } else {
+            out.add_tail(&self.inside[0], t);
+            out.add_tail(&self.inside[1], t);
+            for i in 0..self.trig.len() {
+                let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
+                let (sn, cs) = (w * s).sin_cos();
+                out.add_harmonic(self, i, cs, sn);
+            }
+        }
+    }
+}
+
+/// Where [`ModalInverse::add_pieces`] adds: the values for the trajectory's
+/// own coefficients, or the coefficient columns.
+trait Pieces {
+    fn add_tail(&mut self, e: &ExpSum, t: f64);
+    /// Harmonic i's term, `cos` and `sin` its phase's.
+    fn add_harmonic(&mut self, m: &ModalInverse, i: usize, cos: f64, sin: f64);
+}
+
+impl Pieces for [f64] {
+    fn add_tail(&mut self, e: &ExpSum, t: f64) {
+        e.add_values(t, self);
+    }
+
+    fn add_harmonic(&mut self, m: &ModalInverse, i: usize, cos: f64, sin: f64) {
+        let (cc, sc) = &m.trig_c[i];
+        for ((o, a), b) in self.iter_mut().zip(cc).zip(sc) {
+            *o += a * cos + b * sin;
+        }
+    }
+}
+
+impl Pieces for DMatrix<f64> {
+    fn add_tail(&mut self, e: &ExpSum, t: f64) {
+        e.add_columns(t, self);
+    }
+
+    fn add_harmonic(&mut self, m: &ModalInverse, i: usize, cos: f64, sin: f64) {
+        let (cm, sm) = &m.trig[i];
+        for r in 0..self.nrows() {
+            for k in 0..2 {
+                self[(r, 2 * i + k)] += cm[(r, k)] * cos + sm[(r, k)] * sin;
+            }
+        }
+    }
+}
+
+impl<'a> HarmonicInverse<'a> {
     pub fn new(
         robot: &'a Robot,
         zd: &'a ZeroDynamics,
@@ -188,7 +247,7 @@ impl<'a> StableInverse<'a> {
             };
         let ps = coeffs(&zd.J_s, &zd.B_s)?;
         let pu = coeffs(&zd.J_u, &zd.B_u)?;
-        let mut inv = StableInverse {
+        let mut inv = HarmonicInverse {
             robot,
             zd,
             traj,
@@ -354,7 +413,7 @@ impl<'a> StableInverse<'a> {
     }
 }
 
-impl FamilyColumns for StableInverse<'_> {
+impl FamilyColumns for HarmonicInverse<'_> {
     fn n_c(&self) -> usize {
         2 * self.traj.n_harmonics()
     }
@@ -399,7 +458,7 @@ impl FamilyColumns for StableInverse<'_> {
     }
 
     fn qbar_columns(&self, t: f64) -> DMatrix<f64> {
-        StableInverse::qbar_columns(self, t)
+        HarmonicInverse::qbar_columns(self, t)
     }
 
     fn output_values(&self, ti: f64, c: &DVector<f64>) -> [[f64; 2]; 3] {
@@ -473,22 +532,7 @@ impl FamilyColumns for StableInverse<'_> {
             return;
         }
         out.fill(0.0);
-        let s = t / self.traj.tf;
-        if s <= 0.0 {
-            m.pre.add_values(t, out);
-        } else if s >= 1.0 {
-            m.post.add_values(t, out);
-        } else {
-            m.inside[0].add_values(t, out);
-            m.inside[1].add_values(t, out);
-            for (i, (cc, sc)) in m.trig_c.iter().enumerate() {
-                let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
-                let (sn, cs) = (w * s).sin_cos();
-                for ((o, a), b) in out.iter_mut().zip(cc).zip(sc) {
-                    *o += a * cs + b * sn;
-                }
-            }
-        }
+        m.add_pieces(t, self.traj.tf, out);
     }
 
     fn qbar_columns_into(&self, t: f64, out: &mut DMatrix<f64>) {
@@ -497,23 +541,6 @@ impl FamilyColumns for StableInverse<'_> {
             return;
         };
         out.fill(0.0);
-        let s = t / self.traj.tf;
-        if s <= 0.0 {
-            m.pre.add_columns(t, out);
-        } else if s >= 1.0 {
-            m.post.add_columns(t, out);
-        } else {
-            m.inside[0].add_columns(t, out);
-            m.inside[1].add_columns(t, out);
-            for (i, (cm, sm)) in m.trig.iter().enumerate() {
-                let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
-                let (sn, cs) = (w * s).sin_cos();
-                for r in 0..out.nrows() {
-                    for k in 0..2 {
-                        out[(r, 2 * i + k)] += cm[(r, k)] * cs + sm[(r, k)] * sn;
-                    }
-                }
-            }
-        }
+        m.add_pieces(t, self.traj.tf, out);
     }
 }
