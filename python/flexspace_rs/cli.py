@@ -410,14 +410,18 @@ def _publish(write: Callable[[], None], stage: str, out: str, command: str) -> N
 
 def _write_outputs(args, stage: str, out: str, st, extra_json=(), figures=(), headline: str | None = None) -> list[str]:  # noqa: ANN001
     """plan.json, report.md and the figures of study ``st`` (plus extra JSON
-    files (name, study) and figure writers), staged, then moved to --out."""
+    files (name, study) and figure writers), staged, then moved to --out.
+    With a headline (the main job), plan.json keeps it and names the first
+    extra file as the paper's plan, for ``flexspace show``."""
     from . import report
 
     json_path = args.json or os.path.join(stage, "plan.json")
     paths: list[str] = []
 
+    paper_plan = extra_json[0][0] if headline is not None and extra_json else None
+
     def write() -> None:
-        report.write_json(json_path, st, args.spacing)
+        report.write_json(json_path, st, args.spacing, headline, paper_plan)
         paths.extend(report.write_report(stage, st, figures=not args.no_figures, headline=headline))
         for name, other in extra_json:
             report.write_json(os.path.join(stage, name), other, args.spacing)
@@ -499,12 +503,24 @@ def _cmd_show(args) -> int:  # noqa: ANN001
         _say(f"flexspace: tf* = {pf.plan.tf:.4f} s ({pf.plan.inverse.method} inverse); comparing (cycloid, Table 2, "
              "nonlinear check) ...", args.quiet)
         st = compare.study(pf.plan, kp, kd, ckp, ckd)
-        sys.stdout.write(report.summary_text(st))
+        paper = None
+        if pf.paper_plan:  # the main job's plan: its headline and the paper's method beside it
+            pp = load_plan_file(pf.paper_plan)
+            paper = compare.study(pp.plan, *pp.pd_gains, *pp.check_gains)
+            sys.stdout.write(pf.headline + "\n" + report.summary_text(st) + "\nThe paper's method in full:\n"
+                             + report.summary_text(paper))
+        else:
+            sys.stdout.write(report.summary_text(st))
         paths: list = []
+        paper_name = os.path.basename(pf.paper_plan) if paper is not None else None
 
         def write() -> None:
-            report.write_json(os.path.join(stage, "plan.json"), st, pf.spacing)
-            paths.extend(report.write_report(stage, st, figures=not args.no_figures))
+            report.write_json(os.path.join(stage, "plan.json"), st, pf.spacing, pf.headline or None, paper_name)
+            paths.extend(report.write_report(stage, st, figures=not args.no_figures, headline=pf.headline or None))
+            if paper is not None:
+                report.write_json(os.path.join(stage, paper_name), paper, pp.spacing)
+                if not args.no_figures:
+                    paths.append(report.write_inverse_comparison(stage, paper, st))
 
         _publish(write, stage, out, "show")
     finally:

@@ -74,9 +74,18 @@ def plan_document(study: Any, spacing: float = DEFAULT_SPACING) -> dict[str, Any
     return {"format": PLAN_FORMAT, "version": PLAN_VERSION, "inverse": study.plan.inverse.method, "spacing": float(spacing), **numbers}
 
 
-def write_plan(path: str | os.PathLike, study: Any, spacing: float = DEFAULT_SPACING) -> None:
-    """Write the plan file of a Study (see docs/plan-schema.md), atomically."""
-    text = json.dumps(plan_document(study, spacing), indent=2, default=_jsonable, allow_nan=False)
+def write_plan(path: str | os.PathLike, study: Any, spacing: float = DEFAULT_SPACING, headline: str | None = None,
+               paper_plan: str | None = None) -> None:
+    """Write the plan file of a Study (see docs/plan-schema.md), atomically.
+    ``headline`` (the main job's first lines) and ``paper_plan`` (the file name,
+    beside this one, of the paper's method planned with it) are kept so that
+    ``flexspace show`` re-renders the main job's report whole."""
+    doc = plan_document(study, spacing)
+    if headline is not None:
+        doc["headline"] = headline
+    if paper_plan is not None:
+        doc["paper_plan"] = paper_plan
+    text = json.dumps(doc, indent=2, default=_jsonable, allow_nan=False)
     write_text_atomic(path, text + "\n")
 
 
@@ -215,6 +224,8 @@ class PlanFile:
         pd_gains: (kp, kd) of the Table 2 comparison [N m/rad], [N m s/rad], per joint.
         check_gains: (kp, kd) of the nonlinear check's light PD (0: feed-forward).
         document: the parsed JSON.
+        headline: the main job's first lines ("" for a single plan).
+        paper_plan: the path of the paper's method's plan file beside it ("" if none).
     """
 
     path: str
@@ -223,6 +234,8 @@ class PlanFile:
     pd_gains: tuple[tuple[float, float], tuple[float, float]]
     check_gains: tuple[tuple[float, float], tuple[float, float]]
     document: dict[str, Any]
+    headline: str = ""
+    paper_plan: str = ""
 
 
 def _scenario(f: _Fields) -> Scenario:
@@ -357,7 +370,14 @@ def load_plan_file(path: str | os.PathLike) -> PlanFile:
             raise f.bad(f"plan.verification.{name}", f"differs from the peaks recomputed from the file's scenario, tf and "
                         f"coefficients by {gap:.3g} (on {ver.points} vs {stored.points} points): the file was edited or "
                         "written by another model")
-    return PlanFile(os.fspath(path), Plan(inverse=inv, **plan_fields), spacing, pd_gains, check_gains, doc)
+    headline = f.string("headline") if "headline" in doc else ""
+    paper_plan = ""
+    if "paper_plan" in doc:
+        name = f.string("paper_plan")
+        if os.path.basename(name) != name or name in ("", ".", ".."):
+            raise f.bad("paper_plan", f"must be a file name beside the plan file, got {name!r}")
+        paper_plan = os.path.join(os.path.dirname(os.fspath(path)), name)
+    return PlanFile(os.fspath(path), Plan(inverse=inv, **plan_fields), spacing, pd_gains, check_gains, doc, headline, paper_plan)
 
 
 def load_plan(path: str | os.PathLike) -> Plan:

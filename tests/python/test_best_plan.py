@@ -6,6 +6,7 @@ size, and `flexspace plan`'s default next to the paper's method.
 Inherently long (minutes): every plan is a full nonlinear tf search."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -75,3 +76,13 @@ def test_the_default_plan_is_the_fastest_flyable_next_to_the_papers(tmp_path, ca
     assert d["plan"]["tf"] < p["plan"]["tf"] - 1.0
     md = (out / "report.md").read_text()
     assert md.index("Fastest plan that holds") < md.index("Plan: n = 10 quintic B-splines")
+    # `flexspace show` of the main job's plan file rebuilds the same report: headline, both plans, every number.
+    again = tmp_path / "again"
+    assert main(["show", str(out / "plan.json"), "--out", str(again), "--no-figures", "--quiet"]) == EXIT_OK
+    assert capsys.readouterr().out == text
+    assert sorted(os.listdir(again)) == sorted(os.listdir(out))
+    assert (again / "report.md").read_text() == md
+    for name in ("plan.json", "plan_paper.json"):
+        a, b = (json.loads((folder / name).read_text()) for folder in (out, again))
+        a.pop("comparisons_wall_time"), b.pop("comparisons_wall_time")
+        assert a == b, name

@@ -144,11 +144,13 @@ def headline_text(best: Study, paper: Study, found: Any = None) -> str:
     return "\n".join(L) + "\n"
 
 
-def write_json(path: str, st: Study, spacing: float = DEFAULT_SPACING) -> None:
-    """Every number of the study as a versioned plan file (docs/plan-schema.md), written atomically."""
+def write_json(path: str, st: Study, spacing: float = DEFAULT_SPACING, headline: str | None = None,
+               paper_plan: str | None = None) -> None:
+    """Every number of the study as a versioned plan file (docs/plan-schema.md), written atomically
+    (with the main job's headline and its paper's-method file name, when given)."""
     from ..io import write_plan
 
-    write_plan(path, st, spacing)
+    write_plan(path, st, spacing, headline, paper_plan)
 
 
 # ---------------------------------------------------------------- figures
