@@ -280,6 +280,17 @@ def _diverged_start(prob: FixedTf, c0: np.ndarray, t_start: float) -> LoopResult
                       time.perf_counter() - t_start, [])
 
 
+def _trial(prob: FixedTf, c: np.ndarray, sv_aff: Survey, floor: float):
+    """A trial point's other (non-affine) groups on the dense grid, their survey
+    above ``floor`` and the true peak ratio with the affine survey ``sv_aff``;
+    raises ConvergenceError where the inverse cannot follow the trial."""
+    X_other = prob.other_dense(c)
+    sv_other = None
+    if prob.other_cols.size:
+        sv_other = prob.survey(c, X_other, prob.other_cols, floor=floor, derivatives=prob.trial_derivatives)
+    return X_other, sv_other, max(sv_aff.r, sv_other.r if sv_other else 0.0)
+
+
 def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions()) -> LoopResult:
     """min over c of the peak ratio r(c) = max_k,t |x_k(t; c)| / eps_k at this tf.
 
@@ -332,12 +343,7 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
             break
         step = float(np.max(np.abs(sol.c - c_lin)))
         try:
-            X_other = prob.other_dense(sol.c)
-            sv_other = None
-            if prob.other_cols.size:
-                sv_other = prob.survey(sol.c, X_other, prob.other_cols, floor=opt.keep * r_pred,
-                                       derivatives=prob.trial_derivatives)
-            r_true = max(sv_aff.r, sv_other.r if sv_other else 0.0)
+            X_other, sv_other, r_true = _trial(prob, sol.c, sv_aff, opt.keep * r_pred)
         except ConvergenceError:
             # An inverse that cannot follow the step's trajectory (the nonlinear
             # one, far from the last iterate): a rejected step.
@@ -446,11 +452,7 @@ def minimize_energy(prob: FixedTf, c0: np.ndarray, W_q: float, W_u: float, opt: 
             break
         step = float(np.max(np.abs(sol.c - c_k)))
         try:
-            Xo = prob.other_dense(sol.c)
-            sv_other = None
-            if prob.other_cols.size:
-                sv_other = prob.survey(sol.c, Xo, prob.other_cols, floor=opt.keep, derivatives=prob.trial_derivatives)
-            r_true = max(sv_aff.r, sv_other.r if sv_other else 0.0)
+            Xo, sv_other, r_true = _trial(prob, sol.c, sv_aff, opt.keep)
             J_true = J_of(prob.affine_dense(sol.c), Xo)
         except ConvergenceError:  # the inverse cannot follow the trial: rejected
             Xo, sv_other, r_true, J_true = None, None, np.inf, np.inf
