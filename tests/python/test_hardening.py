@@ -178,10 +178,23 @@ def _limited(code: str, *args: str, mem_gib: int = 4, timeout: float = 120.0, cw
 CLI = "import sys\nfrom flexspace_rs.cli import main\nsys.exit(main(sys.argv[1:]))\n"
 
 
-def test_out_of_memory_is_bad_input_not_an_internal_error(tmp_path):
+def test_a_grid_past_its_cap_is_bad_input_before_any_allocation(tmp_path):
     r = _limited(CLI, "plan", "--spacing", "1e-9", "--out", str(tmp_path / "o"), "--quiet", "--no-figures", cwd=tmp_path)
     assert r.returncode == cli.EXIT_BAD, r.stderr
-    assert "internal error" not in r.stderr and "Traceback" not in r.stderr and "--spacing" in r.stderr
+    assert "internal error" not in r.stderr and "Traceback" not in r.stderr
+    assert "bad input: spacing = 1e-09" in r.stderr and "100,000 samples" in r.stderr  # the argument, the size, the cap
+
+
+def test_out_of_memory_is_bad_input_not_an_internal_error(tmp_path, monkeypatch, capsys):
+    def exhausted(*args, **kwargs):
+        raise MemoryError
+
+    monkeypatch.setattr("flexspace_rs.planning.plan", exhausted)
+    code = cli.main(["plan", "--inverse", "linear", "--family", "harmonic", "--size", "3", "--out", str(tmp_path / "o"),
+                     "--quiet", "--no-figures"])
+    err = capsys.readouterr().err
+    assert code == cli.EXIT_BAD, err
+    assert "out of memory" in err and "internal error" not in err and "--spacing" in err
 
 
 def test_a_sweep_whose_configuration_fails_every_point_stops_with_exit_2(tmp_path):
