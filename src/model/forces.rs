@@ -216,8 +216,8 @@ impl Robot {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::params::{RobotParams, RootConvention};
     use crate::linalg::dual::Dual;
+    use crate::model::params::{RobotParams, RootConvention};
 
     #[test]
     fn inertial_forces_have_exact_directional_derivatives() {

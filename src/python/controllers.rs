@@ -98,13 +98,18 @@ pub(super) fn controller<'py>(
                 let xx = array(py, "tracking x_ref", &xx, &[m, nx])?;
                 let kk = array(py, "tracking gains", &kk, &[m, 2 * nx])?;
                 let breaks = real_vec(py, "breaks", &part[5])?;
-                let law = crate::simulate::tracking::TrackingFeedback::new(tt, xx, kk, index, breaks);
+                let law =
+                    crate::simulate::tracking::TrackingFeedback::new(tt, xx, kk, index, breaks);
                 Controller::Tracking(law.py_err(py)?)
             }
             other => {
                 return Err(to_py(
                     py,
-                    Error::invalid("controller part", "\"feedforward\", \"pd\" or \"tracking\"", other),
+                    Error::invalid(
+                        "controller part",
+                        "\"feedforward\", \"pd\" or \"tracking\"",
+                        other,
+                    ),
                 ))
             }
         };

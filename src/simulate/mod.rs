@@ -9,7 +9,7 @@
 pub mod batch;
 pub mod control;
 pub mod integrate;
-pub mod tracking;
 mod run;
+pub mod tracking;
 
 pub use run::*;

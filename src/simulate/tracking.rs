@@ -10,9 +10,9 @@
 //! than the planning model, the planning model's coordinates: the first
 //! n_modes modal coordinates of each link).
 
-use crate::simulate::control::{Controller, Interpolation, Table};
-use crate::model::{TH1, TH2};
 use crate::error::{Error, Result};
+use crate::model::{TH1, TH2};
+use crate::simulate::control::{Controller, Interpolation, Table};
 
 /// Largest measured state a tracking law takes (2 x MAX_DOF).
 pub const MAX_STATE: usize = 2 * crate::model::MAX_DOF;
