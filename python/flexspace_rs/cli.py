@@ -9,11 +9,12 @@ internal error (``--debug`` shows its traceback).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import sys
 import time
-from typing import Callable, Sequence
+from typing import Callable, Iterator, Sequence
 
 from ._startup import EXIT_INTERRUPTED, release_startup_guard
 
@@ -221,8 +222,7 @@ def _cmd_fly(args) -> int:  # noqa: ANN001
                                                    hub_inertia=args.hub_inertia, zeta=tuple(args.zeta),
                                                    truth_modes=args.truth_modes)
     robots = unc.sample(args.samples, args.seed, plan.scenario.robot)
-    out, stage = _staging(args)
-    try:
+    with _staging(args) as (out, stage):
         law = None
         if args.feedback == "lqr":
             _say("flexspace: the tracking controller's Riccati sweep ...", args.quiet)
@@ -241,8 +241,6 @@ def _cmd_fly(args) -> int:  # noqa: ANN001
                 flights_figure(plan, flights, law, os.path.join(stage, "flights.png"))
 
         _publish(write, stage, out, "fly")
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
     _say(f"flexspace: wrote {args.out}", args.quiet)
     return EXIT_OK
 
@@ -358,8 +356,7 @@ def _cmd_plan(args) -> int:  # noqa: ANN001
     if args.budget is not None and not (args.budget > 0 and args.budget < float("inf")):
         raise InvalidParameterError(f"--budget must be a positive number of seconds, got {args.budget}")
     options = PlannerOptions(search=args.search, spacing=args.spacing)
-    out, stage = _staging(args)
-    try:
+    with _staging(args) as (out, stage):
         if args.json is not None:
             if not args.json.strip() or os.path.isdir(args.json):
                 raise InvalidParameterError(f"--json must name a file, got {args.json!r}")
@@ -370,14 +367,14 @@ def _cmd_plan(args) -> int:  # noqa: ANN001
         if best:
             return _best_into(args, s, options, out, stage)
         return _plan_into(args, s, options, out, stage)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
 
 
-def _staging(args) -> tuple[str, str]:  # noqa: ANN001
-    """(--out checked and absolute, a fresh staging folder beside it); refuses a
-    dangerous --out (flexspace_rs.output_folder), a non-empty one without
-    --force, and one that is not a folder."""
+@contextlib.contextmanager
+def _staging(args) -> Iterator[tuple[str, str]]:  # noqa: ANN001
+    """(--out checked and absolute, a fresh staging folder beside it), the
+    staging folder removed on the way out (moved onto --out by then if the
+    command finished); refuses a dangerous --out (flexspace_rs.output_folder),
+    a non-empty one without --force, and one that is not a folder."""
     from .errors import InvalidParameterError
     from .output_folder import check_out_dir, make_stage
 
@@ -392,7 +389,10 @@ def _staging(args) -> tuple[str, str]:  # noqa: ANN001
         stage = make_stage(out)
     except OSError as e:
         raise InvalidParameterError(f"--out: cannot create folder {args.out!r}: {e.strerror}") from None
-    return out, stage
+    try:
+        yield out, stage
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
 
 
 def _publish(write: Callable[[], None], stage: str, out: str, command: str) -> None:
@@ -497,8 +497,7 @@ def _cmd_show(args) -> int:  # noqa: ANN001
 
     _say(f"flexspace: reading {args.plan} and recomputing its inverse ...", args.quiet)
     pf = load_plan_file(args.plan)
-    out, stage = _staging(args)
-    try:
+    with _staging(args) as (out, stage):
         (kp, kd), (ckp, ckd) = pf.pd_gains, pf.check_gains
         _say(f"flexspace: tf* = {pf.plan.tf:.4f} s ({pf.plan.inverse.method} inverse); comparing (cycloid, Table 2, "
              "nonlinear check) ...", args.quiet)
@@ -523,8 +522,6 @@ def _cmd_show(args) -> int:  # noqa: ANN001
                     paths.append(report.write_inverse_comparison(stage, paper, st))
 
         _publish(write, stage, out, "show")
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
     _say(f"flexspace: wrote {len(paths) + 1} files in {args.out}", args.quiet)
     return EXIT_OK
 
