@@ -89,7 +89,7 @@ def test_the_graph_sees_relative_and_lazy_imports():
     assert "flexspace_rs._core" in g["flexspace_rs.zero_dynamics"]
     assert "flexspace_rs.zero_dynamics" in g["flexspace_rs.inversion"]
     assert "flexspace_rs.planning" in g["flexspace_rs.sweeps.spec"]  # from ..planning import PlannerOptions
-    assert "flexspace_rs.report.sweeps" in g["flexspace_rs.cli"]  # a lazy import inside a function
+    assert "flexspace_rs.report.sweeps" in g["flexspace_rs.cli.sweep"]  # a lazy import inside a function
 
 
 #: Circles being removed elsewhere: planning/'s two inverse providers import each
