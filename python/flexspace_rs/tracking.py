@@ -17,7 +17,8 @@ sensors (the tip angles y) would need an observer, e.g. a time-varying
 Kalman filter on the same linearization, to estimate q and the rates; it is
 not built here.
 
-The gain table is evaluated inside the Rust integrator (``src/tracking.rs``).
+The linearization, the Riccati sweep and the gain table's evaluation inside
+the integrator are in the Rust core (``src/simulate/tracking.rs``).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _core
 from ._validate import as_array, as_float
 from .control import Controller, FeedforwardTorque
 from .errors import InvalidParameterError
@@ -47,21 +49,18 @@ def measured_index(planned: RobotParams, truth_modes: int) -> np.ndarray:
 
 
 def linearization(robot: Robot, psi: np.ndarray, dpsi: np.ndarray, u: np.ndarray, rel_step: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
-    """A = df/dx (2 nd, 2 nd) and B = df/du (2 nd, 2) of x' = f(x, u) = (dpsi,
-    psi''(psi, dpsi, u)) of (1), by central differences."""
+    """A = df/dx and B = df/du of x' = f(x, u) = (dpsi, psi''(psi, dpsi, u)) of
+    (1), by central differences in the core (the nodes in parallel): for one
+    state psi, dpsi (n_dof,), u (2,): A (2 nd, 2 nd), B (2 nd, 2); for m states
+    (m, n_dof), (m, 2): A (m, 2 nd, 2 nd), B (m, 2 nd, 2). Column j of A takes
+    the step rel_step * max(1, |x_j|); psi'' is affine in u, so B is exact."""
     nd = robot.n_dof
-    A = np.zeros((2 * nd, 2 * nd))
-    A[:nd, nd:] = np.eye(nd)
-    for j in range(2 * nd):
-        h = rel_step * max(1.0, abs(psi[j] if j < nd else dpsi[j - nd]))
-        e = np.zeros(2 * nd)
-        e[j] = h
-        up = robot.accelerations(psi + e[:nd], dpsi + e[nd:], u)
-        dn = robot.accelerations(psi - e[:nd], dpsi - e[nd:], u)
-        A[nd:, j] = (up - dn) / (2 * h)
-    B = np.zeros((2 * nd, 2))
-    B[nd:, :] = np.linalg.solve(robot.mass_matrix(psi), robot.input_matrix())  # psi'' is affine in u
-    return A, B
+    one = np.ndim(u) == 1
+    psi, dpsi, u = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (psi, dpsi, u))
+    psi, dpsi = as_array("psi", psi, (None, nd)), as_array("dpsi", dpsi, (psi.shape[0], nd))
+    u = as_array("u", u, (psi.shape[0], 2))
+    A, B = _core.tracking_linearization(robot._core, psi, dpsi, u, as_float("rel_step", rel_step, positive=True))
+    return (A[0], B[0]) if one else (A, B)
 
 
 def riccati_sweep(t: np.ndarray, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, Qf: np.ndarray) -> np.ndarray:
@@ -70,36 +69,8 @@ def riccati_sweep(t: np.ndarray, A: np.ndarray, B: np.ndarray, Q: np.ndarray, R:
     from P(t_m) = Qf by RK4 with A, B (m, nx, nx), (m, nx, 2) linear between the
     nodes, each interval cut into substeps short against the closed loop
     A - B K (RK4 needs |h lambda| below 2.8; the sweep's rates are twice the
-    closed loop's)."""
-    R_inv = np.linalg.inv(R)
-
-    def dP(P: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:  # dP/dt
-        PB = P @ b
-        return -(a.T @ P + P @ a - PB @ R_inv @ PB.T + Q)
-
-    P = np.array(Qf, dtype=float)
-    K = np.empty((t.size, B.shape[2], A.shape[1]))
-    K[-1] = R_inv @ B[-1].T @ P
-    for i in range(t.size - 1, 0, -1):
-        closed = A[i] - B[i] @ K[i]
-        rate = 2.0 * np.abs(np.linalg.eigvals(closed)).max()  # the sweep's fastest rate: lambda_i + lambda_j
-        n_sub = max(1, int(np.ceil(abs(t[i] - t[i - 1]) * rate / 1.0)))
-        h = (t[i - 1] - t[i]) / n_sub  # negative: backward
-        for j in range(n_sub):
-            s0, s1 = j / n_sub, (j + 1) / n_sub  # from node i (0) toward node i - 1 (1)
-            a = lambda s: (1 - s) * A[i] + s * A[i - 1]  # noqa: E731
-            b = lambda s: (1 - s) * B[i] + s * B[i - 1]  # noqa: E731
-            sm = 0.5 * (s0 + s1)
-            k1 = dP(P, a(s0), b(s0))
-            k2 = dP(P + 0.5 * h * k1, a(sm), b(sm))
-            k3 = dP(P + 0.5 * h * k2, a(sm), b(sm))
-            k4 = dP(P + h * k3, a(s1), b(s1))
-            P = P + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            P = 0.5 * (P + P.T)
-        if not np.all(np.isfinite(P)):
-            raise InvalidParameterError(f"the Riccati sweep diverged at t = {t[i - 1]:.4g} s: lower the weights Q or raise R")
-        K[i - 1] = R_inv @ B[i - 1].T @ P
-    return K
+    closed loop's). In the core (``src/simulate/tracking.rs``)."""
+    return _core.riccati_sweep(*(np.ascontiguousarray(x, dtype=float) for x in (t, A, B, Q, R, Qf)))
 
 
 #: Default emphasis of the LQR weights on each group of coordinates (times
@@ -197,9 +168,7 @@ def tracking_controller(plan: Any, Q: Any = None, R: Any = None, Qf: Any = None,
     if not np.allclose(R, R.T) or np.linalg.eigvalsh(0.5 * (R + R.T)).min() <= 0:
         raise InvalidParameterError("R must be symmetric positive definite")
     ref = flight_reference(plan, DEFAULT_SPACING if spacing is None else as_float("spacing", spacing, positive=True))
-    lin = [linearization(robot, ref.psi[i], ref.dpsi[i], ref.u[i]) for i in range(ref.t.size)]
-    A = np.array([a for a, _ in lin])
-    B = np.array([b for _, b in lin])
+    A, B = linearization(robot, ref.psi, ref.dpsi, ref.u)
     K = riccati_sweep(ref.t, A, B, Q, R, Qf)
     x_ref = np.ascontiguousarray(np.hstack([ref.psi, ref.dpsi]))
     return TrackingController(ref.t, ref.u, x_ref, K, sc.robot, sc.robot.n_modes, (0.0, plan.tf))

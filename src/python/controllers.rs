@@ -1,11 +1,15 @@
 //! Controllers and integration methods of a simulate call, from the
-//! Python-side description (a list of parts, a method name and its options).
+//! Python-side description (a list of parts, a method name and its options);
+//! and the tracking controller's gains ([`tracking_linearization`],
+//! [`riccati_sweep`]: `crate::simulate::tracking`).
 
-use numpy::PyReadonlyArrayDyn;
+use numpy::{PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
-use super::convert::{array, pair, real_vec, to_py, IntoPy};
+use super::convert::{array, arrayd, detached, pair, real_vec, to_py, InArray, IntoPy};
+use super::robot::PyRobot;
 use crate::error::Error;
+use crate::limits::check_output_size;
 use crate::simulate::control::{Controller, Interpolation};
 use crate::simulate::integrate::Rk45Options;
 use crate::simulate::Method;
@@ -146,4 +150,60 @@ pub(super) fn integration_method(
             Error::invalid("method", "\"rk45\" or \"rk4\"", format!("{other:?}")),
         )),
     }
+}
+
+/// A (m, nx, nx) and B (m, nx, 2) of the robot's nonlinear dynamics (1) about
+/// the states psi, dpsi (m, n_dof) and torques u (m, 2), by central
+/// differences of relative step `rel_step`, the nodes in parallel.
+#[pyfunction]
+pub(super) fn tracking_linearization<'py>(
+    py: Python<'py>,
+    robot: PyRef<'py, PyRobot>,
+    psi: InArray<'py>,
+    dpsi: InArray<'py>,
+    u: InArray<'py>,
+    rel_step: f64,
+) -> PyResult<(
+    Bound<'py, numpy::PyArrayDyn<f64>>,
+    Bound<'py, numpy::PyArrayDyn<f64>>,
+)> {
+    let nd = robot.inner.n_dof();
+    let u = array(py, "u", &u, &[-1, 2])?;
+    let m = u.len() / 2;
+    let psi = array(py, "psi", &psi, &[m as isize, nd as isize])?;
+    let dpsi = array(py, "dpsi", &dpsi, &[m as isize, nd as isize])?;
+    let nx = 2 * nd;
+    check_output_size("u", &format!("{m} nodes"), m as f64, nx * nx + 2 * nx).py_err(py)?;
+    let inner = &robot.inner;
+    let (a, b) = detached(py, || {
+        crate::simulate::tracking::linearize_along(inner, &psi, &dpsi, &u, rel_step)
+    })?;
+    Ok((arrayd(py, a, &[m, nx, nx])?, arrayd(py, b, &[m, nx, 2])?))
+}
+
+/// Gains K (m, 2, nx) of the finite-horizon LQR on the grid t (m,), A (m, nx,
+/// nx), B (m, nx, 2), Q, Qf (nx, nx), R (2, 2): the Riccati equation swept backward.
+#[pyfunction]
+#[allow(non_snake_case)]
+pub(super) fn riccati_sweep<'py>(
+    py: Python<'py>,
+    t: InArray<'py>,
+    A: InArray<'py>,
+    B: InArray<'py>,
+    Q: InArray<'py>,
+    R: InArray<'py>,
+    Qf: InArray<'py>,
+) -> PyResult<Bound<'py, numpy::PyArrayDyn<f64>>> {
+    let t = array(py, "t", &t, &[-1])?;
+    let m = t.len() as isize;
+    let nx = Q.shape().first().copied().unwrap_or(0) as isize;
+    let q = array(py, "Q", &Q, &[nx, nx])?;
+    let qf = array(py, "Qf", &Qf, &[nx, nx])?;
+    let r = array(py, "R", &R, &[2, 2])?;
+    let a = array(py, "A", &A, &[m, nx, nx])?;
+    let b = array(py, "B", &B, &[m, nx, 2])?;
+    let k = detached(py, || {
+        crate::simulate::tracking::riccati_sweep(&t, &a, &b, &q, &r, &qf)
+    })?;
+    arrayd(py, k, &[t.len(), 2, nx as usize])
 }

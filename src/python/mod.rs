@@ -22,6 +22,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<robot::PyRobot>()?;
     m.add_class::<zero_dynamics::PyZeroDynamics>()?;
     m.add_function(wrap_pyfunction!(family::trajectory_samples, m)?)?;
+    m.add_function(wrap_pyfunction!(controllers::tracking_linearization, m)?)?;
+    m.add_function(wrap_pyfunction!(controllers::riccati_sweep, m)?)?;
     // Constants shared with Python: read from here, never copied.
     m.add("HYPERBOLIC_TOL", crate::zero_dynamics::HYPERBOLIC_TOL)?;
     m.add("TAIL_DECAY", crate::zero_dynamics::TAIL_DECAY)?;
