@@ -143,3 +143,17 @@ class Robot:
 def trajectory_samples(
     y0: Sequence[float], yf: Sequence[float], tf: float, coeffs: Array, t: Array, family: str = "harmonic"
 ) -> tuple[Array, Array, Array]: ...
+
+# ---- The tracking controller (src/python/controllers.rs; flexspace_rs.tracking) ----
+#
+# A simulate part ("tracking", t (m,), x_ref (m, nx), gains (m, 2 nx), index (nx,), breaks):
+# u_fb = -K(t) (x[index] - x_ref(t)), K's two rows side by side in `gains`, the
+# measured entries `index` of y = (psi, dpsi) as floats, cubic interpolation
+# between `breaks` (empty: linear). Added to a "feedforward" part it is u*(t) - K(t) (x - x*(t)).
+
+def tracking_linearization(
+    robot: Robot, psi: Array, dpsi: Array, u: Array, rel_step: float
+) -> tuple[Array, Array]: ...  # A (m, nx, nx), B (m, nx, 2) of x' = f(x, u) at psi, dpsi (m, n_dof), u (m, 2)
+def riccati_sweep(
+    t: Array, A: Array, B: Array, Q: Array, R: Array, Qf: Array
+) -> Array: ...  # K (m, 2, nx) of the finite-horizon LQR, swept backward from P(t_m) = Qf

@@ -172,16 +172,22 @@ examples:
   flexspace fly plan-out/plan.json --samples 200 --seed 7                open loop
   flexspace fly plan-out/plan.json --samples 200 --seed 7 --feedback lqr with the tracking controller
 
-Each model is drawn from the uncertainty set (the plan's scenario's
-[uncertainty] when it has one, else the options below, whose defaults are
-issue 15's: EI and tip masses +-10%, zeta in [0, 0.02], 3 modes per link) and
-flown on the nonlinear model (1) from the planned state at the start of
-pre-actuation. --feedback lqr adds the time-varying LQR about the plan
-(full-state measurement of the planning model's coordinates). Writes
+Each model is drawn from an uncertainty set and flown on the nonlinear
+model (1) from the planned state at the start of pre-actuation. A robust
+plan's file carries the set it was planned for: without any of the set's
+options below it is flown on that set, with its own feedback (lqr), and
+against its design bounds. Otherwise the set is the options', whose defaults
+are issue 15's: EI and tip masses +-10%, zeta in [0, 0.02], 3 modes per link.
+--feedback lqr adds the time-varying LQR about the plan (full-state
+measurement of the planning model's coordinates). Writes
 DIR/flights.json (every model's peaks / bounds and tip error) and
 DIR/flights.png. exit codes: 0 flown (violations are results), 2 bad input,
 1 internal error.
 """
+
+
+#: The uncertainty set `flexspace fly` draws from when the plan has none of its own (issue 15's).
+FLY_SET_DEFAULTS = {"EI": 0.1, "density": 0.0, "tip_mass": 0.1, "hub_inertia": 0.0, "zeta": (0.0, 0.02), "truth_modes": 3}
 
 
 def _fly_parser(sub) -> None:  # noqa: ANN001
@@ -191,14 +197,16 @@ def _fly_parser(sub) -> None:  # noqa: ANN001
     fl.add_argument("plan", metavar="PLAN.json", help="a plan file written by `flexspace plan`")
     fl.add_argument("--samples", type=int, default=50, metavar="N", help="models to fly (default: 50)")
     fl.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the sample (default: 0)")
-    fl.add_argument("--feedback", choices=("none", "lqr"), default="none", help="none (u* open loop, default) or lqr")
-    fl.add_argument("--EI", type=float, default=0.1, metavar="R", help="relative range of link EI (default: 0.1)")
-    fl.add_argument("--density", type=float, default=0.0, metavar="R", help="relative range of link density (default: 0)")
-    fl.add_argument("--tip-mass", type=float, default=0.1, metavar="R", help="relative range of tip masses (default: 0.1)")
-    fl.add_argument("--hub-inertia", type=float, default=0.0, metavar="R", help="relative range of hub inertias (default: 0)")
-    fl.add_argument("--zeta", type=float, nargs=2, default=(0.0, 0.02), metavar=("LO", "HI"),
+    fl.add_argument("--feedback", choices=("none", "lqr"), default=None,
+                    help="none (u* open loop; the default) or lqr (a robust plan's default)")
+    # The set's options default to None: "not given", so that a robust plan's own set is used.
+    fl.add_argument("--EI", type=float, default=None, metavar="R", help="relative range of link EI (default: 0.1)")
+    fl.add_argument("--density", type=float, default=None, metavar="R", help="relative range of link density (default: 0)")
+    fl.add_argument("--tip-mass", type=float, default=None, metavar="R", help="relative range of tip masses (default: 0.1)")
+    fl.add_argument("--hub-inertia", type=float, default=None, metavar="R", help="relative range of hub inertias (default: 0)")
+    fl.add_argument("--zeta", type=float, nargs=2, default=None, metavar=("LO", "HI"),
                     help="range of the damping ratio (default: 0 0.02)")
-    fl.add_argument("--truth-modes", type=int, default=3, metavar="N", help="modes per link of the models (default: 3)")
+    fl.add_argument("--truth-modes", type=int, default=None, metavar="N", help="modes per link of the models (default: 3)")
     fl.add_argument("--out", default="fly-out", metavar="DIR", help="output folder (default: fly-out)")
     fl.add_argument("--no-figures", action="store_true", help="skip the figure")
     fl.add_argument("--force", action="store_true", help="replace the contents of an existing, non-empty --out folder")
@@ -209,7 +217,7 @@ def _cmd_fly(args) -> int:  # noqa: ANN001
     import json
 
     from .errors import InvalidParameterError
-    from .flights import fly
+    from .flights import design_scenario, fly
     from .io import load_plan
     from .scenario import write_text_atomic
     from .tracking import tracking_controller
@@ -218,9 +226,17 @@ def _cmd_fly(args) -> int:  # noqa: ANN001
     if args.samples < 1:
         raise InvalidParameterError(f"--samples must be at least 1, got {args.samples}")
     plan = load_plan(args.plan)
-    unc = plan.scenario.uncertainty or Uncertainty(EI=args.EI, density=args.density, tip_mass=args.tip_mass,
-                                                   hub_inertia=args.hub_inertia, zeta=tuple(args.zeta),
-                                                   truth_modes=args.truth_modes)
+    given = {"EI": args.EI, "density": args.density, "tip_mass": args.tip_mass, "hub_inertia": args.hub_inertia,
+             "zeta": None if args.zeta is None else tuple(args.zeta), "truth_modes": args.truth_modes}
+    own = design_scenario(plan).uncertainty  # a robust plan's own set
+    if own is not None and all(v is None for v in given.values()):
+        unc = own
+        _say(f"flexspace: the plan carries its uncertainty set: flying on it ({own.describe()})", args.quiet)
+        if args.feedback is None:
+            args.feedback = "lqr"
+            _say("flexspace: with the plan's own feedback (--feedback lqr; --feedback none for open loop)", args.quiet)
+    else:
+        unc = Uncertainty(**{k: FLY_SET_DEFAULTS[k] if v is None else v for k, v in given.items()})
     robots = unc.sample(args.samples, args.seed, plan.scenario.robot)
     with _staging(args) as (out, stage):
         law = None
@@ -231,6 +247,7 @@ def _cmd_fly(args) -> int:  # noqa: ANN001
         flights = fly(plan, robots, law)
         print(f"tf* = {plan.tf:.4f} s; {flights.verdict()}")
         doc = {"plan": os.path.abspath(args.plan), "tf": plan.tf, "seed": args.seed, "uncertainty": unc.to_dict(),
+               "uncertainty_from": "plan" if unc is own else "options",
                **flights.to_dict()}
 
         def write() -> None:

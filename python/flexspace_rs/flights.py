@@ -91,6 +91,7 @@ class Flights:
                 "worst_peak": float(self.worst.max()), "median_worst_peak": float(np.median(self.worst)),
                 "worst": self.worst.tolist(),
                 "tip_error_max_rad": float(max(f.tip_error.max() for f in self.flights)),
+                "tip_errors": [f.tip_error.tolist() for f in self.flights],
                 "peaks": {g: v.tolist() for g, v in self.group_peaks().items()}}
 
 
@@ -108,11 +109,20 @@ def fly_one(params: RobotParams, planned: RobotParams, t: np.ndarray, psi0: np.n
     y0[index] = np.concatenate([psi0, dpsi0])
     law = controller.on(params) if isinstance(controller, TrackingController) else controller
     sim = robot.simulate(t, y0[:nd], y0[nd:], controller=law, rtol=rtol)
-    q_index = index[5:5 + 2 * planned.n_modes]  # the sensor model's q
-    values = {"q": sim.psi[:, q_index], "u": sim.u, "v": sim.v, "dv": sim.dpsi[:, :3]}
+    values = measured_signals(sim, planned)
     peaks = {g: np.abs(values[g]).max(axis=0) / bounds[g] for g in GROUPS}
     flight = Flight(params, peaks, np.abs(sim.y - y_d).max(axis=0))
     return (flight, sim) if keep else flight
+
+
+def measured_signals(sim: Any, planned: RobotParams) -> dict[str, np.ndarray]:
+    """group -> (m, k) the bounded signals of a flight ``sim`` of a truth model
+    as the planning model ``planned`` sees them: q by the sensor model (the
+    first n_modes modal coordinates of each link), the torque applied, the
+    station's pose and rates."""
+    truth_modes = (sim.psi.shape[-1] - 5) // 2
+    q_index = measured_index(planned, truth_modes).astype(int)[5:5 + 2 * planned.n_modes]
+    return {"q": sim.psi[:, q_index], "u": sim.u, "v": sim.v, "dv": sim.dpsi[:, :3]}
 
 
 def fly(plan: Any, robots: Sequence[RobotParams], controller: Controller | None = None,

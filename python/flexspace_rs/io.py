@@ -112,11 +112,16 @@ class _Fields:
         node = self.doc
         done = []
         for key in path.split("."):
-            if not isinstance(node, dict):
+            if isinstance(node, list) and key.isdigit():  # a list's item, e.g. plan.robustness.corners.0
+                if int(key) >= len(node):
+                    raise self.bad(".".join(done + [key]), "is missing")
+                node = node[int(key)]
+            elif not isinstance(node, dict):
                 raise self.bad(".".join(done), f"must be an object, got {_kind(node)}")
-            if key not in node:
+            elif key not in node:
                 raise self.bad(".".join(done + [key]), "is missing")
-            node = node[key]
+            else:
+                node = node[key]
             done.append(key)
         return node
 
@@ -238,14 +243,15 @@ class PlanFile:
     paper_plan: str = ""
 
 
-def _scenario(f: _Fields) -> Scenario:
+def _robot(f: _Fields, at: str) -> RobotParams:
+    """The RobotParams at the dotted path ``at``: every field, no other key."""
     robot_fields = {fl.name: fl for fl in dataclasses.fields(RobotParams)}
-    robot = f.get("scenario.robot")
+    robot = f.get(at)
     if not isinstance(robot, dict):
-        raise f.bad("scenario.robot", f"must be an object, got {_kind(robot)}")
+        raise f.bad(at, f"must be an object, got {_kind(robot)}")
     kw: dict[str, Any] = {}
     for name in robot_fields:
-        path = f"scenario.robot.{name}"
+        path = f"{at}.{name}"
         if name in ("n_modes",):
             kw[name] = f.integer(path)
         elif name == "root_convention":
@@ -256,11 +262,15 @@ def _scenario(f: _Fields) -> Scenario:
             kw[name] = f.number(path)
     extra = sorted(set(robot) - set(robot_fields))
     if extra:
-        raise f.bad(f"scenario.robot.{extra[0]}", "is not a robot parameter")
+        raise f.bad(f"{at}.{extra[0]}", "is not a robot parameter")
     try:
-        params = RobotParams(**kw)
+        return RobotParams(**kw)
     except InvalidParameterError as e:
-        raise f.bad("scenario.robot", f"is invalid: {e}") from None
+        raise f.bad(at, f"is invalid: {e}") from None
+
+
+def _scenario(f: _Fields) -> Scenario:
+    params = _robot(f, "scenario.robot")
     nq = 2 * params.n_modes
     at = f.get("scenario.linearize_at")
     sc = {
@@ -309,6 +319,59 @@ def _history(f: _Fields) -> tuple[TfEvaluation, ...]:
             start=f.string(g("start"), item["start"]) if "start" in item else "",  # optional: where the loop started
         ))
     return tuple(out)
+
+
+def _robustness(f: _Fields, sc: Scenario, sizes: dict[str, int]) -> Any:
+    """The optional ``plan.robustness`` of a robust plan's file (issue 15) as a
+    :class:`~flexspace_rs.robustness.Robustness`, or None: the uncertainty set,
+    the design bounds (before tightening), the feedback, the bound factors, and
+    the tuning Monte Carlo, its models drawn again from (uncertainty, samples, seed)."""
+    from .flights import Flight, Flights
+    from .robustness import METHODS, RobustIteration, Robustness
+    from .uncertainty import Uncertainty
+
+    plan_node = f.get("plan")
+    if not isinstance(plan_node, dict) or plan_node.get("robustness") is None:
+        return None
+    r = "plan.robustness"
+    method = f.string(f"{r}.method", choices=METHODS)
+    u = f.get(f"{r}.uncertainty")
+    if not isinstance(u, dict):
+        raise f.bad(f"{r}.uncertainty", f"must be an object, got {_kind(u)}")
+    try:
+        unc = Uncertainty(**u)
+    except (InvalidParameterError, TypeError) as e:
+        raise f.bad(f"{r}.uncertainty", f"is invalid: {e}") from None
+    design = {f"eps_{g}": tuple(f.numbers(f"{r}.design_bounds.eps_{g}", (sizes[g],))) for g in GROUPS}
+    try:
+        original = sc.replace(uncertainty=unc, **design)
+    except InvalidParameterError as e:
+        raise f.bad(f"{r}.design_bounds", f"is invalid: {e}") from None
+    samples, seed = f.integer(f"{r}.samples"), f.integer(f"{r}.seed")
+    if samples < 1 or seed < 0:
+        raise f.bad(f"{r}.samples", f"and seed must be >= 1 and >= 0, got {samples} and {seed}")
+    t = f"{r}.tuning"
+    peaks = {g: f.numbers(f"{t}.peaks.{g}", (samples, sizes[g])) for g in GROUPS}
+    tips = f.numbers(f"{t}.tip_errors", (samples, 2))
+    robots = unc.sample(samples, seed, original.robot)
+    flights = Flights(tuple(Flight(robots[i], {g: peaks[g][i] for g in GROUPS}, tips[i]) for i in range(samples)),
+                      f.string(f"{t}.feedback"), original.bounds())
+    iterations = []
+    items = f.get(f"{r}.iterations")
+    if not isinstance(items, list):
+        raise f.bad(f"{r}.iterations", f"must be a list, got {_kind(items)}")
+    for i, item in enumerate(items):
+        p = f"{r}.iterations.{i}"
+        corner = f.get(f"{p}.corner_worst") if isinstance(item, dict) and "corner_worst" in item else None
+        iterations.append(RobustIteration(f.groups(f"{p}.factors", sizes), f.number(f"{p}.tf", positive=True),
+                                          f.groups(f"{p}.worst_peaks", sizes), f.integer(f"{p}.violations"),
+                                          None if corner is None else f.number(f"{p}.corner_worst")))
+    corners = f.get(f"{r}.corners") if "corners" in plan_node["robustness"] else []
+    if not isinstance(corners, list):
+        raise f.bad(f"{r}.corners", f"must be a list, got {_kind(corners)}")
+    return Robustness(original, f.number(f"{r}.nominal_tf", positive=True), f.groups(f"{r}.factors", sizes),
+                      tuple(iterations), samples, seed, flights, f.string(f"{r}.feedback"),
+                      f.boolean(f"{r}.converged"), method, tuple(_robot(f, f"{r}.corners.{i}") for i in range(len(corners))))
 
 
 def load_plan_file(path: str | os.PathLike) -> PlanFile:
@@ -377,7 +440,14 @@ def load_plan_file(path: str | os.PathLike) -> PlanFile:
         if os.path.basename(name) != name or name in ("", ".", ".."):
             raise f.bad("paper_plan", f"must be a file name beside the plan file, got {name!r}")
         paper_plan = os.path.join(os.path.dirname(os.fspath(path)), name)
-    return PlanFile(os.fspath(path), Plan(inverse=inv, **plan_fields), spacing, pd_gains, check_gains, doc, headline, paper_plan)
+    robustness = _robustness(f, sc, sizes)
+    if robustness is None:
+        plan = Plan(inverse=inv, **plan_fields)
+    else:
+        from .robustness import RobustPlan
+
+        plan = RobustPlan(inverse=inv, **plan_fields, robustness=robustness)
+    return PlanFile(os.fspath(path), plan, spacing, pd_gains, check_gains, doc, headline, paper_plan)
 
 
 def load_plan(path: str | os.PathLike) -> Plan:

@@ -1,6 +1,7 @@
 """Issue 15: uncertainty in the scenario, Monte Carlo flights and the
 tracking controller (the robust plans' 200-model verdict is in scripts/)."""
 
+import json
 import math
 import re
 
@@ -243,3 +244,141 @@ def test_plan_dispatches_a_scenario_with_an_uncertainty(monkeypatch):
     sc = fs.Scenario.paper(uncertainty=TARGET)
     assert fs.plan(sc, inverse="nonlinear") == "robust"
     assert seen[0][0] is sc and seen[0][1]["inverse"] == "nonlinear"
+
+
+# ----------------------------------------- step (b): corner models as constraints
+
+
+@pytest.fixture(scope="module")
+def nonlinear_plan():
+    return fs.plan(fs.Scenario.paper(), inverse="nonlinear", options=fs.PlannerOptions(tf_tol=0.01))
+
+
+def test_corner_models_are_the_vertices_of_the_box():
+    from flexspace_rs.robustness import corner_models
+
+    nominal = fs.RobotParams()
+    corners = corner_models(TARGET, nominal)
+    assert len(corners) == 2 ** 4 * 2  # EI and tip mass of each link at both ends, both zetas
+    assert len(set(corners)) == len(corners)
+    for p in corners:
+        assert p.n_modes == 3 and p.zeta in (0.0, 0.02)
+        for k in range(2):
+            assert math.isclose(abs(p.link_EI[k] / nominal.link_EI[k] - 1), 0.1)
+            assert math.isclose(abs(p.tip_mass[k] / nominal.tip_mass[k] - 1), 0.1)
+    tied = corner_models(Uncertainty(EI=0.1, tip_mass=0.1, density=0.1, hub_inertia=0.1), nominal)
+    assert len(tied) == 2 ** 4 and all(p.link_EI[0] == p.link_EI[1] for p in tied)  # past MAX_VERTICES: links together
+
+
+def test_corner_constraints_enter_the_subproblems(nonlinear_plan):
+    # Two corner models flown closed loop on the nominal plan break its bounds;
+    # planned again with their peaks as constraints (offsets held, nominal
+    # tangent), the planner's model of their peaks respects the bounds, and the
+    # corners flown on the new plan agree with that model to the linearization's
+    # accuracy, so they hold (almost) every bound.
+    from flexspace_rs.planning.components import Components
+    from flexspace_rs.planning.fixed_tf import FixedTf
+    from flexspace_rs.planning.grid import DEFAULT_SPACING
+    from flexspace_rs.planning.provider import inverse_provider
+    from flexspace_rs.planning.scp import LoopOptions
+    from flexspace_rs.robustness import CornerOffsets
+
+    p = nonlinear_plan
+    sc = p.scenario
+    corners = [sc.robot.replace(link_EI=(108.0, 108.0), n_modes=3), sc.robot.replace(tip_mass=(0.11, 0.11), n_modes=3, zeta=0.0)]
+    offsets, before = CornerOffsets.measure(p, corners, tracking_controller(p), sc.bounds(), 1.0)
+    assert before.max() > 1.01  # the nominal plan breaks a bound on a corner
+    opt = fs.PlannerOptions(tf_tol=0.01, tf_guess=p.tf, loop=LoopOptions(extra_rows=offsets.rows_for))
+    q = fs.plan(sc, inverse="nonlinear", options=opt, initial_coeffs=p.coeffs)
+    assert q.tf > p.tf
+    prob = FixedTf(inverse_provider(sc, q.tf, "nonlinear"), Components.of(sc), DEFAULT_SPACING, q.coeffs)
+    c = q.coeffs.ravel()
+    predicted = offsets.rows_for(prob).ratio(c, prob.affine_dense(c), prob.other_dense(c))
+    assert predicted <= 1.0 + 2e-3, predicted  # the planner held the corner rows
+    _, after = CornerOffsets.measure(q, corners, tracking_controller(q), sc.bounds(), 1.0)
+    assert abs(after.max() - predicted) < 0.03, (after, predicted)  # the nominal tangent's accuracy
+    assert after.max() < before.max()
+
+
+@pytest.fixture(scope="module")
+def corner_plan():
+    # Kept small: link EI +-5% with 3 modes per link in the truth, 8 tuning
+    # models, a coarse tf tolerance (the 200-model verdict is scripts/robust_verdict.py).
+    from flexspace_rs.robustness import robust_plan
+
+    sc = fs.Scenario.paper(uncertainty=Uncertainty(EI=0.05, truth_modes=3))
+    return robust_plan(sc, samples=8, seed=1, max_iterations=3, method="corners", inverse="nonlinear",
+                       options=fs.PlannerOptions(tf_tol=0.02))
+
+
+def test_a_corner_plan_holds_on_a_held_out_sample(corner_plan):
+    p = corner_plan
+    rob = p.robustness
+    assert rob.method == "corners" and rob.converged and p.tf >= rob.nominal_tf
+    assert len(rob.corners) == 2 ** 2 + 4  # EI of each link at both ends, and the tuning's 4 worst
+    assert rob.iterations[-1].corner_worst <= 1.0
+    flights = fly(p, rob.scenario.uncertainty.sample(8, seed=2), tracking_controller(p))
+    assert flights.violations == 0, (flights.verdict(), rob.summary(p.tf))
+    assert "corner models" in rob.summary(p.tf) and "8 models, 0 violating" in rob.summary(p.tf)
+
+
+def test_a_robust_plan_file_carries_its_uncertainty(corner_plan, tmp_path, capsys):
+    from flexspace_rs import compare, io
+
+    path = tmp_path / "plan.json"
+    io.write_plan(path, compare.study(corner_plan))
+    loaded = fs.load_plan(path)
+    a, b = corner_plan.robustness, loaded.robustness
+    assert isinstance(loaded, fs.RobustPlan) and b.scenario == a.scenario  # the set and the design bounds
+    assert b.method == a.method and b.feedback == a.feedback and b.converged == a.converged
+    assert b.summary(loaded.tf) == a.summary(corner_plan.tf)  # the verdict, the factors, the rounds
+    assert np.array_equal(b.flights.worst, a.flights.worst) and b.flights.bounds["q"].tolist() == list(a.scenario.eps_q)
+    assert b.corners == a.corners and [it.to_dict() for it in b.iterations] == [it.to_dict() for it in a.iterations]
+    # A plan file without the field (every file before it) loads as a plain Plan.
+    doc = json.loads(path.read_text())
+    del doc["plan"]["robustness"]
+    plain = tmp_path / "plain.json"
+    plain.write_text(json.dumps(doc))
+    assert type(fs.load_plan(plain)) is fs.Plan
+    # A broken field is named.
+    doc = json.loads(path.read_text())
+    doc["plan"]["robustness"]["uncertainty"]["EI"] = -0.1
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))
+    with pytest.raises(fs.InvalidParameterError, match=r"plan\.robustness\.uncertainty"):
+        fs.load_plan(bad)
+
+    # `flexspace show` prints the verdict the file carries.
+    from flexspace_rs.cli import EXIT_OK, main
+
+    capsys.readouterr()
+    assert main(["show", str(path), "--out", str(tmp_path / "s"), "--no-figures", "--quiet"]) == EXIT_OK
+    shown = capsys.readouterr().out
+    assert a.summary(corner_plan.tf).rstrip() in shown and "corner models" in shown and "8 models, 0 violating" in shown
+
+    # `flexspace fly` without the set's options flies the plan's own set, with its feedback, and says so.
+
+    assert main(["fly", str(path), "--samples", "3", "--seed", "5", "--out", str(tmp_path / "f"), "--no-figures"]) == EXIT_OK
+    err = capsys.readouterr().err
+    assert "carries its uncertainty set: flying on it" in err and "own feedback" in err
+    got = json.loads((tmp_path / "f" / "flights.json").read_text())
+    assert got["uncertainty_from"] == "plan" and got["uncertainty"] == a.scenario.uncertainty.to_dict()
+    assert got["feedback"] == "TrackingController"
+    own = fly(corner_plan, a.scenario.uncertainty.sample(3, 5), tracking_controller(corner_plan))
+    assert got["worst"] == own.worst.tolist()  # the same flights: the set, the seed, the design bounds
+    assert main(["fly", str(path), "--samples", "3", "--EI", "0.1", "--out", str(tmp_path / "g"), "--no-figures",
+                 "--quiet"]) == EXIT_OK
+    got = json.loads((tmp_path / "g" / "flights.json").read_text())
+    assert got["uncertainty_from"] == "options" and got["uncertainty"]["EI"] == 0.1 and got["feedback"] == "none"
+
+
+def test_robust_plans_refuse_the_linear_inverse_and_bad_methods():
+    from flexspace_rs.robustness import robust_plan
+
+    sc = fs.Scenario.paper(uncertainty=TARGET)
+    with pytest.raises(fs.InvalidParameterError, match="inverse must be 'nonlinear'.*inverse='nonlinear'"):
+        fs.plan(sc)  # the default, linear inverse
+    with pytest.raises(fs.InvalidParameterError, match="^method must be"):
+        robust_plan(sc, method="vertices", inverse="nonlinear")
+    with pytest.raises(fs.InvalidParameterError, match="minimum-time"):
+        robust_plan(sc.replace(W_q=1.0), method="corners", inverse="nonlinear")

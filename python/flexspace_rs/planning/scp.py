@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 
@@ -63,6 +64,14 @@ class LoopOptions:
             this many rows (a bound on its work and memory).
         target: :func:`minimize_peak` stops ("target_reached") at the first
             iterate with r <= target (None: minimize r).
+        extra_rows: None, or a callable taking the :class:`FixedTf` and
+            returning constraints beyond the scenario's bounds (the corner
+            models of a robust plan, :mod:`flexspace_rs.robustness`): an
+            object with ``rows(c, X_aff, X_other) -> (h, G)`` (rows in the
+            units of the working set, linearized at c) and ``ratio(c, X_aff,
+            X_other) -> float`` (their true worst |row| at c), both given the
+            dense values at c. :func:`minimize_peak` adds the rows to every
+            subproblem and counts the ratio in r.
     """
 
     max_iterations: int = 60
@@ -83,6 +92,7 @@ class LoopOptions:
     stall_gap: float = 0.01
     max_rows: int = 20_000
     target: float | None = None
+    extra_rows: Callable[[FixedTf], Any] | None = None
 
 
 @dataclass
@@ -309,6 +319,7 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
     if prob.affine_cols.size:
         _seed_rows(prob, rows, c0, opt.seed * float(np.max(np.abs(X0) / prob.comps.eps[prob.affine_cols])))
     c_lin, c_k, r_k, X_other_k = c0, None, np.inf, None
+    extra = opt.extra_rows(prob) if opt.extra_rows is not None else None
     if prob.affine_cols.size == 0:
         # Nothing exact to start the working set from: start at c0 itself.
         try:
@@ -317,7 +328,7 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
             prob.set_model(c0, X_other_k)
         except ConvergenceError:  # the values or their tangents at c0
             return _diverged_start(prob, c0, t_start)
-        c_k, r_k = c0, s0.r
+        c_k, r_k = c0, s0.r if extra is None else max(s0.r, extra.ratio(c0, X0, X_other_k))
         prob.add_survey_rows(rows, c0, s0, s0.peak_ratio >= opt.keep * r_k, c0)
         _seed_rows(prob, rows, c0, opt.seed * r_k)
     delta = opt.delta0
@@ -328,10 +339,13 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
     trace: list[tuple] = []
     best: list[float] = []
     it = 0
+    # The extra rows, linearized at c_lin (again at every accepted step).
+    h_x, G_x = (np.zeros(0), np.zeros((0, prob.p))) if extra is None else \
+        extra.rows(c_lin, prob.affine_dense(c_lin), prob.other_dense(c_lin) if X_other_k is None else X_other_k)
     for it in range(1, opt.max_iterations + 1):
         try:
-            sol, sv_aff, n = _exchange(prob, rows, c_lin, lambda: solve_minimax(rows.G, rows.h, c_lin, delta, prob.eq),
-                                       lambda s: s.value, opt)
+            sol, sv_aff, n = _exchange(prob, rows, c_lin, lambda: solve_minimax(np.vstack([rows.G, G_x]), np.concatenate(
+                [rows.h, h_x]), c_lin, delta, prob.eq), lambda s: s.value, opt)
         except ConvergenceError:
             status = "subproblem_failed"
             break
@@ -348,6 +362,8 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
             # An inverse that cannot follow the step's trajectory (the nonlinear
             # one, far from the last iterate): a rejected step.
             X_other, sv_other, r_true = None, None, np.inf
+        if extra is not None and X_other is not None:
+            r_true = max(r_true, extra.ratio(sol.c, prob.affine_dense(sol.c), X_other))
         ok, rho = _accepted(r_k, r_true, r_pred, opt.eta)
         if ok and prob.affine_cols.size == 0:
             try:
@@ -363,6 +379,8 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
             if sv_other is not None:
                 prob.add_survey_rows(rows, c_k, sv_other, sv_other.peak_ratio >= opt.keep * r_k, c_k)
             c_lin = c_k
+            if extra is not None:
+                h_x, G_x = extra.rows(c_lin, prob.affine_dense(c_lin), X_other_k)
         else:
             n_rej += 1
             added = prob.add_survey_rows(rows, c_lin, sv_other, sv_other.above(r_pred), sol.c) if sv_other else 0
@@ -377,6 +395,8 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
     # Every component's peak at the final iterate, refined.
     res = _result_at(prob, c_k, X_other_k, status, it, n_sub, n_rej, t_start, trace)
     res.r = max(r_k, res.r) if np.isfinite(r_k) else res.r
+    if extra is not None:
+        res.r = max(res.r, extra.ratio(c_k, prob.affine_dense(c_k), prob.other_dense(c_k) if X_other_k is None else X_other_k))
     return res
 
 

@@ -9,10 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from ..flights import Flights, worst_flight
+from ..flights import Flights, measured_signals, worst_flight
 from ..planning.components import Components
 from ..scenario import GROUPS
-from ..tracking import measured_index
 from .figures import pyplot, save_png
 
 
@@ -29,9 +28,7 @@ def flights_figure(plan: Any, flights: Flights, controller: Any, path: str | os.
     ax0.set_ylabel("models")
     ax0.set_title(f"{len(w)} models, {flights.violations} violating; feedback: {flights.feedback}")
     ax0.legend()
-    n = plan.scenario.robot.n_modes
-    q_index = measured_index(plan.scenario.robot, flight.params.n_modes).astype(int)[5:5 + 2 * n]
-    values = {"q": sim.psi[:, q_index], "u": sim.u, "v": sim.v, "dv": sim.dpsi[:, :3]}
+    values = measured_signals(sim, plan.scenario.robot)
     labels = Components.of(plan.scenario)
     k = 0
     for g in GROUPS:
@@ -57,16 +54,23 @@ def flights_figure(plan: Any, flights: Flights, controller: Any, path: str | os.
 
 
 def price_figure(rows: list[dict[str, Any]], path: str | os.PathLike) -> None:
-    """tf* of the robust plan against the uncertainty size (rows of scripts/price_of_robustness.py)."""
+    """tf* of the robust plans against the uncertainty size, one line per
+    method (rows of scripts/price_of_robustness.py, each with its "method")."""
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6, 4))
-    size = [100 * r["size"] for r in rows]
-    ax.plot(size, [r["tf"] for r in rows], "o-", label="robust plan (tracking LQR)")
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    names = {"tightened": "(a) tightened bounds", "corners": "(b) corner models"}
+    for method, style in (("tightened", "o-"), ("corners", "s-")):
+        mine = [r for r in rows if r.get("method", "tightened") == method]
+        if not mine:
+            continue
+        size = [100 * r["size"] for r in mine]
+        line, = ax.plot(size, [r["tf"] for r in mine], style, label=f"robust plan {names[method]}, tracking LQR")
+        for s, r in zip(size, mine):
+            ax.annotate(f"{r['held_out']['violations']}/{r['held_out']['samples']}", (s, r["tf"]),
+                        textcoords="offset points", xytext=(0, 6 if method == "tightened" else -12), ha="center",
+                        fontsize=8, color=line.get_color())
     ax.axhline(rows[0]["nominal_tf"], color="0.5", ls="--", label="nominal plan")
     ax.axhline(1.05 * rows[0]["nominal_tf"], color="tab:red", ls=":", label="nominal + 5%")
-    for s, r in zip(size, rows):
-        ax.annotate(f"{r['held_out']['violations']}/{r['held_out']['samples']}", (s, r["tf"]), textcoords="offset points",
-                    xytext=(0, 6), ha="center", fontsize=8)
     ax.set_xlabel("uncertainty size r: EI and tip masses +-r [%]")
     ax.set_ylabel("tf* [s]")
     ax.set_title("price of robustness (labels: held-out violations)")
