@@ -319,7 +319,7 @@ class CornerOffsets:
         signals = np.array([stack(f) for f in flown])
         worst = (np.abs(signals) / eps).max(axis=(1, 2))
         targets = np.full((len(corners), eps.size), float(target))
-        v = np.concatenate([np.zeros(bounds[g].size, dtype=bool) if g != "v" else np.ones(3, dtype=bool) for g in GROUPS])
+        v = np.concatenate([np.full(bounds[g].size, g == "v") for g in GROUPS])  # the station's pose
         targets[:, v] = np.maximum(target, 1.001 * np.abs(signals[:, -1, v]) / eps[v])
         return cls(ref.t, float(plan.tf), signals - nominal[None], eps, targets), worst
 
