@@ -175,7 +175,7 @@ examples:
 Each model is drawn from an uncertainty set and flown on the nonlinear
 model (1) from the planned state at the start of pre-actuation. A robust
 plan's file carries the set it was planned for: without any of the set's
-options below it is flown on that set, with its own feedback (lqr), and
+options (--EI ... --truth-modes) it is flown on that set, with its own feedback (lqr), and
 against its design bounds. Otherwise the set is the options', whose defaults
 are issue 15's: EI and tip masses +-10%, zeta in [0, 0.02], 3 modes per link.
 --feedback lqr adds the time-varying LQR about the plan (full-state
