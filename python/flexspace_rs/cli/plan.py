@@ -71,7 +71,7 @@ def add_parsers(sub) -> None:  # noqa: ANN001
                     help="linear: the paper's closed-form inverse of the linearized zero dynamics; "
                          "nonlinear: the exact inverse of the nonlinear zero dynamics, so that the bounds hold "
                          "on the nonlinear robot (slower); both: plan with each and compare them side by side. "
-                         "Default: with --family/--size, nonlinear; with a scenario file, linear; with neither, "
+                         "Default: with --family/--size, nonlinear; with a scenario file, linear (nonlinear if it has an [uncertainty] set); with neither, "
                          "the fastest plan the robot can fly next to the paper's method")
     pl.add_argument("--best", action="store_true",
                     help="plan the fastest maneuver that holds on the nonlinear robot (nested spline continuation) "
@@ -140,7 +140,10 @@ def cmd_plan(args) -> int:  # noqa: ANN001
     best = _best_mode(args)
     if not best:
         if args.inverse is None:
-            args.inverse = "linear" if args.scenario is not None and args.family is None and args.size is None and args.harmonics is None else "nonlinear"
+            # A scenario file alone keeps the paper's linear inverse, unless it declares an uncertainty set:
+            # robust plans need the nonlinear one (robustness.py says why).
+            paper_like = args.scenario is not None and args.family is None and args.size is None and args.harmonics is None
+            args.inverse = "linear" if paper_like and s.uncertainty is None else "nonlinear"
         s = _family_of(s, args)
     if args.budget is not None and not (args.budget > 0 and args.budget < float("inf")):
         raise InvalidParameterError(f"--budget must be a positive number of seconds, got {args.budget}")
