@@ -89,6 +89,7 @@ class CasadiRobot:
 
     Attributes (CasADi Functions of SX):
         mass_matrix(psi), bias_forces(psi, dpsi), kinetic_energy(psi, dpsi),
+        force(psi, dpsi) = H + C psi' + K psi (all of (1) but M psi'' and B u),
         residual(psi, dpsi, ddpsi, u) = M psi'' + H + C psi' + K psi - B u,
         accelerations(psi, dpsi, u) (a symbolic solve, for checks and replays);
         damping, stiffness, input_matrix, output_matrix: numpy arrays.
@@ -116,6 +117,7 @@ class CasadiRobot:
         self.kinetic_energy = ca.Function("kinetic_energy", [psi, dpsi], [T])
         self.mass_matrix = ca.Function("mass_matrix", [psi], [M])
         self.bias_forces = ca.Function("bias_forces", [psi, dpsi], [H])
+        self.force = ca.Function("force", [psi, dpsi], [force])
         self.residual = ca.Function("residual", [psi, dpsi, ddpsi, u], [ca.mtimes(M, ddpsi) + force - ca.mtimes(B, u)])
         self.accelerations = ca.Function("accelerations", [psi, dpsi, u], [ca.solve(M, ca.mtimes(B, u) - force)])
         self.output_matrix = self._output_matrix()
