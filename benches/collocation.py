@@ -9,13 +9,18 @@ left free: zero momentum with the arm at rest puts the station at rest), |u| <= 
 |station rates| <= eps_dv, on the full nonlinear model (1) of MODEL.md
 Secs. 1-4, written in CasADi in ``collocation_model.py`` (not the Rust core).
 
+The cold start: the model integrated under a joint PD tracking a cycloid of
+the tip angles over --T0.
+
 The collocation: N intervals of length h = T / N, on each a Legendre
 collocation polynomial of degree d for the state (psi, psi'), the torque
 constant on each interval, the equations of motion imposed in implicit form
 M(psi) psi'' + H + C psi' + K psi = B u at the d collocation points, the
 bounds at every node (interval ends and collocation points) only.
 Pure minimum time stalls from a cold start, so the solve is a chain of warm
-starts, one progress line each:
+starts, one progress line each (first on a coarse mesh, --coarse intervals,
+whose answer interpolated starts stages 3-4 on each N; construction and
+solve times of the table include the coarse solve's):
   1. T fixed at --T0, minimize the smoothing penalty P (torque energy,
      torque jumps and vibration energy, scaled by the bounds): a feasible,
      smooth start off the bounds;
@@ -105,7 +110,8 @@ class Collocation:
         t_nodes: (m,) node times; x_nodes: (m, 2 n_dof) states there.
         construction, solve: wall times [s] (solve summed over the stages).
         stages: one dict per stage (name, status, iterations, T, wall time).
-        converged: IPOPT reported success at the last stage.
+        converged: IPOPT reported success at the last stage (pure minimum time).
+        answer_stage: the stage the answer is from: the last one IPOPT solved.
     """
 
     intervals: int
@@ -118,11 +124,15 @@ class Collocation:
     solve: float
     stages: list[dict[str, Any]]
     converged: bool
+    answer_stage: str
 
 
 def solve_collocation(scenario: fs.Scenario, intervals: int, degree: int, T0: float, max_iter: int, print_level: int = 0,
-                      ipopt: dict[str, Any] | None = None) -> Collocation:
-    """Build the NLP once (the stage weights are parameters) and run the warm-start chain."""
+                      ipopt: dict[str, Any] | None = None, coarse: Collocation | None = None) -> Collocation:
+    """Build the NLP once (the stage weights are parameters) and run the
+    warm-start chain: from the tracked cycloid through every stage, or, given
+    a ``coarse`` solution, from it interpolated onto this mesh through the
+    last two stages."""
     start = time.perf_counter()
     model = CasadiRobot(scenario.robot)
     n, nx, N = model.n_dof, 2 * model.n_dof, intervals
@@ -183,19 +193,18 @@ def solve_collocation(scenario: fs.Scenario, intervals: int, degree: int, T0: fl
     t_unit = np.r_[(np.arange(N)[:, None] + tau[None, :]).ravel() / N, 1.0]  # node times / T
     construction = time.perf_counter() - start
 
-    # Cold start: the tip angles on a cycloid over T0, straight links, everything else 0.
-    s = t_unit
-    y = np.asarray(scenario.y0) + np.outer(s - np.sin(2 * np.pi * s) / (2 * np.pi), np.subtract(scenario.yf, scenario.y0))
-    dy = np.outer((1 - np.cos(2 * np.pi * s)) / T0, np.subtract(scenario.yf, scenario.y0))
-    X0 = np.zeros((nx, cols))
-    X0[3:5] = rigid_joint_angles(y).T
-    X0[n + 3:n + 5] = rigid_joint_angles(dy).T
-    X0 /= x_scale[:, None]
-    guess = np.r_[T0, X0.ravel(order="F"), np.zeros(2 * N)]
+    if coarse is None:
+        T_start, chain = T0, STAGES
+        X0, U0 = tracked_cycloid(model, scenario, T0, t_unit * T0, N, degree)
+    else:
+        T_start, chain = coarse.T, STAGES[2:]
+        X0, U0 = refined(coarse, t_unit, N)
+    guess = np.r_[T_start, (X0 / x_scale[:, None]).ravel(order="F"), (U0 / bounds["u"][:, None]).ravel(order="F")]
     lam_x = lam_g = None
     stages, solve_time, status = [], 0.0, ""
+    answer, answer_stage = None, ""  # the last stage IPOPT solved, and its name
     T_max = 3.0 * T0
-    for name, free, wT, wP in STAGES:
+    for name, free, wT, wP in chain:
         lbx = np.r_[0.2 * T0 if free else T0, X_lo.ravel(order="F"), -U_hi.ravel(order="F")]
         ubx = np.r_[T_max if free else T0, X_hi.ravel(order="F"), U_hi.ravel(order="F")]
         args = dict(x0=guess, p=[wT, wP], lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
@@ -212,13 +221,54 @@ def solve_collocation(scenario: fs.Scenario, intervals: int, degree: int, T0: fl
                  "T": float(guess[0]), "wall_time": dt}
         stages.append(stage)
         log(f"  N = {N:4d}  stage {name:16s}  {status:28s}  {stage['iterations']:5d} iterations  T = {guess[0]:.4f} s  {dt:7.1f} s")
-        if not stats["success"] and not free:
+        if stats["success"]:
+            answer, answer_stage = guess, name
+        elif not free:
             break  # no feasible start: the chain cannot go on
+    if answer is None:
+        answer, answer_stage = guess, stages[-1]["stage"]
+    guess = answer
     T_opt = float(guess[0])
     x_nodes = guess[1:1 + nx * cols].reshape((cols, nx)) * x_scale
     u = guess[1 + nx * cols:].reshape((N, 2)) * bounds["u"]
     return Collocation(N, degree, T_opt, u, t_unit * T_opt, x_nodes, construction, solve_time, stages,
-                       bool(stages[-1]["success"]) and stages[-1]["stage"] == STAGES[-1][0])
+                       answer_stage == STAGES[-1][0], answer_stage)
+
+
+def refined(coarse: Collocation, t_unit: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """A coarse solution on a finer mesh: states interpolated linearly
+    between the coarse nodes (in t / T), the torque of the coarse interval
+    that holds each fine interval's midpoint."""
+    s_coarse = coarse.t_nodes / coarse.T
+    X = np.array([np.interp(t_unit, s_coarse, row) for row in coarse.x_nodes.T])
+    k = np.minimum(((np.arange(N) + 0.5) / N * coarse.intervals).astype(int), coarse.intervals - 1)
+    return X, coarse.u[k].T
+
+
+def tracked_cycloid(model: CasadiRobot, scenario: fs.Scenario, T0: float, t_nodes: np.ndarray, N: int, degree: int,
+                    kp: float = 50.0, kd: float = 100.0) -> tuple[np.ndarray, np.ndarray]:
+    """The cold start: our CasADi model (1) integrated (CVODES) under a joint
+    PD, clipped to eps_u, tracking the rigid joint angles of a cycloid of the
+    tip angles over T0. A state history consistent with the dynamics (nearly
+    at rest at T0, not exactly): (states at the nodes (2 n_dof, m), torque per
+    interval (2, N), the mean over its collocation points)."""
+    n = model.n_dof
+    x, t = ca.SX.sym("x", 2 * n), ca.SX.sym("t")
+    s = ca.fmin(t / T0, 1.0)
+    dy = ca.DM(rigid_joint_angles(np.subtract(scenario.yf, scenario.y0)))
+    theta_ref = ca.DM(rigid_joint_angles(scenario.y0)) + dy * (s - ca.sin(2 * np.pi * s) / (2 * np.pi))
+    dtheta_ref = dy * (1 - ca.cos(2 * np.pi * s)) / T0
+    eps_u = ca.DM(scenario.eps_u)
+    u = ca.fmax(-eps_u, ca.fmin(eps_u, kp * (theta_ref - x[3:5]) + kd * (dtheta_ref - x[n + 3:n + 5])))
+    ode = ca.vertcat(x[n:], model.accelerations(x[:n], x[n:], u))
+    flow = ca.integrator("cold_start", "cvodes", {"x": x, "t": t, "ode": ode}, 0.0, t_nodes[1:], {"abstol": 1e-10, "reltol": 1e-8})
+    x0 = np.zeros(2 * n)
+    x0[3:5] = rigid_joint_angles(scenario.y0)
+    X = np.column_stack([x0, np.array(flow(x0=x0)["xf"])])
+    torque = ca.Function("torque", [t, x], [u])
+    U = np.column_stack([np.array(torque(tk, X[:, j])).ravel() for j, tk in enumerate(t_nodes)])
+    per_interval = U[:, :N * (degree + 1)].reshape(2, N, degree + 1)[:, :, 1:].mean(axis=2)
+    return X, per_interval
 
 
 def piecewise_constant_torque(T: float, u: np.ndarray, jump: float = 1e-7) -> fs.FeedforwardTorque:
@@ -274,7 +324,8 @@ def replay(scenario: fs.Scenario, controller: fs.Controller, start: float, end: 
     return Replay(peaks, worst, name, residual, tip_error, m)
 
 
-def collocation_row(scenario: fs.Scenario, col: Collocation, args: argparse.Namespace) -> dict[str, Any]:
+def collocation_row(scenario: fs.Scenario, col: Collocation, args: argparse.Namespace, coarse: Collocation | None) -> dict[str, Any]:
+    """The table's row of a collocation: its own wall times plus those of the coarse solve it started from."""
     n = scenario.robot.n_dof
     x = col.x_nodes
     node_values = {"q": x[:, 5:n], "u": col.u, "v": x[:, :3], "dv": x[:, n:n + 3]}
@@ -283,8 +334,11 @@ def collocation_row(scenario: fs.Scenario, col: Collocation, args: argparse.Name
                  args.spacing, args.settle, col.T / col.intervals / 8, args.rtol)
     return {"method": f"direct collocation (CasADi + IPOPT, Legendre d = {col.degree})", "causal": True,
             "size": f"N = {col.intervals}", "T": col.T, "window": [0.0, col.T], "actuation": col.T,
-            "construction_s": col.construction, "solve_s": col.solve, "converged": col.converged,
-            "stages": col.stages, "plan_worst": node_worst, "plan_worst_signal": node_signal, "plan_checked_at": "nodes",
+            "construction_s": col.construction + (coarse.construction if coarse else 0.0),
+            "solve_s": col.solve + (coarse.solve if coarse else 0.0), "converged": col.converged, "answer_stage": col.answer_stage,
+            "stages": (coarse.stages if coarse else []) + col.stages,
+            "coarse": None if coarse is None else {"intervals": coarse.intervals, "T": coarse.T, "construction_s": coarse.construction,
+                                                    "solve_s": coarse.solve}, "plan_worst": node_worst, "plan_worst_signal": node_signal, "plan_checked_at": "nodes",
             **replay_fields(rep)}
 
 
@@ -354,8 +408,11 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--intervals", type=int, nargs="+", default=[50, 100], help="collocation intervals N, one solve each (default 50 100)")
     ap.add_argument("--degree", type=int, default=3, help="Legendre collocation degree d (default 3)")
-    ap.add_argument("--T0", type=float, default=20.0, help="fixed T of the first, feasibility stage [s] (default 20)")
-    ap.add_argument("--max-iter", type=int, default=3000, help="IPOPT iterations per stage (default 3000)")
+    ap.add_argument("--coarse", type=int, default=20,
+                    help="intervals of the coarse solve whose answer, interpolated, starts every N (0: each N from the "
+                         "tracked cycloid through all four stages; default 20)")
+    ap.add_argument("--T0", type=float, default=15.0, help="fixed T of the first, feasibility stage [s] (default 15)")
+    ap.add_argument("--max-iter", type=int, default=400, help="IPOPT iterations per stage (default 400; a stage that runs out leaves the answer of the last one solved)")
     ap.add_argument("--ipopt-print", type=int, default=0, help="IPOPT's print level (0 quiet, 5 one line per iteration)")
     ap.add_argument("--ipopt", nargs="*", default=[], metavar="KEY=VALUE",
                     help="extra IPOPT options, e.g. mu_strategy=adaptive (numbers are converted)")
@@ -370,20 +427,29 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         ap.error("--degree must be >= 1 and every --intervals >= 2")
     scenario = fs.Scenario.paper()
     log(f"load average {os.getloadavg()[0]:.2f}, casadi {ca.__version__}")
-    rows = []
-    for N in args.intervals:
-        col = solve_collocation(scenario, N, args.degree, args.T0, args.max_iter, args.ipopt_print, ipopt_options(args.ipopt))
-        log(f"  N = {N}: construction {col.construction:.1f} s, solve {col.solve:.1f} s, T = {col.T:.4f} s, converged {col.converged}")
-        rows.append(collocation_row(scenario, col, args))
-    if not args.skip_ours:
-        rows.append(our_row(args.family_size, args))
-    log(table(rows))
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     meta = {"command": " ".join(["python3", "benches/collocation.py", *(argv if argv is not None else sys.argv[1:])]),
-            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load_average": os.getloadavg()[0],
-            "casadi": ca.__version__}
-    out.write_text(json.dumps({**meta, "rows": rows}, indent=2) + "\n")
+            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "casadi": ca.__version__}
+    rows: list[dict[str, Any]] = []
+
+    def record(row: dict[str, Any]) -> None:
+        """Add a row and rewrite the JSON (a long run keeps what it has)."""
+        rows.append(row)
+        out.write_text(json.dumps({**meta, "load_average": os.getloadavg()[0], "rows": rows}, indent=2) + "\n")
+
+    if not args.skip_ours:
+        record(our_row(args.family_size, args))  # first: a minute or two, where the collocation takes many
+    options = ipopt_options(args.ipopt)
+    coarse = None
+    if args.coarse:
+        coarse = solve_collocation(scenario, args.coarse, args.degree, args.T0, args.max_iter, args.ipopt_print, options)
+        log(f"  coarse N = {args.coarse}: construction {coarse.construction:.1f} s, solve {coarse.solve:.1f} s, T = {coarse.T:.4f} s")
+    for N in args.intervals:
+        col = solve_collocation(scenario, N, args.degree, args.T0, args.max_iter, args.ipopt_print, options, coarse)
+        log(f"  N = {N}: construction {col.construction:.1f} s, solve {col.solve:.1f} s, T = {col.T:.4f} s, converged {col.converged}")
+        record(collocation_row(scenario, col, args, coarse))
+    log(table(rows))
     log(f"wrote {out}")
     return rows
 
