@@ -67,3 +67,19 @@ def test_modal_integrals_closed_forms():
     bl = L.beta * L.length
     s = (np.cosh(bl) + np.cos(bl)) / (np.sinh(bl) + np.sin(bl))
     assert np.allclose(L.phi_int, 2 * s / L.beta, rtol=1e-12)
+
+
+def test_legendre_collocation_matrices_are_exact_on_polynomials():
+    """The bench's collocation matrices: C differentiates, D extrapolates to
+    tau = 1, exactly for polynomials of the collocation's degree."""
+    spec = importlib.util.spec_from_file_location("flexspace_collocation", ROOT / "benches" / "collocation.py")
+    bench = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = bench
+    spec.loader.exec_module(bench)
+    for degree in (1, 3, 5):
+        tau, C, D = bench.legendre_collocation(degree)
+        assert np.allclose(np.polynomial.legendre.legval(2 * tau[1:] - 1, [0] * degree + [1]), 0, atol=1e-12)  # Legendre roots
+        for p in range(degree + 1):
+            values = tau ** p
+            assert values @ D == pytest.approx(1.0, abs=1e-12)
+            assert np.allclose(values @ C, p * tau[1:] ** max(p - 1, 0) if p else 0.0, atol=1e-11)
