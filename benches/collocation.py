@@ -4,13 +4,14 @@ The problem (MODEL.md Sec. 7, the paper's case, made causal): move the tip
 angles from y0 = (-45, 45) deg to yf = (40, 140) deg in the least time T with
 the whole motion inside [0, T]: at rest in the initial equilibrium at t = 0
 (station at the origin, q = 0, every rate 0), at rest in the final one at T
-(tip angles yf, q = 0, arm rates 0; the station's pose and rates
-left free: zero momentum with the arm at rest puts the station at rest), |u| <= eps_u, |q| <= eps_q, |(x0, y0, th0)| <= eps_v,
-|station rates| <= eps_dv, on the full nonlinear model (1) of MODEL.md
-Secs. 1-4, written in CasADi in ``collocation_model.py`` (not the Rust core).
+(tip angles yf, q = 0, arm rates 0; the station's pose and rates left
+free: zero momentum with the arm at rest puts the station at rest),
+|u| <= eps_u, |q| <= eps_q, |(x0, y0, th0)| <= eps_v, |station rates| <=
+eps_dv, on the full nonlinear model (1) of MODEL.md Secs. 1-4, written in
+CasADi in ``collocation_model.py`` (not the Rust core).
 
-The cold start: the model integrated under a joint PD tracking a cycloid of
-the tip angles over --T0.
+The cold start: that model integrated (CVODES) under a joint PD tracking a
+cycloid of the tip angles over --T0.
 
 The collocation: N intervals of length h = T / N, on each a Legendre
 collocation polynomial of degree d for the state (psi, psi'), the torque
@@ -25,6 +26,8 @@ solve times of the table include the coarse solve's):
      torque jumps and vibration energy, scaled by the bounds): a feasible,
      smooth start off the bounds;
   2. T free, minimize T + 1e-2 P;  3. T + 1e-4 P;  4. T alone (the answer).
+A stage that runs out of --max-iter leaves the answer of the last stage
+solved, marked not converged (*) in the table.
 
 Replay: the collocation's piecewise-constant torque (zero after T) flown on
 our nonlinear robot (fs.Robot.simulate, rk45), sampled every --spacing
@@ -427,8 +430,16 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap.add_argument("--rtol", type=float, default=1e-9, help="replay integrator tolerance (default 1e-9)")
     ap.add_argument("--out", default="docs/collocation.json", help="JSON output (default docs/collocation.json)")
     args = ap.parse_args(argv)
-    if args.degree < 1 or min(args.intervals) < 2:
-        ap.error("--degree must be >= 1 and every --intervals >= 2")
+    if args.degree < 1 or min(args.intervals) < 2 or (args.coarse and args.coarse < 2):
+        ap.error("--degree must be >= 1, every --intervals and --coarse >= 2 (or --coarse 0)")
+    for name in ("T0", "max_iter", "spacing", "settle", "rtol"):
+        if not getattr(args, name) > 0:
+            ap.error(f"--{name.replace('_', '-')} must be > 0, got {getattr(args, name)}")
+    if not args.skip_ours:
+        try:
+            fs.Scenario.paper(family="spline", n_harmonics=args.family_size)
+        except fs.InvalidParameterError as e:
+            ap.error(f"--family-size: {e}")
     scenario = fs.Scenario.paper()
     log(f"load average {os.getloadavg()[0]:.2f}, casadi {ca.__version__}")
     out = pathlib.Path(args.out)
