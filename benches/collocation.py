@@ -228,14 +228,15 @@ def solve_collocation(scenario: fs.Scenario, intervals: int, degree: int, T0: fl
             answer, answer_stage = guess, name
         elif not free:
             break  # no feasible start: the chain cannot go on
-    if answer is None:
-        answer, answer_stage = guess, stages[-1]["stage"]
+    solved = answer is not None
+    if not solved:
+        answer, answer_stage = guess, f"none solved (the last iterate of {stages[-1]['stage']})"
     guess = answer
     T_opt = float(guess[0])
     x_nodes = guess[1:1 + nx * cols].reshape((cols, nx)) * x_scale
     u = guess[1 + nx * cols:].reshape((N, 2)) * bounds["u"]
     return Collocation(N, degree, T_opt, u, t_unit * T_opt, x_nodes, construction, solve_time, stages,
-                       answer_stage == STAGES[-1][0], answer_stage)
+                       solved and answer_stage == STAGES[-1][0], answer_stage)
 
 
 def refined(coarse: Collocation, t_unit: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
@@ -327,6 +328,14 @@ def replay(scenario: fs.Scenario, controller: fs.Controller, start: float, end: 
     return Replay(peaks, worst, name, residual, tip_error, m)
 
 
+def chained(previous: Collocation | None, col: Collocation) -> Collocation:
+    """``col`` as the start of the next N, carrying the wall times and stages of every solve before it."""
+    if previous is None:
+        return col
+    return dataclasses.replace(col, construction=col.construction + previous.construction, solve=col.solve + previous.solve,
+                               stages=previous.stages + col.stages)
+
+
 def collocation_row(scenario: fs.Scenario, col: Collocation, args: argparse.Namespace, coarse: Collocation | None) -> dict[str, Any]:
     """The table's row of a collocation: its own wall times plus those of the coarse solve it started from."""
     n = scenario.robot.n_dof
@@ -340,7 +349,7 @@ def collocation_row(scenario: fs.Scenario, col: Collocation, args: argparse.Name
             "construction_s": col.construction + (coarse.construction if coarse else 0.0),
             "solve_s": col.solve + (coarse.solve if coarse else 0.0), "converged": col.converged, "answer_stage": col.answer_stage,
             "stages": (coarse.stages if coarse else []) + col.stages,
-            "coarse": None if coarse is None else {"intervals": coarse.intervals, "T": coarse.T, "construction_s": coarse.construction,
+            "started_from": None if coarse is None else {"intervals": coarse.intervals, "T": coarse.T, "construction_s": coarse.construction,
                                                     "solve_s": coarse.solve}, "plan_worst": node_worst, "plan_worst_signal": node_signal, "plan_checked_at": "nodes",
             **replay_fields(rep)}
 
@@ -418,6 +427,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap.add_argument("--coarse", type=int, default=20,
                     help="intervals of the coarse solve whose answer, interpolated, starts every N (0: each N from the "
                          "tracked cycloid through all four stages; default 20)")
+    ap.add_argument("--chain", action="store_true",
+                    help="start each N from the previous N's answer (the first from --coarse); wall times are then cumulative")
     ap.add_argument("--T0", type=float, default=15.0, help="fixed T of the first, feasibility stage [s] (default 15)")
     ap.add_argument("--max-iter", type=int, default=400, help="IPOPT iterations per stage (default 400; a stage that runs out leaves the answer of the last one solved)")
     ap.add_argument("--ipopt-print", type=int, default=0, help="IPOPT's print level (0 quiet, 5 one line per iteration)")
@@ -464,6 +475,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         col = solve_collocation(scenario, N, args.degree, args.T0, args.max_iter, args.ipopt_print, options, coarse)
         log(f"  N = {N}: construction {col.construction:.1f} s, solve {col.solve:.1f} s, T = {col.T:.4f} s, converged {col.converged}")
         record(collocation_row(scenario, col, args, coarse))
+        if args.chain:
+            coarse = chained(coarse, col)
     log(table(rows))
     log(f"wrote {out}")
     return rows
