@@ -2,6 +2,14 @@
 cold nonlinear spline plans of the paper's case and the default `flexspace plan`.
 
     python3 benches/planner_bench.py [--repeat 1] [--sizes 20 40] [--no-cli]
+    python3 benches/planner_bench.py --linear [--repeat 5]
+
+``--linear`` (issue 17, the linear inverse's planner) instead prints, with the
+load average before each figure: the paper's plan (3 harmonics, verification
+included) ours and driven by benches/baseline.py's inverse, interleaved, and
+their ratio; the cold plan of 50 spline coefficients; the 16-scenario sweep of
+examples/sweep_targets.toml by ``plan_many`` on 1 and 2 processes and their
+ratio; and a profile of the paper's plan (where its time goes).
 
 Prints, per case, the median wall time over ``--repeat`` runs, tf*, the number
 of tf evaluations and fixed-tf iterations, and the nonlinear solves (values
@@ -13,9 +21,14 @@ comparisons, figures) end to end. Targets: 20 splines <= 10 s, 40 splines <=
 from __future__ import annotations
 
 import argparse
+import cProfile
+import io
 import os
+import pstats
+import statistics
 import sys
 import tempfile
+import time
 
 sys.path.insert(0, os.path.dirname(__file__))
 
@@ -23,12 +36,66 @@ import flexspace_rs as fs  # noqa: E402
 from nonlinear_bench import median_time  # noqa: E402
 
 
+def _load() -> str:
+    return "load average " + " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def linear(repeat: int) -> None:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("flexspace_bench", os.path.join(os.path.dirname(__file__), "bench.py"))
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    paper = fs.Scenario.paper()
+    p = fs.plan(paper)  # warm: the scenario's model cached, as in benches/bench.py
+    lps = sum(e.subproblems for e in p.history)
+    print(f"paper plan: tf* = {p.tf:.9f} s, {len(p.history)} tf evaluations, {lps} LPs; {_load()}")
+    ours, base = [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fs.plan(paper)
+        ours.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        bench.baseline_plan(paper)
+        base.append(time.perf_counter() - t0)
+    mo, mb = statistics.median(ours), statistics.median(base)
+    print(f"{'paper plan, ours [ms]':<52s} {1e3 * mo:9.1f}   (target <= 50 ms)")
+    print(f"{'paper plan, driven by the baseline inverse [ms]':<52s} {1e3 * mb:9.1f}   ratio {mb / mo:.1f}x "
+          f"(target >= 15x); {_load()}", flush=True)
+    sc = paper.replace(family="spline", n_harmonics=25)
+    dt, p = median_time(lambda: fs.plan(sc), max(1, repeat // 2))
+    print(f"{'50 spline coefficients, linear, cold [s]':<52s} {dt:9.2f}   tf* = {p.tf:.9f} s, "
+          f"{sum(e.subproblems for e in p.history)} LPs (target <= 1.5 s); {_load()}", flush=True)
+    from flexspace_rs.studies import plan_many
+    from flexspace_rs.sweeps.spec import load_spec
+
+    scen = [pt.scenario for pt in load_spec(os.path.join(os.path.dirname(__file__), "..", "examples",
+                                                         "sweep_targets.toml")).points()]
+    walls = {}
+    for workers in (1, 2):
+        t0 = time.perf_counter()
+        plan_many(scen, workers=workers, progress=False)
+        walls[workers] = time.perf_counter() - t0
+        print(f"{f'{len(scen)}-scenario sweep, {workers} process(es) [s]':<52s} {walls[workers]:9.2f}   {_load()}",
+              flush=True)
+    print(f"{'sweep speed-up, 2 processes over 1':<52s} {walls[1] / walls[2]:9.2f}x  (target >= 1.8x)")
+    prof = cProfile.Profile()
+    prof.runcall(fs.plan, paper)
+    out = io.StringIO()
+    pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(14)
+    print("profile of the paper's plan (under cProfile, by own time):")
+    print("\n".join(out.getvalue().splitlines()[6:]))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--linear", action="store_true", help="the linear inverse's planner (issue 17)")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--sizes", type=int, nargs="+", default=[20, 40])
     ap.add_argument("--no-cli", action="store_true")
     args = ap.parse_args()
+    if args.linear:
+        return linear(max(args.repeat, 1))
     print(f"{'case':<52s} {'wall [s]':>9s} {'tf* [s]':>9s} {'tf evals':>8s} {'SCP it':>7s}")
     for n in args.sizes:
         sc = fs.Scenario.paper(family="spline", n_harmonics=n)

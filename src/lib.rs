@@ -19,6 +19,7 @@
 //! - [`inversion`]: the stable inverse of each family (11)-(15), the one
 //!   struct of inverse samples, and the nonlinear inverse;
 //! - [`simulate`]: integrators, controllers, runs and batches;
+//! - [`survey`]: the planner's peaks of the bounded signals at one iterate;
 //! - [`limits`]: the caps on memory and work every entry point checks;
 //! - [`parallel`]: items across the cores, first error by index;
 //! - [`error`]: the one error type;
@@ -32,6 +33,7 @@ pub mod linalg;
 pub mod model;
 pub mod parallel;
 pub mod simulate;
+pub mod survey;
 pub mod zero_dynamics;
 
 #[cfg(feature = "python")]

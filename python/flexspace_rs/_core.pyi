@@ -143,3 +143,33 @@ class Robot:
 def trajectory_samples(
     y0: Sequence[float], yf: Sequence[float], tf: float, coeffs: Array, t: Array, family: str = "harmonic"
 ) -> tuple[Array, Array, Array]: ...
+
+# The planner's survey (src/survey.rs, bindings src/python/survey.rs).
+
+def grid_peaks_of(values: Array, floors: Array) -> tuple[Array, Array]:
+    """(sample indices, components): the local peaks of |values[:, k]| (m, k) at or above floors[k] (k,)."""
+    ...
+
+def planner_survey(
+    robot: Robot,
+    zd: ZeroDynamics,
+    y0: Sequence[float],
+    yf: Sequence[float],
+    tf: float,
+    coeffs: Array,
+    family: str,
+    torque: str,
+    grid: Array,
+    values: Array,
+    groups: Sequence[str],
+    index: Sequence[int],
+    eps: Sequence[float],
+    floor: float | None,
+    rounds: int,
+    derivatives: bool,
+) -> dict[str, Array]:
+    """Peaks of the components (groups[i], index[i], bounded by eps[i]) with dense
+    values (m, k) on grid (m,), refined on the closed-form inverse of the family
+    member: ratios, times (k,); peak_t, peak_component, peak_ratio (P,); with
+    derivatives peak_h (P,) and peak_G (P, n_c)."""
+    ...

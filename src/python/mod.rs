@@ -13,6 +13,7 @@ mod controllers;
 mod convert;
 mod family;
 mod robot;
+mod survey;
 mod zero_dynamics;
 
 use pyo3::prelude::*;
@@ -22,6 +23,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<robot::PyRobot>()?;
     m.add_class::<zero_dynamics::PyZeroDynamics>()?;
     m.add_function(wrap_pyfunction!(family::trajectory_samples, m)?)?;
+    survey::register(m)?;
     // Constants shared with Python: read from here, never copied.
     m.add("HYPERBOLIC_TOL", crate::zero_dynamics::HYPERBOLIC_TOL)?;
     m.add("TAIL_DECAY", crate::zero_dynamics::TAIL_DECAY)?;

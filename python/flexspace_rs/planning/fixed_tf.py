@@ -75,9 +75,8 @@ class Rows:
 
     def add(self, t: np.ndarray, col: np.ndarray, h: np.ndarray, G: np.ndarray) -> int:
         """Add rows, replacing any row of the same component within 1e-9 s. Returns the number added."""
-        keep = np.ones(self.size, dtype=bool)
-        for ti, ci in zip(t, col):
-            keep &= ~((self.col == ci) & (np.abs(self.t - ti) < 1e-9))
+        same = (self.col[:, None] == col[None, :]) & (np.abs(self.t[:, None] - t[None, :]) < 1e-9)
+        keep = ~same.any(axis=1)
         self.t = np.concatenate([self.t[keep], t])
         self.col = np.concatenate([self.col[keep], col]).astype(int)
         self.h = np.concatenate([self.h[keep], h])
@@ -134,7 +133,9 @@ class FixedTf:
 
     def affine_dense(self, c: np.ndarray) -> np.ndarray:
         """q, v, v' (m, k_aff) on the dense grid at c, from the affine maps (no inverse call)."""
-        return self._X_ref + self._J_ref @ (np.asarray(c).ravel() - self.c_ref)
+        m, k, p = self._J_ref.shape
+        # One matrix-vector product on the (m k, p) view (3x faster than the stacked one).
+        return self._X_ref + (self._J_ref.reshape(m * k, p) @ (np.asarray(c).ravel() - self.c_ref)).reshape(m, k)
 
     def other_dense(self, c: np.ndarray) -> np.ndarray:
         """The non-affine groups (u) (m, k_other) on the dense grid at c (one inverse call)."""
@@ -189,66 +190,19 @@ class FixedTf:
         continuous local maximum; with ``floor`` None, each component's peaks
         within 5% of its own maximum are. With ``derivatives``, the survey also
         returns each peak's value and gradient (the rows of the working set).
+        A provider with a core survey (the linear inverse: ``src/survey.rs``)
+        does all of it in one call; any other is refined through its
+        ``signals`` (:func:`survey_by_signals`).
         """
-        eps = self.comps.eps[cols]
-        R = X / eps
-        m = self.grid.size
-        ratios = np.abs(R).max(axis=0) if m else np.zeros(cols.size)
-        times = self.grid[np.abs(R).argmax(axis=0)]
-        P_k, P_j = [], []
-        for k in range(cols.size):
-            fl = 0.95 * ratios[k] if floor is None else floor
-            idx = local_peaks(R[:, k], max(fl, 1e-12))
-            P_j.append(idx)
-            P_k.append(np.full(idx.size, k))
-        j = np.concatenate(P_j).astype(int) if P_j else np.zeros(0, dtype=int)
-        kk = np.concatenate(P_k).astype(int) if P_k else np.zeros(0, dtype=int)
-        if j.size == 0:
-            z = np.zeros(0)
-            return Survey(cols, ratios, times, z, z.astype(int), z,
-                          z if derivatives else None, np.zeros((0, self.p)) if derivatives else None)
-        sg = np.sign(R[j, kk])
-        jm, jp = np.clip(j - 1, 0, m - 1), np.clip(j + 1, 0, m - 1)
-        f3 = np.stack([sg * R[jm, kk], sg * R[j, kk], sg * R[jp, kk]], axis=1)
         groups = tuple(g for g in GROUPS if np.intersect1d(self.comps.columns[g], cols).size)
-        seen: dict[int, tuple[float, float, np.ndarray | None]] = {}
-
-        def own(times_: np.ndarray, which: np.ndarray) -> np.ndarray:
-            cs, V, J = self.evaluate(c, times_, groups, derivatives)
-            pos = {cc: i for i, cc in enumerate(cs)}
-            ci = np.array([pos[cols[kk[w]]] for w in which])
-            e = eps[kk[which]]
-            vals = V[np.arange(which.size), ci] / e
-            for n, w in enumerate(which):
-                g = J[n, ci[n], :] / e[n] if derivatives else None
-                prev = seen.get(int(w))
-                if prev is None or sg[w] * vals[n] > sg[w] * prev[1]:
-                    seen[int(w)] = (float(times_[n]), float(vals[n]), g)
-            return sg[which] * vals
-
-        t_pk, f_pk = refine_peaks(self.grid, j, f3, own, rounds=rounds)
-        for k in np.unique(kk):
-            sel = kk == k
-            best = np.argmax(f_pk[sel])
-            if f_pk[sel][best] > ratios[k]:
-                ratios[k] = f_pk[sel][best]
-                times[k] = t_pk[sel][best]
-        h = G = None
-        if derivatives:
-            h = sg * f_pk
-            G = np.zeros((j.size, self.p))
-            missing = []
-            for w in range(j.size):
-                got = seen.get(w)
-                if got is not None and got[0] == t_pk[w]:
-                    G[w] = got[2]
-                else:
-                    missing.append(w)
-            if missing:
-                miss = np.array(missing)
-                hh, GG = self.rows_at(c, t_pk[miss], cols[kk[miss]])
-                h[miss], G[miss] = hh, GG
-        return Survey(cols, ratios, times, t_pk, cols[kk], f_pk, h, G)
+        core = getattr(self.provider, "survey", None)
+        if core is None:
+            return survey_by_signals(self, c, X, cols, floor, derivatives, rounds)
+        self.evaluations += 1
+        d = core(c, self.grid, X, groups, [self.comps.groups[k] for k in cols], self.comps.index[cols],
+                 self.comps.eps[cols], floor, rounds, derivatives)
+        return Survey(cols, d["ratios"], d["times"], d["peak_t"], cols[d["peak_component"]], d["peak_ratio"],
+                      d.get("peak_h"), d.get("peak_G"))
 
     def dense_rows(self, c_lin: np.ndarray, idx: np.ndarray, col: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(t, h, G) of components ``col`` at grid samples ``idx``, linearized at
@@ -317,3 +271,71 @@ class FixedTf:
         if np.any(~aff):
             h, G = self.rows_at(c_new, rows.t[~aff], rows.col[~aff])
             rows.h[~aff], rows.G[~aff] = h, G
+
+
+def survey_by_signals(
+    prob: FixedTf, c: np.ndarray, X: np.ndarray, cols: np.ndarray, floor: float | None = None, derivatives: bool = False,
+    rounds: int = 3,
+) -> Survey:
+    """:meth:`FixedTf.survey` through the provider's ``signals``: one call of
+    the inverse per refinement step (the nonlinear inverse's survey, and the
+    reference the core survey of the linear one is tested against)."""
+    eps = prob.comps.eps[cols]
+    R = X / eps
+    m = prob.grid.size
+    ratios = np.abs(R).max(axis=0) if m else np.zeros(cols.size)
+    times = prob.grid[np.abs(R).argmax(axis=0)]
+    P_k, P_j = [], []
+    for k in range(cols.size):
+        fl = 0.95 * ratios[k] if floor is None else floor
+        idx = local_peaks(R[:, k], max(fl, 1e-12))
+        P_j.append(idx)
+        P_k.append(np.full(idx.size, k))
+    j = np.concatenate(P_j).astype(int) if P_j else np.zeros(0, dtype=int)
+    kk = np.concatenate(P_k).astype(int) if P_k else np.zeros(0, dtype=int)
+    if j.size == 0:
+        z = np.zeros(0)
+        return Survey(cols, ratios, times, z, z.astype(int), z,
+                      z if derivatives else None, np.zeros((0, prob.p)) if derivatives else None)
+    sg = np.sign(R[j, kk])
+    jm, jp = np.clip(j - 1, 0, m - 1), np.clip(j + 1, 0, m - 1)
+    f3 = np.stack([sg * R[jm, kk], sg * R[j, kk], sg * R[jp, kk]], axis=1)
+    groups = tuple(g for g in GROUPS if np.intersect1d(prob.comps.columns[g], cols).size)
+    seen: dict[int, tuple[float, float, np.ndarray | None]] = {}
+
+    def own(times_: np.ndarray, which: np.ndarray) -> np.ndarray:
+        cs, V, J = prob.evaluate(c, times_, groups, derivatives)
+        pos = {cc: i for i, cc in enumerate(cs)}
+        ci = np.array([pos[cols[kk[w]]] for w in which])
+        e = eps[kk[which]]
+        vals = V[np.arange(which.size), ci] / e
+        for n, w in enumerate(which):
+            g = J[n, ci[n], :] / e[n] if derivatives else None
+            prev = seen.get(int(w))
+            if prev is None or sg[w] * vals[n] > sg[w] * prev[1]:
+                seen[int(w)] = (float(times_[n]), float(vals[n]), g)
+        return sg[which] * vals
+
+    t_pk, f_pk = refine_peaks(prob.grid, j, f3, own, rounds=rounds)
+    for k in np.unique(kk):
+        sel = kk == k
+        best = np.argmax(f_pk[sel])
+        if f_pk[sel][best] > ratios[k]:
+            ratios[k] = f_pk[sel][best]
+            times[k] = t_pk[sel][best]
+    h = G = None
+    if derivatives:
+        h = sg * f_pk
+        G = np.zeros((j.size, prob.p))
+        missing = []
+        for w in range(j.size):
+            got = seen.get(w)
+            if got is not None and got[0] == t_pk[w]:
+                G[w] = got[2]
+            else:
+                missing.append(w)
+        if missing:
+            miss = np.array(missing)
+            hh, GG = prob.rows_at(c, t_pk[miss], cols[kk[miss]])
+            h[miss], G[miss] = hh, GG
+    return Survey(cols, ratios, times, t_pk, cols[kk], f_pk, h, G)

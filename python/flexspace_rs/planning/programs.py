@@ -27,7 +27,6 @@ from dataclasses import dataclass
 
 import clarabel
 import numpy as np
-import scipy.sparse as sp
 
 from ..errors import ConvergenceError
 from ..trajectory import rest_to_rest_constraints
@@ -84,8 +83,38 @@ def project(c: np.ndarray, eq: Equalities | None = None) -> np.ndarray:
     return c + A.T @ np.linalg.solve(A @ A.T, b - A @ c)
 
 
-def _solve(P, q, A, b, cones, equilibrate: bool = True) -> tuple[np.ndarray, str, float]:
-    solver = clarabel.DefaultSolver(sp.csc_matrix(P), q, sp.csc_matrix(A), b, cones, _settings(equilibrate))
+@dataclass(frozen=True)
+class Csc:
+    """A matrix in the compressed sparse column arrays clarabel reads
+    (column j's entries are data[indptr[j]:indptr[j + 1]], rows ascending)."""
+
+    indptr: np.ndarray
+    indices: np.ndarray
+    data: np.ndarray
+    shape: tuple[int, int]
+    has_canonical_format: bool = True  # sorted rows, no duplicates
+
+    @classmethod
+    def from_entries(cls, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, shape: tuple[int, int]) -> "Csc":
+        """From (row, column, value) entries, each position at most once (zeros kept)."""
+        order = np.lexsort((rows, cols))
+        counts = np.bincount(cols, minlength=shape[1])
+        indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        return cls(indptr, rows[order].astype(np.int64), np.asarray(vals, dtype=float)[order], shape)
+
+    @classmethod
+    def from_dense(cls, A: np.ndarray) -> "Csc":
+        """The nonzero entries of a dense matrix."""
+        cols, rows = np.nonzero(A.T)  # column-major order, rows ascending within a column
+        return cls.from_entries(rows, cols, A[rows, cols], A.shape)
+
+    @classmethod
+    def zeros(cls, n: int) -> "Csc":
+        return cls(np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), (n, n))
+
+
+def _solve(P: Csc, q, A: Csc, b, cones, equilibrate: bool = True) -> tuple[np.ndarray, str, float]:
+    solver = clarabel.DefaultSolver(P, q, A, b, cones, _settings(equilibrate))
     sol = solver.solve()
     status = str(sol.status).split(".")[-1]
     if sol.status not in _OK:
@@ -150,7 +179,7 @@ def solve_minimax(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float,
     cones = [clarabel.NonnegativeConeT(A.shape[0])]
     # The rows are already divided by their bounds and z is O(1): clarabel's
     # equilibration only costs time here (~20% of the plan).
-    x, status, t = _solve(sp.csc_matrix((n, n)), q, A, b, cones, equilibrate=False)
+    x, status, t = _solve(Csc.zeros(n), q, Csc.from_dense(A), b, cones, equilibrate=False)
     return Subproblem(c=project(c_lin + N @ x[:k], (E, e)), value=float(x[-1]), status=status, rows=A.shape[0], solve_time=t)
 
 
@@ -206,7 +235,11 @@ def solve_energy(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float, 
     )
     b_lin = np.concatenate([e, level - g0, level + g0, c_lin + delta, -(c_lin - delta)])
     cones = [clarabel.ZeroConeT(m), clarabel.NonnegativeConeT(2 * R + 2 * p)]
-    blocks, rhs = [A_lin], [b_lin]
+    # Entries (rows, columns, values) of A: the dense linear block's nonzeros,
+    # then each epigraph cone's rows below it (every Jacobian entry kept).
+    lin_c, lin_r = np.nonzero(A_lin.T)
+    ent_r, ent_c, ent_v, rhs = [lin_r], [lin_c], [A_lin[lin_r, lin_c]], [b_lin]
+    top = A_lin.shape[0]
     q = np.zeros(n)
     for k, (_, W, val, jac) in enumerate(parts):
         d = val.shape[1]
@@ -216,15 +249,14 @@ def solve_energy(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float, 
         rows = M * (1 + d)
         head = np.arange(M) * (1 + d)
         body = (head[:, None] + 1 + np.arange(d)[None, :]).ravel()  # (M d,)
-        r_idx = np.concatenate([head, np.repeat(body, p)])
-        c_idx = np.concatenate([off + np.arange(M), np.tile(np.arange(p), M * d)])
-        vals = np.concatenate([-np.ones(M), -jac.reshape(M * d * p)])
-        A = sp.csc_matrix((vals, (r_idx, c_idx)), shape=(rows, n))
+        ent_r.append(top + np.concatenate([head, np.repeat(body, p)]))
+        ent_c.append(np.concatenate([off + np.arange(M), np.tile(np.arange(p), M * d)]))
+        ent_v.append(np.concatenate([-np.ones(M), -jac.reshape(M * d * p)]))
         b = np.zeros(rows)
         b[body] = (val - np.einsum("jdp,p->jd", jac, c_lin)).ravel()
         cones.extend(clarabel.SecondOrderConeT(1 + d) for _ in range(M))
-        blocks.append(A)
         rhs.append(b)
-    A_all = sp.vstack([sp.csc_matrix(blocks[0])] + blocks[1:]).tocsc()
-    x, status, t = _solve(sp.csc_matrix((n, n)), q, A_all, np.concatenate(rhs), cones)
+        top += rows
+    A_all = Csc.from_entries(np.concatenate(ent_r), np.concatenate(ent_c), np.concatenate(ent_v), (top, n))
+    x, status, t = _solve(Csc.zeros(n), q, A_all, np.concatenate(rhs), cones)
     return Subproblem(c=project(x[:p], (E, e)), value=float(q @ x), status=status, rows=A_all.shape[0], solve_time=t)

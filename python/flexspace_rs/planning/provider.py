@@ -18,6 +18,7 @@ from typing import Iterable
 
 import numpy as np
 
+from .. import _core
 from ..errors import InvalidParameterError
 from ..inversion import StableInverse, stable_inverse
 from ..scenario import GROUPS, Scenario
@@ -86,6 +87,18 @@ class LinearizedInverse:
             names = {"q": "dq_dc", "u": "du_dc", "v": "dv_dc", "dv": "ddv_dc"}
             jac = {g: getattr(inv, names[g]) for g in groups}
         return Signals(t=inv.t, values=values, jacobians=jac)
+
+    def survey(self, c: np.ndarray, grid: np.ndarray, X: np.ndarray, groups: tuple[str, ...], comp_groups: list[str],
+               comp_index: np.ndarray, eps: np.ndarray, floor: float | None, rounds: int, derivatives: bool) -> dict:
+        """The core's survey (``src/survey.rs``) of components (comp_groups,
+        comp_index, eps) with dense values X (m, k) on ``grid``, refined on this
+        inverse at c exactly as :meth:`signals` of ``groups`` evaluates them."""
+        torque = self.scenario.torque if "u" in groups else "linear"
+        tr = self.trajectory(c)
+        return _core.planner_survey(
+            self.robot._core, self.zero_dynamics._core, list(tr.y0), list(tr.yf), tr.tf, tr.coeffs, tr.family, torque,
+            grid, X, list(comp_groups), [int(i) for i in comp_index], [float(e) for e in eps], floor, rounds, derivatives,
+        )
 
     def inverse(self, c: np.ndarray, t: np.ndarray) -> StableInverse:
         """The full stable inverse of coefficients c at times t (for results and figures)."""

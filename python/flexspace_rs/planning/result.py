@@ -17,6 +17,21 @@ from ..trajectory import Trajectory
 BOUND_TOL = 1e-6
 
 
+def max_ratio(peaks: dict[str, np.ndarray]) -> float:
+    """The largest peak / bound ratio of a group -> (k,) table of ratios."""
+    return max(float(v.max()) for v in peaks.values())
+
+
+class _PeakTable:
+    """A result holding ``peaks``, a group -> (k,) table of peak / bound ratios."""
+
+    peaks: dict[str, np.ndarray]
+
+    @property
+    def max_ratio(self) -> float:
+        return max_ratio(self.peaks)
+
+
 @dataclass(frozen=True)
 class TfEvaluation:
     """One tf tried by the search.
@@ -66,7 +81,7 @@ class ActiveConstraint:
 
 
 @dataclass(frozen=True)
-class Verification:
+class Verification(_PeakTable):
     """The plan checked on the planner's dense grid and on a grid 4x finer.
 
     Attributes:
@@ -82,12 +97,8 @@ class Verification:
     passed: bool
 
     @property
-    def max_ratio(self) -> float:
-        return max(float(v.max()) for v in self.peaks.values())
-
-    @property
     def fine_max_ratio(self) -> float:
-        return max(float(v.max()) for v in self.fine_peaks.values())
+        return max_ratio(self.fine_peaks)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -103,7 +114,7 @@ class Verification:
 
 
 @dataclass(frozen=True)
-class Plan:
+class Plan(_PeakTable):
     """A planned maneuver.
 
     Attributes:
@@ -147,10 +158,6 @@ class Plan:
     def margins(self) -> dict[str, np.ndarray]:
         """group -> (k,) 1 - peak / bound for each component (negative: violated)."""
         return {g: 1.0 - v for g, v in self.peaks.items()}
-
-    @property
-    def max_ratio(self) -> float:
-        return max(float(v.max()) for v in self.peaks.values())
 
     def to_dict(self) -> dict[str, Any]:
         """Every number of the plan as plain Python (for JSON)."""

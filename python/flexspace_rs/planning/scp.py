@@ -20,10 +20,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import _core
 from ..errors import ConvergenceError
 from ..quadrature import trapezoid_weights
 from .fixed_tf import FixedTf, Rows, Survey
-from .grid import local_peaks
 from .programs import Quadrature, solve_energy, solve_minimax
 
 
@@ -130,27 +130,15 @@ def _per_component(prob: FixedTf, s: Survey) -> tuple[np.ndarray, np.ndarray]:
     return ratios, times
 
 
-def _grid_violations(prob: FixedTf, X: np.ndarray, level: float, floor: float | None = None, halo: int = 0,
+def _grid_violations(prob: FixedTf, X: np.ndarray, level: float, floor: float | None = None,
                      cols: np.ndarray | None = None):
     """Grid samples (idx, col) of components ``cols`` (default: the affine ones),
     dense values X (m, len(cols)), at their local peaks above ``level`` (or
-    ``floor``), each with ``halo`` neighbours on both sides."""
+    ``floor``), component by component (one core call: ``src/survey.rs``)."""
     cols = prob.affine_cols if cols is None else cols
-    eps = prob.comps.eps[cols]
-    R = X / eps
     thr = level * (1 + 1e-9) + 1e-12 if floor is None else floor
-    idx, col = [], []
-    m = prob.grid.size
-    for k in range(R.shape[1]):
-        pk = local_peaks(R[:, k], thr)
-        if pk.size == 0:
-            continue
-        around = np.unique(np.clip(pk[:, None] + np.arange(-halo, halo + 1)[None, :], 0, m - 1))
-        idx.append(around)
-        col.append(np.full(around.size, cols[k]))
-    if not idx:
-        return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
-    return np.concatenate(idx), np.concatenate(col)
+    idx, k = _core.grid_peaks_of(X / prob.comps.eps[cols], np.full(cols.size, float(thr)))
+    return idx, cols[k]
 
 
 def _add_grid_rows(prob: FixedTf, rows: Rows, c_lin: np.ndarray, idx: np.ndarray, col: np.ndarray) -> int:
@@ -200,6 +188,12 @@ def _seed_rows(prob: FixedTf, rows: Rows, c: np.ndarray, floor: float) -> None:
     """Rows at the grid peaks of c above ``floor`` (affine maps, and the model when set)."""
     idx, col = _dense_violations(prob, c, 0.0, floor=floor)
     _add_grid_rows(prob, rows, c, idx, col)
+
+
+def _counters() -> tuple[int, int, str, list[tuple], list[float]]:
+    """A loop's counters at its start: (subproblems, rejected trials, status,
+    trace of trials, objective after each accepted step)."""
+    return 0, 0, "iteration_limit", [], []
 
 
 def _accepted(f_k: float, f_true: float, f_pred: float, eta: float) -> tuple[bool, float]:
@@ -323,10 +317,7 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
     delta = opt.delta0
     # Converged when the model predicts less than the inverse can resolve.
     tol = max(opt.tol, getattr(prob.provider, "resolution", 0.0))
-    n_sub = n_rej = 0
-    status = "iteration_limit"
-    trace: list[tuple] = []
-    best: list[float] = []
+    n_sub, n_rej, status, trace, best = _counters()
     it = 0
     for it in range(1, opt.max_iterations + 1):
         try:
@@ -432,10 +423,7 @@ def minimize_energy(prob: FixedTf, c0: np.ndarray, W_q: float, W_u: float, opt: 
         prob.add_survey_rows(rows, c_k, so, so.peak_ratio >= opt.keep, c_k)
     quad = quadrature(c_k)
     delta = opt.delta0 / 4
-    n_sub = n_rej = 0
-    status = "iteration_limit"
-    trace: list[tuple] = []
-    best: list[float] = []
+    n_sub, n_rej, status, trace, best = _counters()
     it = 0
     for it in range(1, opt.max_iterations + 1):
         try:

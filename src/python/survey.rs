@@ -1,0 +1,101 @@
+//! The planner's survey (`crate::survey`): conversions only.
+
+use numpy::ndarray::Array1;
+use numpy::{IntoPyArray, PyArray1, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use super::convert::{array, detached, family_member, int_arg, vec1, vec2, InArray, IntoPy};
+use super::robot::PyRobot;
+use super::zero_dynamics::PyZeroDynamics;
+use crate::inversion::TorqueModel;
+use crate::survey::{components, grid_peaks, survey_linear, Request, MAX_ROUNDS};
+
+fn indices(py: Python<'_>, v: Vec<usize>) -> Bound<'_, PyArray1<i64>> {
+    Array1::from_vec(v.into_iter().map(|i| i as i64).collect()).into_pyarray(py)
+}
+
+/// The local peaks of |values[:, k]| (values (m, k)) at or above floors[k]:
+/// (sample indices, components), component by component.
+#[pyfunction]
+pub(super) fn grid_peaks_of<'py>(
+    py: Python<'py>,
+    values: InArray<'py>,
+    floors: InArray<'py>,
+) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<i64>>)> {
+    let floors = array(py, "floors", &floors, &[-1])?;
+    let m = values.shape().first().copied().unwrap_or(0);
+    let r = array(py, "values", &values, &[-1, floors.len() as isize])?;
+    let (idx, comp) = grid_peaks(&r, m, &floors).py_err(py)?;
+    Ok((indices(py, idx), indices(py, comp)))
+}
+
+/// The survey of components (groups, index, eps) with dense values (m, k) on
+/// `grid`, refined by the closed-form stable inverse of the family member
+/// (y0, yf, tf, coeffs, family); a dict of ratios, times, peak_t,
+/// peak_component, peak_ratio and, with derivatives, peak_h and peak_G.
+#[pyfunction]
+#[pyo3(signature = (robot, zd, y0, yf, tf, coeffs, family, torque, grid, values, groups, index, eps, floor, rounds, derivatives))]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn planner_survey<'py>(
+    py: Python<'py>,
+    robot: &PyRobot,
+    zd: &PyZeroDynamics,
+    y0: Bound<'py, PyAny>,
+    yf: Bound<'py, PyAny>,
+    tf: f64,
+    coeffs: InArray<'py>,
+    family: &str,
+    torque: &str,
+    grid: InArray<'py>,
+    values: InArray<'py>,
+    groups: Vec<String>,
+    index: Vec<i64>,
+    eps: Vec<f64>,
+    floor: Option<f64>,
+    rounds: Bound<'py, PyAny>,
+    derivatives: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let rounds = int_arg(py, "rounds", &rounds, 0, MAX_ROUNDS as i64)? as usize;
+    let family = family_member(py, family, &y0, &yf, tf, &coeffs)?;
+    let torque = TorqueModel::parse(torque).py_err(py)?;
+    let grid = array(py, "grid", &grid, &[-1])?;
+    let comps = components(&groups, &index, &eps).py_err(py)?;
+    let values = array(
+        py,
+        "values",
+        &values,
+        &[grid.len() as isize, comps.len() as isize],
+    )?;
+    let (r, z) = (&robot.inner, &zd.inner);
+    let s = detached(py, || {
+        let req = Request {
+            grid: &grid,
+            values: &values,
+            comps: &comps,
+            floor,
+            rounds,
+            derivatives,
+        };
+        survey_linear(r, z, &family, torque, &req)
+    })?;
+    let p = family.n_coeffs();
+    let d = PyDict::new(py);
+    d.set_item("ratios", vec1(py, s.ratios))?;
+    d.set_item("times", vec1(py, s.times))?;
+    d.set_item("peak_t", vec1(py, s.peak_t))?;
+    d.set_item("peak_component", indices(py, s.peak_component))?;
+    d.set_item("peak_ratio", vec1(py, s.peak_ratio))?;
+    if let (Some(h), Some(g)) = (s.peak_h, s.peak_g) {
+        d.set_item("peak_h", vec1(py, h))?;
+        d.set_item("peak_G", vec2(py, g, p)?)?;
+    }
+    Ok(d)
+}
+
+/// Registers this file's functions (one line in `mod.rs`).
+pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(grid_peaks_of, m)?)?;
+    m.add_function(wrap_pyfunction!(planner_survey, m)?)?;
+    Ok(())
+}

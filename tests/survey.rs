@@ -1,0 +1,213 @@
+//! The planner's survey (`flexspace_rs::survey`) on closed-form signals: the
+//! refined peaks against the known maxima, the rows' values and gradients at
+//! the refined times, the local peaks' rules, and bad input refused.
+
+use flexspace_rs::survey::{
+    components, grid_peaks, survey, Component, Evaluate, Group, Request, Survey,
+};
+use flexspace_rs::Result;
+
+/// x_0(t) = 2 - (t - 3.33)^2 / 4 (a parabola: one step finds its vertex),
+/// x_1(t) = -1.5 sin(1.3 t + 0.4) (peaks of both signs between samples);
+/// two "coefficients" with d x / d c = (x, t).
+struct Closed {
+    calls: usize,
+}
+
+fn value(c: usize, t: f64) -> f64 {
+    match c {
+        0 => 2.0 - (t - 3.33) * (t - 3.33) / 4.0,
+        _ => -1.5 * (1.3 * t + 0.4).sin(),
+    }
+}
+
+impl Evaluate for Closed {
+    fn evaluate(
+        &mut self,
+        t: &[f64],
+        component: &[usize],
+        derivatives: bool,
+    ) -> Result<(Vec<f64>, Vec<f64>)> {
+        self.calls += 1;
+        let v: Vec<f64> = t
+            .iter()
+            .zip(component)
+            .map(|(&t, &c)| value(c, t))
+            .collect();
+        let g = if derivatives {
+            t.iter().zip(&v).flat_map(|(&t, &x)| [x, t]).collect()
+        } else {
+            Vec::new()
+        };
+        Ok((v, g))
+    }
+
+    fn n_coeffs(&self) -> usize {
+        2
+    }
+}
+
+fn comps() -> Vec<Component> {
+    vec![
+        Component {
+            group: Group::Q,
+            index: 0,
+            eps: 0.5,
+        },
+        Component {
+            group: Group::V,
+            index: 2,
+            eps: 2.0,
+        },
+    ]
+}
+
+fn run(floor: Option<f64>, rounds: usize, derivatives: bool) -> (Survey, Vec<f64>, usize) {
+    let grid: Vec<f64> = (0..=100).map(|i| 0.1 * i as f64).collect();
+    let values: Vec<f64> = grid
+        .iter()
+        .flat_map(|&t| [value(0, t), value(1, t)])
+        .collect();
+    let mut e = Closed { calls: 0 };
+    let comps = comps();
+    let req = Request {
+        grid: &grid,
+        values: &values,
+        comps: &comps,
+        floor,
+        rounds,
+        derivatives,
+    };
+    let s = survey(&req, &mut e).unwrap();
+    (s, grid, e.calls)
+}
+
+#[test]
+fn refined_peaks_are_the_closed_form_maxima() {
+    let (s, _, calls) = run(Some(0.1), 3, true);
+    // Component 0: its one vertex at 3.33, value 2 / 0.5 = 4.
+    assert!((s.times[0] - 3.33).abs() < 1e-12, "{}", s.times[0]);
+    assert!((s.ratios[0] - 4.0).abs() < 1e-14);
+    // Component 1: |1.5 sin(1.3 t + 0.4)| / 2 peaks at 0.75 where 1.3 t + 0.4 = pi / 2 + k pi.
+    let want: Vec<f64> = (0..4)
+        .map(|k| (std::f64::consts::FRAC_PI_2 + k as f64 * std::f64::consts::PI - 0.4) / 1.3)
+        .collect();
+    let pk: Vec<(f64, f64)> = (0..s.peak_t.len())
+        .filter(|&w| s.peak_component[w] == 1)
+        .map(|w| (s.peak_t[w], s.peak_ratio[w]))
+        .collect();
+    // The interior maxima, plus the endpoint t = 10 (a grid end, not refined).
+    assert_eq!(pk.len(), want.len() + 1, "{pk:?}");
+    for ((t, r), w) in pk.iter().zip(&want) {
+        assert!((t - w).abs() < 1e-6, "peak at {t}, want {w}");
+        assert!((r - 0.75).abs() < 1e-12, "ratio {r}");
+    }
+    assert!((pk[4].0 - 10.0).abs() < 1e-15);
+    assert!((s.ratios[1] - 0.75).abs() < 1e-12);
+    // Three rounds at most, plus one call for the rows of the unrefined end peak.
+    assert!(calls <= 4, "{calls} calls");
+    // The rows: signed x / eps and (x, t) / eps at each refined time.
+    let (h, g) = (s.peak_h.unwrap(), s.peak_g.unwrap());
+    for w in 0..s.peak_t.len() {
+        let c = s.peak_component[w];
+        let (t, eps) = (s.peak_t[w], comps()[c].eps);
+        let x = value(c, t);
+        assert!((h[w] - x / eps).abs() < 1e-14);
+        assert!((g[2 * w] - x / eps).abs() < 1e-14 && (g[2 * w + 1] - t / eps).abs() < 1e-14);
+        assert!((s.peak_ratio[w] - h[w].abs()).abs() < 1e-15);
+    }
+}
+
+#[test]
+fn no_rounds_keeps_the_grid_peaks_and_the_default_floor_is_five_percent() {
+    let (s, grid, calls) = run(Some(0.1), 0, false);
+    assert_eq!(calls, 0);
+    for w in 0..s.peak_t.len() {
+        assert!(grid.contains(&s.peak_t[w]));
+    }
+    assert!(s.peak_h.is_none() && s.peak_g.is_none());
+    // floor None: only peaks within 5% of each component's own grid maximum.
+    let (d, _, _) = run(None, 3, false);
+    for w in 0..d.peak_t.len() {
+        let c = d.peak_component[w];
+        assert!(d.peak_ratio[w] >= 0.95 * s.ratios[c] - 1e-12);
+    }
+    assert!(d.peak_t.len() < s.peak_t.len());
+}
+
+#[test]
+fn grid_peaks_follow_the_local_maximum_rule() {
+    // |x|: 1 3 3 2 0 0 5, one column; plateaus count at their right end, zeros never.
+    let r = [1.0, -3.0, 3.0, 2.0, 0.0, 0.0, -5.0];
+    let (idx, comp) = grid_peaks(&r, 7, &[0.0]).unwrap();
+    assert_eq!(idx, vec![2, 5, 6]);
+    assert_eq!(comp, vec![0, 0, 0]);
+    let (idx, _) = grid_peaks(&r, 7, &[4.0]).unwrap();
+    assert_eq!(idx, vec![6]);
+    assert!(grid_peaks(&r, 7, &[0.0, 1.0]).is_err());
+    assert!(grid_peaks(&[1.0, f64::NAN], 2, &[0.0]).is_err());
+}
+
+#[test]
+fn bad_input_is_an_error_naming_it() {
+    let grid = [0.0, 1.0, 2.0];
+    let values = [0.0, 1.0, 0.0];
+    let one = |eps: f64| {
+        vec![Component {
+            group: Group::U,
+            index: 0,
+            eps,
+        }]
+    };
+    let mut e = Closed { calls: 0 };
+    let msg = |r: Result<Survey>| r.unwrap_err().to_string();
+    let (c1, c0) = (one(1.0), one(0.0));
+    let ok = Request {
+        grid: &grid,
+        values: &values,
+        comps: &c1,
+        floor: None,
+        rounds: 3,
+        derivatives: false,
+    };
+    assert!(msg(survey(&Request { comps: &c0, ..ok }, &mut e)).contains("eps"));
+    assert!(msg(survey(
+        &Request {
+            grid: &[0.0, 0.0, 1.0],
+            ..ok
+        },
+        &mut e
+    ))
+    .contains("grid"));
+    assert!(msg(survey(
+        &Request {
+            values: &values[..2],
+            ..ok
+        },
+        &mut e
+    ))
+    .contains("values"));
+    assert!(msg(survey(
+        &Request {
+            floor: Some(f64::INFINITY),
+            ..ok
+        },
+        &mut e
+    ))
+    .contains("floor"));
+    assert!(msg(survey(&Request { rounds: 1000, ..ok }, &mut e)).contains("rounds"));
+    let g = vec!["q".to_string(), "w".to_string()];
+    assert!(components(&g, &[0, 0], &[1.0, 1.0])
+        .unwrap_err()
+        .to_string()
+        .contains("groups"));
+    assert!(components(&g[..1], &[-1], &[1.0])
+        .unwrap_err()
+        .to_string()
+        .contains("index"));
+    assert!(components(&g[..1], &[0, 1], &[1.0])
+        .unwrap_err()
+        .to_string()
+        .contains("components"));
+    assert_eq!(e.calls, 0);
+}
