@@ -98,17 +98,15 @@ pub struct Survey {
     pub peak_g: Option<Vec<f64>>,
 }
 
+/// (values (L,), gradients (L, n_c) row-major): what an [`Evaluate`] returns.
+pub type Evaluated = Result<(Vec<f64>, Vec<f64>)>;
+
 /// Evaluates components at times: (times (L,), component of each (L,) as an
 /// index into the survey's components, derivatives) -> (values (L,),
 /// gradients (L, n_c) row-major, empty without derivatives), raw (not divided
 /// by the bounds).
 pub trait Evaluate {
-    fn evaluate(
-        &mut self,
-        t: &[f64],
-        component: &[usize],
-        derivatives: bool,
-    ) -> Result<(Vec<f64>, Vec<f64>)>;
+    fn evaluate(&mut self, t: &[f64], component: &[usize], derivatives: bool) -> Evaluated;
     /// n_c, the number of coefficients the gradients have.
     fn n_coeffs(&self) -> usize;
 }
@@ -185,6 +183,20 @@ pub struct Request<'a> {
     pub rounds: usize,
     /// Whether the peaks' rows (values and gradients) come back too.
     pub derivatives: bool,
+}
+
+impl<'a> Request<'a> {
+    /// The planner's defaults: peaks within 5% of each component's maximum, 3 steps, no rows.
+    pub fn new(grid: &'a [f64], values: &'a [f64], comps: &'a [Component]) -> Self {
+        Request {
+            grid,
+            values,
+            comps,
+            floor: None,
+            rounds: 3,
+            derivatives: false,
+        }
+    }
 }
 
 /// The survey of a [`Request`], at one coefficient set (the evaluator's).
@@ -403,12 +415,7 @@ pub struct LinearEvaluator<'a> {
 }
 
 impl Evaluate for LinearEvaluator<'_> {
-    fn evaluate(
-        &mut self,
-        t: &[f64],
-        component: &[usize],
-        derivatives: bool,
-    ) -> Result<(Vec<f64>, Vec<f64>)> {
+    fn evaluate(&mut self, t: &[f64], component: &[usize], derivatives: bool) -> Evaluated {
         let s = stable_inverse(
             self.robot,
             self.zd,

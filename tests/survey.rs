@@ -3,7 +3,7 @@
 //! the refined times, the local peaks' rules, and bad input refused.
 
 use flexspace_rs::survey::{
-    components, grid_peaks, survey, Component, Evaluate, Group, Request, Survey,
+    components, grid_peaks, survey, Component, Evaluate, Evaluated, Group, Request, Survey,
 };
 use flexspace_rs::Result;
 
@@ -22,12 +22,7 @@ fn value(c: usize, t: f64) -> f64 {
 }
 
 impl Evaluate for Closed {
-    fn evaluate(
-        &mut self,
-        t: &[f64],
-        component: &[usize],
-        derivatives: bool,
-    ) -> Result<(Vec<f64>, Vec<f64>)> {
+    fn evaluate(&mut self, t: &[f64], component: &[usize], derivatives: bool) -> Evaluated {
         self.calls += 1;
         let v: Vec<f64> = t
             .iter()
@@ -71,12 +66,10 @@ fn run(floor: Option<f64>, rounds: usize, derivatives: bool) -> (Survey, Vec<f64
     let mut e = Closed { calls: 0 };
     let comps = comps();
     let req = Request {
-        grid: &grid,
-        values: &values,
-        comps: &comps,
         floor,
         rounds,
         derivatives,
+        ..Request::new(&grid, &values, &comps)
     };
     let s = survey(&req, &mut e).unwrap();
     (s, grid, e.calls)
@@ -162,14 +155,7 @@ fn bad_input_is_an_error_naming_it() {
     let mut e = Closed { calls: 0 };
     let msg = |r: Result<Survey>| r.unwrap_err().to_string();
     let (c1, c0) = (one(1.0), one(0.0));
-    let ok = Request {
-        grid: &grid,
-        values: &values,
-        comps: &c1,
-        floor: None,
-        rounds: 3,
-        derivatives: false,
-    };
+    let ok = Request::new(&grid, &values, &c1);
     assert!(msg(survey(&Request { comps: &c0, ..ok }, &mut e)).contains("eps"));
     assert!(msg(survey(
         &Request {

@@ -11,6 +11,22 @@ use super::zero_dynamics::PyZeroDynamics;
 use crate::inversion::TorqueModel;
 use crate::survey::{components, grid_peaks, survey_linear, Request, MAX_ROUNDS};
 
+/// The (rows, cols) `array`, without its per-element walk when `a` is
+/// contiguous (the survey's values are tens of thousands of numbers, converted
+/// on every call); the core checks that they are finite.
+fn matrix(
+    py: Python<'_>,
+    what: &str,
+    a: &InArray<'_>,
+    rows: usize,
+    cols: usize,
+) -> PyResult<Vec<f64>> {
+    match a.as_slice() {
+        Ok(v) if a.shape() == [rows, cols] => Ok(v.to_vec()),
+        _ => array(py, what, a, &[rows as isize, cols as isize]),
+    }
+}
+
 fn indices(py: Python<'_>, v: Vec<usize>) -> Bound<'_, PyArray1<i64>> {
     Array1::from_vec(v.into_iter().map(|i| i as i64).collect()).into_pyarray(py)
 }
@@ -25,7 +41,7 @@ pub(super) fn grid_peaks_of<'py>(
 ) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<i64>>)> {
     let floors = array(py, "floors", &floors, &[-1])?;
     let m = values.shape().first().copied().unwrap_or(0);
-    let r = array(py, "values", &values, &[-1, floors.len() as isize])?;
+    let r = matrix(py, "values", &values, m, floors.len())?;
     let (idx, comp) = grid_peaks(&r, m, &floors).py_err(py)?;
     Ok((indices(py, idx), indices(py, comp)))
 }
@@ -61,21 +77,14 @@ pub(super) fn planner_survey<'py>(
     let torque = TorqueModel::parse(torque).py_err(py)?;
     let grid = array(py, "grid", &grid, &[-1])?;
     let comps = components(&groups, &index, &eps).py_err(py)?;
-    let values = array(
-        py,
-        "values",
-        &values,
-        &[grid.len() as isize, comps.len() as isize],
-    )?;
+    let values = matrix(py, "values", &values, grid.len(), comps.len())?;
     let (r, z) = (&robot.inner, &zd.inner);
     let s = detached(py, || {
         let req = Request {
-            grid: &grid,
-            values: &values,
-            comps: &comps,
             floor,
             rounds,
             derivatives,
+            ..Request::new(&grid, &values, &comps)
         };
         survey_linear(r, z, &family, torque, &req)
     })?;

@@ -130,6 +130,9 @@ def test_grid_peaks_refuses_a_shape_mismatch():
 #: tf* of the paper's case at c18103a (before the core survey), and its number of LPs.
 PAPER_TF = 12.053003861285452
 PAPER_LPS = 61
+#: tf* at c18103a of two more of the README's scenarios (linear inverse).
+BEFORE = {"spline10": (dict(family="spline", n_harmonics=10), 11.724018304223522),
+          "weighted": (dict(W_q=20.0, W_u=0.3), 14.978329348399491)}
 
 
 def test_paper_plan_tf_and_lp_count_pinned():
@@ -139,3 +142,10 @@ def test_paper_plan_tf_and_lp_count_pinned():
     # whole search (a change that adds LPs shows here, not as a time).
     assert sum(e.subproblems for e in p.history) == PAPER_LPS
     assert p.verification.passed
+
+
+@pytest.mark.parametrize("name", sorted(BEFORE))
+def test_tf_unchanged_by_the_core_survey(name):
+    changes, tf = BEFORE[name]
+    p = fs.plan(fs.Scenario.paper(**changes))
+    assert abs(p.tf - tf) < 1e-6

@@ -194,7 +194,8 @@ class FixedTf:
         does all of it in one call; any other is refined through its
         ``signals`` (:func:`survey_by_signals`).
         """
-        groups = tuple(g for g in GROUPS if np.intersect1d(self.comps.columns[g], cols).size)
+        present = {self.comps.groups[k] for k in cols}
+        groups = tuple(g for g in GROUPS if g in present)
         core = getattr(self.provider, "survey", None)
         if core is None:
             return survey_by_signals(self, c, X, cols, floor, derivatives, rounds)

@@ -94,10 +94,11 @@ class LinearizedInverse:
         comp_index, eps) with dense values X (m, k) on ``grid``, refined on this
         inverse at c exactly as :meth:`signals` of ``groups`` evaluates them."""
         torque = self.scenario.torque if "u" in groups else "linear"
-        tr = self.trajectory(c)
+        sc = self.scenario  # the family member is checked by the core (c comes from the planner, on A c = b)
         return _core.planner_survey(
-            self.robot._core, self.zero_dynamics._core, list(tr.y0), list(tr.yf), tr.tf, tr.coeffs, tr.family, torque,
-            grid, X, list(comp_groups), [int(i) for i in comp_index], [float(e) for e in eps], floor, rounds, derivatives,
+            self.robot._core, self.zero_dynamics._core, list(sc.y0), list(sc.yf), self.tf,
+            np.reshape(np.asarray(c, dtype=float), (self.n_harmonics, 2)), self.family, torque, grid, X,
+            list(comp_groups), [int(i) for i in comp_index], [float(e) for e in eps], floor, rounds, derivatives,
         )
 
     def inverse(self, c: np.ndarray, t: np.ndarray) -> StableInverse:
