@@ -45,6 +45,7 @@ def linear(repeat: int) -> None:
 
     spec = importlib.util.spec_from_file_location("flexspace_bench", os.path.join(os.path.dirname(__file__), "bench.py"))
     bench = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = bench  # its dataclasses look their module up
     spec.loader.exec_module(bench)
     paper = fs.Scenario.paper()
     p = fs.plan(paper)  # warm: the scenario's model cached, as in benches/bench.py

@@ -112,7 +112,7 @@ pub trait Evaluate {
 }
 
 /// Indices of the local maxima of |x| that reach `floor`, endpoints included
-/// (a plateau counts once, at its right end, unless it is zero).
+/// (every sample of a plateau counts, unless it is zero).
 fn local_peaks(a: &[f64], floor: f64, out: &mut Vec<usize>) {
     let m = a.len();
     if m == 1 {

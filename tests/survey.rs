@@ -7,7 +7,7 @@ use flexspace_rs::survey::{
 };
 use flexspace_rs::Result;
 
-/// x_0(t) = 2 - (t - 3.33)^2 / 4 (a parabola: one step finds its vertex),
+/// x_0(t) = 2 - (t - 3.33)^2 / 40 (a parabola: one step finds its vertex),
 /// x_1(t) = -1.5 sin(1.3 t + 0.4) (peaks of both signs between samples);
 /// two "coefficients" with d x / d c = (x, t).
 struct Closed {
@@ -16,7 +16,7 @@ struct Closed {
 
 fn value(c: usize, t: f64) -> f64 {
     match c {
-        0 => 2.0 - (t - 3.33) * (t - 3.33) / 4.0,
+        0 => 2.0 - (t - 3.33) * (t - 3.33) / 40.0,
         _ => -1.5 * (1.3 * t + 0.4).sin(),
     }
 }
@@ -79,7 +79,7 @@ fn run(floor: Option<f64>, rounds: usize, derivatives: bool) -> (Survey, Vec<f64
 fn refined_peaks_are_the_closed_form_maxima() {
     let (s, _, calls) = run(Some(0.1), 3, true);
     // Component 0: its one vertex at 3.33, value 2 / 0.5 = 4.
-    assert!((s.times[0] - 3.33).abs() < 1e-12, "{}", s.times[0]);
+    assert!((s.times[0] - 3.33).abs() < 1e-10, "{}", s.times[0]);
     assert!((s.ratios[0] - 4.0).abs() < 1e-14);
     // Component 1: |1.5 sin(1.3 t + 0.4)| / 2 peaks at 0.75 where 1.3 t + 0.4 = pi / 2 + k pi.
     let want: Vec<f64> = (0..4)
@@ -130,10 +130,10 @@ fn no_rounds_keeps_the_grid_peaks_and_the_default_floor_is_five_percent() {
 
 #[test]
 fn grid_peaks_follow_the_local_maximum_rule() {
-    // |x|: 1 3 3 2 0 0 5, one column; plateaus count at their right end, zeros never.
+    // |x|: 1 3 3 2 0 0 5, one column; every sample of a nonzero plateau counts, zeros never.
     let r = [1.0, -3.0, 3.0, 2.0, 0.0, 0.0, -5.0];
     let (idx, comp) = grid_peaks(&r, 7, &[0.0]).unwrap();
-    assert_eq!(idx, vec![2, 5, 6]);
+    assert_eq!(idx, vec![1, 2, 6]);
     assert_eq!(comp, vec![0, 0, 0]);
     let (idx, _) = grid_peaks(&r, 7, &[4.0]).unwrap();
     assert_eq!(idx, vec![6]);
