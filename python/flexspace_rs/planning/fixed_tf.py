@@ -28,8 +28,8 @@ class Survey:
         ratios: (k,) each component's peak |x| / eps (grid and refined peaks).
         times: (k,) where each component peaks [s].
         peak_t, peak_col, peak_ratio: (P,) the candidate peaks (refined).
-        peak_h, peak_G: (P,) signed x / eps and (P, p) its gradient at c_s, or
-            None when the survey was made without derivatives.
+        rows: (peak_h (P,), peak_G (P, p)): each peak's signed x / eps and its
+            gradient at c_s, or None when the survey was made without derivatives.
     """
 
     cols: np.ndarray
@@ -38,8 +38,15 @@ class Survey:
     peak_t: np.ndarray
     peak_col: np.ndarray
     peak_ratio: np.ndarray
-    peak_h: np.ndarray | None = None
-    peak_G: np.ndarray | None = None
+    rows: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def peak_h(self) -> np.ndarray | None:
+        return None if self.rows is None else self.rows[0]
+
+    @property
+    def peak_G(self) -> np.ndarray | None:
+        return None if self.rows is None else self.rows[1]
 
     @property
     def r(self) -> float:
@@ -203,7 +210,7 @@ class FixedTf:
         d = core(c, self.grid, X, groups, [self.comps.groups[k] for k in cols], self.comps.index[cols],
                  self.comps.eps[cols], floor, rounds, derivatives)
         return Survey(cols, d["ratios"], d["times"], d["peak_t"], cols[d["peak_component"]], d["peak_ratio"],
-                      d.get("peak_h"), d.get("peak_G"))
+                      (d["peak_h"], d["peak_G"]) if derivatives else None)
 
     def dense_rows(self, c_lin: np.ndarray, idx: np.ndarray, col: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(t, h, G) of components ``col`` at grid samples ``idx``, linearized at
@@ -296,8 +303,7 @@ def survey_by_signals(
     kk = np.concatenate(P_k).astype(int) if P_k else np.zeros(0, dtype=int)
     if j.size == 0:
         z = np.zeros(0)
-        return Survey(cols, ratios, times, z, z.astype(int), z,
-                      z if derivatives else None, np.zeros((0, prob.p)) if derivatives else None)
+        return Survey(cols, ratios, times, z, z.astype(int), z, (z, np.zeros((0, prob.p))) if derivatives else None)
     sg = np.sign(R[j, kk])
     jm, jp = np.clip(j - 1, 0, m - 1), np.clip(j + 1, 0, m - 1)
     f3 = np.stack([sg * R[jm, kk], sg * R[j, kk], sg * R[jp, kk]], axis=1)
@@ -339,4 +345,4 @@ def survey_by_signals(
             miss = np.array(missing)
             hh, GG = prob.rows_at(c, t_pk[miss], cols[kk[miss]])
             h[miss], G[miss] = hh, GG
-    return Survey(cols, ratios, times, t_pk, cols[kk], f_pk, h, G)
+    return Survey(cols, ratios, times, t_pk, cols[kk], f_pk, None if h is None else (h, G))
