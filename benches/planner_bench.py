@@ -85,7 +85,8 @@ def linear(repeat: int) -> None:
     out = io.StringIO()
     pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(14)
     print("profile of the paper's plan (under cProfile, by own time):")
-    print("\n".join(out.getvalue().splitlines()[6:]))
+    lines = out.getvalue().splitlines()
+    print("\n".join([ln for ln in lines[:6] if "function calls" in ln] + lines[6:]))
 
 
 def main() -> None:
