@@ -13,6 +13,7 @@ mod controllers;
 mod convert;
 mod family;
 mod robot;
+mod survey;
 mod zero_dynamics;
 
 use pyo3::prelude::*;
@@ -24,6 +25,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(family::trajectory_samples, m)?)?;
     m.add_function(wrap_pyfunction!(controllers::tracking_linearization, m)?)?;
     m.add_function(wrap_pyfunction!(controllers::riccati_sweep, m)?)?;
+    survey::register(m)?;
     // Constants shared with Python: read from here, never copied.
     m.add("HYPERBOLIC_TOL", crate::zero_dynamics::HYPERBOLIC_TOL)?;
     m.add("TAIL_DECAY", crate::zero_dynamics::TAIL_DECAY)?;
