@@ -72,6 +72,12 @@ class Scenario(Maneuver):
         uncertainty: None (plan for the model as given) or an
             :class:`Uncertainty`: the set of robots the plan must hold on
             (``plan(..., inverse="nonlinear")`` then returns a robust plan).
+        causal: True: the whole motion lies in [0, tf] (the robot at rest in
+            its initial equilibrium at t = 0 and in its final one at tf, zero
+            torque outside): the stable inverse's pre- and post-actuation are
+            removed by equalities on the coefficients
+            (:mod:`flexspace_rs.planning.causal`), and bounds are checked on
+            [0, tf]. False (default): the paper's non-causal stable inversion.
 
     Every bound holds component-wise at all times, pre- and post-actuation
     included (the paper's infinity norms).
@@ -91,6 +97,7 @@ class Scenario(Maneuver):
     torque: str = field(default="nonlinear")
     family: str = "harmonic"
     uncertainty: Uncertainty | None = None
+    causal: bool = False
 
     def __post_init__(self) -> None:
         put = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen)
@@ -118,6 +125,11 @@ class Scenario(Maneuver):
         check_uncertainty(self.uncertainty)
         if self.uncertainty is not None:
             self.uncertainty.check_model(self.robot)
+        if not isinstance(self.causal, (bool, np.bool_)):
+            raise InvalidParameterError(
+                f"causal must be true or false (the whole motion inside [0, tf], or the paper's non-causal stable "
+                f"inversion), got {self.causal!r}"[:200])
+        put("causal", bool(self.causal))
 
     # ------------------------------------------------------------------ cases
 
@@ -290,7 +302,7 @@ class Key:
         unit, si_unit: the unit in the file and in Python ("" for none).
         doc: what it holds (the file's comment); label: one entry's name, with
             {k} the entry (1-based), {q} the elastic coordinate, {v} the station coordinate.
-        kind: "number", "integer", "text" or "reference" (a name or tip angles).
+        kind: "number", "integer", "text", "boolean" or "reference" (a name or tip angles).
         required: a file must give it.
     """
 
@@ -337,6 +349,8 @@ KEYS = (
     Key("planner", "linearize_at", "linearize_at", 0, 2, DEG, "", "rad", '"midpoint", "start", "end" or [y1_deg, y2_deg]',
         "linearization tip angle y{k}", "reference"),
     Key("planner", "torque", "torque", 0, 0, 1.0, "", "", '"nonlinear" or "linear" torque of the stable inverse', "torque", "text"),
+    Key("planner", "causal", "causal", 0, 0, 1.0, "", "", "true: every motion inside [0, tf] (no pre- or post-actuation)",
+        "causal", "boolean"),
     # The optional [uncertainty] table: fields of Scenario.uncertainty (kind "uncertainty", not swept).
     Key("uncertainty", "EI", "EI", 0, 0, 1.0, "", "", "relative range r of link EI (factor uniform in [1-r, 1+r])",
         "EI range", "uncertainty"),
@@ -414,7 +428,7 @@ def _file_value(s: Scenario, k: Key) -> Any:
     x = getattr(s, k.field)
     if k.kind == "reference" and isinstance(x, str):
         return x
-    if k.kind in ("text", "integer"):
+    if k.kind in ("text", "integer", "boolean"):
         return x
     if isinstance(x, tuple):
         part = x[k.first :] if k.entries < 0 else (x[k.first] if k.entries == 0 else x[k.first : k.first + k.entries])
@@ -503,7 +517,7 @@ def _from_toml(text: str, source: str) -> Scenario:
             continue
         x = table[k.key if old is None else old]
         used[k.field] = name
-        if k.kind in ("text", "integer") or (k.kind == "reference" and isinstance(x, str)):
+        if k.kind in ("text", "integer", "boolean") or (k.kind == "reference" and isinstance(x, str)):
             fields[k.field] = x
             continue
         positive = k.table == "bounds"

@@ -13,7 +13,7 @@ from typing import Callable
 import numpy as np
 
 from .._validate import as_choice, as_float, as_int
-from ..errors import InfeasibleError, InvalidParameterError
+from ..errors import ConvergenceError, InfeasibleError, InvalidParameterError
 from ..scenario import GROUPS, Scenario
 from .components import Components
 from .fixed_tf import FixedTf
@@ -25,6 +25,7 @@ from .result import BOUND_TOL, ActiveConstraint, Plan, TfEvaluation, Verificatio
 from .scp import LoopOptions, LoopResult, energy, minimize_energy, minimize_peak
 from .search import minimize_objective, smallest_feasible_tf
 from .nonlinear_provider import FINE_NODES, NonlinearInverse
+from .causal import causal, check_causal_size
 from .splines import embed, nested_sizes, smooth_start
 
 Progress = Callable[[TfEvaluation], None]
@@ -215,10 +216,11 @@ def _refine(scenario: Scenario, comps: Components, opt: PlannerOptions, tf: floa
     loop = replace(opt.loop, target=1.0)
     eps = scenario.bounds()
     for k in range(MAX_REFINEMENTS + 1):
-        prov = NonlinearInverse(scenario, tf, nodes=FINE_NODES)
+        prov = causal(NonlinearInverse(scenario, tf, nodes=FINE_NODES))
+        c_search, c = c, _causal_start(prov, c)  # causal: the equalities met on the finer solve too
         prob = FixedTf(prov, comps, opt.spacing, c)
         s = prov.signals(c, subdivide(prob.grid, 4))
-        if k == 0 and max(float((np.abs(s.values[g]) / eps[g]).max()) for g in GROUPS) <= 1 + BOUND_TOL:
+        if k == 0 and np.array_equal(c, c_search) and max(float((np.abs(s.values[g]) / eps[g]).max()) for g in GROUPS) <= 1 + BOUND_TOL:
             return tf
         res = minimize_peak(prob, c, loop)
         record(tf, "refine", res, f"the plan on {FINE_NODES} nodes")
@@ -226,6 +228,22 @@ def _refine(scenario: Scenario, comps: Components, opt: PlannerOptions, tf: floa
             return tf  # (not holding after the last: the plan's verification says so)
         tf, c = min(opt.tf_max, tf * math.sqrt(res.r) + 0.5 * opt.tf_tol), res.c
     return tf
+
+
+def _causal_start(prov, c: np.ndarray) -> np.ndarray:
+    """A start of the fixed-tf loop on the causal equalities of ``prov`` at its tf
+    (they depend on tf: a plan at another tf, time-scaled, is moved onto them);
+    c itself for a non-causal provider. Raises ConvergenceError (see
+    :meth:`~.causal.CausalInverse.onto_constraints`)."""
+    onto = getattr(prov, "onto_constraints", None)
+    return np.asarray(c, dtype=float).ravel() if onto is None else onto(c)
+
+
+def _diverged(comps: Components, c0: np.ndarray) -> LoopResult:
+    """The result of a start the loop could not begin from: r = inf (not shown feasible)."""
+    K = comps.size
+    return LoopResult(np.asarray(c0, dtype=float).ravel(), np.inf, np.full(K, np.inf), np.zeros(K), None,
+                      "start_diverged", 0, 0, 0, 0.0, [])
 
 
 def _nonlinear_start(scenario: Scenario, opt: PlannerOptions) -> tuple[np.ndarray, str, tuple[float, float]] | None:
@@ -291,7 +309,8 @@ def energy_cost(scenario: Scenario, tf: float, coeffs: np.ndarray, spacing: floa
 
 def _verify(scenario: Scenario, comps: Components, tf: float, c: np.ndarray, spacing: float, inverse: str):
     # A nonlinear plan is verified on the finer solve it was refined on.
-    prov = NonlinearInverse(scenario, tf, nodes=FINE_NODES) if inverse == "nonlinear" else inverse_provider(scenario, tf, inverse)
+    prov = causal(NonlinearInverse(scenario, tf, nodes=FINE_NODES)) if inverse == "nonlinear" else \
+        inverse_provider(scenario, tf, inverse)
     grid = dense_grid(prov, spacing)
     inv = prov.inverse(c, grid)
     fine = prov.signals(c, subdivide(grid, 4))
@@ -350,6 +369,9 @@ def plan(
     t_start = time.perf_counter()
     if not isinstance(scenario, Scenario):
         raise InvalidParameterError(f"scenario must be a flexspace_rs.Scenario, got {type(scenario).__name__}")
+    if scenario.causal and scenario.uncertainty is not None:
+        raise InvalidParameterError("causal plans of a scenario with an uncertainty are not supported yet: set causal = "
+                                    "false or remove the uncertainty")
     if scenario.uncertainty is not None and ROBUST_PLANNER is not None:  # issue 15: flexspace_rs/robustness.py
         return ROBUST_PLANNER(scenario, options=options, progress=progress, inverse=inverse)
     opt = PlannerOptions() if options is None else options
@@ -360,9 +382,15 @@ def plan(
     if not isinstance(inverse, str):
         raise InvalidParameterError(f"inverse must be \"linear\" or \"nonlinear\", got {inverse!r}"[:200])
     inverse_provider(scenario, 1.0, inverse)  # validates ``inverse`` early
+    if scenario.causal:
+        check_causal_size(scenario)
+        if inverse == "nonlinear" and scenario.weighted:
+            raise InvalidParameterError("causal plans with the nonlinear inverse are minimum-time only (W_q = W_u = 0): "
+                                        "the energy subproblem does not carry the linearized causal equalities yet")
     comps = Components.of(scenario)
     check_station_floor(scenario, comps)
-    dense_grid(inverse_provider(scenario, opt.tf_max, "linear"), opt.spacing)  # refuses a grid past its cap, before any work
+    # Refuses a grid past its cap, before any work (the non-causal grid: the larger).
+    dense_grid(inverse_provider(scenario.replace(causal=False), opt.tf_max, "linear"), opt.spacing)
     c_start = _initial_coeffs(scenario, initial_coeffs)
     start_name = "the given coefficients" if initial_coeffs is not None else "the family's default start"
     bracket0 = None if initial_bracket is None else _initial_bracket(initial_bracket, opt)
@@ -413,6 +441,11 @@ def plan(
         prov = inverse_provider(scenario, tf, inverse)
         prob = None
         for name, c0 in starts(tf, want_feasible):
+            try:
+                c0 = _causal_start(prov, c0)
+            except ConvergenceError:  # a start the causal equalities cannot be met from: as one the inverse cannot follow
+                res = _diverged(comps, c0)
+                continue
             prob = prob or FixedTf(prov, comps, opt.spacing, c0)
             res = loop(prob, c0)
             if res.status != "start_diverged":

@@ -22,6 +22,7 @@ from ..errors import InvalidParameterError
 from ..inversion import StableInverse, stable_inverse
 from ..scenario import GROUPS, Scenario
 from ..trajectory import Trajectory
+from .causal import causal
 from .nonlinear_provider import NonlinearInverse
 from .signals import InverseProvider, Signals, scenario_model, family_constraints, family_trajectory, model_of
 
@@ -108,8 +109,7 @@ def inverse_provider(scenario: Scenario, tf: float, inverse: str = "linear") -> 
             f"inverse must be one of {', '.join(repr(i) for i in INVERSES)} (the closed-form stable inverse of the "
             f"linearized zero dynamics, or the exact inverse of the nonlinear ones), got {inverse!r}"
         )
-    if inverse == "nonlinear":
-        return NonlinearInverse(scenario, tf)
-    return LinearizedInverse(scenario, tf)
+    prov = NonlinearInverse(scenario, tf) if inverse == "nonlinear" else LinearizedInverse(scenario, tf)
+    return causal(prov)  # Scenario.causal: every motion inside [0, tf] (issue 14)
 
 

@@ -16,7 +16,7 @@ subproblem's solution holds on the whole dense grid.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -328,9 +328,14 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
     trace: list[tuple] = []
     best: list[float] = []
     it = 0
+    # Causal plans (planning/causal.py): the equalities linearized at c_lin, and
+    # each trial moved back onto them before it is surveyed.
+    eq_at = getattr(prob.provider, "equalities", None)
+    onto = getattr(prob.provider, "onto_constraints", None)
     for it in range(1, opt.max_iterations + 1):
         try:
-            sol, sv_aff, n = _exchange(prob, rows, c_lin, lambda: solve_minimax(rows.G, rows.h, c_lin, delta, prob.eq),
+            eq = prob.eq if eq_at is None else eq_at(c_lin)
+            sol, sv_aff, n = _exchange(prob, rows, c_lin, lambda: solve_minimax(rows.G, rows.h, c_lin, delta, eq),
                                        lambda s: s.value, opt)
         except ConvergenceError:
             status = "subproblem_failed"
@@ -343,6 +348,8 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
             break
         step = float(np.max(np.abs(sol.c - c_lin)))
         try:
+            if onto is not None:
+                sol = replace(sol, c=onto(sol.c))
             X_other, sv_other, r_true = _trial(prob, sol.c, sv_aff, opt.keep * r_pred)
         except ConvergenceError:
             # An inverse that cannot follow the step's trajectory (the nonlinear
