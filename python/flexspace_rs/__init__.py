@@ -45,6 +45,7 @@ from .compare import (
     cycloid_comparison,
     energy_comparison,
     nonlinear_check,
+    causal_flight,
     study,
 )
 from .studies import Outcome, PlanFailure, PlanSummary, plan_many
@@ -75,6 +76,7 @@ __all__ = [
     "energy_comparison",
     "energy_cost",
     "nonlinear_check",
+    "causal_flight",
     "plan",
     "plan_best",
     "plan_many",

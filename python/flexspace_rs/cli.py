@@ -84,6 +84,9 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--size", type=int, metavar="N",
                     help=f"basis functions per tip angle (default: the scenario's, 3; {_DEFAULT_SPLINE_SIZE} when switching to splines)")
     pl.add_argument("--harmonics", type=int, metavar="N", help="alias of --size for the harmonic family")
+    pl.add_argument("--causal", action="store_true",
+                    help="a causal plan: every motion inside [0, tf] (at rest at 0 and from tf on, no pre- or "
+                         "post-actuation); needs a family larger than the paper's 3 harmonics (e.g. --family spline --size 20)")
     pl.add_argument("--json", metavar="FILE", help="where to write every number as JSON (default: DIR/plan.json)")
     pl.add_argument("--no-figures", action="store_true", help="skip the PNG figures (report.md and JSON still written)")
     pl.add_argument("--pd", nargs=2, type=float, metavar=("KP", "KD"),
@@ -114,6 +117,7 @@ def _parser() -> argparse.ArgumentParser:
     g = sc.add_mutually_exclusive_group(required=True)
     g.add_argument("--paper", action="store_true", help="the paper's case (MODEL.md Sec. 7)")
     g.add_argument("file", nargs="?", metavar="SCENARIO.toml", help="a scenario file to check and print")
+    sc.add_argument("--causal", action="store_true", help="print it with causal = true (every motion inside [0, tf])")
     _sweep_parser(sub)
     _show_parsers(sub)
     _fly_parser(sub)
@@ -297,6 +301,8 @@ def _cmd_scenario(args) -> int:  # noqa: ANN001
     from .scenario import Scenario
 
     s = Scenario.paper() if args.paper else Scenario.load(args.file)
+    if args.causal:
+        s = s.replace(causal=True)
     sys.stdout.write(s.to_toml())
     return EXIT_OK
 
@@ -328,12 +334,13 @@ def _family_of(s, args):  # noqa: ANN001, ANN202
 
 def _best_mode(args) -> bool:  # noqa: ANN001
     """Whether ``flexspace plan`` plans the fastest flyable maneuver next to the paper's method."""
-    overrides = (args.family, args.size, args.harmonics, args.inverse)
+    overrides = (args.family, args.size, args.harmonics, args.inverse, True if args.causal else None)
     if args.best:
         if any(x is not None for x in overrides):
             from .errors import InvalidParameterError
 
-            raise InvalidParameterError("--best picks the family, size and inverse itself: drop --family/--size/--harmonics/--inverse")
+            raise InvalidParameterError("--best picks the family, size and inverse itself: drop --family/--size/--harmonics/--inverse"
+                                        "/--causal")
         return True
     return args.scenario is None and all(x is None for x in overrides)
 
@@ -353,6 +360,8 @@ def _cmd_plan(args) -> int:  # noqa: ANN001
         if args.inverse is None:
             args.inverse = "linear" if args.scenario is not None and args.family is None and args.size is None and args.harmonics is None else "nonlinear"
         s = _family_of(s, args)
+        if args.causal:
+            s = s.replace(causal=True)
     if args.budget is not None and not (args.budget > 0 and args.budget < float("inf")):
         raise InvalidParameterError(f"--budget must be a positive number of seconds, got {args.budget}")
     options = PlannerOptions(search=args.search, spacing=args.spacing)

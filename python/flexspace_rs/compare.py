@@ -310,6 +310,71 @@ def flown_peak(plan: Plan) -> float:
     return max(float(v.max()) for v in nonlinear_check(plan).simulated.values())
 
 
+@dataclass(frozen=True)
+class CausalFlight:
+    """A plan flown on the simulated nonlinear robot as a causal command: from
+    rest in the initial equilibrium at t = 0, the planned torque on [0, tf],
+    zero torque after (issue 14).
+
+    Attributes:
+        tf: [s]; after: [s] flown after tf with zero torque.
+        peaks: group -> (k,) simulated peak |x| / eps on [0, tf].
+        tip_error: (2,) max |y - y_d| on [0, tf] [rad].
+        residual_q, residual_dq: max |q| / eps_q and max |q'| [m/s] on (tf, tf + after]:
+            the vibration left after the command ends.
+        simulation: the flight.
+    """
+
+    tf: float
+    after: float
+    peaks: dict[str, np.ndarray]
+    tip_error: np.ndarray
+    residual_q: float
+    residual_dq: float
+    simulation: Simulation
+
+    @property
+    def holds(self) -> bool:
+        """Every bound held on [0, tf]."""
+        return all(float(v.max()) <= 1.0 for v in self.peaks.values())
+
+
+def causal_flight(plan: Plan, after: float = 5.0, spacing: float = DEFAULT_SPACING, rtol: float = 1e-10) -> CausalFlight:
+    """Fly ``plan`` causally (see :class:`CausalFlight`): its torque truncated to
+    [0, tf], from rest. A causal plan stays at rest after tf; a non-causal one,
+    whose pre- and post-actuation are cut off, leaves the arm vibrating.
+
+    The torque is the plan's own inverse (nonlinear plans: the nonlinear
+    inverse on at least :data:`FINE_NODES` nodes, see :func:`flight_reference`).
+    """
+    if not isinstance(plan, Plan):
+        raise InvalidParameterError(f"plan must be a flexspace_rs.Plan, got {type(plan).__name__}")
+    after = as_float("after", after, positive=True)
+    sc = plan.scenario
+    robot, _ = model_of(sc)
+    ref = flight_reference(plan, spacing)
+    inside = (ref.t >= 0.0) & (ref.t <= plan.tf)
+    t_in = ref.t[inside]
+    t_after = plan.tf + np.linspace(0.0, after, max(2, int(round(after / spacing))) + 1)[1:]
+    t = np.concatenate([t_in, t_after])
+    u = np.vstack([ref.u[inside], np.zeros((t_after.size, 2))])
+    # The torque table jumps to zero after tf: the last sample before and the
+    # first after are both kinks, so no stencil crosses them.
+    ctrl = FeedforwardTorque(t, u, interpolation="cubic", breaks=(float(t_in[0]), float(t_in[-1]), float(t_after[0])))
+    sim = robot.simulate(t, robot.rest_state(sc.y0), controller=ctrl, rtol=rtol, atol=1e-12)
+    during = t <= plan.tf
+    eps_q = np.asarray(sc.eps_q)
+    q, dq = sim.q, sim.dpsi[:, 5:]
+    peaks = _peaks({"q": q[during], "u": sim.u[during], "v": sim.v[during], "dv": sim.dpsi[during, :3]}, sc)
+    return CausalFlight(
+        tf=plan.tf, after=after, peaks=peaks,
+        tip_error=np.abs(sim.y[during] - ref.y_d[inside]).max(axis=0),
+        residual_q=float((np.abs(q[~during]) / eps_q).max()),
+        residual_dq=float(np.abs(dq[~during]).max()),
+        simulation=sim,
+    )
+
+
 # ------------------------------------------------------------------ together
 
 
@@ -356,6 +421,7 @@ def scenario_dict(s: Scenario) -> dict[str, Any]:
         "n_harmonics": s.family_size,  # the old name, for readers of older plan files
         "linearize_at": s.linearize_at if isinstance(s.linearize_at, str) else list(s.linearize_at),
         "torque": s.torque,
+        "causal": s.causal,
     }
 
 

@@ -272,6 +272,8 @@ def _scenario(f: _Fields) -> Scenario:
         "family": f.string("scenario.family"), "n_harmonics": f.integer("scenario.n_harmonics"),
         "linearize_at": f.string("scenario.linearize_at") if isinstance(at, str) else tuple(f.numbers("scenario.linearize_at", (2,))),
         "torque": f.string("scenario.torque"),
+        # optional (older files: absent, the non-causal plan)
+        "causal": f.boolean("scenario.causal") if "causal" in f.get("scenario") else False,
     }
     try:
         return Scenario(**sc)

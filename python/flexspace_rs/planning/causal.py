@@ -45,7 +45,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import ConvergenceError, InfeasibleError, InvalidParameterError
-from ..inversion import StableInverse
+from ..inversion import StableInverse, stable_inverse
 from ..scenario import FAMILY_SIZES, Scenario
 from ..trajectory import rest_to_rest_constraints
 from .programs import null_basis, project
@@ -141,38 +141,55 @@ class CausalInverse:
         self._ends = np.array([0.0, inner.tf])
         self._eps = np.tile(np.asarray(self.scenario.eps_q, dtype=float), 2)
         self._affine = "q" in inner.affine_groups
-        self.constraints = self.family_constraints  # (equalities() reads it)
-        if self._affine:
-            # q* (13) is affine in c: the linearization at any c is exact.
-            self.constraints = self.equalities(project(np.zeros(2 * self.n_harmonics), self.family_constraints))
+        #: The causal equalities of the linear inverse (13) at this tf, exact:
+        #: the linear inverse's constraints, and the nonlinear one's first guess.
+        self.linear_constraints = self._rows(*self._linear_residual(), self._c_mid())
+        self.constraints = self.linear_constraints if self._affine else self.family_constraints
 
     def __getattr__(self, name: str):
         # Everything else (resolution, solves, robot, zero_dynamics, ...) is the wrapped provider's.
         return getattr(self.__dict__["inner"], name)
 
+    def _c_mid(self) -> np.ndarray:
+        return project(np.zeros(2 * self.n_harmonics), self.family_constraints)
+
+    def _linear_residual(self) -> tuple[np.ndarray, np.ndarray]:
+        """(g, G) of the linear inverse (13) at the family's least-norm coefficients (exact: q* is affine in c)."""
+        robot, zd = model_of(self.scenario)
+        inv = stable_inverse(robot, self.inner.trajectory(self._c_mid()), t=self._ends, torque="linear",
+                             derivatives=True, zero_dynamics=zd)
+        g = inv.q.reshape(-1) / self._eps
+        return g, inv.dq_dc.reshape(g.size, -1) / self._eps[:, None]
+
     def residual(self, c: np.ndarray, derivatives: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
-        """(g (2 n_q,), G (2 n_q, 2 n) or None): (q(0), q(tf)) / eps_q at c and its derivative in c."""
+        """(g (2 n_q,), G (2 n_q, 2 n) or None): (q(0), q(tf)) / eps_q of the
+        wrapped inverse at c and its derivative in c."""
         s = self.inner.signals(c, self._ends, derivatives=derivatives, groups=("q",))
         g = s.values["q"].reshape(-1) / self._eps
         G = s.jacobians["q"].reshape(g.size, -1) / self._eps[:, None] if derivatives else None
         return g, G
 
     def equalities(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(E, e): the family's equalities A c' = b and the causal ones linearized
-        at c, G (c' - c) = -g(c) (exact for the linear inverse), the latter as
-        orthonormal rows W orthogonal to A's (well conditioned next to them):
-        with G N = U S V^T on the null basis N of A, W = V^T N^T and
-        W c' = W c - S^-1 U^T g. The rank test: directions with a singular
-        value below :data:`SVD_TOL` of the largest are dropped. They come from
-        the long-tf limit, where q(0) and q(tf) depend on c through ever higher
-        derivatives of y_d at 0 and tf weighted by (lambda tf)^-k: their residual
-        u_k^T g is then as small as S_k (the tails themselves vanish along
-        them), while their row would only carry round-off."""
-        if self._affine and self.constraints is not self.family_constraints:
-            return self.constraints  # exact and constant (one null basis for the whole loop)
+        """(E, e): the family's equalities A c' = b and the causal ones
+        linearized at c, G (c' - c) = -g(c) (see :meth:`_rows`); for the linear
+        inverse, exact and constant (one null basis for the whole loop)."""
+        if self._affine:
+            return self.constraints
+        c = project(np.asarray(c, dtype=float).ravel(), self.family_constraints)
+        return self._rows(*self.residual(c, derivatives=True), c)
+
+    def _rows(self, g: np.ndarray, G: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The family's (A, b) and G (c' - c) = -g as orthonormal rows W
+        orthogonal to A's (well conditioned next to them): with G N = U S V^T
+        on the null basis N of A, W = V^T N^T and W c' = W c - S^-1 U^T g.
+
+        The rank test: directions with a singular value below :data:`SVD_TOL`
+        of the largest are dropped. They come from the long-tf limit, where
+        q(0) and q(tf) depend on c through ever higher derivatives of y_d at 0
+        and tf weighted by (lambda tf)^-k: their residual u_k^T g is then as
+        small as S_k (the tails themselves vanish along them), while their row
+        would only carry round-off."""
         A, b = self.family_constraints
-        c = project(np.asarray(c, dtype=float).ravel(), (A, b))
-        g, G = self.residual(c, derivatives=True)
         N = null_basis(A)
         U, S, Vt = np.linalg.svd(G @ N, full_matrices=False)
         keep = S > SVD_TOL * S[0]
@@ -181,12 +198,14 @@ class CausalInverse:
         return np.vstack([A, W]), np.concatenate([b, W @ c - (U.T @ g) / S])
 
     def onto_constraints(self, c: np.ndarray) -> np.ndarray:
-        """c (2 n,) moved onto the causal manifold: least-norm Newton steps on
-        g(c) = 0 that keep A c = b, until |g| <= CAUSAL_TOL. Raises
-        ConvergenceError when they do not get there (or the inverse cannot follow)."""
-        c = project(np.asarray(c, dtype=float).ravel(), self.family_constraints)
+        """c (2 n,) moved onto the causal equalities: for the linear inverse the
+        least-norm projection; for the nonlinear one, from that projection,
+        least-norm Newton steps on g(c) = 0 that keep A c = b, until
+        |g| <= CAUSAL_TOL. Raises ConvergenceError when they do not get there
+        (or the inverse cannot follow)."""
+        c = project(project(np.asarray(c, dtype=float).ravel(), self.family_constraints), self.linear_constraints)
         if self._affine:
-            return project(c, self.constraints)
+            return c
         for _ in range(MAX_NEWTON):
             g, _ = self.residual(c)
             if float(np.abs(g).max()) <= CAUSAL_TOL:

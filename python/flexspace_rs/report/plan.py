@@ -36,6 +36,9 @@ def summary_text(st: Study) -> str:
     pre, post = -p.inverse.horizon[0], p.inverse.horizon[1] - p.tf
     L = []
     w = "W = 0 (fastest)" if not sc.weighted else f"W_q = {sc.W_q:g}, W_u = {sc.W_u:g} (min tf + J_e)"
+    if sc.causal:
+        L.append(f"Causal plan: every motion inside the actuation window [0, tf] = [0, {p.tf:.4f}] s "
+                 "(at rest at t = 0, at rest from tf on, zero torque outside)")
     L.append(f"Plan: n = {sc.family_size} {'harmonics' if sc.family == 'harmonic' else 'quintic B-splines'}, {w}, linearized at the {sc.linearize_at if isinstance(sc.linearize_at, str) else 'given tip angles'}; status {p.status}")
     line = f"  tf* = {p.tf:.4f} s"
     if p.tf_bracket:
@@ -49,8 +52,11 @@ def summary_text(st: Study) -> str:
              f"(q{lim.mode // per_link + 1}{lim.mode % per_link + 1}); tf* / limit = {p.tf / lim.limit:.4f}")
     if sc.weighted:
         L.append(f"  J_e = {p.J_e:.6g} s, objective tf + J_e = {p.objective:.6g} s")
-    L.append(f"  horizon {p.inverse.horizon[0]:.3f} .. {p.inverse.horizon[1]:.3f} s "
-             f"(pre-actuation {pre:.3f} s, post-actuation {post:.3f} s)")
+    if sc.causal:
+        L.append(f"  actuation window 0 .. {p.tf:.3f} s (causal: no pre- or post-actuation)")
+    else:
+        L.append(f"  horizon {p.inverse.horizon[0]:.3f} .. {p.inverse.horizon[1]:.3f} s "
+                 f"(pre-actuation {pre:.3f} s, post-actuation {post:.3f} s)")
     L.append("  coefficients c_ik        y1 (k=1)     y2 (k=2)")
     for i, row in enumerate(p.coeffs):
         L.append(f"    i = {i + 1:<2d}              {row[0]:+.6f}    {row[1]:+.6f}")
