@@ -110,12 +110,15 @@ def test_a_linear_causal_plan_holds_every_bound_on_0_tf_and_needs_more_time(line
     assert causal.tf > plain.tf + 1.0  # and here the tails are worth seconds
 
 
-def test_a_nonlinear_causal_plan_flown_from_rest_stays_at_rest_after_tf(linear_plans):
+def test_a_nonlinear_causal_plan_flown_from_rest_stays_at_rest_after_tf():
     """Flown on the simulated nonlinear robot from rest at t = 0, its torque on
     [0, tf] and zero after: every bound holds on [0, tf] and the arm is at rest
     after tf (5 s of zero torque). The non-causal plan's torque, truncated to
     [0, tf] the same way, leaves the arm vibrating at a good part of its bound."""
-    causal = fs.plan(_causal(), options=COARSE, inverse="nonlinear")
+    # Brackets around the answers (measured: 20.31 s causal, 11.89 s not) and a
+    # coarse tf tolerance keep the searches to a few fixed-tf loops.
+    fast = PlannerOptions(spacing=0.02, tf_tol=0.5)
+    causal = fs.plan(_causal(), options=fast, inverse="nonlinear", initial_bracket=(19.5, 21.5))
     assert causal.verification.passed and causal.inverse.method == "nonlinear"
     fl = fs.causal_flight(causal, after=5.0)
     for g, peaks in fl.peaks.items():
@@ -123,7 +126,7 @@ def test_a_nonlinear_causal_plan_flown_from_rest_stays_at_rest_after_tf(linear_p
     assert float(fl.tip_error.max()) < 1e-6  # [rad]: it follows y_d from rest
     assert fl.residual_q < 1e-5  # of the bounds (measured: ~1e-8)
     assert fl.residual_dq < 1e-5  # [m/s]
-    plain = fs.plan(_causal().replace(causal=False), options=COARSE, inverse="nonlinear")
+    plain = fs.plan(_causal().replace(causal=False), options=fast, inverse="nonlinear", initial_bracket=(11.5, 12.5))
     cut = fs.causal_flight(plain, after=5.0)
     assert cut.residual_q > 0.05  # (measured: ~0.6 of the bound)
     assert cut.residual_q > 1e3 * fl.residual_q

@@ -41,13 +41,14 @@ checked on [0, tf] only (the provider's horizon).
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Iterable
 
 import numpy as np
 
 from ..errors import ConvergenceError, InfeasibleError, InvalidParameterError
 from ..inversion import StableInverse, stable_inverse
-from ..scenario import FAMILY_SIZES, Scenario
-from ..trajectory import rest_to_rest_constraints
+from ..scenario import FAMILY_SIZES, GROUPS, Scenario
+from ..trajectory import Trajectory, rest_to_rest_constraints
 from .programs import null_basis, project
 from .signals import InverseProvider, Signals, model_of
 
@@ -217,12 +218,11 @@ class CausalInverse:
         raise ConvergenceError(f"the causal equalities could not be met from this start: |q(0), q(tf)| / eps_q = "
                                f"{float(np.abs(g).max()):.3g} after {MAX_NEWTON} Newton steps")
 
-    def trajectory(self, c: np.ndarray):
+    def trajectory(self, c: np.ndarray) -> Trajectory:
         return self.inner.trajectory(c)
 
-    def signals(self, c: np.ndarray, t: np.ndarray, derivatives: bool = False, groups=None) -> Signals:
-        return self.inner.signals(c, t, derivatives=derivatives) if groups is None else \
-            self.inner.signals(c, t, derivatives=derivatives, groups=groups)
+    def signals(self, c: np.ndarray, t: np.ndarray, derivatives: bool = False, groups: Iterable[str] = GROUPS) -> Signals:
+        return self.inner.signals(c, t, derivatives=derivatives, groups=groups)
 
     def inverse(self, c: np.ndarray, t: np.ndarray) -> StableInverse:
         """The wrapped provider's inverse at t, its horizon [0, tf]."""

@@ -215,15 +215,20 @@ def _refine(scenario: Scenario, comps: Components, opt: PlannerOptions, tf: floa
     phase "refine"); the search's plan when it already holds."""
     loop = replace(opt.loop, target=1.0)
     eps = scenario.bounds()
+    recorded = tf  # the last tf with a plan in the history
     for k in range(MAX_REFINEMENTS + 1):
         prov = causal(NonlinearInverse(scenario, tf, nodes=FINE_NODES))
-        c_search, c = c, _causal_start(prov, c)  # causal: the equalities met on the finer solve too
+        try:
+            c_search, c = c, _causal_start(prov, c)  # causal: the equalities met on the finer solve too
+        except ConvergenceError:  # (the plan's verification on the finer solve says how far off it is)
+            return recorded
         prob = FixedTf(prov, comps, opt.spacing, c)
         s = prov.signals(c, subdivide(prob.grid, 4))
         if k == 0 and np.array_equal(c, c_search) and max(float((np.abs(s.values[g]) / eps[g]).max()) for g in GROUPS) <= 1 + BOUND_TOL:
             return tf
         res = minimize_peak(prob, c, loop)
         record(tf, "refine", res, f"the plan on {FINE_NODES} nodes")
+        recorded = tf
         if res.r <= 1.0 or k == MAX_REFINEMENTS:
             return tf  # (not holding after the last: the plan's verification says so)
         tf, c = min(opt.tf_max, tf * math.sqrt(res.r) + 0.5 * opt.tf_tol), res.c
