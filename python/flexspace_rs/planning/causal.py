@@ -146,6 +146,8 @@ class CausalInverse:
         #: the linear inverse's constraints, and the nonlinear one's first guess.
         self.linear_constraints = self._rows(*self._linear_residual(), self._c_mid())
         self.constraints = self.linear_constraints if self._affine else self.family_constraints
+        #: G of the last linearization (:meth:`equalities`): the chord of the Newton steps.
+        self._chord: np.ndarray | None = None
 
     def __getattr__(self, name: str):
         # Everything else (resolution, solves, robot, zero_dynamics, ...) is the wrapped provider's.
@@ -177,7 +179,9 @@ class CausalInverse:
         if self._affine:
             return self.constraints
         c = project(np.asarray(c, dtype=float).ravel(), self.family_constraints)
-        return self._rows(*self.residual(c, derivatives=True), c)
+        g, G = self.residual(c, derivatives=True)
+        self._chord = G
+        return self._rows(g, G, c)
 
     def _rows(self, g: np.ndarray, G: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The family's (A, b) and G (c' - c) = -g as orthonormal rows W
@@ -201,17 +205,20 @@ class CausalInverse:
     def onto_constraints(self, c: np.ndarray) -> np.ndarray:
         """c (2 n,) moved onto the causal equalities: for the linear inverse the
         least-norm projection; for the nonlinear one, from that projection,
-        least-norm Newton steps on g(c) = 0 that keep A c = b, until
+        least-norm (chord, then Newton) steps on g(c) = 0 that keep A c = b, until
         |g| <= CAUSAL_TOL. Raises ConvergenceError when they do not get there
         (or the inverse cannot follow)."""
         c = project(project(np.asarray(c, dtype=float).ravel(), self.family_constraints), self.linear_constraints)
         if self._affine:
             return c
-        for _ in range(MAX_NEWTON):
+        # Chord steps with the last linearization's G (a trial lies near it; no
+        # tangent solve), then Newton steps with G at the iterate.
+        for k in range(MAX_NEWTON):
             g, _ = self.residual(c)
             if float(np.abs(g).max()) <= CAUSAL_TOL:
                 return c
-            c = project(c, self.equalities(c))
+            chord = self._chord is not None and k < MAX_NEWTON // 2
+            c = project(c, self._rows(g, self._chord, c) if chord else self.equalities(c))
         g, _ = self.residual(c)
         if float(np.abs(g).max()) <= CAUSAL_TOL:
             return c
