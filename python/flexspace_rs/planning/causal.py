@@ -31,7 +31,7 @@ The tests check the whole state (q and q') at 0 and tf against the equilibrium.
 - Nonlinear inverse: q(0), q(tf) of the fixed point depend on c nonlinearly;
   :meth:`CausalInverse.equalities` linearizes them at c through the tangents
   the provider already computes, and :meth:`CausalInverse.onto_constraints`
-  moves any c back onto the manifold by Newton steps (least-norm, keeping
+  moves any c back onto the manifold by chord and Newton steps (least-norm, keeping
   A c = b) before it is surveyed.
 
 The torque is then the rest torque (zero) outside [0, tf]; the bounds are
@@ -56,7 +56,7 @@ from .signals import InverseProvider, Signals, model_of
 #: which q(0) = 0 (q(tf) = 0) would not pin the unstable (stable) part.
 RANK_TOL = 1e-8
 #: Singular values of the causal rows (on the free directions) below this
-#: fraction of the largest are dropped (see :meth:`CausalInverse.equalities`).
+#: fraction of the largest are dropped (the rank test of :meth:`CausalInverse._rows`).
 SVD_TOL = 1e-11
 #: |q(0)| / eps_q and |q(tf)| / eps_q at which a coefficient set counts as causal.
 CAUSAL_TOL = 1e-10
