@@ -16,7 +16,7 @@ subproblem's solution holds on the whole dense grid.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 import numpy as np
@@ -330,13 +330,18 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
     tol = max(opt.tol, getattr(prob.provider, "resolution", 0.0))
     n_sub, n_rej, status, trace, best = _counters()
     it = 0
-    # The extra rows, linearized at c_lin (again at every accepted step).
+    # The extra rows (robustness.py's corner models), linearized at c_lin (again at every accepted step).
     h_x, G_x = (np.zeros(0), np.zeros((0, prob.p))) if extra is None else \
         extra.rows(c_lin, prob.affine_dense(c_lin), prob.other_dense(c_lin) if X_other_k is None else X_other_k)
+    # Causal plans (planning/causal.py): the equalities linearized at c_lin, and
+    # each trial moved back onto them before it is surveyed.
+    eq_at = getattr(prob.provider, "equalities", None)
+    onto = getattr(prob.provider, "onto_constraints", None)
     for it in range(1, opt.max_iterations + 1):
         try:
+            eq = prob.eq if eq_at is None else eq_at(c_lin)
             sol, sv_aff, n = _exchange(prob, rows, c_lin, lambda: solve_minimax(np.vstack([rows.G, G_x]), np.concatenate(
-                [rows.h, h_x]), c_lin, delta, prob.eq), lambda s: s.value, opt)
+                [rows.h, h_x]), c_lin, delta, eq), lambda s: s.value, opt)
         except ConvergenceError:
             status = "subproblem_failed"
             break
@@ -348,6 +353,8 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
             break
         step = float(np.max(np.abs(sol.c - c_lin)))
         try:
+            if onto is not None:
+                sol = replace(sol, c=onto(sol.c))
             X_other, sv_other, r_true = _trial(prob, sol.c, sv_aff, opt.keep * r_pred)
         except ConvergenceError:
             # An inverse that cannot follow the step's trajectory (the nonlinear
