@@ -183,42 +183,37 @@ fn axpy(out: &mut [f64], y: &[f64], h: f64, k: &[f64]) {
     }
 }
 
-const C2: f64 = 1.0 / 5.0;
-const C3: f64 = 3.0 / 10.0;
-const C4: f64 = 4.0 / 5.0;
-const C5: f64 = 8.0 / 9.0;
-const A21: f64 = 1.0 / 5.0;
-const A31: f64 = 3.0 / 40.0;
-const A32: f64 = 9.0 / 40.0;
-const A41: f64 = 44.0 / 45.0;
-const A42: f64 = -56.0 / 15.0;
-const A43: f64 = 32.0 / 9.0;
-const A51: f64 = 19372.0 / 6561.0;
-const A52: f64 = -25360.0 / 2187.0;
-const A53: f64 = 64448.0 / 6561.0;
-const A54: f64 = -212.0 / 729.0;
-const A61: f64 = 9017.0 / 3168.0;
-const A62: f64 = -355.0 / 33.0;
-const A63: f64 = 46732.0 / 5247.0;
-const A64: f64 = 49.0 / 176.0;
-const A65: f64 = -5103.0 / 18656.0;
-const A71: f64 = 35.0 / 384.0;
-const A73: f64 = 500.0 / 1113.0;
-const A74: f64 = 125.0 / 192.0;
-const A75: f64 = -2187.0 / 6784.0;
-const A76: f64 = 11.0 / 84.0;
-const E1: f64 = 71.0 / 57600.0;
-const E3: f64 = -71.0 / 16695.0;
-const E4: f64 = 71.0 / 1920.0;
-const E5: f64 = -17253.0 / 339200.0;
-const E6: f64 = 22.0 / 525.0;
-const E7: f64 = -1.0 / 40.0;
-const D1: f64 = -12715105075.0 / 11282082432.0;
-const D3: f64 = 87487479700.0 / 32700410799.0;
-const D4: f64 = -10690763975.0 / 1880347072.0;
-const D5: f64 = 701980252875.0 / 199316789632.0;
-const D6: f64 = -1453857185.0 / 822651844.0;
-const D7: f64 = 69997945.0 / 29380423.0;
+/// The Dormand-Prince tableau of the header: the nodes, the stage
+/// coefficients (row `s` builds the point where stage `s` is evaluated; row 6
+/// is the 5th-order solution itself, FSAL), the error weights (y5 - y4) and
+/// the dense-output weights of Hairer's `dopri5`.
+const C: [f64; 7] = [0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0];
+#[rustfmt::skip]
+const A: [[f64; 6]; 7] = [
+    [0.0; 6],
+    [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0, 0.0],
+    [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0, 0.0],
+    [19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0, 0.0, 0.0],
+    [9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0, 0.0],
+    [35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0],
+];
+#[rustfmt::skip]
+const E: [f64; 7] = [
+    71.0 / 57600.0, 0.0, -71.0 / 16695.0, 71.0 / 1920.0, -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0,
+];
+#[rustfmt::skip]
+const D: [f64; 7] = [
+    -12715105075.0 / 11282082432.0, 0.0, 87487479700.0 / 32700410799.0,
+    -10690763975.0 / 1880347072.0, 701980252875.0 / 199316789632.0,
+    -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0,
+];
+
+/// `sum_j w[j] k[j][i]`, summed in stage order.
+#[inline]
+fn weighted(w: &[f64], k: &[Vec<f64>], i: usize) -> f64 {
+    w.iter().zip(k).fold(0.0, |acc, (w, kj)| acc + w * kj[i])
+}
 
 /// Adaptive Dormand-Prince 5(4) from `y0` at `t_out[0]`, sampled at `t_out` by
 /// the 4th-order dense output. The step is accepted when the weighted RMS of
@@ -271,57 +266,23 @@ pub fn dopri5<F: OdeRhs>(
                 detail: format!("step size collapsed to {h:.3e} (stiff or singular dynamics?)"),
             });
         }
-        // Stages.
-        for i in 0..n {
-            ys[i] = y[i] + h * A21 * k[0][i];
-        }
-        let (k0, rest) = k.split_at_mut(1);
-        let (k1, rest) = rest.split_at_mut(1);
-        let (k2, rest) = rest.split_at_mut(1);
-        let (k3, rest) = rest.split_at_mut(1);
-        let (k4, rest) = rest.split_at_mut(1);
-        let (k5, k6) = rest.split_at_mut(1);
-        // Slices of the exact length, so that the loops below need no bounds checks.
-        let (k0, k1, k2, k3, k4, k5, k6) = (
-            &k0[0][..n],
-            &mut k1[0][..n],
-            &mut k2[0][..n],
-            &mut k3[0][..n],
-            &mut k4[0][..n],
-            &mut k5[0][..n],
-            &mut k6[0][..n],
-        );
-        let (yv, ysv, y1v) = (&y[..n], &mut ys[..n], &mut y1[..n]);
-        f.rhs(t + C2 * h, ysv, k1)?;
-        for i in 0..n {
-            ysv[i] = yv[i] + h * (A31 * k0[i] + A32 * k1[i]);
-        }
-        f.rhs(t + C3 * h, ysv, k2)?;
-        for i in 0..n {
-            ysv[i] = yv[i] + h * (A41 * k0[i] + A42 * k1[i] + A43 * k2[i]);
-        }
-        f.rhs(t + C4 * h, ysv, k3)?;
-        for i in 0..n {
-            ysv[i] = yv[i] + h * (A51 * k0[i] + A52 * k1[i] + A53 * k2[i] + A54 * k3[i]);
-        }
-        f.rhs(t + C5 * h, ysv, k4)?;
-        for i in 0..n {
-            ysv[i] =
-                yv[i] + h * (A61 * k0[i] + A62 * k1[i] + A63 * k2[i] + A64 * k3[i] + A65 * k4[i]);
-        }
+        // Stages 1..=6: stage s at t + C[s] h and y + h sum_j A[s][j] k[j]; the
+        // point of stage 6 is the new solution y1.
         let t_new = if last { t_end } else { t + h };
-        f.rhs(t_new, ysv, k5)?;
-        for i in 0..n {
-            y1v[i] =
-                yv[i] + h * (A71 * k0[i] + A73 * k2[i] + A74 * k3[i] + A75 * k4[i] + A76 * k5[i]);
+        for s in 1..7 {
+            let (done, todo) = k.split_at_mut(s);
+            let point = if s == 6 { &mut y1 } else { &mut ys };
+            for i in 0..n {
+                point[i] = y[i] + h * weighted(&A[s][..s], done, i);
+            }
+            let ts = if C[s] == 1.0 { t_new } else { t + C[s] * h };
+            f.rhs(ts, point, &mut todo[0])?;
         }
-        f.rhs(t_new, y1v, k6)?;
         stats.evaluations += 6;
         let mut err = 0.0;
         for i in 0..n {
-            let e =
-                h * (E1 * k0[i] + E3 * k2[i] + E4 * k3[i] + E5 * k4[i] + E6 * k5[i] + E7 * k6[i]);
-            let sc = opt.atol + opt.rtol * yv[i].abs().max(y1v[i].abs());
+            let e = h * weighted(&E, &k, i);
+            let sc = opt.atol + opt.rtol * y[i].abs().max(y1[i].abs());
             err += (e / sc) * (e / sc);
         }
         let err = (err / n as f64).sqrt();
@@ -342,13 +303,12 @@ pub fn dopri5<F: OdeRhs>(
             let wanted = next_out < t_out.len() && (t_out[next_out] <= t_new || last);
             for i in 0..if wanted { n } else { 0 } {
                 let dy = y1[i] - y[i];
-                let bspl = h * k0[i] - dy;
+                let bspl = h * k[0][i] - dy;
                 rc[0][i] = y[i];
                 rc[1][i] = dy;
                 rc[2][i] = bspl;
-                rc[3][i] = dy - h * k6[i] - bspl;
-                rc[4][i] = h
-                    * (D1 * k0[i] + D3 * k2[i] + D4 * k3[i] + D5 * k4[i] + D6 * k5[i] + D7 * k6[i]);
+                rc[3][i] = dy - h * k[6][i] - bspl;
+                rc[4][i] = h * weighted(&D, &k, i);
             }
             while next_out < t_out.len() && (t_out[next_out] <= t_new || last) {
                 let th = ((t_out[next_out] - t) / h).clamp(0.0, 1.0);
