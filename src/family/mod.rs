@@ -75,6 +75,14 @@ impl OutputFamily {
         }
     }
 
+    /// The rest outputs (y0, yf) [rad] at t <= 0 and t >= tf.
+    pub fn ends(&self) -> ([f64; 2], [f64; 2]) {
+        match self {
+            OutputFamily::Harmonic(h) => (h.y0, h.yf),
+            OutputFamily::Spline { y0, yf, .. } => (*y0, *yf),
+        }
+    }
+
     pub fn tf(&self) -> f64 {
         match self {
             OutputFamily::Harmonic(h) => h.tf,

@@ -65,7 +65,7 @@ pub fn exponent_window(zd: &ZeroDynamics, tf: f64) -> Result<(f64, f64)> {
 /// `robot` and that the output fits [`crate::limits::MAX_OUTPUT_VALUES`]
 /// before allocating; times far outside the horizon are evaluated at the
 /// exponent window's edge (every tail is exactly 0 there), and the samples
-/// are returned at the times asked for.
+/// are returned at the times asked for, every signal finite.
 pub fn stable_inverse(
     robot: &Robot,
     zd: &ZeroDynamics,
@@ -79,15 +79,43 @@ pub fn stable_inverse(
     let per_time =
         InverseSamples::values_per_time(zd.n_q(), robot.n_dof(), family.n_coeffs(), derivatives);
     check_output_size("t", &format!("{} times", t.len()), t.len() as f64, per_time)?;
-    let mut s = inverse_in_window(robot, zd, family, t, torque, derivatives)?;
+    let tf = family.tf();
+    // Far outside the horizon every tail has decayed to exactly 0 in f64:
+    // evaluating there at the window's edge gives the same numbers without
+    // matrix exponentials of huge arguments (which never return).
+    let (lo, hi) = exponent_window(zd, tf)?;
+    let inside: Vec<f64> = t.iter().map(|&x| x.clamp(lo, hi)).collect();
+    let (pre, post) = zd.tail_lengths(TAIL_DECAY);
+    let (inv, c) = linear_inverse(robot, zd, family, torque)?;
+    let horizon = (-pre, tf + post);
+    let s = evaluate_family(
+        robot,
+        zd,
+        inv.as_ref(),
+        &c,
+        &inside,
+        torque,
+        derivatives,
+        horizon,
+    )
+    .and_then(|s| s.check_finite().map(|_| s));
+    let mut s = s.map_err(|e| match e {
+        // Every input was finite: a NaN inside is an overflow of the maneuver's scale.
+        Error::NotFinite { what, found } => Error::invalid(
+            "the maneuver",
+            "slow and small enough for the stable inverse to stay finite",
+            format!("tf = {tf:e} s: {what} = {found}"),
+        ),
+        other => other,
+    })?;
     s.t = t.to_vec();
     Ok(s)
 }
 
 /// Stable inverses of many trajectories (each with its zero dynamics) at the
-/// shared times `t`, in parallel; each item exactly as [`stable_inverse`]
-/// computes it, the first failing item (by index) the error. The whole
-/// output (items x times) is checked against the cap before anything runs.
+/// shared times `t`, in parallel; each item is [`stable_inverse`] of it, the
+/// first failing item (by index) the error. The whole output (items x times)
+/// is checked against the cap before anything runs.
 pub fn stable_inverse_many(
     robot: &Robot,
     items: &[(&ZeroDynamics, OutputFamily)],
@@ -96,26 +124,17 @@ pub fn stable_inverse_many(
     derivatives: bool,
 ) -> Result<Vec<InverseSamples>> {
     check_finite("t", t)?;
-    let mut per_time = 0;
+    let (mut per_time, nd) = (0, robot.n_dof());
     for (zd, family) in items {
         zd.check_robot(robot)?;
-        per_time = per_time.max(InverseSamples::values_per_time(
-            zd.n_q(),
-            robot.n_dof(),
-            family.n_coeffs(),
-            derivatives,
-        ));
+        let size = InverseSamples::values_per_time(zd.n_q(), nd, family.n_coeffs(), derivatives);
+        per_time = per_time.max(size);
     }
-    check_output_size(
-        "t",
-        &format!("{} trajectories x {} times", items.len(), t.len()),
-        items.len() as f64 * t.len() as f64,
-        per_time,
-    )?;
+    let n = items.len();
+    let what = format!("{n} trajectories x {} times", t.len());
+    check_output_size("t", &what, n as f64 * t.len() as f64, per_time)?;
     crate::parallel::map_parallel(items, |(zd, family)| {
-        let mut s = inverse_in_window(robot, zd, family, t, torque, derivatives)?;
-        s.t = t.to_vec();
-        Ok(s)
+        stable_inverse(robot, zd, family, t, torque, derivatives)
     })
 }
 
@@ -133,57 +152,14 @@ pub fn linear_inverse<'a>(
             Box::new(HarmonicInverse::new(robot, zd, h.clone(), torque)?),
             DVector::from_iterator(2 * h.n_harmonics(), h.coeffs.iter().flatten().copied()),
         ),
-        OutputFamily::Spline {
-            basis,
-            y0,
-            yf,
-            tf,
-            coeffs,
-        } => (
-            Box::new(SplineInverse::new(zd, basis.clone(), *y0, *yf, *tf)?),
-            DVector::from_column_slice(coeffs),
-        ),
+        OutputFamily::Spline { basis, coeffs, .. } => {
+            let ((y0, yf), tf) = (family.ends(), family.tf());
+            (
+                Box::new(SplineInverse::new(zd, basis.clone(), y0, yf, tf)?),
+                DVector::from_column_slice(coeffs),
+            )
+        }
     })
-}
-
-/// The inverse at `t` clamped into the exponent window, every signal finite.
-fn inverse_in_window(
-    robot: &Robot,
-    zd: &ZeroDynamics,
-    family: &OutputFamily,
-    t: &[f64],
-    torque: TorqueModel,
-    derivatives: bool,
-) -> Result<InverseSamples> {
-    let tf = family.tf();
-    // Far outside the horizon every tail has decayed to exactly 0 in f64:
-    // evaluating there at the window's edge gives the same numbers without
-    // matrix exponentials of huge arguments (which never return).
-    let (lo, hi) = exponent_window(zd, tf)?;
-    let inside: Vec<f64> = t.iter().map(|&x| x.clamp(lo, hi)).collect();
-    let (pre, post) = zd.tail_lengths(TAIL_DECAY);
-    let s = linear_inverse(robot, zd, family, torque).and_then(|(inv, c)| {
-        evaluate_family(
-            robot,
-            zd,
-            inv.as_ref(),
-            &c,
-            &inside,
-            torque,
-            derivatives,
-            (-pre, tf + post),
-        )
-    });
-    s.and_then(|s| s.check_finite().map(|_| s))
-        .map_err(|e| match e {
-            // Every input was finite: a NaN inside is an overflow of the maneuver's scale.
-            Error::NotFinite { what, found } => Error::invalid(
-                "the maneuver",
-                "slow and small enough for the stable inverse to stay finite",
-                format!("tf = {tf:e} s: {what} = {found}"),
-            ),
-            other => other,
-        })
 }
 
 #[cfg(test)]
@@ -215,12 +191,9 @@ mod tests {
             let OutputFamily::Harmonic(traj) = family else {
                 unreachable!()
             };
-            let one = HarmonicInverse::new(&robot, zd, traj.clone(), TorqueModel::Nonlinear)
-                .unwrap()
-                .evaluate(&ts, true)
-                .unwrap();
-            assert_eq!(s.u, one.u);
-            assert_eq!(s.du_dc, one.du_dc);
+            let inverse = HarmonicInverse::new(&robot, zd, traj.clone(), TorqueModel::Nonlinear);
+            let one = inverse.and_then(|inv| inv.evaluate(&ts, true)).unwrap();
+            assert_eq!((&s.u, &s.du_dc), (&one.u, &one.du_dc));
         }
     }
 
@@ -246,15 +219,12 @@ mod tests {
         let start = std::time::Instant::now();
         let e = stable_inverse(&robot, &zd, &family, &t, TorqueModel::Linear, false).unwrap_err();
         assert!(matches!(e, Error::InvalidParameter { .. }));
-        let msg = e.to_string();
-        assert!(
-            msg.starts_with("t must be small enough for at most 268435456 output values"),
-            "{msg}"
+        let (msg, size) = (
+            e.to_string(),
+            format!("{m} times of {per_time} values each"),
         );
-        assert!(
-            msg.contains(&format!("{m} times of {per_time} values each")),
-            "{msg}"
-        );
+        let cap = "t must be small enough for at most 268435456 output values";
+        assert!(msg.starts_with(cap) && msg.contains(&size), "{msg}");
         let items: Vec<(&ZeroDynamics, OutputFamily)> =
             (0..1000).map(|_| (&zd, family.clone())).collect();
         let e = stable_inverse_many(&robot, &items, &t[..1_000_000], TorqueModel::Linear, false)
