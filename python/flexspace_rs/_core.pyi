@@ -72,72 +72,29 @@ class Robot:
     def center_of_mass(self, psi: Array) -> Array: ...  # (2,)
     def free_vibration_frequencies(self, psi: Array) -> Array: ...  # [rad/s]
     def beam_frequencies(self) -> Array: ...  # [rad/s]
+    # The long signatures below mirror src/python/robot.rs argument for argument;
+    # the public, validated versions are in robot.py and inversion.py.
     def simulate(
-        self,
-        t: Array,
-        psi0: Array,
-        dpsi0: Array,
-        parts: list[tuple[Any, ...]],
-        method: str,
-        rtol: float,
-        atol: float,
-        max_step: float,
-        linear_psi_ref: Array | None = None,
-        max_steps: int | None = None,
+        self, t: Array, psi0: Array, dpsi0: Array, parts: list[tuple[Any, ...]], method: str, rtol: float, atol: float,
+        max_step: float, linear_psi_ref: Array | None = None, max_steps: int | None = None,
     ) -> dict[str, Any]: ...  # t, psi, dpsi, u, y, steps, rejected, evaluations
-    def simulate_many(
-        self,
-        t: Array,
-        psi0: Array,
-        dpsi0: Array,
-        parts: list[list[tuple[Any, ...]]],
-        method: str,
-        rtol: float,
-        atol: float,
-        max_step: float,
-        linear_psi_ref: Array | None = None,
-        max_steps: int | None = None,
+    def simulate_many(  # one parts list per initial state (or one for all); (n, ...) arrays
+        self, t: Array, psi0: Array, dpsi0: Array, parts: list[list[tuple[Any, ...]]], method: str, rtol: float, atol: float,
+        max_step: float, linear_psi_ref: Array | None = None, max_steps: int | None = None,
     ) -> dict[str, Any]: ...
     def zero_dynamics(self, y_ref: Sequence[float]) -> ZeroDynamics: ...
     def stable_inverse(
-        self,
-        zd: ZeroDynamics,
-        y0: Sequence[float],
-        yf: Sequence[float],
-        tf: float,
-        coeffs: Array,
-        t: Array,
-        torque: str,
-        derivatives: bool,
-        family: str = "harmonic",
+        self, zd: ZeroDynamics, y0: Sequence[float], yf: Sequence[float], tf: float, coeffs: Array, t: Array,
+        torque: str, derivatives: bool, family: str = "harmonic",
     ) -> dict[str, Any]: ...
-    def stable_inverse_many(
-        self,
-        zds: list[ZeroDynamics],
-        y0s: Array,
-        yfs: Array,
-        tfs: Array,
-        coeffs: Array,
-        t: Array,
-        torque: str,
-        derivatives: bool,
-        family: str,
+    def stable_inverse_many(  # one row of y0s, yfs, tfs, coeffs per trajectory; arrays stacked (n, ...)
+        self, zds: list[ZeroDynamics], y0s: Array, yfs: Array, tfs: Array, coeffs: Array, t: Array,
+        torque: str, derivatives: bool, family: str,
     ) -> dict[str, Any]: ...
     def nonlinear_stable_inverse(
-        self,
-        zd: ZeroDynamics,
-        y0: Sequence[float],
-        yf: Sequence[float],
-        tf: float,
-        coeffs: Array,
-        nodes: int,
-        tol: float,
-        max_iter: int,
-        anderson: int,
-        warm_rho: Array | None = None,
-        warm_th0: Array | None = None,
-        family: str = "harmonic",
-        directions: Array | None = None,
+        self, zd: ZeroDynamics, y0: Sequence[float], yf: Sequence[float], tf: float, coeffs: Array,
+        nodes: int, tol: float, max_iter: int, anderson: int, warm_rho: Array | None = None, warm_th0: Array | None = None,
+        family: str = "harmonic", directions: Array | None = None,
     ) -> dict[str, Any]: ...
 
 def trajectory_samples(
