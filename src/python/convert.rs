@@ -70,6 +70,22 @@ pub(super) fn family_member(
     OutputFamily::new(family, y0, yf, tf, c).py_err(py)
 }
 
+/// `got` items (of `what`) where one shared by all or one per each of `n`
+/// (each an `each`) is wanted.
+pub(super) fn one_or_each(
+    py: Python<'_>,
+    what: &str,
+    got: usize,
+    n: usize,
+    each: &str,
+) -> PyResult<()> {
+    if got == 1 || got == n {
+        return Ok(());
+    }
+    let want = format!("1 or {n} (one per {each})");
+    Err(to_py(py, Error::shape(what, want, format!("{got}"))))
+}
+
 /// A float64 array of exactly `shape` (-1 for any length), as a flat row-major vector.
 pub(super) fn array(
     py: Python<'_>,

@@ -1,6 +1,10 @@
 //! The `Robot` class: the model's evaluations, simulations and the stable
 //! inverses, each converting its arguments, calling one core function with
 //! the GIL released, and converting the result.
+//!
+//! The bindings with many arguments declare them compactly (`rustfmt::skip`),
+//! a group of arguments a line, as `_core.pyi` does; the conversions they
+//! share are the helpers below and in [`super::convert`].
 #![allow(non_snake_case)]
 
 use nalgebra::{DMatrix, DVector};
@@ -11,8 +15,8 @@ use pyo3::types::PyDict;
 
 use super::controllers::{controller, integration_method};
 use super::convert::{
-    array, arrayd, checked, concat, detached, family_member, int_arg, mat, pair, samples_dict,
-    to_py, vec1, vec2, InArray, IntoPy, OutVector,
+    array, arrayd, checked, concat, detached, family_member, int_arg, mat, one_or_each, pair,
+    samples_dict, to_py, vec1, InArray, IntoPy, OutVector,
 };
 use super::zero_dynamics::PyZeroDynamics;
 use crate::error::Error;
@@ -23,8 +27,8 @@ use crate::limits::MAX_NODES;
 use crate::model::params::{RobotParams, RootConvention};
 use crate::model::Robot;
 use crate::simulate::batch::simulate_many;
-use crate::simulate::integrate::Rk45Options;
-use crate::simulate::{simulate, Model};
+use crate::simulate::integrate::{Rk45Options, Stats};
+use crate::simulate::{simulate, Flight, Method, Model};
 use crate::zero_dynamics::ZeroDynamics;
 
 /// The robot's dynamics (Rust core). Build it from `flexspace_rs.Robot`.
@@ -92,32 +96,84 @@ impl PyRobot {
     }
 }
 
+/// The integration settings `simulate` and `simulate_many` share: the method
+/// (with its step budget, `None` for the default) and the model flown (the
+/// nonlinear one, or the linearization at `linear_psi_ref`).
+#[allow(clippy::too_many_arguments)]
+fn integration(
+    py: Python<'_>,
+    nd: usize,
+    (method, rtol, atol, max_step): (&str, f64, f64, f64),
+    linear_psi_ref: Option<InArray<'_>>,
+    max_steps: Option<&Bound<'_, PyAny>>,
+) -> PyResult<(Method, Model)> {
+    let max_steps = match max_steps {
+        None => Rk45Options::default().max_steps,
+        Some(m) => int_arg(py, "max_steps", m, 1, 1_000_000_000)? as usize,
+    };
+    let method = integration_method(py, method, rtol, atol, max_step, max_steps)?;
+    let model = match linear_psi_ref {
+        None => Model::Nonlinear,
+        Some(p) => Model::Linear {
+            psi_ref: array(py, "psi_ref", &p, &[nd as isize])?,
+        },
+    };
+    Ok((method, model))
+}
+
+/// Flights as a dict of numpy arrays: t, psi, dpsi (m, n_dof), u, y (m, 2)
+/// and the counters steps, rejected, evaluations for one flight; or, for a
+/// batch (`stacked`), every array but t along a leading axis (n, m, ...) and
+/// the counters as (n,) arrays.
+fn flights_dict<'py>(
+    py: Python<'py>,
+    t: Vec<f64>,
+    flights: &[Flight],
+    nd: usize,
+    stacked: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (n, m) = (flights.len(), t.len());
+    let lead = if stacked { vec![n, m] } else { vec![m] };
+    let d = PyDict::new(py);
+    d.set_item("t", vec1(py, t))?;
+    let signals: [(&str, usize, fn(&Flight) -> &[f64]); 4] = [
+        ("psi", nd, |f| &f.psi),
+        ("dpsi", nd, |f| &f.dpsi),
+        ("u", 2, |f| &f.u),
+        ("y", 2, |f| &f.y),
+    ];
+    for (name, width, get) in signals {
+        let shape: Vec<usize> = lead.iter().copied().chain([width]).collect();
+        d.set_item(name, arrayd(py, concat(flights.iter().map(get)), &shape)?)?;
+    }
+    let counters: [(&str, fn(&Stats) -> usize); 3] = [
+        ("steps", |s| s.steps),
+        ("rejected", |s| s.rejected),
+        ("evaluations", |s| s.evaluations),
+    ];
+    for (name, get) in counters {
+        let counts: Vec<i64> = flights.iter().map(|f| get(&f.stats) as i64).collect();
+        match (stacked, counts.first()) {
+            (true, _) => d.set_item(name, Array1::from_vec(counts).into_pyarray(py))?,
+            (false, Some(c)) => d.set_item(name, *c)?,
+            (false, None) => return Err(super::convert::internal("no flight to convert".into())),
+        }
+    }
+    Ok(d)
+}
+
 #[pymethods]
 impl PyRobot {
     #[new]
     #[pyo3(signature = (link_length, link_density, link_EI, tip_mass, hub_inertia, station_mass, station_inertia, mount_offset, n_modes, zeta, root_convention))]
     #[allow(clippy::too_many_arguments)]
+    #[rustfmt::skip]
     fn new(
-        py: Python<'_>,
-        link_length: Bound<'_, PyAny>,
-        link_density: Bound<'_, PyAny>,
-        link_EI: Bound<'_, PyAny>,
-        tip_mass: Bound<'_, PyAny>,
-        hub_inertia: Bound<'_, PyAny>,
-        station_mass: f64,
-        station_inertia: f64,
-        mount_offset: Bound<'_, PyAny>,
-        n_modes: &Bound<'_, PyAny>,
-        zeta: f64,
-        root_convention: &str,
+        py: Python<'_>, link_length: Bound<'_, PyAny>, link_density: Bound<'_, PyAny>, link_EI: Bound<'_, PyAny>,
+        tip_mass: Bound<'_, PyAny>, hub_inertia: Bound<'_, PyAny>, station_mass: f64, station_inertia: f64,
+        mount_offset: Bound<'_, PyAny>, n_modes: &Bound<'_, PyAny>, zeta: f64, root_convention: &str,
     ) -> PyResult<Self> {
-        let n_modes = int_arg(
-            py,
-            "n_modes",
-            n_modes,
-            1,
-            crate::model::params::MAX_MODES as i64,
-        )?;
+        let max_modes = crate::model::params::MAX_MODES as i64;
         let params = RobotParams {
             link_length: pair(py, "link_length", &link_length)?,
             link_density: pair(py, "link_density", &link_density)?,
@@ -127,13 +183,11 @@ impl PyRobot {
             station_mass,
             station_inertia,
             mount_offset: pair(py, "mount_offset", &mount_offset)?,
-            n_modes: n_modes as usize,
+            n_modes: int_arg(py, "n_modes", n_modes, 1, max_modes)? as usize,
             zeta,
             root_convention: RootConvention::parse(root_convention).py_err(py)?,
         };
-        Ok(PyRobot {
-            inner: Robot::new(params).py_err(py)?,
-        })
+        Ok(PyRobot { inner: Robot::new(params).py_err(py)? })
     }
 
     #[getter]
@@ -141,60 +195,31 @@ impl PyRobot {
         self.inner.n_dof()
     }
 
-    fn mass_matrix<'py>(
-        &self,
-        py: Python<'py>,
-        psi: InArray<'py>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let nd = self.inner.n_dof() as isize;
-        let psi = array(py, "psi", &psi, &[nd])?;
-        let m = self.inner.mass_matrix(&psi).py_err(py)?;
-        checked(py, "mass_matrix", m.as_slice(), &[&psi])?;
+    fn mass_matrix<'py>(&self, psi: InArray<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let py = psi.py();
+        let m = self.at_psi(py, "mass_matrix", &psi, |r, p| r.mass_matrix(p))?;
         mat(py, &m)
     }
 
-    fn bias_forces<'py>(
-        &self,
-        py: Python<'py>,
-        psi: InArray<'py>,
-        dpsi: InArray<'py>,
-    ) -> OutVector<'py> {
+    fn bias_forces<'py>(&self, psi: InArray<'py>, dpsi: InArray<'py>) -> OutVector<'py> {
+        let py = psi.py();
         let h = self.at_state(py, "bias_forces", &psi, &dpsi, |r, p, d| {
             Ok(r.bias_forces(p, d)?.as_slice().to_vec())
         })?;
         Ok(vec1(py, h))
     }
 
-    fn inverse_dynamics<'py>(
-        &self,
-        py: Python<'py>,
-        psi: InArray<'py>,
-        dpsi: InArray<'py>,
-        ddpsi: InArray<'py>,
-    ) -> OutVector<'py> {
-        let nd = self.inner.n_dof() as isize;
+    #[rustfmt::skip]
+    fn inverse_dynamics<'py>(&self, psi: InArray<'py>, dpsi: InArray<'py>, ddpsi: InArray<'py>) -> OutVector<'py> {
+        let (py, nd) = (psi.py(), self.inner.n_dof() as isize);
         let ddpsi = ("ddpsi", &ddpsi, nd);
-        let f = self.at_state_and(
-            py,
-            "inverse_dynamics",
-            &psi,
-            &dpsi,
-            ddpsi,
-            Robot::inverse_dynamics,
-        )?;
-        Ok(vec1(py, f))
+        Ok(vec1(py, self.at_state_and(py, "inverse_dynamics", &psi, &dpsi, ddpsi, Robot::inverse_dynamics)?))
     }
 
-    fn accelerations<'py>(
-        &self,
-        py: Python<'py>,
-        psi: InArray<'py>,
-        dpsi: InArray<'py>,
-        u: InArray<'py>,
-    ) -> OutVector<'py> {
-        let u = ("u", &u, 2);
-        let a = self.at_state_and(py, "accelerations", &psi, &dpsi, u, Robot::accelerations)?;
-        Ok(vec1(py, a))
+    #[rustfmt::skip]
+    fn accelerations<'py>(&self, psi: InArray<'py>, dpsi: InArray<'py>, u: InArray<'py>) -> OutVector<'py> {
+        let py = psi.py();
+        Ok(vec1(py, self.at_state_and(py, "accelerations", &psi, &dpsi, ("u", &u, 2), Robot::accelerations)?))
     }
 
     fn damping_matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
@@ -213,64 +238,56 @@ impl PyRobot {
         mat(py, self.inner.output_matrix())
     }
 
-    fn output<'py>(&self, py: Python<'py>, psi: InArray<'py>) -> OutVector<'py> {
-        let y = self.at_psi(py, "output", &psi, Robot::output)?;
-        Ok(vec1(py, y.to_vec()))
+    fn output<'py>(&self, psi: InArray<'py>) -> OutVector<'py> {
+        let py = psi.py();
+        Ok(vec1(
+            py,
+            self.at_psi(py, "output", &psi, Robot::output)?.to_vec(),
+        ))
     }
 
-    fn kinetic_energy(&self, py: Python<'_>, psi: InArray<'_>, dpsi: InArray<'_>) -> PyResult<f64> {
-        let e = self.at_state(py, "kinetic_energy", &psi, &dpsi, |r, p, d| {
+    fn kinetic_energy(&self, psi: InArray<'_>, dpsi: InArray<'_>) -> PyResult<f64> {
+        let e = self.at_state(psi.py(), "kinetic_energy", &psi, &dpsi, |r, p, d| {
             Ok([r.kinetic_energy(p, d)?])
         })?;
         Ok(e[0])
     }
 
-    fn potential_energy(&self, py: Python<'_>, psi: InArray<'_>) -> PyResult<f64> {
-        let e = self.at_psi(py, "potential_energy", &psi, |r, p| {
+    fn potential_energy(&self, psi: InArray<'_>) -> PyResult<f64> {
+        let e = self.at_psi(psi.py(), "potential_energy", &psi, |r, p| {
             Ok([r.potential_energy(p)?])
         })?;
         Ok(e[0])
     }
 
-    fn linear_momentum<'py>(
-        &self,
-        py: Python<'py>,
-        psi: InArray<'py>,
-        dpsi: InArray<'py>,
-    ) -> OutVector<'py> {
+    fn linear_momentum<'py>(&self, psi: InArray<'py>, dpsi: InArray<'py>) -> OutVector<'py> {
+        let py = psi.py();
         let p = self.at_state(py, "linear_momentum", &psi, &dpsi, Robot::linear_momentum)?;
         Ok(vec1(py, p.to_vec()))
     }
 
-    fn angular_momentum(
-        &self,
-        py: Python<'_>,
-        psi: InArray<'_>,
-        dpsi: InArray<'_>,
-    ) -> PyResult<f64> {
-        let h = self.at_state(py, "angular_momentum", &psi, &dpsi, |r, p, d| {
+    fn angular_momentum(&self, psi: InArray<'_>, dpsi: InArray<'_>) -> PyResult<f64> {
+        let h = self.at_state(psi.py(), "angular_momentum", &psi, &dpsi, |r, p, d| {
             Ok([r.angular_momentum(p, d)?])
         })?;
         Ok(h[0])
     }
 
-    fn center_of_mass<'py>(&self, py: Python<'py>, psi: InArray<'py>) -> OutVector<'py> {
-        let c = self.at_psi(py, "center_of_mass", &psi, Robot::center_of_mass)?;
-        Ok(vec1(py, c.to_vec()))
+    fn center_of_mass<'py>(&self, psi: InArray<'py>) -> OutVector<'py> {
+        let py = psi.py();
+        Ok(vec1(
+            py,
+            self.at_psi(py, "center_of_mass", &psi, Robot::center_of_mass)?
+                .to_vec(),
+        ))
     }
 
-    fn free_vibration_frequencies<'py>(
-        &self,
-        py: Python<'py>,
-        psi: InArray<'py>,
-    ) -> OutVector<'py> {
-        let w = self.at_psi(
+    fn free_vibration_frequencies<'py>(&self, psi: InArray<'py>) -> OutVector<'py> {
+        let (py, func) = (psi.py(), "free_vibration_frequencies");
+        Ok(vec1(
             py,
-            "free_vibration_frequencies",
-            &psi,
-            Robot::free_vibration_frequencies,
-        )?;
-        Ok(vec1(py, w))
+            self.at_psi(py, func, &psi, Robot::free_vibration_frequencies)?,
+        ))
     }
 
     fn beam_frequencies<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -280,51 +297,45 @@ impl PyRobot {
     /// `parts`: a list of `("feedforward", t, u)` and `("pd", kp, kd, t, ref)` tuples.
     #[pyo3(signature = (t, psi0, dpsi0, parts, method, rtol, atol, max_step, linear_psi_ref=None, max_steps=None))]
     #[allow(clippy::too_many_arguments)]
+    #[rustfmt::skip]
     fn simulate<'py>(
-        &self,
-        py: Python<'py>,
-        t: InArray<'py>,
-        psi0: InArray<'py>,
-        dpsi0: InArray<'py>,
-        parts: Vec<Bound<'py, PyAny>>,
-        method: &str,
-        rtol: f64,
-        atol: f64,
-        max_step: f64,
-        linear_psi_ref: Option<InArray<'py>>,
-        max_steps: Option<&Bound<'py, PyAny>>,
+        &self, py: Python<'py>, t: InArray<'py>, psi0: InArray<'py>, dpsi0: InArray<'py>, parts: Vec<Bound<'py, PyAny>>,
+        method: &str, rtol: f64, atol: f64, max_step: f64, linear_psi_ref: Option<InArray<'py>>, max_steps: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let nd = self.inner.n_dof() as isize;
-        let max_steps = match max_steps {
-            None => Rk45Options::default().max_steps,
-            Some(m) => int_arg(py, "max_steps", m, 1, 1_000_000_000)? as usize,
-        };
+        let nd = self.inner.n_dof();
+        let (method, model) = integration(py, nd, (method, rtol, atol, max_step), linear_psi_ref, max_steps)?;
         let t = array(py, "t", &t, &[-1])?;
-        let psi0 = array(py, "psi0", &psi0, &[nd])?;
-        let dpsi0 = array(py, "dpsi0", &dpsi0, &[nd])?;
-        let controller = controller(py, parts)?;
-        let method = integration_method(py, method, rtol, atol, max_step, max_steps)?;
-        let model = match linear_psi_ref {
-            None => Model::Nonlinear,
-            Some(p) => Model::Linear {
-                psi_ref: array(py, "psi_ref", &p, &[nd])?,
-            },
-        };
+        let psi0 = array(py, "psi0", &psi0, &[nd as isize])?;
+        let dpsi0 = array(py, "dpsi0", &dpsi0, &[nd as isize])?;
+        let law = controller(py, parts)?;
         let robot = &self.inner;
-        let sim = detached(py, || {
-            simulate(robot, &t, &psi0, &dpsi0, &controller, &model, &method)
-        })?;
-        let nd = nd as usize;
-        let d = PyDict::new(py);
-        d.set_item("t", vec1(py, sim.t))?;
-        d.set_item("psi", vec2(py, sim.psi, nd)?)?;
-        d.set_item("dpsi", vec2(py, sim.dpsi, nd)?)?;
-        d.set_item("u", vec2(py, sim.u, 2)?)?;
-        d.set_item("y", vec2(py, sim.y, 2)?)?;
-        d.set_item("steps", sim.stats.steps)?;
-        d.set_item("rejected", sim.stats.rejected)?;
-        d.set_item("evaluations", sim.stats.evaluations)?;
-        Ok(d)
+        let flight = detached(py, || simulate(robot, &t, &psi0, &dpsi0, &law, &model, &method))?;
+        flights_dict(py, t, &[flight], nd, false)
+    }
+
+    /// Simulations from the initial states `psi0`, `dpsi0` ((n, n_dof) each) in
+    /// parallel, sampled at the shared times `t`; `parts` holds one controller
+    /// (a parts list as for `simulate`) shared by all, or one per state.
+    /// Returns a dict of stacked arrays: psi, dpsi (n, m, n_dof), u, y (n, m, 2),
+    /// steps, rejected, evaluations (n,).
+    #[pyo3(signature = (t, psi0, dpsi0, parts, method, rtol, atol, max_step, linear_psi_ref=None, max_steps=None))]
+    #[allow(clippy::too_many_arguments)]
+    #[rustfmt::skip]
+    fn simulate_many<'py>(
+        &self, py: Python<'py>, t: InArray<'py>, psi0: InArray<'py>, dpsi0: InArray<'py>, parts: Vec<Vec<Bound<'py, PyAny>>>,
+        method: &str, rtol: f64, atol: f64, max_step: f64, linear_psi_ref: Option<InArray<'py>>, max_steps: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let nd = self.inner.n_dof();
+        let (method, model) = integration(py, nd, (method, rtol, atol, max_step), linear_psi_ref, max_steps)?;
+        let t = array(py, "t", &t, &[-1])?;
+        let psi0 = array(py, "psi0", &psi0, &[-1, nd as isize])?;
+        let n = psi0.len() / nd;
+        let dpsi0 = array(py, "dpsi0", &dpsi0, &[n as isize, nd as isize])?;
+        one_or_each(py, "controllers", parts.len(), n, "initial state")?;
+        let laws = parts.into_iter().map(|p| controller(py, p)).collect::<PyResult<Vec<_>>>()?;
+        let robot = &self.inner;
+        let flights = detached(py, || simulate_many(robot, &t, &psi0, &dpsi0, &laws, &model, &method))?;
+        flights_dict(py, t, &flights, nd, true)
     }
 
     /// The nonlinear stable inverse on its own uniform grid; returns a dict of
@@ -333,35 +344,21 @@ impl PyRobot {
     /// along its columns (dq_dc, dv_dc, ddv_dc, du_dc with p columns).
     #[pyo3(signature = (zd, y0, yf, tf, coeffs, nodes, tol, max_iter, anderson, warm_rho=None, warm_th0=None, family="harmonic", directions=None))]
     #[allow(clippy::too_many_arguments)]
+    #[rustfmt::skip]
     fn nonlinear_stable_inverse<'py>(
-        &self,
-        py: Python<'py>,
-        zd: &PyZeroDynamics,
-        y0: Bound<'py, PyAny>,
-        yf: Bound<'py, PyAny>,
-        tf: f64,
-        coeffs: InArray<'py>,
-        nodes: &Bound<'py, PyAny>,
-        tol: f64,
-        max_iter: &Bound<'py, PyAny>,
-        anderson: &Bound<'py, PyAny>,
-        warm_rho: Option<InArray<'py>>,
-        warm_th0: Option<InArray<'py>>,
-        family: &str,
-        directions: Option<InArray<'py>>,
+        &self, py: Python<'py>, zd: &PyZeroDynamics, y0: Bound<'py, PyAny>, yf: Bound<'py, PyAny>, tf: f64, coeffs: InArray<'py>,
+        nodes: &Bound<'py, PyAny>, tol: f64, max_iter: &Bound<'py, PyAny>, anderson: &Bound<'py, PyAny>,
+        warm_rho: Option<InArray<'py>>, warm_th0: Option<InArray<'py>>, family: &str, directions: Option<InArray<'py>>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let (y0, yf) = (pair(py, "y0", &y0)?, pair(py, "yf", &yf)?);
-        let c = array(py, "coeffs", &coeffs, &[-1, 2])?;
-        let nc = c.len();
+        let family = family_member(py, family, &y0, &yf, tf, &coeffs)?;
+        let nc = family.n_coeffs();
         let directions = match directions {
             None => None,
             Some(d) => {
                 let flat = array(py, "directions", &d, &[nc as isize, -1])?;
-                let p = if nc == 0 { 0 } else { flat.len() / nc };
-                Some(DMatrix::from_row_slice(nc, p, &flat))
+                Some(DMatrix::from_row_slice(nc, flat.len() / nc, &flat))
             }
         };
-        let family = OutputFamily::new(family, y0, yf, tf, c).py_err(py)?;
         let opt = NonlinearOptions {
             nodes: int_arg(py, "nodes", nodes, 16, MAX_NODES as i64)? as usize,
             tol,
@@ -369,16 +366,11 @@ impl PyRobot {
             anderson: int_arg(py, "anderson", anderson, 0, 50)? as usize,
         };
         let warm = match (warm_rho, warm_th0) {
-            (Some(r), Some(t)) => Some((
-                array(py, "warm_rho", &r, &[-1, -1])?,
-                array(py, "warm_th0", &t, &[-1])?,
-            )),
+            (Some(r), Some(t)) => Some((array(py, "warm_rho", &r, &[-1, -1])?, array(py, "warm_th0", &t, &[-1])?)),
             (None, None) => None,
             _ => {
-                return Err(to_py(
-                    py,
-                    Error::invalid("warm start", "both rho and th0, or neither", "one of them"),
-                ))
+                let e = Error::invalid("warm start", "both rho and th0, or neither", "one of them");
+                return Err(to_py(py, e));
             }
         };
         let (robot, zd) = (&self.inner, &zd.inner);
@@ -389,95 +381,12 @@ impl PyRobot {
         let t = std::mem::take(&mut sol.samples.t);
         let d = samples_dict(py, vec![sol.samples], t, directions.is_some(), false)?;
         d.set_item("tangent_iterations", sol.tangent_iterations)?;
-        d.set_item("rho", vec2(py, sol.rho, zd.n_q())?)?;
+        d.set_item("rho", super::convert::vec2(py, sol.rho, zd.n_q())?)?;
         d.set_item("th0", vec1(py, sol.th0))?;
         d.set_item("iterations", sol.iterations)?;
         d.set_item("history", vec1(py, sol.history))?;
         d.set_item("residual_v", sol.residual_v)?;
         d.set_item("residual_q", sol.residual_q)?;
-        Ok(d)
-    }
-
-    /// Simulations from the initial states `psi0`, `dpsi0` ((n, n_dof) each) in
-    /// parallel, sampled at the shared times `t`; `parts` holds one controller
-    /// (a parts list as for `simulate`) shared by all, or one per state.
-    /// Returns a dict of stacked arrays: psi, dpsi (n, m, n_dof), u, y (n, m, 2),
-    /// steps, rejected, evaluations (n,).
-    #[pyo3(signature = (t, psi0, dpsi0, parts, method, rtol, atol, max_step, linear_psi_ref=None, max_steps=None))]
-    #[allow(clippy::too_many_arguments)]
-    fn simulate_many<'py>(
-        &self,
-        py: Python<'py>,
-        t: InArray<'py>,
-        psi0: InArray<'py>,
-        dpsi0: InArray<'py>,
-        parts: Vec<Vec<Bound<'py, PyAny>>>,
-        method: &str,
-        rtol: f64,
-        atol: f64,
-        max_step: f64,
-        linear_psi_ref: Option<InArray<'py>>,
-        max_steps: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<Bound<'py, PyDict>> {
-        let nd = self.inner.n_dof();
-        let max_steps = match max_steps {
-            None => Rk45Options::default().max_steps,
-            Some(m) => int_arg(py, "max_steps", m, 1, 1_000_000_000)? as usize,
-        };
-        let t = array(py, "t", &t, &[-1])?;
-        let psi0 = array(py, "psi0", &psi0, &[-1, nd as isize])?;
-        let n = psi0.len() / nd;
-        let dpsi0 = array(py, "dpsi0", &dpsi0, &[n as isize, nd as isize])?;
-        if !(parts.len() == 1 || parts.len() == n) {
-            return Err(to_py(
-                py,
-                Error::shape(
-                    "controllers",
-                    format!("1 or {n} (one per initial state)"),
-                    format!("{}", parts.len()),
-                ),
-            ));
-        }
-        let laws = parts
-            .into_iter()
-            .map(|p| controller(py, p))
-            .collect::<PyResult<Vec<_>>>()?;
-        let method = integration_method(py, method, rtol, atol, max_step, max_steps)?;
-        let model = match linear_psi_ref {
-            None => Model::Nonlinear,
-            Some(p) => Model::Linear {
-                psi_ref: array(py, "psi_ref", &p, &[nd as isize])?,
-            },
-        };
-        let robot = &self.inner;
-        let sims = detached(py, || {
-            simulate_many(robot, &t, &psi0, &dpsi0, &laws, &model, &method)
-        })?;
-        let m = t.len();
-        let cat = |f: &dyn Fn(&crate::simulate::Flight) -> &Vec<f64>| -> Vec<f64> {
-            concat(sims.iter().map(|s| f(s).as_slice()))
-        };
-        let d = PyDict::new(py);
-        d.set_item("t", vec1(py, t.clone()))?;
-        d.set_item("psi", arrayd(py, cat(&|s| &s.psi), &[n, m, nd])?)?;
-        d.set_item("dpsi", arrayd(py, cat(&|s| &s.dpsi), &[n, m, nd])?)?;
-        d.set_item("u", arrayd(py, cat(&|s| &s.u), &[n, m, 2])?)?;
-        d.set_item("y", arrayd(py, cat(&|s| &s.y), &[n, m, 2])?)?;
-        let count = |f: &dyn Fn(&crate::simulate::integrate::Stats) -> usize| -> Vec<i64> {
-            sims.iter().map(|s| f(&s.stats) as i64).collect()
-        };
-        d.set_item(
-            "steps",
-            Array1::from_vec(count(&|s| s.steps)).into_pyarray(py),
-        )?;
-        d.set_item(
-            "rejected",
-            Array1::from_vec(count(&|s| s.rejected)).into_pyarray(py),
-        )?;
-        d.set_item(
-            "evaluations",
-            Array1::from_vec(count(&|s| s.evaluations)).into_pyarray(py),
-        )?;
         Ok(d)
     }
 
@@ -488,18 +397,10 @@ impl PyRobot {
     /// a leading axis of length n, and horizon (n, 2).
     #[pyo3(signature = (zds, y0s, yfs, tfs, coeffs, t, torque, derivatives, family))]
     #[allow(clippy::too_many_arguments)]
+    #[rustfmt::skip]
     fn stable_inverse_many<'py>(
-        &self,
-        py: Python<'py>,
-        zds: Vec<PyRef<'py, PyZeroDynamics>>,
-        y0s: InArray<'py>,
-        yfs: InArray<'py>,
-        tfs: InArray<'py>,
-        coeffs: InArray<'py>,
-        t: InArray<'py>,
-        torque: &str,
-        derivatives: bool,
-        family: &str,
+        &self, py: Python<'py>, zds: Vec<PyRef<'py, PyZeroDynamics>>,
+        y0s: InArray<'py>, yfs: InArray<'py>, tfs: InArray<'py>, coeffs: InArray<'py>, t: InArray<'py>, torque: &str, derivatives: bool, family: &str,
     ) -> PyResult<Bound<'py, PyDict>> {
         let tfs = array(py, "tfs", &tfs, &[-1])?;
         let n = tfs.len();
@@ -508,34 +409,17 @@ impl PyRobot {
         let c = array(py, "coeffs", &coeffs, &[n as isize, -1, 2])?;
         let t = array(py, "t", &t, &[-1])?;
         let torque = TorqueModel::parse(torque).py_err(py)?;
-        if !(zds.len() == 1 || zds.len() == n) {
-            return Err(to_py(
-                py,
-                Error::shape(
-                    "zero dynamics",
-                    format!("1 or {n} (one per trajectory)"),
-                    format!("{}", zds.len()),
-                ),
-            ));
-        }
+        one_or_each(py, "zero dynamics", zds.len(), n, "trajectory")?;
         let width = if n == 0 { 0 } else { c.len() / n };
         let mut items = Vec::with_capacity(n);
         for i in 0..n {
             let zd = &zds[if zds.len() == 1 { 0 } else { i }];
-            let family = OutputFamily::new(
-                family,
-                [y0s[2 * i], y0s[2 * i + 1]],
-                [yfs[2 * i], yfs[2 * i + 1]],
-                tfs[i],
-                c[i * width..(i + 1) * width].to_vec(),
-            )
-            .py_err(py)?;
-            items.push((&zd.inner, family));
+            let (y0, yf) = ([y0s[2 * i], y0s[2 * i + 1]], [yfs[2 * i], yfs[2 * i + 1]]);
+            let ci = c[i * width..(i + 1) * width].to_vec();
+            items.push((&zd.inner, OutputFamily::new(family, y0, yf, tfs[i], ci).py_err(py)?));
         }
         let robot = &self.inner;
-        let all = detached(py, || {
-            stable_inverse_many(robot, &items, &t, torque, derivatives)
-        })?;
+        let all = detached(py, || stable_inverse_many(robot, &items, &t, torque, derivatives))?;
         samples_dict(py, all, t, derivatives, true)
     }
 
@@ -550,26 +434,16 @@ impl PyRobot {
     /// The closed-form stable inverse at times `t`; returns a dict of arrays.
     #[pyo3(signature = (zd, y0, yf, tf, coeffs, t, torque, derivatives, family="harmonic"))]
     #[allow(clippy::too_many_arguments)]
+    #[rustfmt::skip]
     fn stable_inverse<'py>(
-        &self,
-        py: Python<'py>,
-        zd: &PyZeroDynamics,
-        y0: Bound<'py, PyAny>,
-        yf: Bound<'py, PyAny>,
-        tf: f64,
-        coeffs: InArray<'py>,
-        t: InArray<'py>,
-        torque: &str,
-        derivatives: bool,
-        family: &str,
+        &self, py: Python<'py>, zd: &PyZeroDynamics, y0: Bound<'py, PyAny>, yf: Bound<'py, PyAny>, tf: f64,
+        coeffs: InArray<'py>, t: InArray<'py>, torque: &str, derivatives: bool, family: &str,
     ) -> PyResult<Bound<'py, PyDict>> {
         let family = family_member(py, family, &y0, &yf, tf, &coeffs)?;
         let t = array(py, "t", &t, &[-1])?;
         let torque = TorqueModel::parse(torque).py_err(py)?;
         let (robot, zd) = (&self.inner, &zd.inner);
-        let s = detached(py, || {
-            stable_inverse(robot, zd, &family, &t, torque, derivatives)
-        })?;
+        let s = detached(py, || stable_inverse(robot, zd, &family, &t, torque, derivatives))?;
         samples_dict(py, vec![s], t, derivatives, false)
     }
 }
