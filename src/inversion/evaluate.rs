@@ -141,7 +141,7 @@ pub fn evaluate_family<F: FamilyColumns + ?Sized>(
         };
         let (psi, dpsi, ddpsi) = (&psi[..nd], &dpsi[..nd], &ddpsi[..nd]);
         // (15): the torque that makes psi* happen.
-        let u = torque_at(robot, &maps, torque, psi, dpsi, ddpsi)?;
+        let u = torque_at(robot, &maps, torque, [psi, dpsi, ddpsi])?;
         out.y_d.extend_from_slice(&[y[0] + y0[0], y[1] + y0[1]]);
         out.dy_d.extend_from_slice(&dy);
         out.ddy_d.extend_from_slice(&ddy);
@@ -157,7 +157,7 @@ pub fn evaluate_family<F: FamilyColumns + ?Sized>(
             push_rows(&mut out.dq_dc, &w.Qbar.rows(0, nq));
             push_rows(&mut out.dv_dc, &w.V);
             push_rows(&mut out.ddv_dc, &w.dV);
-            let du = w.torque_columns(robot, &maps, torque, psi, dpsi, ddpsi)?;
+            let du = w.torque_columns(robot, &maps, torque, [psi, dpsi, ddpsi])?;
             push_rows(&mut out.du_dc, &du);
         }
         out.psi.extend_from_slice(psi);

@@ -218,18 +218,16 @@ impl Columns {
     /// The torque's coefficient columns (2 x n_c): exact for the linear torque;
     /// for the nonlinear one the theta rows of (1) on dual numbers whose
     /// tangents are the coefficient columns of (psi*, psi*', psi*''), eight
-    /// coefficients per pass.
+    /// coefficients per pass. `state`: (psi*, psi*', psi*'').
     pub(super) fn torque_columns(
         &mut self,
         robot: &Robot,
         maps: &Maps,
         torque: TorqueModel,
-        psi: &[f64],
-        dpsi: &[f64],
-        ddpsi: &[f64],
+        state: [&[f64]; 3],
     ) -> Result<DMatrix<f64>> {
         let nq = maps.nq;
-        let nd = psi.len();
+        let nd = state[0].len();
         let Columns {
             V,
             dV,
@@ -271,7 +269,7 @@ impl Columns {
         let f = &mut rest[..nd];
         for start in (0..nc).step_by(DUAL_WIDTH) {
             let width = DUAL_WIDTH.min(nc - start);
-            for (d, base) in [psi, dpsi, ddpsi].into_iter().enumerate() {
+            for (d, base) in state.into_iter().enumerate() {
                 for i in 0..nd {
                     let mut eps = [0.0; DUAL_WIDTH];
                     for (l, e) in eps.iter_mut().enumerate().take(width) {
@@ -327,15 +325,15 @@ pub(super) fn affine(
 }
 
 /// (15): the joint torque that makes psi* happen: the theta rows of
-/// `M(psi) psi'' + H(psi, psi')` (C and K have none), or of `M_ref psi''`.
+/// `M(psi) psi'' + H(psi, psi')` (C and K have none), or of `M_ref psi''`,
+/// at `state` = (psi, psi', psi'').
 pub(super) fn torque_at(
     robot: &Robot,
     maps: &Maps,
     torque: TorqueModel,
-    psi: &[f64],
-    dpsi: &[f64],
-    ddpsi: &[f64],
+    state: [&[f64]; 3],
 ) -> Result<[f64; 2]> {
+    let [psi, dpsi, ddpsi] = state;
     match torque {
         TorqueModel::Nonlinear => {
             check_finite("psi", psi)?;

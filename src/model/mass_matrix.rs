@@ -146,22 +146,9 @@ impl Robot {
         Ok(out)
     }
 
-    /// [`Robot::accelerations`] into `out` (n_dof,), allocating nothing: the
-    /// kernel of every simulation step.
-    pub fn accelerations_into(
-        &self,
-        psi: &[f64],
-        dpsi: &[f64],
-        u: [f64; 2],
-        out: &mut [f64],
-    ) -> Result<()> {
-        self.check_state(psi, Some(dpsi))?;
-        check_finite("u", &u)?;
-        check_len("out", out, self.n_dof)?;
-        self.accelerations_unchecked(psi, dpsi, u, out)
-    }
-
-    /// Forward dynamics with the shapes known right and the inputs finite.
+    /// Forward dynamics into `out` (n_dof,), allocating nothing, with the
+    /// shapes known right and the inputs finite: the kernel of every
+    /// simulation step.
     pub(crate) fn accelerations_unchecked(
         &self,
         psi: &[f64],
