@@ -36,12 +36,8 @@ impl Robot {
             Fq[i] = nA * li.mu[i];
         }
         if let Some((dda, ddq)) = acc {
-            let mut mu_ddq = T::from(0.0);
-            let mut chi_ddq = T::from(0.0);
-            for j in 0..N {
-                mu_ddq += ddq[j] * li.mu[j];
-                chi_ddq += ddq[j] * li.chi[j];
-            }
+            let mu_ddq = (0..N).fold(T::from(0.0), |s, j| s + ddq[j] * li.mu[j]);
+            let chi_ddq = (0..N).fold(T::from(0.0), |s, j| s + ddq[j] * li.chi[j]);
             FV = FV + s.scale(dda) + nn.scale(mu_ddq);
             Fa += dda * (kin.q_phi_q + T::from(li.m2)) + chi_ddq;
             for i in 0..N {
@@ -53,12 +49,8 @@ impl Robot {
             }
         }
         if let Some((da, dq)) = vel {
-            let mut mu_dq = T::from(0.0);
-            let mut phiq_dq = T::from(0.0);
-            for j in 0..N {
-                mu_dq += dq[j] * li.mu[j];
-                phiq_dq += dq[j] * kin.phi_q[j];
-            }
+            let mu_dq = (0..N).fold(T::from(0.0), |s, j| s + dq[j] * li.mu[j]);
+            let phiq_dq = (0..N).fold(T::from(0.0), |s, j| s + dq[j] * kin.phi_q[j]);
             let da2 = da * da;
             FV = FV - (e.scalef(li.m1) + nn.scale(kin.mu_q)).scale(da2) - e.scale(da * mu_dq * 2.0);
             Fa += da * phiq_dq * 2.0;
