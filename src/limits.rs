@@ -14,6 +14,18 @@ pub const MAX_OUTPUT_VALUES: usize = 1 << 28;
 /// Most grid nodes of the nonlinear inverse (about 4 kB of work space each).
 pub const MAX_NODES: usize = 1_000_000;
 
+/// Fewest grid nodes of the nonlinear inverse.
+pub const MIN_NODES: usize = 16;
+
+/// Most fixed-point iterations one nonlinear inverse may be given.
+pub const MAX_ITERATIONS: usize = 100_000;
+
+/// Longest Anderson memory of the nonlinear inverse.
+pub const MAX_ANDERSON: usize = 50;
+
+/// Most steps (accepted and rejected) one adaptive simulation may be given.
+pub const MAX_STEPS: usize = 1_000_000_000;
+
 /// Most RK4 steps one simulation may take (the adaptive method's default
 /// `max_steps` is of the same order).
 pub const MAX_RK4_STEPS: f64 = 2e6;

@@ -61,19 +61,12 @@ fn robots() -> Vec<Robot> {
         ..Default::default()
     };
     out.push(Robot::new(tangent).unwrap());
-    let odd = RobotParams {
-        link_length: [3.0, 6.5],
-        link_density: [0.5, 0.1],
-        link_EI: [300.0, 80.0],
-        tip_mass: [0.4, 1.2],
-        hub_inertia: [3.0, 7.0],
-        station_mass: 50.0,
-        station_inertia: 90.0,
-        mount_offset: [-0.7, 1.3],
-        n_modes: 3,
-        zeta: 0.0,
-        root_convention: RootConvention::Tangent,
-    };
+    // Every parameter off the paper's.
+    let mut odd = RobotParams::default();
+    (odd.link_length, odd.link_density, odd.link_EI) = ([3.0, 6.5], [0.5, 0.1], [300.0, 80.0]);
+    (odd.tip_mass, odd.hub_inertia, odd.mount_offset) = ([0.4, 1.2], [3.0, 7.0], [-0.7, 1.3]);
+    (odd.station_mass, odd.station_inertia) = (50.0, 90.0);
+    (odd.n_modes, odd.zeta, odd.root_convention) = (3, 0.0, RootConvention::Tangent);
     out.push(Robot::new(odd).unwrap());
     out
 }
@@ -82,9 +75,8 @@ fn robots() -> Vec<Robot> {
 fn mass_matrix_is_spd_with_total_mass_on_the_translation_diagonal() {
     let mut rng = Lcg(1);
     for robot in robots() {
-        let nd = robot.n_dof();
         for _ in 0..50 {
-            let psi = rng.state(nd, 0.3);
+            let psi = rng.state(robot.n_dof(), 0.3);
             let M = robot.mass_matrix(&psi).unwrap();
             assert!((&M - M.transpose()).amax() < 1e-12);
             let eig = M.clone().symmetric_eigenvalues();

@@ -17,8 +17,14 @@ TAIL_DECAY: float
 INVARIANCE_TOL: float
 #: Most f64 values one call returns (2 GiB); larger outputs are refused up front.
 MAX_OUTPUT_VALUES: int
-#: Most grid nodes of the nonlinear inverse.
+#: Fewest and most grid nodes of the nonlinear inverse.
+MIN_NODES: int
 MAX_NODES: int
+#: Most fixed-point iterations and longest Anderson memory of the nonlinear inverse.
+MAX_ITERATIONS: int
+MAX_ANDERSON: int
+#: Most steps (accepted and rejected) of one adaptive simulation.
+MAX_STEPS: int
 #: Most RK4 steps of one simulation.
 MAX_RK4_STEPS: float
 #: Largest |J| tf the inverse's matrix exponentials may see.

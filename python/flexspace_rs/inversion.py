@@ -233,10 +233,10 @@ def _nonlinear(robot, trajectory, t, zd, derivatives, nodes, tol, max_iter, ande
         directions = as_array("directions", directions, (nc, None))
     elif derivatives:
         directions = np.eye(nc)
-    nodes = as_int("nodes", nodes, 16, MAX_NODES)
+    nodes = as_int("nodes", nodes, _core.MIN_NODES, MAX_NODES)
     tol = as_float("tol", tol, positive=True)
-    max_iter = as_int("max_iter", max_iter, 1, 100_000)
-    anderson = as_int("anderson", anderson, 0, 50)
+    max_iter = as_int("max_iter", max_iter, 1, _core.MAX_ITERATIONS)
+    anderson = as_int("anderson", anderson, 0, _core.MAX_ANDERSON)
     rho = th0 = None
     if warm_start is not None:
         try:

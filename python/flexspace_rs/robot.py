@@ -268,5 +268,5 @@ class Robot:
                 raise InvalidParameterError("step is for method='rk4'; use max_step to limit rk45's steps")
             h = _max_step(max_step)
         ref = None if linearize_at is None else self._state("linearize_at", linearize_at)
-        max_steps = as_int("max_steps", max_steps, 1, 1_000_000_000)
+        max_steps = as_int("max_steps", max_steps, 1, _core.MAX_STEPS)
         return method, rtol, atol, h, ref, max_steps

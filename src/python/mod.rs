@@ -28,6 +28,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("INVARIANCE_TOL", crate::zero_dynamics::INVARIANCE_TOL)?;
     m.add("MAX_OUTPUT_VALUES", crate::limits::MAX_OUTPUT_VALUES)?;
     m.add("MAX_NODES", crate::limits::MAX_NODES)?;
+    m.add("MIN_NODES", crate::limits::MIN_NODES)?;
+    m.add("MAX_ITERATIONS", crate::limits::MAX_ITERATIONS)?;
+    m.add("MAX_ANDERSON", crate::limits::MAX_ANDERSON)?;
+    m.add("MAX_STEPS", crate::limits::MAX_STEPS)?;
     m.add("MAX_RK4_STEPS", crate::limits::MAX_RK4_STEPS)?;
     m.add("MAX_EXPONENT", crate::inversion::MAX_EXPONENT)?;
     m.add("MAX_MODES", crate::model::params::MAX_MODES)?;

@@ -23,7 +23,7 @@ use crate::error::Error;
 use crate::family::OutputFamily;
 use crate::inversion::nonlinear::{nonlinear_stable_inverse, NonlinearOptions};
 use crate::inversion::{stable_inverse, stable_inverse_many, TorqueModel};
-use crate::limits::MAX_NODES;
+use crate::limits::{MAX_ANDERSON, MAX_ITERATIONS, MAX_NODES, MAX_STEPS, MIN_NODES};
 use crate::model::params::{RobotParams, RootConvention};
 use crate::model::Robot;
 use crate::simulate::batch::simulate_many;
@@ -109,7 +109,7 @@ fn integration(
 ) -> PyResult<(Method, Model)> {
     let max_steps = match max_steps {
         None => Rk45Options::default().max_steps,
-        Some(m) => int_arg(py, "max_steps", m, 1, 1_000_000_000)? as usize,
+        Some(m) => int_arg(py, "max_steps", m, 1, MAX_STEPS as i64)? as usize,
     };
     let method = integration_method(py, method, rtol, atol, max_step, max_steps)?;
     let model = match linear_psi_ref {
@@ -360,10 +360,10 @@ impl PyRobot {
             }
         };
         let opt = NonlinearOptions {
-            nodes: int_arg(py, "nodes", nodes, 16, MAX_NODES as i64)? as usize,
+            nodes: int_arg(py, "nodes", nodes, MIN_NODES as i64, MAX_NODES as i64)? as usize,
             tol,
-            max_iter: int_arg(py, "max_iter", max_iter, 1, 1_000_000)? as usize,
-            anderson: int_arg(py, "anderson", anderson, 0, 50)? as usize,
+            max_iter: int_arg(py, "max_iter", max_iter, 1, MAX_ITERATIONS as i64)? as usize,
+            anderson: int_arg(py, "anderson", anderson, 0, MAX_ANDERSON as i64)? as usize,
         };
         let warm = match (warm_rho, warm_th0) {
             (Some(r), Some(t)) => Some((array(py, "warm_rho", &r, &[-1, -1])?, array(py, "warm_th0", &t, &[-1])?)),

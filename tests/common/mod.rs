@@ -1,8 +1,8 @@
 //! Helpers shared by the integration tests (each test file uses some of them).
-#![allow(dead_code)]
+#![allow(dead_code, non_snake_case)]
 
 use flexspace_rs::family::spline::BSplineBasis;
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 
 /// Spline coefficients `(2 n,)`, `c[2 j + k]` for basis function j and output
 /// k: `0.5 + amplitude sin(frequency i)`, with the basis's fixed entries (rest
@@ -16,6 +16,15 @@ pub fn spline_coeffs(b: &BSplineBasis, n: usize, amplitude: f64, frequency: f64)
         c[2 * j + 1] = v;
     }
     c
+}
+
+/// The coefficients `c + step D[:, j]`: a step along column j of `D`, for
+/// finite differences of the coefficient derivatives.
+pub fn along_column(c: &[f64], D: &DMatrix<f64>, j: usize, step: f64) -> Vec<f64> {
+    c.iter()
+        .enumerate()
+        .map(|(i, x)| x + step * D[(i, j)])
+        .collect()
 }
 
 /// The decoupled states `(q~1, q~2)` at `t` agree with their quadratures

@@ -37,6 +37,31 @@ def test_constants_come_from_the_core():
         fs.RobotParams(n_modes=_core.MAX_MODES + 1)
 
 
+def test_iteration_caps_are_the_same_in_the_wrapper_and_the_core(robot, zd):
+    """The nonlinear inverse's and the simulation's caps are read from _core:
+    one past each is refused, naming the argument and the cap, both by the
+    public API and by the binding itself."""
+    traj = fs.Trajectory.cycloidal(Y0, YF, 12.24)
+    core_args = (zd._core, list(Y0), list(YF), 12.24, traj.coeffs, 64, 1e-8, 30, 4)
+    for i, (name, lo, hi) in enumerate([("nodes", _core.MIN_NODES, _core.MAX_NODES),
+                                        ("max_iter", 1, _core.MAX_ITERATIONS),
+                                        ("anderson", 0, _core.MAX_ANDERSON)]):
+        for bad in (lo - 1, hi + 1):
+            match = rf"{name} must be an integer in {lo}\.\.=?{hi}, got {bad}"
+            with pytest.raises(E, match=match):
+                fs.stable_inverse(robot, traj, method="nonlinear", **{name: bad})
+            args = list(core_args)
+            args[5 + i] = bad
+            with pytest.raises(E, match=match):
+                robot._core.nonlinear_stable_inverse(*args)
+    rest = np.zeros(robot.n_dof)
+    match = rf"max_steps must be an integer in 1\.\.=?{_core.MAX_STEPS}, got {_core.MAX_STEPS + 1}"
+    with pytest.raises(E, match=match):
+        robot.simulate([0.0, 1.0], rest, max_steps=_core.MAX_STEPS + 1)
+    with pytest.raises(E, match=match):
+        robot._core.simulate(np.array([0.0, 1.0]), rest, rest, [], "rk45", 1e-8, 1e-10, np.inf, None, _core.MAX_STEPS + 1)
+
+
 def test_stable_inverse_at_too_many_times(robot, zd):
     traj = fs.Trajectory.cycloidal(Y0, YF, 12.24)
     t = np.linspace(-5.0, 20.0, 5_000_000)
