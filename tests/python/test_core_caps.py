@@ -43,15 +43,16 @@ def test_iteration_caps_are_the_same_in_the_wrapper_and_the_core(robot, zd):
     public API and by the binding itself."""
     traj = fs.Trajectory.cycloidal(Y0, YF, 12.24)
     core_args = (zd._core, list(Y0), list(YF), 12.24, traj.coeffs, 64, 1e-8, 30, 4)
-    for i, (name, lo, hi) in enumerate([("nodes", _core.MIN_NODES, _core.MAX_NODES),
-                                        ("max_iter", 1, _core.MAX_ITERATIONS),
-                                        ("anderson", 0, _core.MAX_ANDERSON)]):
+    # (name, its position in the binding's arguments, the accepted range)
+    for name, i, lo, hi in [("nodes", 5, _core.MIN_NODES, _core.MAX_NODES),
+                            ("max_iter", 7, 1, _core.MAX_ITERATIONS),
+                            ("anderson", 8, 0, _core.MAX_ANDERSON)]:
         for bad in (lo - 1, hi + 1):
             match = rf"{name} must be an integer in {lo}\.\.=?{hi}, got {bad}"
             with pytest.raises(E, match=match):
                 fs.stable_inverse(robot, traj, method="nonlinear", **{name: bad})
             args = list(core_args)
-            args[5 + i] = bad
+            args[i] = bad
             with pytest.raises(E, match=match):
                 robot._core.nonlinear_stable_inverse(*args)
     rest = np.zeros(robot.n_dof)
