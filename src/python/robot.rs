@@ -99,7 +99,6 @@ impl PyRobot {
 /// The integration settings `simulate` and `simulate_many` share: the method
 /// (with its step budget, `None` for the default) and the model flown (the
 /// nonlinear one, or the linearization at `linear_psi_ref`).
-#[allow(clippy::too_many_arguments)]
 fn integration(
     py: Python<'_>,
     nd: usize,
