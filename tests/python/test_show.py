@@ -323,6 +323,12 @@ def _exported(plan_path, tmp_path, rate):
     return io.read_csv_table(csv)
 
 
+#: The header prints its errors with 3 significant digits (.3g): the printed
+#: value is off the exact one by up to half a unit in the third digit, 5e-3
+#: of it for a mantissa of 1.00 (1.2948e-4 prints as 1.29e-4).
+PRINTED = 5e-3
+
+
 def test_the_exported_table_flies_the_plan_to_its_stated_error(written, tmp_path):
     plan = fs.load_plan(written[0] / "plan.json")
     dev = {}
@@ -334,12 +340,12 @@ def test_the_exported_table_flies_the_plan_to_its_stated_error(written, tmp_path
         # error is not a loose bound: the flight's samples come close to it.
         for k in range(2):
             gap = np.abs(u[:, k] - exact[:, k]).max()
-            assert gap <= err[f"u{k + 1}"] * (1 + 2e-3)  # the header prints 3 digits
+            assert gap <= err[f"u{k + 1}"] * (1 + PRINTED)
             assert gap >= 0.5 * err[f"u{k + 1}"]
         # The flight reproduces the plan's own flight to the stated deviation.
         dy = np.abs(b.y - a.y).max(axis=0)
-        assert dy[0] <= flight["y1"] * (1 + 2e-3) and dy[1] <= flight["y2"] * (1 + 2e-3)
-        assert np.abs(b.q - a.q).max() <= flight["q"] * (1 + 2e-3)
+        assert dy[0] <= flight["y1"] * (1 + PRINTED) and dy[1] <= flight["y2"] * (1 + PRINTED)
+        assert np.abs(b.q - a.q).max() <= flight["q"] * (1 + PRINTED)
         dev[rate] = dy.max()
     assert dev[100] < dev[50] / 3  # it is the interpolation: twice the rate, several times closer
     assert dev[100] < 1e-3  # [rad], 0.06 deg
