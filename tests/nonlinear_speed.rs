@@ -1,13 +1,16 @@
-//! The nonlinear inverse's tangents with exact node Jacobians (dual numbers):
-//! against Richardson-extrapolated differences of tight solves for 1 and 2
-//! modes a link, linear in the direction, and each direction's tangent
-//! independent of the other directions solved with it.
+//! The nonlinear inverse's tangents with exact node Jacobians (dual numbers)
+//! and one banded LU of the linearized fixed point: against
+//! Richardson-extrapolated differences of tight solves for 1 and 2 modes a
+//! link, against the GMRES solve of the same tangent equations, linear in the
+//! direction, and each direction's tangent independent of the other
+//! directions solved with it.
 #![allow(non_snake_case)]
 
 use flexspace_rs::family::spline::BSplineBasis;
 use flexspace_rs::family::OutputFamily;
 use flexspace_rs::inversion::nonlinear::{
-    nonlinear_stable_inverse, NonlinearOptions, NonlinearSolution,
+    nonlinear_stable_inverse, nonlinear_stable_inverse_by, NonlinearOptions, NonlinearSolution,
+    TangentSolver, TANGENT_TOL,
 };
 use flexspace_rs::zero_dynamics::ZeroDynamics;
 use flexspace_rs::{Robot, RobotParams};
@@ -60,6 +63,12 @@ impl Case {
         let fam = OutputFamily::new("spline", Y0, YF, TF, c.to_vec()).unwrap();
         nonlinear_stable_inverse(&self.robot, &self.zd, &fam, &opt(), None, D).unwrap()
     }
+
+    fn solve_by(&self, c: &[f64], D: &DMatrix<f64>, solver: TangentSolver) -> NonlinearSolution {
+        let fam = OutputFamily::new("spline", Y0, YF, TF, c.to_vec()).unwrap();
+        nonlinear_stable_inverse_by(&self.robot, &self.zd, &fam, &opt(), None, Some((D, solver)))
+            .unwrap()
+    }
 }
 
 /// The tangent signals (q, v, v', u) along direction j, as one vector.
@@ -108,7 +117,6 @@ fn tangents_match_extrapolated_differences_for_every_mode_count() {
     for modes in [1, 2] {
         let case = Case::new(modes);
         let sol = case.solve(&c, Some(&D));
-        assert!(sol.tangent_iterations > 0);
         for j in 0..D.ncols() {
             // Central differences at h and h/2, extrapolated: O(h^4).
             let diff = |h: f64| {
@@ -133,9 +141,12 @@ fn tangents_match_extrapolated_differences_for_every_mode_count() {
                 .map(|(a, b)| (4.0 * b - a) / 3.0)
                 .collect();
             let err = rel_diff(&tangent(&sol, j), &fd);
-            // The tangent iteration stops at a relative change of TANGENT_TOL = 1e-8.
+            eprintln!("{modes} modes, direction {j}: banded vs differences {err:.2e}");
+            // The banded solve is exact to rounding: what is left is the
+            // differences' O(h^4) truncation and the solves' 1e-13 (seen
+            // <= 9e-11; GMRES to TANGENT_TOL = 1e-8 needed 5e-8 here).
             assert!(
-                err < 5e-8,
+                err < 5e-10,
                 "{modes} modes, direction {j}: relative error {err:.2e}"
             );
         }
@@ -176,4 +187,24 @@ fn tangents_are_linear_and_independent_of_the_other_directions() {
     let scaled: Vec<f64> = parts.iter().map(|x| -2.5 * x).collect();
     let err = rel_diff(&tangent(&many, 6), &scaled);
     assert!(err < 1e-7, "scaled sum: {err:.2e}");
+}
+
+#[test]
+fn banded_tangents_equal_the_gmres_tangents() {
+    let c = coeffs();
+    let D = directions();
+    for modes in [1, 2] {
+        let case = Case::new(modes);
+        let banded = case.solve_by(&c, &D, TangentSolver::Banded);
+        let gmres = case.solve_by(&c, &D, TangentSolver::Gmres);
+        assert_eq!(banded.tangent_iterations, 1);
+        assert!(gmres.tangent_iterations > 1);
+        for j in 0..D.ncols() {
+            let err = rel_diff(&tangent(&gmres, j), &tangent(&banded, j));
+            eprintln!("{modes} modes, direction {j}: GMRES vs banded {err:.2e}");
+            // GMRES stops at a relative change of TANGENT_TOL (the banded
+            // solve is 1e-10 from the differences, GMRES ~7e-9).
+            assert!(err < TANGENT_TOL, "{modes} modes, direction {j}: {err:.2e}");
+        }
+    }
 }

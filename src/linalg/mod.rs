@@ -3,6 +3,7 @@
 //! dense helpers for hand-indexed hot loops.
 
 pub mod anderson;
+pub mod banded;
 pub mod dual;
 pub mod expm;
 pub mod krylov;

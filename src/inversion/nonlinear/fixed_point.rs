@@ -109,7 +109,8 @@ pub struct NonlinearSolution {
     pub rho: Vec<f64>,
     pub th0: Vec<f64>,
     pub iterations: usize,
-    /// Most iterations any direction's tangent took (0 without tangents).
+    /// Most GMRES steps any direction's tangent took; 1 for the banded
+    /// solve (one direct solve for every direction); 0 without tangents.
     pub tangent_iterations: usize,
     /// Relative residual after each iteration.
     pub history: Vec<f64>,
@@ -118,8 +119,32 @@ pub struct NonlinearSolution {
     pub residual_q: f64,
 }
 
+/// How the tangent systems `(I - g_x) dx = g_c d` are solved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TangentSolver {
+    /// One banded LU of the system with the grid recursions as unknowns
+    /// ([`RemainderOperator::linearized`]), then one back-substitution for
+    /// all directions: exact to rounding.
+    #[default]
+    Banded,
+    /// Restarted GMRES on the eliminated system, one direction at a time, to
+    /// a relative change of [`TANGENT_TOL`] (the reference for the banded
+    /// solve).
+    Gmres,
+}
+
 /// The nonlinear stable inverse of any output family (coefficients `c`) whose
-/// exact linear inverse carries the desired output.
+/// exact linear inverse carries the desired output; with `tangents` (the
+/// directions, n_c x p, and the solver), also the directional derivatives of
+/// its signals along the directions' columns in the flat coefficients:
+/// `samples.n_c = p` and `dq_dc`, `dv_dc`, `ddv_dc`, `du_dc` hold them (same
+/// layout as the linear inverse's coefficient derivatives).
+///
+/// They are the exact tangent of the fixed point `x = g(x, c)` (not a
+/// difference of solves): `(I - g_x) dx = g_c d`, with `g_x` assembled from
+/// each node's Jacobian of the nonlinear map (exact, forward-mode dual
+/// numbers in the node's few inputs) and the grid operator, and `g_c` from
+/// the family's exact linear columns.
 pub fn nonlinear_stable_inverse_of(
     robot: &Robot,
     zd: &ZeroDynamics,
@@ -127,128 +152,156 @@ pub fn nonlinear_stable_inverse_of(
     c: &DVector<f64>,
     opt: &NonlinearOptions,
     warm: Option<(&[f64], &[f64])>,
+    tangents: Option<(&DMatrix<f64>, TangentSolver)>,
 ) -> Result<NonlinearSolution> {
-    fixed_point(robot, zd, fam, c, opt, warm, None)
-}
-
-/// [`nonlinear_stable_inverse_of`] with the directional derivatives of its
-/// signals along the columns of `directions` (n_c x p) in the flat
-/// coefficients: `samples.n_c = p` and `dq_dc`, `dv_dc`, `ddv_dc`, `du_dc` hold
-/// them (same layout as the linear inverse's coefficient derivatives).
-///
-/// They are the exact tangent of the fixed point `x = g(x, c)` (not a
-/// difference of solves): `(I - g_x) dx = g_c d`, solved by GMRES, with `g_x` assembled from each node's Jacobian of the nonlinear
-/// map (exact, forward-mode dual numbers in the node's few inputs) and the
-/// grid operator, and `g_c` from the family's exact linear columns.
-pub fn nonlinear_stable_inverse_with_tangents(
-    robot: &Robot,
-    zd: &ZeroDynamics,
-    fam: &dyn FamilyColumns,
-    c: &DVector<f64>,
-    opt: &NonlinearOptions,
-    warm: Option<(&[f64], &[f64])>,
-    directions: &DMatrix<f64>,
-) -> Result<NonlinearSolution> {
-    if directions.nrows() != fam.n_c() {
-        return Err(Error::shape(
-            "directions",
-            format!("({}, p)", fam.n_c()),
-            format!("({}, {})", directions.nrows(), directions.ncols()),
-        ));
-    }
-    crate::error::check_finite("directions", directions.as_slice())?;
-    fixed_point(robot, zd, fam, c, opt, warm, Some(directions))
-}
-
-/// Relative change of the tangent iteration at which it stops (the planner
-/// needs far less).
-pub const TANGENT_TOL: f64 = 1e-8;
-
-/// The fixed point `rho = rho(psi(rho))` of the module doc on the uniform grid,
-/// with the tangents along `directions` when given.
-#[allow(clippy::too_many_arguments)]
-fn fixed_point(
-    robot: &Robot,
-    zd: &ZeroDynamics,
-    fam: &dyn FamilyColumns,
-    c: &DVector<f64>,
-    opt: &NonlinearOptions,
-    warm: Option<(&[f64], &[f64])>,
-    directions: Option<&DMatrix<f64>>,
-) -> Result<NonlinearSolution> {
-    opt.validate()?;
-    let nq = zd.n_q();
-    let nd = robot.n_dof();
-    let tf = fam.tf();
-    exponent_window(zd, tf)?;
-    let (pre, post) = zd.tail_lengths(TAIL_DECAY);
-    let per_node = InverseSamples::values_per_time(
-        nq,
-        nd,
-        directions.map_or(0, |d| d.ncols()),
-        directions.is_some(),
-    );
-    check_grid(tf, pre, post, opt.nodes, per_node)?;
-    let (t, k0, kf) = uniform_grid(tf, pre, post, opt.nodes);
-    let n = t.len();
-    let op = RemainderOperator::new(zd, &t, k0, kf)?;
-    // The family's exact linear inverse carries y_d''; the grid operator carries rho.
-    let lin = evaluate_family(
-        robot,
-        zd,
-        fam,
-        c,
-        &t,
-        TorqueModel::Linear,
-        false,
-        (t[0], t[n - 1]),
-    )?;
-    let N_inv =
-        zd.N.clone()
-            .try_inverse()
-            .ok_or_else(|| Error::Singular { what: "N".into() })?;
-    let A_low = zd.A.rows(nq, nq).into_owned();
-    let Mv1_inv = zd
-        .M_v1
-        .clone()
-        .try_inverse()
-        .ok_or_else(|| Error::Singular {
-            what: "M_v1".into(),
-        })?;
-    // The centre of mass stays where it was at rest at y0 with the station at the origin.
-    let mut rest = vec![0.0; robot.n_dof()];
-    let th_start = crate::zero_dynamics::theta_of_y(fam.y0());
-    rest[3] = th_start[0];
-    rest[4] = th_start[1];
-    let node = NodeMap::new(
-        robot,
-        zd,
-        &(&zd.M_v2 * &Mv1_inv),
-        robot.center_of_mass(&rest)?,
-    );
-
-    // State of the iteration: rho (n x nq) and th0 (n).
-    let mut x = DVector::zeros(n * nq + n);
-    if let Some((rho, th0)) = warm {
-        if rho.len() != n * nq || th0.len() != n {
+    if let Some((d, _)) = tangents {
+        if d.nrows() != fam.n_c() {
             return Err(Error::shape(
-                "warm_start (from a solve on the same grid)",
-                format!("rho ({n}, {nq}) and th0 ({n},)"),
-                format!("{} and {} entries", rho.len(), th0.len()),
+                "directions",
+                format!("({}, p)", fam.n_c()),
+                format!("({}, {})", d.nrows(), d.ncols()),
             ));
         }
-        x.rows_mut(0, n * nq).copy_from_slice(rho);
-        x.rows_mut(n * nq, n).copy_from_slice(th0);
+        crate::error::check_finite("directions", d.as_slice())?;
+    }
+    let pb = Problem::new(robot, zd, fam, c, opt, tangents.map(|(d, _)| d.ncols()))?;
+    let x0 = pb.warm_state(warm)?;
+    let (x, last, iterations, history) = pb.iterate(x0, opt)?;
+    let mut samples = pb.samples(&last);
+    let mut tangent_iterations = 0;
+    if let Some((d, solver)) = tangents {
+        tangent_iterations = pb.tangents(&x, fam, d, solver, opt, &mut samples)?;
+    }
+    let n = pb.t.len();
+    Ok(NonlinearSolution {
+        samples,
+        rho: x.as_slice()[..n * pb.nq].to_vec(),
+        th0: x.as_slice()[n * pb.nq..].to_vec(),
+        iterations,
+        tangent_iterations,
+        history,
+        residual_v: last.res_v,
+        residual_q: last.res_q,
+    })
+}
+
+/// Relative change of the GMRES tangent iteration at which it stops (the
+/// planner needs far less).
+pub const TANGENT_TOL: f64 = 1e-8;
+
+/// One application of the map (rho, th0) -> psi, psi', psi'' -> new (rho, th0').
+struct Eval {
+    psi: Vec<f64>,
+    dpsi: Vec<f64>,
+    ddpsi: Vec<f64>,
+    u: Vec<f64>,
+    rho: Vec<f64>,
+    dth0: Vec<f64>,
+    res_v: f64,
+    res_q: f64,
+    scale: f64,
+}
+
+/// The fixed point `x = g(x)` of the module doc on its grid, x = (rho (n x
+/// n_q), th0 (n)): everything the iteration and the tangents share.
+struct Problem<'a> {
+    t: Vec<f64>,
+    nq: usize,
+    nd: usize,
+    op: RemainderOperator,
+    /// The family's exact linear inverse on the grid: it carries y_d''.
+    lin: InverseSamples,
+    A_low: DMatrix<f64>,
+    N_inv: DMatrix<f64>,
+    node: NodeMap<'a>,
+    zd: &'a ZeroDynamics,
+}
+
+impl<'a> Problem<'a> {
+    /// Setup: the grid (checked for size before allocating), the remainder's
+    /// operator, the linear inverse and the node map with its fixed centre of
+    /// mass (at rest at y0 with the station at the origin).
+    fn new(
+        robot: &'a Robot,
+        zd: &'a ZeroDynamics,
+        fam: &dyn FamilyColumns,
+        c: &DVector<f64>,
+        opt: &NonlinearOptions,
+        directions: Option<usize>,
+    ) -> Result<Self> {
+        opt.validate()?;
+        let nq = zd.n_q();
+        let nd = robot.n_dof();
+        let tf = fam.tf();
+        exponent_window(zd, tf)?;
+        let (pre, post) = zd.tail_lengths(TAIL_DECAY);
+        let per_node =
+            InverseSamples::values_per_time(nq, nd, directions.unwrap_or(0), directions.is_some());
+        check_grid(tf, pre, post, opt.nodes, per_node)?;
+        let (t, k0, kf) = uniform_grid(tf, pre, post, opt.nodes);
+        let n = t.len();
+        let op = RemainderOperator::new(zd, &t, k0, kf)?;
+        let horizon = (t[0], t[n - 1]);
+        let lin = evaluate_family(robot, zd, fam, c, &t, TorqueModel::Linear, false, horizon)?;
+        let singular = |what: &str| Error::Singular { what: what.into() };
+        let N_inv = zd.N.clone().try_inverse().ok_or_else(|| singular("N"))?;
+        let Mv1_inv = zd
+            .M_v1
+            .clone()
+            .try_inverse()
+            .ok_or_else(|| singular("M_v1"))?;
+        let mut rest = vec![0.0; nd];
+        let th_start = crate::zero_dynamics::theta_of_y(fam.y0());
+        rest[3] = th_start[0];
+        rest[4] = th_start[1];
+        let node = NodeMap::new(
+            robot,
+            zd,
+            &(&zd.M_v2 * &Mv1_inv),
+            robot.center_of_mass(&rest)?,
+        );
+        Ok(Problem {
+            t,
+            nq,
+            nd,
+            op,
+            lin,
+            A_low: zd.A.rows(nq, nq).into_owned(),
+            N_inv,
+            node,
+            zd,
+        })
     }
 
-    // The inputs of node k's map for the state x: q, q' from the linear
-    // inverse plus the operator's response to rho, q'' from (8).
-    let node_inputs = |x: &DVector<f64>, qbar_r: &[f64], k: usize| -> Vec<f64> {
+    /// The starting state: zero, or a previous solution on the same grid.
+    fn warm_state(&self, warm: Option<(&[f64], &[f64])>) -> Result<DVector<f64>> {
+        let (n, nq) = (self.t.len(), self.nq);
+        let mut x = DVector::zeros(n * nq + n);
+        if let Some((rho, th0)) = warm {
+            if rho.len() != n * nq || th0.len() != n {
+                return Err(Error::shape(
+                    "warm_start (from a solve on the same grid)",
+                    format!("rho ({n}, {nq}) and th0 ({n},)"),
+                    format!("{} and {} entries", rho.len(), th0.len()),
+                ));
+            }
+            x.rows_mut(0, n * nq).copy_from_slice(rho);
+            x.rows_mut(n * nq, n).copy_from_slice(th0);
+        }
+        Ok(x)
+    }
+
+    /// The inputs of node k's map for the state x: q, q' from the linear
+    /// inverse plus the operator's response `qbar_r` to rho, q'' from (8),
+    /// th0 and the output.
+    fn node_inputs(&self, x: &DVector<f64>, qbar_r: &[f64], k: usize) -> Vec<f64> {
+        let (n, nq, lin) = (self.t.len(), self.nq, &self.lin);
         let rho = &x.as_slice()[k * nq..(k + 1) * nq];
         let qb = DVector::from_column_slice(&qbar_r[k * 2 * nq..(k + 1) * 2 * nq]);
         let row = |a: &Vec<f64>, w: usize| DVector::from_column_slice(&a[k * w..(k + 1) * w]);
-        let ddq = row(&lin.ddq, nq) + &A_low * &qb - &N_inv * DVector::from_column_slice(rho);
-        let mut w = Vec::with_capacity(node.inputs());
+        let ddq =
+            row(&lin.ddq, nq) + &self.A_low * &qb - &self.N_inv * DVector::from_column_slice(rho);
+        let mut w = Vec::with_capacity(self.node.inputs());
         w.extend((row(&lin.q, nq) + qb.rows(0, nq)).iter());
         w.extend((row(&lin.dq, nq) + qb.rows(nq, nq)).iter());
         w.extend(ddq.iter());
@@ -257,22 +310,12 @@ fn fixed_point(
         w.extend_from_slice(&lin.dy_d[2 * k..2 * k + 2]);
         w.extend_from_slice(&lin.ddy_d[2 * k..2 * k + 2]);
         w
-    };
-
-    struct Eval {
-        psi: Vec<f64>,
-        dpsi: Vec<f64>,
-        ddpsi: Vec<f64>,
-        u: Vec<f64>,
-        rho: Vec<f64>,
-        dth0: Vec<f64>,
-        res_v: f64,
-        res_q: f64,
-        scale: f64,
     }
-    // One application of the map: (rho, th0) -> psi, psi', psi'' -> new (rho, th0').
-    let evaluate = |x: &DVector<f64>| -> Result<Eval> {
-        let qbar_r = op.solve(&x.as_slice()[..n * nq], nq);
+
+    /// One application of the map at x.
+    fn evaluate(&self, x: &DVector<f64>) -> Result<Eval> {
+        let (n, nq, nd) = (self.t.len(), self.nq, self.nd);
+        let qbar_r = self.op.solve(&x.as_slice()[..n * nq], nq);
         let mut e = Eval {
             psi: Vec::with_capacity(n * nd),
             dpsi: Vec::with_capacity(n * nd),
@@ -285,7 +328,7 @@ fn fixed_point(
             scale: 0.0,
         };
         for k in 0..n {
-            let o = node.eval(&node_inputs(x, &qbar_r, k))?;
+            let o = self.node.eval(&self.node_inputs(x, &qbar_r, k))?;
             e.res_v = e.res_v.max(o.res_v);
             e.res_q = e.res_q.max(o.res_q);
             e.scale = e.scale.max(o.scale);
@@ -297,161 +340,299 @@ fn fixed_point(
             e.u.extend_from_slice(&o.u);
         }
         Ok(e)
-    };
-
-    let mut acc = Anderson::new(opt.anderson);
-    let mut history = Vec::new();
-    let mut iterations = 0;
-    let last = loop {
-        let e = evaluate(&x)?;
-        let rel = e.res_v.max(e.res_q) / e.scale.max(1e-300);
-        history.push(rel);
-        // Diverging: the residual is far above the elastic forces, or it grew
-        // by orders of magnitude from the best iterate so far.
-        let best = history.iter().cloned().fold(f64::INFINITY, f64::min);
-        if !rel.is_finite() || rel > 1e3 || (iterations > 3 && rel > 1e6 * best) {
-            return Err(Error::NoConvergence {
-                what: "nonlinear stable inversion".into(),
-                detail: format!("the iteration diverged after {iterations} steps (try a longer tf or a smaller maneuver)"),
-            });
-        }
-        if rel <= opt.tol {
-            break e;
-        }
-        if iterations >= opt.max_iter {
-            return Err(Error::NoConvergence {
-                what: "nonlinear stable inversion".into(),
-                detail: format!(
-                    "relative residual {rel:.3e} after {iterations} iterations (tolerance {:.1e})",
-                    opt.tol
-                ),
-            });
-        }
-        let th0_new = op.integrate(&e.dth0);
-        let mut gx = DVector::zeros(n * nq + n);
-        gx.rows_mut(0, n * nq).copy_from_slice(&e.rho);
-        gx.rows_mut(n * nq, n).copy_from_slice(&th0_new);
-        x = acc.step(x, gx);
-        iterations += 1;
-    };
-
-    // Assemble the signals at the converged state.
-    let mut s = InverseSamples {
-        t: t.clone(),
-        n_q: nq,
-        n_dof: nd,
-        n_c: 0,
-        horizon: (t[0], t[n - 1]),
-        y_d: lin.y_d.clone(),
-        dy_d: lin.dy_d.clone(),
-        ddy_d: lin.ddy_d.clone(),
-        ..Default::default()
-    };
-    for k in 0..n {
-        let (p, d, dd) = (
-            &last.psi[k * nd..(k + 1) * nd],
-            &last.dpsi[k * nd..(k + 1) * nd],
-            &last.ddpsi[k * nd..(k + 1) * nd],
-        );
-        s.q.extend_from_slice(&p[5..]);
-        s.dq.extend_from_slice(&d[5..]);
-        s.ddq.extend_from_slice(&dd[5..]);
-        s.v.extend_from_slice(&p[..3]);
-        s.dv.extend_from_slice(&d[..3]);
-        s.ddv.extend_from_slice(&dd[..3]);
-        s.theta.extend_from_slice(&p[3..5]);
     }
-    s.u = last.u;
-    s.psi = last.psi;
-    s.dpsi = last.dpsi;
-    s.ddpsi = last.ddpsi;
-    let mut tangent_iterations = 0;
-    if let Some(D) = directions {
-        let p = D.ncols();
-        let qbar_r = op.solve(&x.as_slice()[..n * nq], nq);
-        let ws: Vec<Vec<f64>> = (0..n).map(|k| node_inputs(&x, &qbar_r, k)).collect();
-        let nin = node.inputs();
+
+    /// Iteration: Picard with Anderson mixing from x until the largest v/q
+    /// row residual of (1), relative to the largest elastic force, is below
+    /// the tolerance. Returns the fixed point, the map's evaluation there,
+    /// the iterations and the residual history.
+    fn iterate(
+        &self,
+        mut x: DVector<f64>,
+        opt: &NonlinearOptions,
+    ) -> Result<(DVector<f64>, Eval, usize, Vec<f64>)> {
+        let (n, nq) = (self.t.len(), self.nq);
+        let mut acc = Anderson::new(opt.anderson);
+        let mut history = Vec::new();
+        let mut iterations = 0;
+        loop {
+            let e = self.evaluate(&x)?;
+            let rel = e.res_v.max(e.res_q) / e.scale.max(1e-300);
+            history.push(rel);
+            // Diverging: the residual is far above the elastic forces, or it grew
+            // by orders of magnitude from the best iterate so far.
+            let best = history.iter().cloned().fold(f64::INFINITY, f64::min);
+            if !rel.is_finite() || rel > 1e3 || (iterations > 3 && rel > 1e6 * best) {
+                return Err(Error::NoConvergence {
+                    what: "nonlinear stable inversion".into(),
+                    detail: format!("the iteration diverged after {iterations} steps (try a longer tf or a smaller maneuver)"),
+                });
+            }
+            if rel <= opt.tol {
+                return Ok((x, e, iterations, history));
+            }
+            if iterations >= opt.max_iter {
+                return Err(Error::NoConvergence {
+                    what: "nonlinear stable inversion".into(),
+                    detail: format!(
+                        "relative residual {rel:.3e} after {iterations} iterations (tolerance {:.1e})",
+                        opt.tol
+                    ),
+                });
+            }
+            let mut gx = DVector::zeros(n * nq + n);
+            gx.rows_mut(0, n * nq).copy_from_slice(&e.rho);
+            gx.rows_mut(n * nq, n)
+                .copy_from_slice(&self.op.integrate(&e.dth0));
+            x = acc.step(x, gx);
+            iterations += 1;
+        }
+    }
+
+    /// Sample assembly: the signals of the map's evaluation at the fixed
+    /// point, split from psi = (v, theta, q) into the linear inverse's layout.
+    fn samples(&self, last: &Eval) -> InverseSamples {
+        let (t, nd, lin) = (&self.t, self.nd, &self.lin);
+        let mut s = InverseSamples {
+            t: t.clone(),
+            n_q: self.nq,
+            n_dof: nd,
+            n_c: 0,
+            horizon: (t[0], t[t.len() - 1]),
+            y_d: lin.y_d.clone(),
+            dy_d: lin.dy_d.clone(),
+            ddy_d: lin.ddy_d.clone(),
+            u: last.u.clone(),
+            psi: last.psi.clone(),
+            dpsi: last.dpsi.clone(),
+            ddpsi: last.ddpsi.clone(),
+            ..Default::default()
+        };
+        // (field, source, psi's entries) per signal.
+        let parts: [(&mut Vec<f64>, &Vec<f64>, std::ops::Range<usize>); 7] = [
+            (&mut s.v, &last.psi, 0..3),
+            (&mut s.dv, &last.dpsi, 0..3),
+            (&mut s.ddv, &last.ddpsi, 0..3),
+            (&mut s.theta, &last.psi, 3..5),
+            (&mut s.q, &last.psi, 5..nd),
+            (&mut s.dq, &last.dpsi, 5..nd),
+            (&mut s.ddq, &last.ddpsi, 5..nd),
+        ];
+        for (field, source, range) in parts {
+            for node in source.chunks(nd) {
+                field.extend_from_slice(&node[range.clone()]);
+            }
+        }
+        s
+    }
+
+    /// Tangents: the derivatives of the signals at the fixed point x along
+    /// the columns of `D`, into `s` (`n_c`, `dq_dc`, `dv_dc`, `ddv_dc`,
+    /// `du_dc`). Returns the most GMRES steps a direction took (1 banded).
+    fn tangents(
+        &self,
+        x: &DVector<f64>,
+        fam: &dyn FamilyColumns,
+        D: &DMatrix<f64>,
+        solver: TangentSolver,
+        opt: &NonlinearOptions,
+        s: &mut InverseSamples,
+    ) -> Result<usize> {
+        let (n, nq, p) = (self.t.len(), self.nq, D.ncols());
+        let nin = self.node.inputs();
+        let nout = nq + 12;
+        let qbar_r = self.op.solve(&x.as_slice()[..n * nq], nq);
         // Each node's exact Jacobian (dual numbers).
-        let jac: Vec<Vec<f64>> = ws
-            .par_iter()
-            .map(|w| node.jacobian_exact(w))
+        let jac: Vec<Vec<f64>> = (0..n)
+            .into_par_iter()
+            .map(|k| self.node.jacobian_exact(&self.node_inputs(x, &qbar_r, k)))
             .collect::<Result<_>>()?;
-        // g_c d: each node input's share from the linear inverse, along each
-        // direction (q, q' from qbar's columns, q'' from (8), the output's columns).
-        let Bz_low = zd.B_z.rows(nq, nq).into_owned();
-        let base: Vec<DMatrix<f64>> = t
-            .iter()
-            .map(|&tk| {
-                let Q = fam.qbar_columns(tk) * D;
-                let (_, _, Y, dY, ddY) = fam.output_columns(tk);
-                let ddY = ddY * D;
-                let mut b = DMatrix::zeros(nin, p);
-                b.rows_mut(2 * nq, nq)
-                    .copy_from(&(&A_low * &Q + &Bz_low * &ddY));
-                b.rows_mut(0, 2 * nq).copy_from(&Q);
-                b.rows_mut(3 * nq + 1, 2).copy_from(&(Y * D));
-                b.rows_mut(3 * nq + 3, 2).copy_from(&(dY * D));
-                b.rows_mut(3 * nq + 5, 2).copy_from(&ddY);
-                b
+        let base = self.direct_inputs(fam, D);
+        let (states, steps) = match solver {
+            TangentSolver::Banded => (self.tangent_states_banded(&jac, &base, p)?, 1),
+            TangentSolver::Gmres => self.tangent_states_gmres(&jac, &base, p, opt)?,
+        };
+        // Every node's (input, output) tangents per direction, gathered into
+        // (n, width, p) row-major from the inputs (dw) or outputs (o).
+        let per_dir: Vec<Vec<(Vec<f64>, Vec<f64>)>> = states
+            .par_iter()
+            .enumerate()
+            .map(|(j, xj)| {
+                let dqbar = self.op.solve(&xj[..n * nq], nq);
+                (0..n)
+                    .map(|k| {
+                        let mut dw = vec![0.0; nin];
+                        self.input_tangent(&base, p, j, xj, &dqbar, k, &mut dw);
+                        let mut o = vec![0.0; nout];
+                        gemv(&jac[k], &dw, &mut o, 1.0);
+                        (dw, o)
+                    })
+                    .collect()
             })
             .collect();
-        // dx = g_x dx + g_c d, one direction at a time, in parallel: each
-        // node's input and output tangents (n_in, n_out) and the GMRES steps.
-        // Flat row-major storage; during the solve only the first n_q + 1
-        // output rows (rho, th0') are needed.
-        let rows = n * nq + n;
-        let nout = nq + 12;
-        let (A_flat, N_flat) = (row_major(&A_low), row_major(&N_inv));
-        let tangent = |j: usize| -> Result<(Vec<(DVector<f64>, DVector<f64>)>, usize)> {
-            let base_j: Vec<f64> = base
-                .iter()
-                .flat_map(|b| b.column(j).iter().copied().collect::<Vec<_>>())
-                .collect();
-            // Node k's input tangent for the state x, into dw (n_in).
-            let input = |x: &[f64], dqbar: &[f64], k: usize, dw: &mut [f64]| {
-                dw.copy_from_slice(&base_j[k * nin..(k + 1) * nin]);
-                let qb = &dqbar[k * 2 * nq..(k + 1) * 2 * nq];
-                for i in 0..2 * nq {
-                    dw[i] += qb[i];
+        let gather = |width: usize, row0: usize, input: bool| {
+            let mut v = vec![0.0; n * width * p];
+            for (j, nodes) in per_dir.iter().enumerate() {
+                for (k, (dw, o)) in nodes.iter().enumerate() {
+                    let m = if input { dw } else { o };
+                    for i in 0..width {
+                        v[(k * width + i) * p + j] = m[row0 + i];
+                    }
                 }
-                gemv(&A_flat, qb, &mut dw[2 * nq..3 * nq], 1.0);
-                gemv(
-                    &N_flat,
-                    &x[k * nq..(k + 1) * nq],
-                    &mut dw[2 * nq..3 * nq],
-                    -1.0,
-                );
-                dw[3 * nq] += x[n * nq + k];
-            };
+            }
+            v
+        };
+        s.n_c = p;
+        s.dq_dc = gather(nq, 0, true);
+        s.dv_dc = gather(3, nq + 1, false);
+        s.ddv_dc = gather(3, nq + 4, false);
+        s.du_dc = gather(2, nq + 10, false);
+        Ok(steps)
+    }
+
+    /// `g_c d`: each node input's share from the linear inverse along each
+    /// direction (q, q' from qbar's columns, q'' from (8), the output's
+    /// columns), row-major (n, n_in, p).
+    fn direct_inputs(&self, fam: &dyn FamilyColumns, D: &DMatrix<f64>) -> Vec<f64> {
+        let (nq, p) = (self.nq, D.ncols());
+        let nin = self.node.inputs();
+        let Bz_low = self.zd.B_z.rows(nq, nq).into_owned();
+        let mut out = Vec::with_capacity(self.t.len() * nin * p);
+        for &tk in &self.t {
+            let Q = fam.qbar_columns(tk) * D;
+            let (_, _, Y, dY, ddY) = fam.output_columns(tk);
+            let ddY = ddY * D;
+            let mut b = DMatrix::zeros(nin, p);
+            b.rows_mut(0, 2 * nq).copy_from(&Q);
+            b.rows_mut(2 * nq, nq)
+                .copy_from(&(&self.A_low * &Q + &Bz_low * &ddY));
+            b.rows_mut(3 * nq + 1, 2).copy_from(&(Y * D));
+            b.rows_mut(3 * nq + 3, 2).copy_from(&(dY * D));
+            b.rows_mut(3 * nq + 5, 2).copy_from(&ddY);
+            out.extend_from_slice(&row_major(&b));
+        }
+        out
+    }
+
+    /// Node k's input tangent for the state tangent x along direction j
+    /// (`dqbar` the operator's response to x's rho), into dw (n_in).
+    #[allow(clippy::too_many_arguments)]
+    fn input_tangent(
+        &self,
+        base: &[f64],
+        p: usize,
+        j: usize,
+        x: &[f64],
+        dqbar: &[f64],
+        k: usize,
+        dw: &mut [f64],
+    ) {
+        let (n, nq) = (self.t.len(), self.nq);
+        let nin = dw.len();
+        for (i, d) in dw.iter_mut().enumerate() {
+            *d = base[(k * nin + i) * p + j];
+        }
+        let qb = &dqbar[k * 2 * nq..(k + 1) * 2 * nq];
+        for i in 0..2 * nq {
+            dw[i] += qb[i];
+            for m in 0..nq {
+                dw[2 * nq + m] += self.A_low[(m, i)] * qb[i];
+            }
+        }
+        for m in 0..nq {
+            for i in 0..nq {
+                dw[2 * nq + m] -= self.N_inv[(m, i)] * x[k * nq + i];
+            }
+        }
+        dw[3 * nq] += x[n * nq + k];
+    }
+
+    /// The state tangents by one banded LU ([`RemainderOperator::linearized`]):
+    /// node k's local Jacobian is `jac_k P` with `P` the node's inputs in its
+    /// unknowns `[z, th0, rho]` (q, q' = X z; q'' = A_low X z - N^-1 rho), and
+    /// the sources are `jac_k` times the direct inputs.
+    fn tangent_states_banded(
+        &self,
+        jac: &[Vec<f64>],
+        base: &[f64],
+        p: usize,
+    ) -> Result<Vec<Vec<f64>>> {
+        let (n, nq) = (self.t.len(), self.nq);
+        let nin = self.node.inputs();
+        let b = self.op.node_block();
+        let nz = 2 * nq;
+        let mut X = DMatrix::zeros(2 * nq, nz);
+        let ns = self.zd.X_s.ncols();
+        X.columns_mut(0, ns).copy_from(&self.zd.X_s);
+        X.columns_mut(ns, nz - ns).copy_from(&self.zd.X_u);
+        let mut P = DMatrix::zeros(nin, b);
+        P.view_mut((0, 0), (2 * nq, nz)).copy_from(&X);
+        P.view_mut((2 * nq, 0), (nq, nz))
+            .copy_from(&(&self.A_low * &X));
+        P.view_mut((2 * nq, nz + 1), (nq, nq))
+            .copy_from(&(-&self.N_inv));
+        P[(3 * nq, nz)] = 1.0;
+        let (local, sources): (Vec<Vec<f64>>, Vec<DMatrix<f64>>) = (0..n)
+            .into_par_iter()
+            .map(|k| {
+                let J = DMatrix::from_row_slice(nq + 1, nin, &jac[k][..(nq + 1) * nin]);
+                let Bk = DMatrix::from_row_slice(nin, p, &base[k * nin * p..(k + 1) * nin * p]);
+                (row_major(&(&J * &P)), &J * Bk)
+            })
+            .unzip();
+        let mut rho_src = Vec::with_capacity(n * nq * p);
+        let mut dth0_src = Vec::with_capacity(n * p);
+        for m in &sources {
+            rho_src.extend_from_slice(&row_major(&m.rows(0, nq).into_owned()));
+            dth0_src.extend(m.row(nq).iter());
+        }
+        let lu = self
+            .op
+            .linearized(&local)
+            .factor()
+            .map_err(|col| Error::Singular {
+                what: format!("the linearized nonlinear inverse (I - g_x), at unknown {col}"),
+            })?;
+        let mut sol = self.op.linearized_rhs(&rho_src, &dth0_src, p);
+        lu.solve(&mut sol, p);
+        Ok((0..p)
+            .map(|c| self.op.linearized_state(&sol, p, c))
+            .collect())
+    }
+
+    /// The state tangents by GMRES, one direction at a time: G is affine,
+    /// `G(x) = T x + G(0)`; solve `(I - T) x = G(0)` (the plain iteration
+    /// x <- G(x) need not contract; Anderson with a short memory stalls on
+    /// the late coefficients), restarted from its last iterate until the
+    /// change G(x) - x is small blockwise. Returns the most steps taken.
+    fn tangent_states_gmres(
+        &self,
+        jac: &[Vec<f64>],
+        base: &[f64],
+        p: usize,
+        opt: &NonlinearOptions,
+    ) -> Result<(Vec<Vec<f64>>, usize)> {
+        let (n, nq) = (self.t.len(), self.nq);
+        let nin = self.node.inputs();
+        let rows = n * nq + n;
+        let tangent = |j: usize| -> Result<(Vec<f64>, usize)> {
             let apply = |x: &DVector<f64>| -> DVector<f64> {
                 let x = x.as_slice();
-                let dqbar = op.solve(&x[..n * nq], nq);
+                let dqbar = self.op.solve(&x[..n * nq], nq);
                 let mut gx = DVector::zeros(rows);
                 let mut dth0 = vec![0.0; n];
                 let mut dw = vec![0.0; nin];
                 let mut o = vec![0.0; nq + 1];
                 for k in 0..n {
-                    input(x, &dqbar, k, &mut dw);
+                    self.input_tangent(base, p, j, x, &dqbar, k, &mut dw);
                     o.iter_mut().for_each(|v| *v = 0.0);
                     gemv(&jac[k][..(nq + 1) * nin], &dw, &mut o, 1.0);
                     gx.rows_mut(k * nq, nq).copy_from_slice(&o[..nq]);
                     dth0[k] = o[nq];
                 }
-                gx.rows_mut(n * nq, n).copy_from_slice(&op.integrate(&dth0));
+                gx.rows_mut(n * nq, n)
+                    .copy_from_slice(&self.op.integrate(&dth0));
                 gx
-            };
-            // Every node's (input, output) tangents at x.
-            let nodes_at = |x: &DVector<f64>| -> Vec<(DVector<f64>, DVector<f64>)> {
-                let dqbar = op.solve(&x.as_slice()[..n * nq], nq);
-                (0..n)
-                    .map(|k| {
-                        let mut dw = vec![0.0; nin];
-                        input(x.as_slice(), &dqbar, k, &mut dw);
-                        let mut o = vec![0.0; nout];
-                        gemv(&jac[k], &dw, &mut o, 1.0);
-                        (DVector::from_vec(dw), DVector::from_vec(o))
-                    })
-                    .collect()
             };
             // Relative change, the rho and th0 blocks apart (th0 against at
             // least 1e-4 rad per unit step: a direction that hardly turns the
@@ -465,10 +646,6 @@ fn fixed_point(
                     })
                     .fold(0.0, f64::max)
             };
-            // G is affine, G(x) = T x + G(0): solve (I - T) x = G(0) by GMRES
-            // (the plain iteration x <- G(x) need not contract; Anderson with a
-            // short memory stalls on the late coefficients), restarted from
-            // its last iterate until the change G(x) - x is small blockwise.
             let g0 = apply(&DVector::zeros(rows));
             let op = |v: &DVector<f64>| v - (apply(v) - &g0);
             let mut x = DVector::zeros(rows);
@@ -477,7 +654,7 @@ fn fixed_point(
                 let gx = apply(&x);
                 let rel = change(&gx, &x);
                 if rel <= TANGENT_TOL {
-                    return Ok((nodes_at(&x), used));
+                    return Ok((x.as_slice().to_vec(), used));
                 }
                 if used >= opt.max_iter || !rel.is_finite() {
                     return Err(Error::NoConvergence {
@@ -497,36 +674,7 @@ fn fixed_point(
             .into_par_iter()
             .map(tangent)
             .collect::<Result<Vec<_>>>()?;
-        tangent_iterations = per_dir.iter().map(|d| d.1).max().unwrap_or(0);
-        s.n_c = p;
-        // (n, width, p) row-major from the input (dw) or output (o) tangents.
-        let gather = |width: usize, row0: usize, input: bool| {
-            let mut v = vec![0.0; n * width * p];
-            for (j, (nodes, _)) in per_dir.iter().enumerate() {
-                for (k, (dw, o)) in nodes.iter().enumerate() {
-                    let m = if input { dw } else { o };
-                    for i in 0..width {
-                        v[(k * width + i) * p + j] = m[row0 + i];
-                    }
-                }
-            }
-            v
-        };
-        s.dq_dc = gather(nq, 0, true);
-        s.dv_dc = gather(3, nq + 1, false);
-        s.ddv_dc = gather(3, nq + 4, false);
-        s.du_dc = gather(2, nq + 10, false);
+        let steps = per_dir.iter().map(|d| d.1).max().unwrap_or(0);
+        Ok((per_dir.into_iter().map(|d| d.0).collect(), steps))
     }
-    let rho = x.as_slice()[..n * nq].to_vec();
-    let th0 = x.as_slice()[n * nq..].to_vec();
-    Ok(NonlinearSolution {
-        samples: s,
-        rho,
-        th0,
-        iterations,
-        tangent_iterations,
-        history,
-        residual_v: last.res_v,
-        residual_q: last.res_q,
-    })
 }

@@ -9,6 +9,7 @@ use nalgebra::DMatrix;
 
 use crate::error::{Error, Result};
 use crate::limits::{check_output_size, MAX_NODES};
+use crate::linalg::banded::Banded;
 use crate::linalg::expm::polynomial_step;
 use crate::linalg::{gemv, row_major};
 use crate::zero_dynamics::ZeroDynamics;
@@ -221,6 +222,126 @@ impl RemainderOperator {
             );
         }
         out
+    }
+
+    /// Unknowns a node holds in the linearized fixed point
+    /// ([`RemainderOperator::linearized`]): `[z_s, z_u, th0, rho]`.
+    pub(super) fn node_block(&self) -> usize {
+        self.ns + self.nu + 1 + self.nq
+    }
+
+    /// The linearized fixed point `(I - g_x) dx = r` with the recursions of
+    /// [`RemainderOperator::solve`] kept as unknowns, so that it is banded:
+    /// node by node, the unknowns `[z_s, z_u, th0, rho]` and the rows
+    ///
+    /// ```text
+    /// z_s,0 = 0,       z_s,k+1 - E_s z_s,k - W_fwd rho[s..s+4] = 0    (forward)
+    /// z_u,n-1 = 0,     z_u,k - E_u z_u,k+1 + W_bwd rho[s..s+4] = 0    (backward)
+    /// th0_0 = r,       th0_k+1 - th0_k - sum_j w_j (L_th x)_{s+j} = r (running quadrature)
+    /// rho_k - (L_rho x)_k = r                                          (the node map)
+    /// ```
+    ///
+    /// where `local[k]` (row-major, (n_q + 1) x node_block) is node k's
+    /// Jacobian of its map's (rho, th0') in the node's own unknowns, and
+    /// `qbar_k = [X_s X_u] z_k`. Every step's stencil lies within 3 nodes,
+    /// so the band is 4 blocks minus one wide on either side.
+    pub(super) fn linearized(&self, local: &[Vec<f64>]) -> Banded {
+        let (nq, ns, nu) = (self.nq, self.ns, self.nu);
+        let b = self.node_block();
+        let n = self.steps.len() + 1;
+        let (zs, zu, th, rh) = (0, ns, ns + nu, ns + nu + 1);
+        let mut a = Banded::zeros(n * b, 4 * b - 1, 4 * b - 1);
+        // Row-major (rows x cols) block `m` at (row0, col0), times `sign`.
+        let put = |a: &mut Banded, row0: usize, col0: usize, m: &[f64], cols: usize, sign: f64| {
+            for (i, row) in m.chunks(cols).enumerate() {
+                for (j, &v) in row.iter().enumerate() {
+                    if v != 0.0 {
+                        a.add(row0 + i, col0 + j, sign * v);
+                    }
+                }
+            }
+        };
+        for k in 0..n {
+            let at = k * b;
+            for i in 0..b {
+                a.add(at + i, at + i, 1.0);
+            }
+            // The node map: rho_k - L_rho x_k.
+            put(&mut a, at + rh, at, &local[k][..nq * b], b, -1.0);
+            if k + 1 < n {
+                let (s, idx) = self.steps[k];
+                let next = at + b;
+                // Forward step k: row z_s,k+1.
+                put(&mut a, next + zs, at + zs, &self.E_s, ns, -1.0);
+                // Backward step k: row z_u,k.
+                put(&mut a, at + zu, next + zu, &self.E_u, nu, -1.0);
+                for j in 0..4 {
+                    let col = (s + j) * b + rh;
+                    let wf: Vec<f64> = self.w_fwd[idx]
+                        .chunks(4 * nq)
+                        .flat_map(|r| r[j * nq..(j + 1) * nq].to_vec())
+                        .collect();
+                    let wb: Vec<f64> = self.w_bwd[idx]
+                        .chunks(4 * nq)
+                        .flat_map(|r| r[j * nq..(j + 1) * nq].to_vec())
+                        .collect();
+                    put(&mut a, next + zs, col, &wf, nq, -1.0);
+                    put(&mut a, at + zu, col, &wb, nq, 1.0);
+                    // Row th0_k+1: the quadrature of th0' over step k.
+                    let (_, w) = self.quad[k];
+                    put(
+                        &mut a,
+                        next + th,
+                        (s + j) * b,
+                        &local[s + j][nq * b..],
+                        b,
+                        -w[j],
+                    );
+                }
+                a.add(next + th, at + th, -1.0);
+            }
+        }
+        a
+    }
+
+    /// The right-hand side of [`RemainderOperator::linearized`] (n
+    /// node_block x p, row-major) for sources added to the node map's
+    /// outputs: `rho_src` (n x n_q x p) to rho and `dth0_src` (n x p) to
+    /// th0' (entering th0 through the quadrature).
+    pub(super) fn linearized_rhs(&self, rho_src: &[f64], dth0_src: &[f64], p: usize) -> Vec<f64> {
+        let (nq, b) = (self.nq, self.node_block());
+        let n = self.steps.len() + 1;
+        let (th, rh) = (self.ns + self.nu, self.ns + self.nu + 1);
+        let mut r = vec![0.0; n * b * p];
+        for k in 0..n {
+            r[(k * b + rh) * p..(k * b + rh + nq) * p]
+                .copy_from_slice(&rho_src[k * nq * p..(k + 1) * nq * p]);
+        }
+        for (k, (s, w)) in self.quad.iter().enumerate() {
+            let row = ((k + 1) * b + th) * p;
+            for j in 0..4 {
+                for c in 0..p {
+                    r[row + c] += w[j] * dth0_src[(s + j) * p + c];
+                }
+            }
+        }
+        r
+    }
+
+    /// The (rho, th0) part of a solution of [`RemainderOperator::linearized`]
+    /// for column `c` of `p`: one state of the fixed point (n n_q + n).
+    pub(super) fn linearized_state(&self, sol: &[f64], p: usize, c: usize) -> Vec<f64> {
+        let (nq, b) = (self.nq, self.node_block());
+        let n = self.steps.len() + 1;
+        let (th, rh) = (self.ns + self.nu, self.ns + self.nu + 1);
+        let mut x = vec![0.0; n * nq + n];
+        for k in 0..n {
+            for i in 0..nq {
+                x[k * nq + i] = sol[(k * b + rh + i) * p + c];
+            }
+            x[n * nq + k] = sol[(k * b + th) * p + c];
+        }
+        x
     }
 
     /// Cumulative integral from node 0 of a sampled scalar.

@@ -5,7 +5,8 @@
 //! - [`grid`]: the uniform grid and the remainder's solution operator;
 //! - `node_map`: the nonlinear map of one node;
 //! - `node_jacobian`: its exact Jacobian by dual numbers;
-//! - `fixed_point`: the Picard/Anderson iteration and its tangents (GMRES).
+//! - `fixed_point`: the Picard/Anderson iteration and its tangents (one
+//!   banded LU of the linearized fixed point, or GMRES as the reference).
 
 mod fixed_point;
 pub mod grid;
@@ -25,10 +26,10 @@ use super::{linear_inverse, TorqueModel};
 
 /// The nonlinear stable inverse of `family` on its grid, using the linear
 /// operator of `zd`; with `directions` (n_c x p), also the tangents of every
-/// signal along its columns. `warm` is a previous solution's (rho, th0) on
-/// the same grid. Checks the robot, the exponent window and the grid (size
-/// and tails) before allocating; a NaN inside (every input was finite) is
-/// reported as a diverged iteration.
+/// signal along its columns (banded solve). `warm` is a previous solution's
+/// (rho, th0) on the same grid. Checks the robot, the exponent window and
+/// the grid (size and tails) before allocating; a NaN inside (every input
+/// was finite) is reported as a diverged iteration.
 pub fn nonlinear_stable_inverse(
     robot: &Robot,
     zd: &ZeroDynamics,
@@ -37,17 +38,25 @@ pub fn nonlinear_stable_inverse(
     warm: Option<(&[f64], &[f64])>,
     directions: Option<&DMatrix<f64>>,
 ) -> Result<NonlinearSolution> {
+    let tangents = directions.map(|d| (d, TangentSolver::Banded));
+    nonlinear_stable_inverse_by(robot, zd, family, opt, warm, tangents)
+}
+
+/// [`nonlinear_stable_inverse`] with the tangents' solver chosen.
+pub fn nonlinear_stable_inverse_by(
+    robot: &Robot,
+    zd: &ZeroDynamics,
+    family: &OutputFamily,
+    opt: &NonlinearOptions,
+    warm: Option<(&[f64], &[f64])>,
+    tangents: Option<(&DMatrix<f64>, TangentSolver)>,
+) -> Result<NonlinearSolution> {
     zd.check_robot(robot)?;
-    if let Some(d) = directions {
+    if let Some((d, _)) = tangents {
         check_finite("directions", d.as_slice())?;
     }
     let (inv, c) = linear_inverse(robot, zd, family, TorqueModel::Linear)?;
-    let sol = match directions {
-        None => nonlinear_stable_inverse_of(robot, zd, inv.as_ref(), &c, opt, warm),
-        Some(d) => {
-            nonlinear_stable_inverse_with_tangents(robot, zd, inv.as_ref(), &c, opt, warm, d)
-        }
-    };
+    let sol = nonlinear_stable_inverse_of(robot, zd, inv.as_ref(), &c, opt, warm, tangents);
     sol.and_then(|sol| sol.samples.check_finite().map(|_| sol))
         .map_err(|e| match e {
             // Every input was finite: a NaN inside means the iteration ran away.
