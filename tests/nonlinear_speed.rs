@@ -110,14 +110,22 @@ fn directions() -> DMatrix<f64> {
 }
 
 #[test]
-fn tangents_match_extrapolated_differences_for_every_mode_count() {
+fn tangents_match_extrapolated_differences_and_gmres_for_every_mode_count() {
     let c = coeffs();
     let D = directions();
     // (3 modes a link: the node Jacobian's own test; its iteration here is slow.)
     for modes in [1, 2] {
         let case = Case::new(modes);
         let sol = case.solve(&c, Some(&D));
+        let gmres = case.solve_by(&c, &D, TangentSolver::Gmres);
+        assert_eq!(sol.tangent_iterations, 1);
+        assert!(gmres.tangent_iterations > 1);
         for j in 0..D.ncols() {
+            let err = rel_diff(&tangent(&gmres, j), &tangent(&sol, j));
+            eprintln!("{modes} modes, direction {j}: GMRES vs banded {err:.2e}");
+            // GMRES stops at a relative change of TANGENT_TOL (the banded
+            // solve is 1e-10 from the differences below, GMRES ~7e-9).
+            assert!(err < TANGENT_TOL, "{modes} modes, direction {j}: {err:.2e}");
             // Central differences at h and h/2, extrapolated: O(h^4).
             let diff = |h: f64| {
                 let at = |sign: f64| {
@@ -187,24 +195,4 @@ fn tangents_are_linear_and_independent_of_the_other_directions() {
     let scaled: Vec<f64> = parts.iter().map(|x| -2.5 * x).collect();
     let err = rel_diff(&tangent(&many, 6), &scaled);
     assert!(err < 1e-7, "scaled sum: {err:.2e}");
-}
-
-#[test]
-fn banded_tangents_equal_the_gmres_tangents() {
-    let c = coeffs();
-    let D = directions();
-    for modes in [1, 2] {
-        let case = Case::new(modes);
-        let banded = case.solve_by(&c, &D, TangentSolver::Banded);
-        let gmres = case.solve_by(&c, &D, TangentSolver::Gmres);
-        assert_eq!(banded.tangent_iterations, 1);
-        assert!(gmres.tangent_iterations > 1);
-        for j in 0..D.ncols() {
-            let err = rel_diff(&tangent(&gmres, j), &tangent(&banded, j));
-            eprintln!("{modes} modes, direction {j}: GMRES vs banded {err:.2e}");
-            // GMRES stops at a relative change of TANGENT_TOL (the banded
-            // solve is 1e-10 from the differences, GMRES ~7e-9).
-            assert!(err < TANGENT_TOL, "{modes} modes, direction {j}: {err:.2e}");
-        }
-    }
 }

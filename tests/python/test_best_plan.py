@@ -50,6 +50,12 @@ def test_cold_nonlinear_spline_plans_hold_on_the_nonlinear_robot(cold, n):
     _assert_flown_within_bounds(p)
 
 
+def test_the_cold_20_spline_plan_keeps_its_tf(cold):
+    # Pinned before the tangents became one banded solve (exact to rounding
+    # where GMRES stopped at 1e-8): the plan must not move.
+    assert cold[20].tf == pytest.approx(9.7634, abs=1e-4)
+
+
 def test_tf_does_not_increase_with_the_size_and_40_splines_reach_the_continuation(cold, cli40):
     code, d = cli40
     assert code == EXIT_OK

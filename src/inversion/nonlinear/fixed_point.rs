@@ -32,7 +32,16 @@
 //! point `x = g(x, c)` (x = (rho, th0)): `(I - g_x) dx = g_c d` for each
 //! direction d, with `g_x` the grid operator followed by each node's Jacobian
 //! of the nonlinear map (exact, by dual numbers in the node's 3 n_q + 7 inputs)
-//! and `g_c d` the family's exact linear columns, solved by GMRES.
+//! and `g_c d` the family's exact linear columns. With the grid recursions'
+//! states kept as unknowns the system is banded (a step's stencil spans at
+//! most 3 nodes either way), so one banded LU and one back-substitution give
+//! every direction exactly ([`TangentSolver::Banded`]); GMRES on the
+//! eliminated system is kept as the reference ([`TangentSolver::Gmres`]).
+//!
+//! The steps of [`nonlinear_stable_inverse_of`]: setup ([`Problem::new`]: grid,
+//! operator, linear inverse, node map), iteration ([`Problem::iterate`]: Picard
+//! with Anderson mixing on `x = g(x)`), sample assembly ([`Problem::samples`])
+//! and tangents ([`Problem::tangents`]).
 #![allow(non_snake_case)]
 
 use nalgebra::{DMatrix, DVector};
@@ -327,8 +336,11 @@ impl<'a> Problem<'a> {
             res_q: 0.0,
             scale: 0.0,
         };
-        for k in 0..n {
-            let o = self.node.eval(&self.node_inputs(x, &qbar_r, k))?;
+        let outs: Vec<_> = (0..n)
+            .into_par_iter()
+            .map(|k| self.node.eval(&self.node_inputs(x, &qbar_r, k)))
+            .collect::<Result<_>>()?;
+        for o in outs {
             e.res_v = e.res_v.max(o.res_v);
             e.res_q = e.res_q.max(o.res_q);
             e.scale = e.scale.max(o.scale);
@@ -497,21 +509,24 @@ impl<'a> Problem<'a> {
         let (nq, p) = (self.nq, D.ncols());
         let nin = self.node.inputs();
         let Bz_low = self.zd.B_z.rows(nq, nq).into_owned();
-        let mut out = Vec::with_capacity(self.t.len() * nin * p);
-        for &tk in &self.t {
-            let Q = fam.qbar_columns(tk) * D;
-            let (_, _, Y, dY, ddY) = fam.output_columns(tk);
-            let ddY = ddY * D;
-            let mut b = DMatrix::zeros(nin, p);
-            b.rows_mut(0, 2 * nq).copy_from(&Q);
-            b.rows_mut(2 * nq, nq)
-                .copy_from(&(&self.A_low * &Q + &Bz_low * &ddY));
-            b.rows_mut(3 * nq + 1, 2).copy_from(&(Y * D));
-            b.rows_mut(3 * nq + 3, 2).copy_from(&(dY * D));
-            b.rows_mut(3 * nq + 5, 2).copy_from(&ddY);
-            out.extend_from_slice(&row_major(&b));
-        }
-        out
+        let per_node: Vec<Vec<f64>> = self
+            .t
+            .iter()
+            .map(|&tk| {
+                let Q = fam.qbar_columns(tk) * D;
+                let (_, _, Y, dY, ddY) = fam.output_columns(tk);
+                let ddY = ddY * D;
+                let mut b = DMatrix::zeros(nin, p);
+                b.rows_mut(0, 2 * nq).copy_from(&Q);
+                b.rows_mut(2 * nq, nq)
+                    .copy_from(&(&self.A_low * &Q + &Bz_low * &ddY));
+                b.rows_mut(3 * nq + 1, 2).copy_from(&(Y * D));
+                b.rows_mut(3 * nq + 3, 2).copy_from(&(dY * D));
+                b.rows_mut(3 * nq + 5, 2).copy_from(&ddY);
+                row_major(&b)
+            })
+            .collect();
+        per_node.concat()
     }
 
     /// Node k's input tangent for the state tangent x along direction j

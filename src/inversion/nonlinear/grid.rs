@@ -261,6 +261,19 @@ impl RemainderOperator {
                 }
             }
         };
+        // Each pattern's weights per stencil node: [W_0 .. W_3] apart.
+        let part = |w: &[f64], j: usize| -> Vec<f64> {
+            w.chunks(4 * nq)
+                .flat_map(|r| r[j * nq..(j + 1) * nq].to_vec())
+                .collect()
+        };
+        let split: Vec<_> = (self.w_fwd.iter().zip(&self.w_bwd))
+            .map(|(f, b)| {
+                let f: [Vec<f64>; 4] = std::array::from_fn(|j| part(f, j));
+                let b: [Vec<f64>; 4] = std::array::from_fn(|j| part(b, j));
+                (f, b)
+            })
+            .collect();
         for k in 0..n {
             let at = k * b;
             for i in 0..b {
@@ -277,16 +290,8 @@ impl RemainderOperator {
                 put(&mut a, at + zu, next + zu, &self.E_u, nu, -1.0);
                 for j in 0..4 {
                     let col = (s + j) * b + rh;
-                    let wf: Vec<f64> = self.w_fwd[idx]
-                        .chunks(4 * nq)
-                        .flat_map(|r| r[j * nq..(j + 1) * nq].to_vec())
-                        .collect();
-                    let wb: Vec<f64> = self.w_bwd[idx]
-                        .chunks(4 * nq)
-                        .flat_map(|r| r[j * nq..(j + 1) * nq].to_vec())
-                        .collect();
-                    put(&mut a, next + zs, col, &wf, nq, -1.0);
-                    put(&mut a, at + zu, col, &wb, nq, 1.0);
+                    put(&mut a, next + zs, col, &split[idx].0[j], nq, -1.0);
+                    put(&mut a, at + zu, col, &split[idx].1[j], nq, 1.0);
                     // Row th0_k+1: the quadrature of th0' over step k.
                     let (_, w) = self.quad[k];
                     put(
