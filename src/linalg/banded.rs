@@ -39,11 +39,10 @@ impl Banded {
         i * self.width + (j + self.kl - i)
     }
 
-    /// `A[i, j] += v`; (i, j) must lie inside the band (checked in debug
-    /// builds; outside it, an index panic or a wrong entry).
+    /// `A[i, j] += v`; (i, j) must lie inside the band (a caller's bug otherwise).
     #[inline]
     pub fn add(&mut self, i: usize, j: usize, v: f64) {
-        debug_assert!(
+        assert!(
             i < self.n && j < self.n && j + self.kl >= i && j <= i + self.ku,
             "({i}, {j}) outside the band (n {}, kl {}, ku {})",
             self.n,
