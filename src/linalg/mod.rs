@@ -1,5 +1,5 @@
 //! Linear algebra with nothing physical in it: dual numbers, the Van Loan
-//! exponential, spectral tools, GMRES and Anderson mixing, and two small
+//! exponential, spectral tools, GMRES, a banded LU and Anderson mixing, and two small
 //! dense helpers for hand-indexed hot loops.
 
 pub mod anderson;
