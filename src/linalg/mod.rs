@@ -1,8 +1,9 @@
 //! Linear algebra with nothing physical in it: dual numbers, the Van Loan
-//! exponential, spectral tools, GMRES and Anderson mixing, and two small
+//! exponential, spectral tools, GMRES, a banded LU and Anderson mixing, and two small
 //! dense helpers for hand-indexed hot loops.
 
 pub mod anderson;
+pub mod banded;
 pub mod dual;
 pub mod expm;
 pub mod krylov;
