@@ -20,6 +20,9 @@ Routes chosen deliberately different from an analytic Jacobian expansion:
 * the stable inverse is evaluated by adaptive quadrature of the convolution
   integrals (11)-(12) (:func:`inverse_modes_quadrature`) and, separately, by the
   paper's closed form (:func:`inverse_modes_closed_form`).
+
+It is one file (~750 lines) on purpose: a reference a reader can check against
+MODEL.md top to bottom, importing nothing of the package it checks.
 """
 from __future__ import annotations
 

@@ -12,7 +12,7 @@ import pytest
 from PIL import Image
 
 import flexspace_rs as fs
-from flexspace_rs import io
+from flexspace_rs import export, io
 from flexspace_rs.report import drawing
 from flexspace_rs.cli import EXIT_BAD, EXIT_OK, main
 from flexspace_rs.compare import nonlinear_check
@@ -282,9 +282,9 @@ def _stated_flight(header):
 def test_export_csv_holds_the_whole_window(written, tmp_path):
     csv = tmp_path / "t.csv"
     assert main(["export", str(written[0] / "plan.json"), "--rate", "50", "--out", str(csv), "--quiet"]) == EXIT_OK
-    header, names, rows = io.read_csv_table(csv)
+    header, names, rows = export.read_csv_table(csv)
     plan = fs.load_plan(written[0] / "plan.json")
-    assert names == [n for n, _, _ in io.TABLE_COLUMNS]
+    assert names == [n for n, _, _ in export.TABLE_COLUMNS]
     assert any("the paper's case" in h for h in header) and any(f"tf = {plan.tf:.12g} s" in h for h in header)
     assert any(h.startswith("interpolation: linear between rows") for h in header)
     assert any("u1 [N m]" in h and "dtheta2 [rad/s]" in h for h in header)
@@ -320,7 +320,7 @@ def _replay(plan, rows):
 def _exported(plan_path, tmp_path, rate):
     csv = tmp_path / f"t{rate}.csv"
     assert main(["export", str(plan_path), "--rate", str(rate), "--out", str(csv), "--quiet"]) == EXIT_OK
-    return io.read_csv_table(csv)
+    return export.read_csv_table(csv)
 
 
 #: The header prints its errors with 3 significant digits (.3g): the printed
@@ -357,7 +357,7 @@ def test_a_nonlinear_plans_table_flies_on_its_desired_tips(paper_plan, tmp_path)
     prov = inverse_provider(paper_plan.scenario, paper_plan.tf, "nonlinear")
     c = paper_plan.coeffs.ravel()
     plan = dataclasses.replace(paper_plan, inverse=prov.inverse(c, dense_grid(prov)))
-    table = io.torque_table(plan, 100)
+    table = export.torque_table(plan, 100)
     u, exact, a, b = _replay(plan, table.values)
     assert np.all(np.abs(u - exact).max(axis=0) <= table.interpolation_error[:2] * (1 + 1e-9))
     own_tip_error = np.abs(a.y - prov.inverse(c, a.t).y_d).max(axis=0)
@@ -373,7 +373,7 @@ def test_a_nonlinear_plans_table_flies_on_its_desired_tips(paper_plan, tmp_path)
     (["--rate", "0"], "--rate must be > 0"),
     (["--rate", "-5"], "--rate must be > 0"),
     (["--rate", "nan"], "--rate must be > 0"),
-    (["--rate", "1e7"], f"more than the cap of {io.MAX_TABLE_ROWS}"),
+    (["--rate", "1e7"], f"more than the cap of {export.MAX_TABLE_ROWS}"),
     (["--rate", "inf"], "rate must be finite"),
 ])
 def test_bad_export_options_exit_2(written, tmp_path, capsys, argv, words):

@@ -23,7 +23,7 @@ version, a missing or wrongly typed field, a truncated file), 1 internal error.
 
 
 def add_parsers(sub) -> None:  # noqa: ANN001
-    from ..io import MAX_TABLE_ROWS, TABLE_FORMATS
+    from ..export import MAX_TABLE_ROWS, TABLE_FORMATS
 
     sh = sub.add_parser("show", help="write the report of a plan file again, without planning",
                         description="Re-render the full report of a written plan (summary, figures, animation).",
@@ -93,7 +93,8 @@ def cmd_show(args) -> int:  # noqa: ANN001
 def cmd_export(args) -> int:  # noqa: ANN001
     from .._validate import as_choice
     from ..errors import InvalidParameterError
-    from ..io import TABLE_FORMATS, load_plan, torque_table, write_table
+    from ..export import TABLE_FORMATS, torque_table, write_table
+    from ..io import load_plan
 
     fmt = as_choice("--format", args.format, TABLE_FORMATS)
     if not args.rate > 0:  # also NaN

@@ -41,7 +41,9 @@
 //! The steps of [`nonlinear_stable_inverse_of`]: setup ([`Problem::new`]: grid,
 //! operator, linear inverse, node map), iteration ([`Problem::iterate`]: Picard
 //! with Anderson mixing on `x = g(x)`), sample assembly ([`Problem::samples`])
-//! and tangents ([`Problem::tangents`]).
+//! and tangents ([`Problem::tangents`]). They stay in one file (~700 lines
+//! with its tests) because they are one algorithm sharing one `Problem`: the
+//! tangents differentiate exactly the iteration's discrete map.
 #![allow(non_snake_case)]
 
 use nalgebra::{DMatrix, DVector};
