@@ -8,16 +8,19 @@ Run it once per build, e.g. one after the other:
     PYTHONPATH=/path/to/old/python python3 benches/nonlinear_plan_bench.py 20 before
 """
 
+import argparse
 import os
-import sys
 import time
 
 import flexspace_rs as fs
 
 
 def main() -> None:
-    size = int(sys.argv[1]) if len(sys.argv) > 1 else 20
-    label = sys.argv[2] if len(sys.argv) > 2 else "this build"
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("size", nargs="?", type=int, default=20, help="splines per tip angle (default 20)")
+    ap.add_argument("label", nargs="?", default="this build", help="the build's name in the output line")
+    args = ap.parse_args()
+    size, label = args.size, args.label
     t0, load0 = time.perf_counter(), os.getloadavg()[0]
     plan = fs.plan(fs.Scenario.paper(family="spline", n_harmonics=size), inverse="nonlinear")
     wall = time.perf_counter() - t0

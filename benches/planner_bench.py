@@ -80,6 +80,16 @@ def linear(repeat: int) -> None:
         print(f"{f'{len(scen)}-scenario sweep, {workers} process(es) [s]':<52s} {walls[workers]:9.2f}   {_load()}",
               flush=True)
     print(f"{'sweep speed-up, 2 processes over 1':<52s} {walls[1] / walls[2]:9.2f}x  (target >= 1.8x)")
+    # The same with a pool started once and kept (fs.local_executor passed to plan_many), against the
+    # serial sweep warm too: medians of 3, so that neither side pays its first plan's imports.
+    from flexspace_rs.studies import local_executor
+
+    serial, _ = median_time(lambda: plan_many(scen, workers=1, progress=False), 3)
+    with local_executor(2) as ex:
+        list(ex.map(abs, [1, 2]))  # the workers started before the timer
+        pooled, _ = median_time(lambda: plan_many(scen, executor=ex, progress=False), 3)
+    print(f"{'sweep, warm: 1 process / 2 kept processes [s]':<52s} {serial:9.2f} / {pooled:.2f}   "
+          f"{serial / pooled:.2f}x  (target >= 1.8x); {_load()}", flush=True)
     prof = cProfile.Profile()
     prof.runcall(fs.plan, paper)
     out = io.StringIO()

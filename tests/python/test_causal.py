@@ -5,6 +5,7 @@ harmonics); the studies at 20-40 splines are in the README ("Causal plans").
 """
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -168,6 +169,14 @@ def test_a_causal_plan_file_records_it_and_the_report_says_so(tmp_path, capsys):
     printed = capsys.readouterr().out
     first = printed.splitlines()[0]
     assert first.startswith("Causal plan") and "[0, tf]" in first
+    # Beside it (issue 14, item 4), the same scenario planned non-causally: its tf* and whole actuation window.
+    twin = next(ln for ln in printed.splitlines() if ln.startswith("The same scenario non-causally"))
+    tf_nc, window = (float(x) for x in re.search(r"tf\* = ([\d.]+) s, whole actuation window ([\d.]+) s", twin).groups())
+    nc = fs.plan(fs.Scenario.paper(family="harmonic", n_harmonics=N_SMALL), options=fs.PlannerOptions(spacing=0.02))
+    assert tf_nc == pytest.approx(nc.tf, abs=1e-4)
+    assert window == pytest.approx(nc.inverse.horizon[1] - nc.inverse.horizon[0], abs=1e-3)
+    assert float(re.search(r"\[0, ([\d.]+)\] s", first).group(1)) > tf_nc  # a causal plan is also a non-causal one
+    assert (out / "report.md").read_text().split("```text\n")[1].startswith(first)
     doc = json.loads((out / "plan.json").read_text())
     assert doc["scenario"]["causal"] is True
     pf = fs.io.load_plan_file(out / "plan.json")

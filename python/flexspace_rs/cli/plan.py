@@ -60,7 +60,8 @@ def add_parsers(sub) -> None:  # noqa: ANN001
     pl.add_argument("--harmonics", type=int, metavar="N", help="alias of --size for the harmonic family")
     pl.add_argument("--causal", action="store_true",
                     help="a causal plan: every motion inside [0, tf] (at rest at 0 and from tf on, no pre- or "
-                         "post-actuation); needs a family larger than the paper's 3 harmonics (e.g. --family spline --size 20)")
+                         "post-actuation); needs a family larger than the paper's 3 harmonics (e.g. --family spline --size 20). "
+                         "The same scenario is also planned non-causally and its tf* and whole actuation window are shown beside it")
     pl.add_argument("--json", metavar="FILE", help="where to write every number as JSON (default: DIR/plan.json)")
     pl.add_argument("--pd", nargs=2, type=float, metavar=("KP", "KD"),
                     help="PD gains of Table 2 [N m/rad, N m s/rad] (default: 400 300)")
@@ -247,8 +248,14 @@ def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
         text += report.inverse_comparison_text(studies["linear"], studies["nonlinear"])
         extra = (("plan_nonlinear.json", studies["nonlinear"]),)
         figs = (lambda d: report.write_inverse_comparison(d, studies["linear"], studies["nonlinear"]),)
+    head = None
+    if s.causal and args.inverse != "both":  # issue 14: beside it, the same scenario non-causally
+        say(f"flexspace: the same scenario non-causally ({args.inverse} inverse), for its tf* and actuation window ...",
+            args.quiet)
+        head = report.causal_headline_text(st, plan(s.replace(causal=False), options=options, inverse=args.inverse))
+        text = head + "\n" + text
     sys.stdout.write(text)
-    paths = _write_outputs(args, stage, out, st, extra_json=extra, figures=figs)
+    paths = _write_outputs(args, stage, out, st, extra_json=extra, figures=figs, headline=head)
     shown = args.json or os.path.join(args.out, "plan.json")
     say(f"flexspace: wrote {shown} and {len(paths)} files in {args.out} ({time.perf_counter() - t0:.1f} s in all)", args.quiet)
     return EXIT_OK

@@ -72,8 +72,8 @@ def cmd_show(args) -> int:  # noqa: ANN001
             paper = compare.study(pp.plan, *pp.pd_gains, *pp.check_gains)
             sys.stdout.write(pf.headline + "\n" + report.summary_text(st) + "\nThe paper's method in full:\n"
                              + report.summary_text(paper))
-        else:
-            sys.stdout.write(report.summary_text(st))
+        else:  # a causal plan's headline (its non-causal twin beside it), if it has one
+            sys.stdout.write((pf.headline + "\n" if pf.headline else "") + report.summary_text(st))
         paths: list = []
         paper_name = os.path.basename(pf.paper_plan) if paper is not None else None
 

@@ -150,6 +150,31 @@ def headline_text(best: Study, paper: Study, found: Any = None) -> str:
     return "\n".join(L) + "\n"
 
 
+def causal_headline_text(st: Study, non_causal: Any) -> str:
+    """The first lines of a causal plan's summary and report.md (issue 14): its
+    window [0, tf] without tails, its active bounds and flight, and beside it the
+    non-causal plan of the same scenario (a :class:`~flexspace_rs.Plan`): its tf*
+    and its whole actuation window, pre-actuation + tf* + post-actuation."""
+    p, sc = st.plan, st.plan.scenario
+    comps = Components.of(sc)
+    fam = "quintic B-splines" if sc.family == "spline" else "harmonics"
+    active = [f"{k} ({v:.4f})" for k, v in _flat(p.peaks, comps) if v >= 1 - ACTIVE_WITHIN]
+    flown = max(v for _, v in _flat(st.check.simulated, comps))
+    q = non_causal
+    pre, post = -q.inverse.horizon[0], q.inverse.horizon[1] - q.tf
+    window = pre + q.tf + post
+    return "\n".join([
+        f"Causal plan: every motion inside [0, tf] = [0, {p.tf:.4f}] s, no pre- or post-actuation "
+        f"({sc.family_size} {fam} per tip angle, {p.inverse.method} inverse)",
+        f"  active bounds: {', '.join(active) if active else p.active.label}",
+        f"  flown open loop on the simulated nonlinear robot (u* fed forward, model (1)): largest peak/bound "
+        f"{flown:.4f}: it {_breaks(st)}",
+        f"The same scenario non-causally: tf* = {q.tf:.4f} s, whole actuation window {window:.3f} s "
+        f"(pre-/post-actuation {pre:.3f} / {post:.3f} s); the causal plan takes {p.tf - q.tf:+.3f} s of output "
+        f"time and {p.tf - window:+.3f} s of actuation against it",
+    ]) + "\n"
+
+
 def write_json(path: str, st: Study, spacing: float = DEFAULT_SPACING, headline: str | None = None,
                paper_plan: str | None = None) -> None:
     """Every number of the study as a versioned plan file (docs/plan-schema.md), written atomically
