@@ -180,6 +180,14 @@ def _warm_bracket(evaluate: Callable[[float, str], TfEvaluation], bracket: tuple
             math.isfinite(last.r) and math.isfinite(prev.r) and min(last.r, prev.r) > 0
         if settled and prev.tf != last.tf and abs(math.log(last.r / prev.r)) < 0.25 * abs(math.log(last.tf / prev.tf)):
             factor = 0.5 if last.feasible else 2.0  # r does not move with tf: a bound tf cannot change is the peak
+        else:
+            # The secant of log r*(tf) through the last two measured loops: r ~ tf^-p
+            # with the measured p (e.g. 1.67 for 20 splines on the paper's case, not 2),
+            # so the next tf lands within ~1e-3 s of the root and the search saves
+            # one or two fixed-tf loops, each seconds on the nonlinear inverse.
+            k = _secant_exponent(prev, last)
+            if k is not None:
+                factor = max(last.r, 1e-12) ** (1.0 / k)
         p = last.tf * min(2.0, max(0.5, factor))
         if len(seen) == 1 and last.feasible and a < b and p >= a:
             x = a  # the guessed bracket still holds the predicted root
@@ -199,6 +207,19 @@ def _warm_bracket(evaluate: Callable[[float, str], TfEvaluation], bracket: tuple
     if hi is None:
         return max(e.tf for e in seen), opt.tf_min
     return hi.tf, lo.tf if lo is not None else opt.tf_min
+
+
+def _secant_exponent(prev: TfEvaluation | None, last: TfEvaluation | None) -> float | None:
+    """p of r*(tf) ~ tf^-p through two loops that ended on a measured criterion
+    ("converged" or "stalled", finite r) at different tf, clipped to [1, 3]
+    (around the dynamic signals' 2); None when there are no such two."""
+    ok = ("converged", "stalled")
+    if prev is None or last is None or prev.status not in ok or last.status not in ok or prev.tf == last.tf:
+        return None
+    if not (math.isfinite(prev.r) and math.isfinite(last.r) and min(prev.r, last.r) > 0):
+        return None
+    k = -math.log(last.r / prev.r) / math.log(last.tf / prev.tf)
+    return min(3.0, max(1.0, k))
 
 
 #: Times :func:`_refine` may lengthen tf to hold the bounds on the finer solve.

@@ -382,7 +382,11 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
         else:
             n_rej += 1
             added = prob.add_survey_rows(rows, c_lin, sv_other, sv_other.above(r_pred), sol.c) if sv_other else 0
-            shrink = _shrinks(added, trace)
+            # A trial worse than the iterate itself (rho < 0): the model, not only
+            # its working set, was wrong that far out; re-solving at the same
+            # radius with the added rows lands next to the same trial (measured on
+            # the nonlinear inverse: each such pair cost one more solve).
+            shrink = _shrinks(added, trace) or rho < 0
         delta = _radius(delta, step, ok, rho, shrink, opt)
         stop = _close_trial(trace, best, (it, ok, r_true, r_pred, delta, rows.size), r_k, rows, opt, level=1.0)
         if stop:
