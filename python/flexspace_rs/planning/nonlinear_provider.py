@@ -38,6 +38,13 @@ SEARCH_NODES = 1201
 #: 4,001); the 20-spline plan's by 1e-9.
 FINE_NODES = 4001
 
+#: Relative residual of the search's solves (SEARCH_NODES): their peaks move
+#: by ~1e-9 from the 1e-11 of the default, four orders below the loop's
+#: resolution (1e-5 in r), and each warm solve needs ~8 fewer fixed-point
+#: iterations of ~31 (the search's largest cost). The finer solve that refines
+#: and verifies a plan keeps the default 1e-11.
+SEARCH_TOL = 1e-9
+
 #: The derivative solves of a coefficient set are reused for any other set
 #: within this distance (max norm): the sequential convex loop's late steps are
 #: short, its values are always exact, and the trust region absorbs the
@@ -132,6 +139,7 @@ class NonlinearInverse:
         self.family = scenario.family
         self.constraints = family_constraints(scenario)
         self.nodes = int(nodes)
+        self.tol = SEARCH_TOL if self.nodes <= SEARCH_NODES else 1e-11
         self.solves = 0
         self._cache: dict[bytes, _Pieces] = {}
         self._warm: tuple[np.ndarray, np.ndarray] | None = None
@@ -144,10 +152,11 @@ class NonlinearInverse:
     def trajectory(self, c: np.ndarray) -> Trajectory:
         return family_trajectory(self.scenario, self.tf, c)
 
-    def _solve(self, c: np.ndarray, warm=None, tol: float = 1e-11) -> _Pieces:
+    def _solve(self, c: np.ndarray, warm=None, tol: float | None = None) -> _Pieces:
         c = np.ascontiguousarray(np.reshape(c, -1), dtype=float)
         key = c.tobytes()
         if key not in self._cache:
+            tol = self.tol if tol is None else tol
             inv = stable_inverse(
                 self.robot, self.trajectory(c), method="nonlinear", nodes=self.nodes, tol=tol,
                 zero_dynamics=self.zero_dynamics, warm_start=warm if warm is not None else self._warm,
@@ -165,7 +174,7 @@ class NonlinearInverse:
         (warm-started from the converged base: its iteration stops at once)."""
         inv = stable_inverse(
             self.robot, self.trajectory(c), method="nonlinear", nodes=self.nodes, zero_dynamics=self.zero_dynamics,
-            warm_start=base.inv.warm_start(), directions=self._dirs,
+            warm_start=base.inv.warm_start(), directions=self._dirs, tol=self.tol,
         )
         self.tangent_solves += 1
         return _Pieces(inv)
