@@ -38,11 +38,12 @@ SEARCH_NODES = 1201
 #: 4,001); the 20-spline plan's by 1e-9.
 FINE_NODES = 4001
 
-#: Relative residual of the search's solves (SEARCH_NODES): their peaks move
-#: by ~1e-9 from the 1e-11 of the default, four orders below the loop's
-#: resolution (1e-5 in r), and each warm solve needs ~8 fewer fixed-point
-#: iterations of ~31 (the search's largest cost). The finer solve that refines
-#: and verifies a plan keeps the default 1e-11.
+#: Relative residual of the search's solves (SEARCH_NODES): their signals move
+#: by at most 6e-9 of their bounds from those at the default 1e-11 (the
+#: 20-spline smooth start at tf = 12 s, paper's case), three orders below the
+#: loop's resolution (1e-5 in r), and a warm solve needs ~20 fixed-point
+#: iterations instead of ~31 (the cold 20-spline plan: the same loops, tf* the
+#: same to 2e-10 s). The finer solve that refines and verifies a plan keeps 1e-11.
 SEARCH_TOL = 1e-9
 
 #: The derivative solves of a coefficient set are reused for any other set

@@ -151,8 +151,10 @@ def _warm_bracket(evaluate: Callable[[float, str], TfEvaluation], bracket: tuple
     """The start of a warm W = 0 search from a guessed bracket (a, b).
 
     Evaluates b, then aims each next tf just past the root of r(tf) = 1 that
-    the scaling r ~ tf^-2 predicts from the last evaluation (the scaling the
-    cold search brackets with; two such steps land within ~1e-3 s), on the
+    r ~ tf^-p predicts from the last evaluation, p = 2 (the scaling the cold
+    search brackets with) for the first step and afterwards the secant of
+    log r through the last two measured loops (:func:`_secant_exponent`;
+    p ~ 1.67 for 20 splines on the paper's case, one loop fewer), on the
     side not yet known, until [infeasible, feasible] is narrower than tf_tol:
     at most 8 evaluations (3 or 4 from a neighbour's bracket). Where r does not change with tf (the peak is a
     bound that tf cannot move, e.g. the station's final angle), it halves or
@@ -378,7 +380,7 @@ def plan(
         initial_bracket: (tf_lo, tf_hi) [s], a guess of the W = 0 search's
             final bracket [infeasible, feasible], e.g. a neighbouring
             scenario's ``Plan.tf_bracket``: the search starts at tf_hi and
-            aims at tf* by the scaling r ~ tf^-2 (see :func:`_warm_bracket`)
+            aims at tf* by r ~ tf^-p, p measured (see :func:`_warm_bracket`)
             instead of bracketing from ``options.tf_guess``. The answer is the
             same to ``options.tf_tol``; only the number of evaluations differs.
 
