@@ -53,6 +53,7 @@ use crate::error::{Error, Result};
 use crate::inversion::{
     evaluate_family, exponent_window, FamilyColumns, InverseSamples, TorqueModel,
 };
+use crate::limits::{MAX_ANDERSON, MIN_NODES};
 use crate::linalg::anderson::Anderson;
 use crate::linalg::krylov::gmres;
 use crate::linalg::{gemv, row_major};
@@ -88,8 +89,12 @@ impl Default for NonlinearOptions {
 
 impl NonlinearOptions {
     pub fn validate(&self) -> Result<()> {
-        if self.nodes < 16 {
-            return Err(Error::invalid("nodes", ">= 16", self.nodes));
+        if self.nodes < MIN_NODES {
+            return Err(Error::invalid(
+                "nodes",
+                format!(">= {MIN_NODES}"),
+                self.nodes,
+            ));
         }
         if !(self.tol.is_finite() && self.tol > 0.0) {
             return Err(Error::invalid("tol", "finite and > 0", self.tol));
@@ -97,10 +102,10 @@ impl NonlinearOptions {
         if self.max_iter == 0 {
             return Err(Error::invalid("max_iter", ">= 1", self.max_iter));
         }
-        if self.anderson > 50 {
+        if self.anderson > MAX_ANDERSON {
             return Err(Error::invalid(
                 "anderson",
-                "a memory in 0..=50",
+                format!("a memory in 0..={MAX_ANDERSON}"),
                 self.anderson,
             ));
         }
