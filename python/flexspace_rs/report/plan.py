@@ -120,15 +120,21 @@ def _breaks(st: Study) -> str:
     return "breaks " + ", ".join(f"{k} by {v:.2f}x" for k, v in sorted(bad, key=lambda x: -x[1]))
 
 
+def _headline_facts(st: Study) -> tuple[str, list[str], float]:
+    """(the family's name, the active bounds with their ratios, the largest peak/bound flown) of a headline."""
+    p, sc = st.plan, st.plan.scenario
+    comps = Components.of(sc)
+    fam = "quintic B-splines" if sc.family == "spline" else "harmonics"
+    active = [f"{k} ({v:.4f})" for k, v in _flat(p.peaks, comps) if v >= 1 - ACTIVE_WITHIN]
+    return fam, active, max(v for _, v in _flat(st.check.simulated, comps))
+
+
 def headline_text(best: Study, paper: Study, found: Any = None) -> str:
     """The first lines of the main job's summary and report.md: the plan
     (family, size, tf*, active bounds), its flight on the simulated nonlinear
     robot, and the paper's method (3 harmonics, linear inverse) beside it."""
     p, sc = best.plan, best.plan.scenario
-    comps = Components.of(sc)
-    fam = "quintic B-splines" if sc.family == "spline" else "harmonics"
-    active = [f"{k} ({v:.4f})" for k, v in _flat(p.peaks, comps) if v >= 1 - ACTIVE_WITHIN]
-    flown = max(v for _, v in _flat(best.check.simulated, comps))
+    fam, active, flown = _headline_facts(best)
     pre, post = -p.inverse.horizon[0], p.inverse.horizon[1] - p.tf
     L = [f"Fastest plan that holds on the nonlinear robot: {sc.n_harmonics} {fam} per tip angle, {p.inverse.method} inverse: "
          f"tf* = {p.tf:.4f} s (whole actuation window {pre + p.tf + post:.3f} s with pre-/post-actuation "
@@ -156,10 +162,7 @@ def causal_headline_text(st: Study, non_causal: Any) -> str:
     non-causal plan of the same scenario (a :class:`~flexspace_rs.Plan`): its tf*
     and its whole actuation window, pre-actuation + tf* + post-actuation."""
     p, sc = st.plan, st.plan.scenario
-    comps = Components.of(sc)
-    fam = "quintic B-splines" if sc.family == "spline" else "harmonics"
-    active = [f"{k} ({v:.4f})" for k, v in _flat(p.peaks, comps) if v >= 1 - ACTIVE_WITHIN]
-    flown = max(v for _, v in _flat(st.check.simulated, comps))
+    fam, active, flown = _headline_facts(st)
     q = non_causal
     pre, post = -q.inverse.horizon[0], q.inverse.horizon[1] - q.tf
     window = pre + q.tf + post
