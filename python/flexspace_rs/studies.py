@@ -26,6 +26,7 @@ import math
 import multiprocessing
 import os
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence, TextIO, Union
@@ -214,11 +215,17 @@ def plan_one(scenario: Scenario, plan_kwargs: dict[str, Any], seed: PlanSummary 
 def local_executor(workers: int | None = None) -> cf.ProcessPoolExecutor:
     """A pool of ``workers`` local processes (default: every core).
 
-    The processes come from a fork server that has imported flexspace_rs once
-    (quick to start, and safe when the caller runs threads, e.g. a Dask client).
+    On Linux, from a caller that runs no other thread, the workers are forked
+    from the caller itself: they start in milliseconds with everything it has
+    imported (the core keeps its thread pool per process, so a forked worker
+    builds its own). Otherwise (other threads, e.g. a Dask client's, which a
+    fork would copy mid-work; or no ``fork`` on this platform) they come from
+    a fork server that has imported flexspace_rs once.
     """
     n = (os.cpu_count() or 1) if workers is None else workers
     methods = multiprocessing.get_all_start_methods()
+    if sys.platform.startswith("linux") and "fork" in methods and threading.active_count() == 1:
+        return cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("fork"))
     ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
     if "forkserver" in methods:
         ctx.set_forkserver_preload(["flexspace_rs.studies", "scipy.optimize"])  # what a first plan imports

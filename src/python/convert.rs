@@ -254,12 +254,13 @@ pub(super) fn pair(py: Python<'_>, what: &str, x: &Bound<'_, PyAny>) -> PyResult
 
 /// `f` with the GIL released; its error mapped to its Python class, and a
 /// panic (a broken invariant of the core, never an input's fault) to an
-/// internal error instead of reaching Python.
+/// internal error instead of reaching Python. Its parallel work runs in the
+/// process's own pool (`parallel::in_process_pool`: safe in forked workers).
 pub(super) fn detached<T: Send>(
     py: Python<'_>,
     f: impl FnOnce() -> Result<T, Error> + Send,
 ) -> PyResult<T> {
-    match py.detach(|| catch_unwind(AssertUnwindSafe(f))) {
+    match py.detach(|| crate::parallel::in_process_pool(|| catch_unwind(AssertUnwindSafe(f)))) {
         Ok(r) => r.py_err(py),
         Err(panic) => {
             let what = panic

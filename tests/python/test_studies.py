@@ -1,8 +1,12 @@
 """Studies at scale: plan_many on every executor, warm starts, sweeps from the
 CLI with resuming. Kept short (about 30 s): few, cheap points."""
 
+import concurrent.futures as cf
 import csv
+import multiprocessing
 import pickle
+import sys
+import threading
 
 import numpy as np
 import pytest
@@ -73,6 +77,33 @@ def test_local_process_pool_gives_the_serial_results(batch, serial, capsys):
     _check_batch(out, batch, serial)
     err = capsys.readouterr().err
     assert "4/4 planned, 1 failed" in err and "plans/s" in err
+
+
+def _nonlinear_q(trajectory):
+    return fs.stable_inverse(fs.Robot(), trajectory, method="nonlinear").q
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork workers are used on Linux only")
+def test_a_worker_forked_after_parallel_core_calls_runs_its_own():
+    """fork() copies no threads: a worker forked from a process whose thread
+    pool had started must not wait for the parent's threads (rayon's global
+    pool did: this call never returned). Its result is the parent's, bit for bit."""
+    trajectory = fs.plan(fs.Scenario.paper()).trajectory
+    here = _nonlinear_q(trajectory)  # parallel work in this process first
+    with cf.ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("fork")) as pool:
+        there = pool.submit(_nonlinear_q, trajectory).result(timeout=120)
+    assert np.array_equal(here, there)
+
+
+def test_local_executor_forks_from_a_single_threaded_caller():
+    ex = studies.local_executor(2)
+    try:
+        want = "fork" if sys.platform.startswith("linux") and threading.active_count() == 1 else None
+        if want:
+            assert ex._mp_context.get_start_method() == want
+        assert ex.submit(sum, [1, 2]).result(timeout=60) == 3
+    finally:
+        ex.shutdown()
 
 
 @pytest.fixture(scope="module")
