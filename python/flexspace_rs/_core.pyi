@@ -31,6 +31,8 @@ MAX_RK4_STEPS: float
 MAX_EXPONENT: float
 #: Most assumed modes per link.
 MAX_MODES: int
+#: The core's RobotParams::default(), by the Python field names.
+DEFAULT_ROBOT_PARAMS: dict[str, object]
 
 class ZeroDynamics:
     """The linearized zero dynamics (6)-(10) at rest at tip angles y_ref."""

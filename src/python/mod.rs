@@ -39,5 +39,29 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MAX_RK4_STEPS", crate::limits::MAX_RK4_STEPS)?;
     m.add("MAX_EXPONENT", crate::inversion::MAX_EXPONENT)?;
     m.add("MAX_MODES", crate::model::params::MAX_MODES)?;
+    m.add("DEFAULT_ROBOT_PARAMS", default_robot_params(m.py())?)?;
     Ok(())
+}
+
+/// The core's `RobotParams::default()` as a dict of `RobotParams`'s field
+/// names, so that a test holds the Python defaults to the Rust ones.
+fn default_robot_params(py: Python<'_>) -> PyResult<Bound<'_, pyo3::types::PyDict>> {
+    let p = crate::model::params::RobotParams::default();
+    let d = pyo3::types::PyDict::new(py);
+    d.set_item("link_length", p.link_length.to_vec())?;
+    d.set_item("link_density", p.link_density.to_vec())?;
+    d.set_item("link_EI", p.link_EI.to_vec())?;
+    d.set_item("tip_mass", p.tip_mass.to_vec())?;
+    d.set_item("hub_inertia", p.hub_inertia.to_vec())?;
+    d.set_item("station_mass", p.station_mass)?;
+    d.set_item("station_inertia", p.station_inertia)?;
+    d.set_item("mount_offset", p.mount_offset.to_vec())?;
+    d.set_item("n_modes", p.n_modes)?;
+    d.set_item("zeta", p.zeta)?;
+    let convention = match p.root_convention {
+        crate::model::params::RootConvention::Chord => "chord",
+        crate::model::params::RootConvention::Tangent => "tangent",
+    };
+    d.set_item("root_convention", convention)?;
+    Ok(d)
 }

@@ -22,6 +22,17 @@ def test_paper_robot_defaults_are_table_1():
     assert p.total_mass == pytest.approx(332.2, abs=1e-12)
 
 
+def test_python_and_core_defaults_are_the_same_robot():
+    """Python always hands its own RobotParams to the core; a Rust user gets
+    RobotParams::default(). Both must be the paper's robot."""
+    core = fs._core.DEFAULT_ROBOT_PARAMS
+    py = fs.RobotParams().to_dict()
+    assert set(core) == set(py)
+    for name, value in py.items():
+        want = list(value) if isinstance(value, tuple) else value
+        assert core[name] == want, name
+
+
 @pytest.mark.parametrize("convention", ["chord", "tangent"])
 def test_mass_matrix_spd_and_total_mass(convention):
     robot = fs.Robot(fs.RobotParams(root_convention=convention))
