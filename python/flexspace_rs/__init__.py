@@ -48,7 +48,7 @@ from .compare import (
     causal_flight,
     study,
 )
-from .studies import Outcome, PlanFailure, PlanSummary, plan_many
+from .studies import Outcome, PlanFailure, PlanSummary, local_executor, plan_many
 from .io import load_plan
 from .uncertainty import Uncertainty
 from .tracking import TrackingController, tracking_controller
@@ -80,6 +80,7 @@ __all__ = [
     "plan",
     "plan_best",
     "plan_many",
+    "local_executor",
     "load_plan",
     "study",
     "ConvergenceError",
