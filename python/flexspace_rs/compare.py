@@ -422,6 +422,7 @@ def scenario_dict(s: Scenario) -> dict[str, Any]:
         "linearize_at": s.linearize_at if isinstance(s.linearize_at, str) else list(s.linearize_at),
         "torque": s.torque,
         "causal": s.causal,
+        "knot_grading": s.knot_grading,  # None: the default (uniform; graded for causal splines)
     }
 
 

@@ -196,7 +196,7 @@ def stable_inverse(
     t = as_vector("t", t)
     d = robot._core.stable_inverse(
         zero_dynamics._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs, t, torque, bool(derivatives),
-        trajectory.family,
+        trajectory.core_family,
     )
     return StableInverse(trajectory=trajectory, zero_dynamics=zero_dynamics, torque=torque, **d)
 
@@ -247,7 +247,7 @@ def _nonlinear(robot, trajectory, t, zd, derivatives, nodes, tol, max_iter, ande
         th0 = as_array("warm_start th0", th0, (rho.shape[0],))
     d = robot._core.nonlinear_stable_inverse(
         zd._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs, nodes, tol, max_iter, anderson, rho, th0,
-        trajectory.family, directions,
+        trajectory.core_family, directions,
     )
     return StableInverse(trajectory=trajectory, zero_dynamics=zd, torque="nonlinear", method="nonlinear", **d)
 
@@ -304,7 +304,7 @@ def stable_inverse_many(
         raise InvalidParameterError("trajectories must be a non-empty sequence of flexspace_rs.Trajectory")
     first = trajectories[0]
     for i, tr in enumerate(trajectories):
-        if tr.family != first.family or tr.coeffs.shape != first.coeffs.shape:
+        if tr.core_family != first.core_family or tr.coeffs.shape != first.coeffs.shape:
             raise InvalidParameterError(
                 f"trajectories must share one family and coefficient shape to be stacked: trajectory {i} is "
                 f"{tr.family} {tr.coeffs.shape}, trajectory 0 {first.family} {first.coeffs.shape}"
@@ -321,6 +321,6 @@ def stable_inverse_many(
         [zd._core for zd in zds],
         np.array([tr.y0 for tr in trajectories]), np.array([tr.yf for tr in trajectories]),
         np.array([tr.tf for tr in trajectories]), np.ascontiguousarray([tr.coeffs for tr in trajectories]),
-        t, torque, bool(options["derivatives"]), first.family,
+        t, torque, bool(options["derivatives"]), first.core_family,
     )
     return StableInverseBatch(trajectories=trajectories, zero_dynamics=tuple(zds), torque=torque, **d)

@@ -260,6 +260,7 @@ def _scenario(f: _Fields) -> Scenario:
         "torque": f.string("scenario.torque"),
         # optional (older files: absent, the non-causal plan)
         "causal": f.boolean("scenario.causal") if "causal" in f.get("scenario") else False,
+        "knot_grading": f.number("scenario.knot_grading") if f.get("scenario").get("knot_grading") is not None else None,
     }
     try:
         return Scenario(**sc)

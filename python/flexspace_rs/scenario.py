@@ -22,7 +22,7 @@ import numpy as np
 from ._validate import as_array, as_choice, as_float, as_int, as_pair, to_float
 from .errors import InvalidParameterError
 from .params import RobotParams
-from .trajectory import FAMILIES, MIN_SPLINE_SIZE, Maneuver
+from .trajectory import FAMILIES, MIN_SPLINE_SIZE, Maneuver, check_knot_grading
 from .uncertainty import Uncertainty, check_uncertainty
 from .zero_dynamics import REFERENCES, linearization_point
 
@@ -32,6 +32,11 @@ MAX_SPLINE_SIZE = 60
 FAMILY_SIZES = {"harmonic": (1, 12), "spline": (MIN_SPLINE_SIZE, MAX_SPLINE_SIZE)}
 
 LinearizeAt = Union[str, tuple[float, float]]
+
+#: The spline knots' grading of causal plans when ``Scenario.knot_grading`` is
+#: None (non-causal plans: 0, uniform, MODEL.md), chosen by measurement
+#: (README "Causal plans": the smallest family within 2% of the collocation).
+CAUSAL_KNOT_GRADING = 1.0
 
 #: Names of the bounded signal groups, in the order they are reported.
 GROUPS = ("q", "u", "v", "dv")
@@ -78,6 +83,11 @@ class Scenario(Maneuver):
             removed by equalities on the coefficients
             (:mod:`flexspace_rs.planning.causal`), and bounds are checked on
             [0, tf]. False (default): the paper's non-causal stable inversion.
+        knot_grading: the spline family's knots (:func:`~flexspace_rs.trajectory.spline_knots`):
+            0 uniform, 1 Chebyshev-Lobatto (densest at both ends), in between a
+            blend; None (default): uniform for non-causal plans (MODEL.md) and
+            :data:`CAUSAL_KNOT_GRADING` for causal ones (:attr:`grading`).
+            Harmonics have no knots (None or 0).
 
     Every bound holds component-wise at all times, pre- and post-actuation
     included (the paper's infinity norms).
@@ -98,6 +108,7 @@ class Scenario(Maneuver):
     family: str = "harmonic"
     uncertainty: Uncertainty | None = None
     causal: bool = False
+    knot_grading: float | None = None
 
     def __post_init__(self) -> None:
         put = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen)
@@ -130,6 +141,8 @@ class Scenario(Maneuver):
                 f"causal must be true or false (the whole motion inside [0, tf], or the paper's non-causal stable "
                 f"inversion), got {self.causal!r}"[:200])
         put("causal", bool(self.causal))
+        if self.knot_grading is not None:
+            put("knot_grading", check_knot_grading(self.family, self.knot_grading))
 
     # ------------------------------------------------------------------ cases
 
@@ -167,6 +180,15 @@ class Scenario(Maneuver):
     def size(self) -> int:
         """Number of basis functions per output of the trajectory family (= family_size)."""
         return self.family_size
+
+    @property
+    def grading(self) -> float:
+        """The knot grading the plans use: ``knot_grading``, or when it is None 0
+        (uniform) for non-causal plans and harmonics, :data:`CAUSAL_KNOT_GRADING`
+        for causal spline plans."""
+        if self.knot_grading is not None:
+            return self.knot_grading
+        return CAUSAL_KNOT_GRADING if self.causal and self.family == "spline" else 0.0
 
     def bounds(self) -> dict[str, np.ndarray]:
         """The bounds by group name ("q", "u", "v", "dv"), each a float array."""
@@ -351,6 +373,9 @@ KEYS = (
     Key("planner", "torque", "torque", 0, 0, 1.0, "", "", '"nonlinear" or "linear" torque of the stable inverse', "torque", "text"),
     Key("planner", "causal", "causal", 0, 0, 1.0, "", "", "true: every motion inside [0, tf] (no pre- or post-actuation)",
         "causal", "boolean"),
+    Key("planner", "knot_grading", "knot_grading", 0, 0, 1.0, "", "",
+        "spline knots: 0 uniform, 1 Chebyshev-Lobatto (densest at both ends); absent: uniform, causal plans graded",
+        "knot grading"),
     # The optional [uncertainty] table: fields of Scenario.uncertainty (kind "uncertainty", not swept).
     Key("uncertainty", "EI", "EI", 0, 0, 1.0, "", "", "relative range r of link EI (factor uniform in [1-r, 1+r])",
         "EI range", "uncertainty"),
@@ -446,7 +471,8 @@ def _to_toml(s: Scenario) -> str:
             if x is not None:
                 values.setdefault(k.table, {})[k.key] = list(x) if isinstance(x, tuple) else x
             continue
-        values.setdefault(k.table, {})[k.key] = _file_value(s, k)
+        if getattr(s, k.field) is not None:  # knot_grading None: the default, no key
+            values.setdefault(k.table, {})[k.key] = _file_value(s, k)
     lines = [
         "# flexspace_rs scenario: optimal motion planning of a flexible space robot.",
         "# SI units; every angle in degrees (its key ends in _deg or _deg_s).",

@@ -27,7 +27,8 @@ pub enum OutputFamily {
 }
 
 impl OutputFamily {
-    /// `kind`: "harmonic" or "spline"; `coeffs` row-major (n x 2).
+    /// `kind`: "harmonic", "spline" (uniform knots) or "spline:graded=a" (the
+    /// knots of grading a, [`spline::graded_knot`]); `coeffs` row-major (n x 2).
     pub fn new(kind: &str, y0: [f64; 2], yf: [f64; 2], tf: f64, coeffs: Vec<f64>) -> Result<Self> {
         check_finite("y0", &y0)?;
         check_finite("yf", &yf)?;
@@ -41,6 +42,14 @@ impl OutputFamily {
                 format!("{} entries", coeffs.len()),
             ));
         }
+        let (kind, grading) = match kind.strip_prefix("spline:graded=") {
+            Some(a) => (
+                "spline",
+                a.parse::<f64>()
+                    .map_err(|_| Error::invalid("knot_grading", "a number in [0, 1]", a))?,
+            ),
+            None => (kind, 0.0),
+        };
         match kind {
             "harmonic" => Ok(OutputFamily::Harmonic(Harmonic::new(
                 y0,
@@ -49,7 +58,7 @@ impl OutputFamily {
                 coeffs.chunks_exact(2).map(|r| [r[0], r[1]]).collect(),
             )?)),
             "spline" => {
-                let basis = BSplineBasis::new(coeffs.len() / 2)?;
+                let basis = BSplineBasis::graded(coeffs.len() / 2, grading)?;
                 check_spline_coeffs(&basis, &coeffs)?;
                 Ok(OutputFamily::Spline {
                     basis,
@@ -61,7 +70,7 @@ impl OutputFamily {
             }
             other => Err(Error::invalid(
                 "family",
-                "\"harmonic\" or \"spline\"",
+                "\"harmonic\", \"spline\" or \"spline:graded=a\"",
                 format!("{other:?}"),
             )),
         }

@@ -2,7 +2,8 @@
 //! rest-to-rest rule.
 //!
 //! `y_d,k(t) = y0_k + dy_k sum_j c_jk B_j(t / tf)` on [0, tf], with `B_j` the
-//! clamped (open uniform) B-splines of degree 5 on [0, 1]. Rest to rest is
+//! clamped B-splines of degree 5 on [0, 1], their interior knots uniform or
+//! graded toward both ends ([`graded_knot`]). Rest to rest is
 //! linear in the coefficients: position, velocity and acceleration at both
 //! ends fix `c_0 = c_1 = c_2 = 0` and `c_{N-3} = c_{N-2} = c_{N-1} = 1`
 //! (per output). The desired acceleration is a cubic on every knot span
@@ -16,19 +17,48 @@ use crate::error::{check_finite, Error, Result};
 /// Degree of the spline family (so that the desired acceleration is C^2).
 pub const SPLINE_DEGREE: usize = 5;
 
+/// The knot grading `a` in [0, 1] of the spline family: 0 uniform knots, 1
+/// the Chebyshev-Lobatto spacing (densest at both ends).
+pub const MAX_KNOT_GRADING: f64 = 1.0;
+
+/// The interior knot at uniform position `x` in [0, 1] for grading `a`:
+/// `(1 - a) x + a (1 - cos(pi x)) / 2`, a blend of the uniform and the
+/// Chebyshev-Lobatto points (increasing in x for every a in [0, 1], symmetric
+/// about 1/2). The same map for every size keeps the families nested: the
+/// knots of S spans are among those of k S spans.
+pub fn graded_knot(x: f64, a: f64) -> f64 {
+    (1.0 - a) * x + a * 0.5 * (1.0 - (std::f64::consts::PI * x).cos())
+}
+
 /// Clamped B-splines of degree 5 with `n_basis` functions on [0, 1].
 #[derive(Debug, Clone, PartialEq)]
 pub struct BSplineBasis {
     pub n_basis: usize,
+    /// The knot grading (0: uniform), see [`graded_knot`].
+    pub grading: f64,
     knots: Vec<f64>,
+    /// The span ends s_0 = 0 < s_1 < ... < s_S = 1 (the distinct knots).
+    breaks: Vec<f64>,
     /// Per span l and basis j: B_j''(s_l + x) = sum_m poly[l][j][m] x^m.
     acc_poly: Vec<Vec<[f64; 4]>>,
 }
 
 impl BSplineBasis {
-    /// At least 7 functions, so that one coefficient per output is free.
+    /// At least 7 functions, so that one coefficient per output is free; uniform knots.
     pub fn new(n_basis: usize) -> Result<Self> {
+        Self::graded(n_basis, 0.0)
+    }
+
+    /// `n_basis` functions on the knots of grading `a` in [0, 1] ([`graded_knot`]).
+    pub fn graded(n_basis: usize, a: f64) -> Result<Self> {
         let p = SPLINE_DEGREE;
+        if !(a.is_finite() && (0.0..=MAX_KNOT_GRADING).contains(&a)) {
+            return Err(Error::invalid(
+                "knot_grading",
+                "in [0, 1] (0: uniform knots, 1: Chebyshev-Lobatto)",
+                a,
+            ));
+        }
         if !(p + 2..=400).contains(&n_basis) {
             return Err(Error::invalid(
                 "spline size",
@@ -40,23 +70,26 @@ impl BSplineBasis {
             ));
         }
         let spans = n_basis - p;
+        let mut breaks: Vec<f64> = (0..=spans)
+            .map(|i| graded_knot(i as f64 / spans as f64, a))
+            .collect();
+        (breaks[0], breaks[spans]) = (0.0, 1.0);
         let mut knots = vec![0.0; p + 1];
-        knots.extend((1..spans).map(|i| i as f64 / spans as f64));
+        knots.extend(&breaks[1..spans]);
         knots.extend(vec![1.0; p + 1]);
         let mut b = BSplineBasis {
             n_basis,
+            grading: a,
             knots,
+            breaks,
             acc_poly: vec![],
         };
         let xs = [0.1, 0.4, 0.6, 0.9];
-        let V = DMatrix::from_fn(4, 4, |i, m| (xs[i] / spans as f64).powi(m as i32));
-        let Vinv = V.try_inverse().expect("distinct points");
         for l in 0..spans {
-            let s_l = l as f64 / spans as f64;
-            let samples: Vec<Vec<f64>> = xs
-                .iter()
-                .map(|x| b.eval(s_l + x / spans as f64, 2))
-                .collect();
+            let (s_l, h) = (b.breaks[l], b.span_width(l));
+            let V = DMatrix::from_fn(4, 4, |i, m| (xs[i] * h).powi(m as i32));
+            let Vinv = V.try_inverse().expect("distinct points");
+            let samples: Vec<Vec<f64>> = xs.iter().map(|x| b.eval(s_l + x * h, 2)).collect();
             let polys = (0..n_basis)
                 .map(|j| {
                     std::array::from_fn(|m| (0..4).map(|i| Vinv[(m, i)] * samples[i][j]).sum())
@@ -71,12 +104,28 @@ impl BSplineBasis {
         self.n_basis - SPLINE_DEGREE
     }
 
+    /// The left end s_l of span l in [0, 1].
+    pub fn span_start(&self, l: usize) -> f64 {
+        self.breaks[l]
+    }
+
+    /// The width s_{l+1} - s_l of span l.
+    pub fn span_width(&self, l: usize) -> f64 {
+        self.breaks[l + 1] - self.breaks[l]
+    }
+
+    /// The span l with s_l <= s < s_{l+1} (the last one for s >= 1).
+    pub fn span_of(&self, s: f64) -> usize {
+        let spans = self.spans();
+        self.breaks[1..spans].partition_point(|&b| b <= s)
+    }
+
     /// The `d`-th derivative of every basis function at `s` in [0, 1].
     pub fn eval(&self, s: f64, d: usize) -> Vec<f64> {
         derivative(&self.knots, SPLINE_DEGREE, s.clamp(0.0, 1.0), d)
     }
 
-    /// The cubic `B_j''(s_l + x)` of span l as coefficients in x.
+    /// The cubic `B_j''(s_l + x)` of span l as coefficients in x, x in [0, span_width(l)].
     pub fn acceleration_poly(&self, l: usize, j: usize) -> [f64; 4] {
         self.acc_poly[l][j]
     }

@@ -85,7 +85,6 @@ impl<'a> SplineInverse<'a> {
         }
         let dy = [yf[0] - y0[0], yf[1] - y0[1]];
         let spans = basis.spans();
-        let w = tf / spans as f64;
         let (B_s, B_u) = (zd.B_s.clone(), zd.B_u.clone());
         let mut inv = SplineInverse {
             zd,
@@ -100,18 +99,25 @@ impl<'a> SplineInverse<'a> {
             modal: None,
         };
         let nc = 2 * inv.basis.n_basis;
-        let (Es, Ks) = polynomial_step(&zd.J_s, w);
+        // One step per knot span of width tf h_l: a single one for uniform knots.
+        let steps = |J: &DMatrix<f64>| {
+            let widths: Vec<f64> = (0..spans).map(|l| tf * inv.basis.span_width(l)).collect();
+            if inv.basis.grading == 0.0 {
+                vec![polynomial_step(J, widths[0]); spans]
+            } else {
+                widths.iter().map(|&w| polynomial_step(J, w)).collect()
+            }
+        };
         let mut z = DMatrix::zeros(zd.J_s.nrows(), nc);
         inv.z_s.push(z.clone());
-        for l in 0..spans {
-            z = &Es * &z + inv.forced(&Ks, &inv.B_s, l, false);
+        for (l, (Es, Ks)) in steps(&zd.J_s).iter().enumerate() {
+            z = Es * &z + inv.forced(Ks, &inv.B_s, l, false);
             inv.z_s.push(z.clone());
         }
-        let (Eu, Ku) = polynomial_step(&(-&zd.J_u), w);
         let mut z = DMatrix::zeros(zd.J_u.nrows(), nc);
         let mut back = vec![z.clone()];
-        for l in (0..spans).rev() {
-            z = &Eu * &z - inv.forced(&Ku, &inv.B_u, l, true);
+        for (l, (Eu, Ku)) in steps(&(-&zd.J_u)).iter().enumerate().rev() {
+            z = Eu * &z - inv.forced(Ku, &inv.B_u, l, true);
             back.push(z.clone());
         }
         back.reverse();
@@ -152,7 +158,7 @@ impl<'a> SplineInverse<'a> {
     ) -> DMatrix<f64> {
         let n = p.lambda.len();
         let nb = self.basis.n_basis;
-        let spans = self.basis.spans() as f64;
+        let h = self.basis.span_width(l);
         let fact = [1.0, 1.0, 2.0, 6.0];
         // K_m(a) per eigenvalue, m = 0..=3.
         let K: Vec<[Complex<f64>; 4]> = p
@@ -167,7 +173,7 @@ impl<'a> SplineInverse<'a> {
         for j in 0..nb {
             let mut poly = self.basis.acceleration_poly(l, j);
             if reversed {
-                poly = reverse_poly(poly, 1.0 / spans);
+                poly = reverse_poly(poly, h);
             }
             if poly.iter().all(|&x| x == 0.0) {
                 continue;
@@ -196,14 +202,14 @@ impl<'a> SplineInverse<'a> {
         l: usize,
         reversed: bool,
     ) -> DMatrix<f64> {
-        let spans = self.basis.spans() as f64;
+        let h = self.basis.span_width(l);
         let nb = self.basis.n_basis;
         let fact = [1.0, 1.0, 2.0, 6.0];
         let mut out = DMatrix::zeros(B.nrows(), 2 * nb);
         for j in 0..nb {
-            let mut a = self.basis.acceleration_poly(l, j); // in x = s - s_l, x in [0, 1/spans]
+            let mut a = self.basis.acceleration_poly(l, j); // in x = s - s_l, x in [0, h_l]
             if reversed {
-                a = reverse_poly(a, 1.0 / spans);
+                a = reverse_poly(a, h);
             }
             // In real time sigma = tf x: coefficient a_m / tf^m; y'' = dy / tf^2 B''.
             let mut M = DMatrix::zeros(B.nrows(), B.nrows());
@@ -223,7 +229,6 @@ impl<'a> SplineInverse<'a> {
             return self.decoupled_columns_expm(t);
         };
         let spans = self.basis.spans();
-        let w = self.tf / spans as f64;
         let nc = 2 * self.basis.n_basis;
         let free = |p: &ModalPart, knot: usize, dt: f64| {
             let e = DMatrix::from_fn(p.lambda.len(), nc, |i, c| {
@@ -241,8 +246,7 @@ impl<'a> SplineInverse<'a> {
                 DMatrix::zeros(pu.lambda.len(), nc),
             );
         }
-        let l = ((t / w).floor() as usize).min(spans - 1);
-        let (a, b) = (t - l as f64 * w, (l + 1) as f64 * w - t);
+        let (l, a, b) = self.span_offsets(t);
         (
             self.modal_state(ps, l, l, a, false),
             self.modal_state(pu, l + 1, l, b, true),
@@ -254,7 +258,6 @@ impl<'a> SplineInverse<'a> {
     pub fn decoupled_columns_expm(&self, t: f64) -> (DMatrix<f64>, DMatrix<f64>) {
         let zd = self.zd;
         let spans = self.basis.spans();
-        let w = self.tf / spans as f64;
         if t <= 0.0 {
             return (
                 DMatrix::zeros(zd.J_s.nrows(), self.z_s[0].ncols()),
@@ -267,13 +270,24 @@ impl<'a> SplineInverse<'a> {
                 DMatrix::zeros(zd.J_u.nrows(), self.z_u[0].ncols()),
             );
         }
-        let l = ((t / w).floor() as usize).min(spans - 1);
-        let (a, b) = (t - l as f64 * w, (l + 1) as f64 * w - t);
+        let (l, a, b) = self.span_offsets(t);
         let (Es, Ks) = polynomial_step(&zd.J_s, a);
         let (Eu, Ku) = polynomial_step(&(-&zd.J_u), b);
         let zs = &Es * &self.z_s[l] + self.forced(&Ks, &self.B_s, l, false);
         let zu = &Eu * &self.z_u[l + 1] - self.forced(&Ku, &self.B_u, l, true);
         (zs, zu)
+    }
+
+    /// The span l holding t in (0, tf) and the times from its ends: (l, t - tf s_l, tf s_{l+1} - t).
+    fn span_offsets(&self, t: f64) -> (usize, f64, f64) {
+        let l = self.basis.span_of(t / self.tf);
+        let start = self.tf * self.basis.span_start(l);
+        let a = (t - start).max(0.0);
+        (
+            l,
+            a,
+            (start + self.tf * self.basis.span_width(l) - t).max(0.0),
+        )
     }
 
     /// `qbar(t)` as a (2 nq x 2N) map.

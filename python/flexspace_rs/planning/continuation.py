@@ -129,8 +129,8 @@ def lift_coeffs(prev: Plan, size: int) -> np.ndarray:
         c[:n] = traj.coeffs
         return c
     if nested(n, size):
-        return embed(traj.coeffs, size)
-    s = spline_greville(size)
+        return embed(traj.coeffs, size, traj.knot_grading)
+    s = spline_greville(size, traj.knot_grading)
     y = traj.y_d(s * traj.tf)
     c = (y - np.asarray(traj.y0)) / traj.delta
     c[:3], c[-3:] = 0.0, 1.0

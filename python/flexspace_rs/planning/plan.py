@@ -112,7 +112,7 @@ def initial_guess(scenario: Scenario) -> np.ndarray:
     :func:`~.splines.smooth_start`: no steep ends, so that the nonlinear
     inverse converges on it at every size)."""
     if scenario.family == "spline":
-        return smooth_start(scenario.n_harmonics).ravel()
+        return smooth_start(scenario.n_harmonics, scenario.grading).ravel()
     return _cycloid(scenario.n_harmonics)
 
 
@@ -296,7 +296,7 @@ def _nonlinear_start(scenario: Scenario, opt: PlannerOptions) -> tuple[np.ndarra
     except InfeasibleError:
         return None
     lo = small.tf_bracket[0] if small.tf_bracket is not None else small.tf
-    return embed(small.coeffs, n).ravel(), f"the {m}-spline plan (knot-inserted)", (max(opt.tf_min, lo), small.tf)
+    return embed(small.coeffs, n, scenario.grading).ravel(), f"the {m}-spline plan (knot-inserted)", (max(opt.tf_min, lo), small.tf)
 
 
 def _infeasible_message(scenario: Scenario, comps: Components, opt: PlannerOptions, res: LoopResult, tf: float,

@@ -22,7 +22,7 @@ from .. import _core
 from ..errors import InvalidParameterError
 from ..inversion import StableInverse, stable_inverse
 from ..scenario import GROUPS, Scenario
-from ..trajectory import Trajectory
+from ..trajectory import Trajectory, core_family
 from .causal import causal
 from .nonlinear_provider import NonlinearInverse
 from .signals import InverseProvider, Signals, scenario_model, family_constraints, family_trajectory, model_of
@@ -98,7 +98,7 @@ class LinearizedInverse:
         sc = self.scenario  # the family member is checked by the core (c comes from the planner, on A c = b)
         return _core.planner_survey(
             self.robot._core, self.zero_dynamics._core, list(sc.y0), list(sc.yf), self.tf,
-            np.reshape(np.asarray(c, dtype=float), (self.n_harmonics, 2)), self.family, torque, grid, X,
+            np.reshape(np.asarray(c, dtype=float), (self.n_harmonics, 2)), core_family(self.family, sc.grading), torque, grid, X,
             list(comp_groups), [int(i) for i in comp_index], [float(e) for e in eps], floor, rounds, derivatives,
         )
 

@@ -95,7 +95,8 @@ def family_constraints(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
 
 def family_trajectory(scenario: Scenario, tf: float, c: np.ndarray) -> Trajectory:
     """The trajectory of the scenario's family with coefficients c ((n, 2) or (2 n,)) at tf [s]."""
-    return Trajectory(scenario.y0, scenario.yf, tf, np.reshape(c, (scenario.n_harmonics, 2)), scenario.family)
+    return Trajectory(scenario.y0, scenario.yf, tf, np.reshape(c, (scenario.n_harmonics, 2)), scenario.family,
+                      scenario.grading)
 
 
 def model_of(scenario: Scenario) -> tuple[Robot, ZeroDynamics]:
