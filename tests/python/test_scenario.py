@@ -209,7 +209,7 @@ def test_each_file_key_sets_the_entries_it_names_in_its_unit(key):
     makes the same scenario."""
     from flexspace_rs.sweeps import quantity
 
-    base = Scenario.paper(W_q=0.5, W_u=0.25)
+    base = Scenario.paper(W_q=0.5, W_u=0.25, family="spline", family_size=12, knot_grading=0.5)  # every key in the file
     text = base.to_toml()
     old = getattr(base, key.field)
     n = len(base.eps_q) if key.entries < 0 else key.entries

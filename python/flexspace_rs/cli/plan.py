@@ -172,11 +172,13 @@ def cmd_plan(args) -> int:  # noqa: ANN001
 
 
 
-def _write_outputs(args, stage: str, out: str, st, extra_json=(), figures=(), headline: str | None = None) -> list[str]:  # noqa: ANN001
+def _write_outputs(args, stage: str, out: str, st, extra_json=(), figures=(), headline: str | None = None,  # noqa: ANN001
+                   non_causal=None) -> list[str]:  # noqa: ANN001
     """plan.json, report.md and the figures of study ``st`` (plus extra JSON
     files (name, study) and figure writers), staged, then moved to --out.
     With a headline (the main job), plan.json keeps it and names the first
-    extra file as the paper's plan, for ``flexspace show``."""
+    extra file as the paper's plan, for ``flexspace show``. With ``non_causal``
+    (a causal study's twin), report.md leads with the two side by side."""
     from .. import report
 
     json_path = args.json or os.path.join(stage, "plan.json")
@@ -186,7 +188,7 @@ def _write_outputs(args, stage: str, out: str, st, extra_json=(), figures=(), he
 
     def write() -> None:
         report.write_json(json_path, st, args.spacing, headline, paper_plan)
-        paths.extend(report.write_report(stage, st, figures=not args.no_figures, headline=headline))
+        paths.extend(report.write_report(stage, st, figures=not args.no_figures, headline=headline, non_causal=non_causal))
         for name, other in extra_json:
             report.write_json(os.path.join(stage, name), other, args.spacing)
             paths.append(os.path.join(stage, name))
@@ -248,14 +250,15 @@ def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
         text += report.inverse_comparison_text(studies["linear"], studies["nonlinear"])
         extra = (("plan_nonlinear.json", studies["nonlinear"]),)
         figs = (lambda d: report.write_inverse_comparison(d, studies["linear"], studies["nonlinear"]),)
-    head = None
+    head = twin = None
     if s.causal and args.inverse != "both":  # issue 14: beside it, the same scenario non-causally
         say(f"flexspace: the same scenario non-causally ({args.inverse} inverse), for its tf* and actuation window ...",
             args.quiet)
-        head = report.causal_headline_text(st, plan(s.replace(causal=False), options=options, inverse=args.inverse))
+        twin = plan(s.replace(causal=False), options=options, inverse=args.inverse)
+        head = report.causal_headline_text(st, twin)
         text = head + "\n" + text
     sys.stdout.write(text)
-    paths = _write_outputs(args, stage, out, st, extra_json=extra, figures=figs, headline=head)
+    paths = _write_outputs(args, stage, out, st, extra_json=extra, figures=figs, headline=head, non_causal=twin)
     shown = args.json or os.path.join(args.out, "plan.json")
     say(f"flexspace: wrote {shown} and {len(paths)} files in {args.out} ({time.perf_counter() - t0:.1f} s in all)", args.quiet)
     return EXIT_OK

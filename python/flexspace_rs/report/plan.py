@@ -431,6 +431,68 @@ def write_robot_figures(out_dir: str, st: Study) -> list[Figure]:
     return [Figure(strobe, strobe_title), Figure(gif, gif_title)]
 
 
+#: The causal plan beside its non-causal twin (issue 14, item 4).
+CAUSAL_FIGURE = ("causal_vs_noncausal.png", "The causal plan inside [0, tf] beside the non-causal plan of the same "
+                 "scenario and its pre-/post-actuation")
+
+
+def actuation_windows(causal: Any, non_causal: Any) -> dict[str, dict[str, float]]:
+    """What :func:`write_causal_comparison` draws as the plans' time spans [s]:
+    per plan ("causal", "non-causal") its output time [0, tf] and its actuation
+    window (the inverse's horizon: [0, tf] for the causal plan, [-t_pre, tf +
+    t_post] for the non-causal one)."""
+    return {name: {"tf": p.tf, "start": p.inverse.horizon[0], "end": p.inverse.horizon[1],
+                   "window": p.inverse.horizon[1] - p.inverse.horizon[0]}
+            for name, p in (("causal", causal), ("non-causal", non_causal))}
+
+
+def write_causal_comparison(out_dir: str, causal: Any, non_causal: Any) -> Figure:
+    """The causal plan and the non-causal one of the same scenario on one time
+    axis: tip angles, joint torques against eps_u, and both actuation windows
+    (the non-causal tails shaded); written as :data:`CAUSAL_FIGURE`."""
+    plt = _plt()
+    win = actuation_windows(causal, non_causal)
+    sc = causal.scenario
+    fig, axs = plt.subplots(3, 1, figsize=(8, 7.2), sharex=True, gridspec_kw={"height_ratios": [3, 3, 1.2]})
+    styles = (("causal", causal, "-"), ("non-causal", non_causal, "--"))
+    for name, p, ls in styles:
+        inv = p.inverse
+        for k, c in enumerate(("tab:blue", "tab:orange")):
+            axs[0].plot(inv.t, inv.y_d[:, k] * DEG, color=c, ls=ls, label=f"y{k + 1} {name}")
+            axs[1].plot(inv.t, inv.u[:, k], color=c, ls=ls, label=f"u{k + 1} {name}")
+    for k, eps in enumerate(sc.eps_u):
+        axs[1].axhline(eps, color=("tab:blue", "tab:orange")[k], ls=":", lw=0.9)
+        axs[1].axhline(-eps, color=("tab:blue", "tab:orange")[k], ls=":", lw=0.9)
+    nc = win["non-causal"]
+    for ax in axs:
+        ax.axvspan(nc["start"], 0.0, color="0.88", zorder=0, lw=0)
+        ax.axvspan(nc["tf"], nc["end"], color="0.88", zorder=0, lw=0)
+        ax.axvline(win["causal"]["end"], color="k", lw=0.8)
+        ax.grid(alpha=0.3)
+    for row, name in enumerate(("causal", "non-causal")):
+        w = win[name]
+        axs[2].barh(row, w["window"], left=w["start"], height=0.5, color="0.75" if row else "tab:green")
+        axs[2].barh(row, w["tf"], left=0.0, height=0.5, color="tab:green", alpha=0.8 if row else 1.0)
+        axs[2].text(w["start"] + 0.1, row + 0.3, f"tf* {w['tf']:.3f} s, actuation {w['start']:.2f} .. {w['end']:.2f} s "
+                    f"({w['window']:.3f} s)", va="bottom", fontsize=7)
+    axs[2].set_yticks([0, 1], ["causal", "non-causal"])
+    axs[2].set_ylim(-0.4, 1.9)
+    axs[2].set_xlim(nc["start"] - 0.3, max(nc["end"], win["causal"]["end"]) + 0.3)
+    axs[0].set_ylabel("tip angle [deg]")
+    axs[1].set_ylabel("joint torque [N m]")
+    axs[2].set_xlabel("t [s] (shaded: the non-causal pre-/post-actuation; line: the causal tf*)")
+    axs[0].legend(fontsize=7, loc="upper left", ncol=2)
+    axs[1].legend(fontsize=7, loc="upper left", ncol=2)
+    fig.suptitle(f"Causal (every motion in [0, {causal.tf:.3f}] s) against non-causal ({causal.inverse.method} inverse)")
+    fig.tight_layout()
+    name, title = CAUSAL_FIGURE
+    try:
+        _save(fig, os.path.join(out_dir, name))
+    finally:
+        plt.close(fig)
+    return Figure(name, title)
+
+
 def report_markdown(st: Study, figures: list[Figure], headline: str | None = None) -> str:
     """report.md: the headline (when given: :func:`headline_text`), the summary and the figures."""
     p = st.plan
@@ -447,10 +509,13 @@ def report_markdown(st: Study, figures: list[Figure], headline: str | None = Non
     return "\n".join(L)
 
 
-def write_report(out_dir: str, st: Study, figures: bool = True, headline: str | None = None) -> list[str]:
-    """Write the figures (unless ``figures`` is False) and report.md (``headline`` first) into out_dir; returns the paths."""
+def write_report(out_dir: str, st: Study, figures: bool = True, headline: str | None = None,
+                 non_causal: Any = None) -> list[str]:
+    """Write the figures (unless ``figures`` is False) and report.md (``headline`` first) into out_dir; returns the paths.
+    With ``non_causal`` (the non-causal plan of a causal study's scenario), :data:`CAUSAL_FIGURE` comes first."""
     os.makedirs(out_dir, exist_ok=True)
-    figs = write_figures(out_dir, st) if figures else []
+    figs = [write_causal_comparison(out_dir, st.plan, non_causal)] if figures and non_causal is not None else []
+    figs += write_figures(out_dir, st) if figures else []
     if figures:
         figs += write_robot_figures(out_dir, st)
     md = os.path.join(out_dir, "report.md")
