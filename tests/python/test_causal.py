@@ -38,11 +38,14 @@ def _whole_horizon(prov, tf, m=400):
     return np.linspace(-t_pre, 0.0, m), np.linspace(0.0, tf, m), np.linspace(tf, tf + t_post, m)
 
 
-def test_linear_causal_equalities_remove_pre_and_post_actuation():
+@pytest.mark.parametrize("s", [_causal(), fs.Scenario.paper(family="spline", n_harmonics=12, causal=True,
+                                                             knot_grading=1.0)], ids=["harmonic", "graded-spline"])
+def test_linear_causal_equalities_remove_pre_and_post_actuation(s):
     """Checked against the inverse itself, on the whole non-causal horizon: with
     the equalities met, the internal state (q, q') is at equilibrium at 0 and tf
-    and the tails carry nothing (q, q', u); the family's start does not."""
-    s, tf = _causal(), 18.0
+    and the tails carry nothing (q, q', u); the family's start does not. Graded
+    knots (short end spans) keep the rest-to-rest rows and the causal ones alike."""
+    tf = 18.0
     prov = inverse_provider(s, tf, "linear")
     plain = inverse_provider(s.replace(causal=False), tf, "linear")
     c0 = initial_guess(s)
@@ -186,3 +189,26 @@ def test_a_causal_plan_file_records_it_and_the_report_says_so(tmp_path, capsys):
     from flexspace_rs.io import _Fields, _scenario
 
     assert _scenario(_Fields(doc, "old")).causal is False
+
+
+def test_the_causal_figure_shows_both_plans_and_their_windows(linear_plans, tmp_path):
+    """Issue 14, item 4: the causal plan beside the non-causal one of the same
+    scenario, written into the output folder and first in report.md; the
+    windows it draws are the plans' own: [0, tf] for the causal plan, pre +
+    tf + post for the other."""
+    from flexspace_rs import compare, report
+
+    causal, plain = linear_plans
+    win = report.actuation_windows(causal, plain)
+    assert (win["causal"]["start"], win["causal"]["end"]) == (0.0, causal.tf) == causal.inverse.horizon
+    assert win["causal"]["window"] == causal.tf and win["causal"]["tf"] == causal.tf
+    t_pre, t_post = model_of(plain.scenario)[1].tail_lengths()
+    assert win["non-causal"]["start"] == pytest.approx(-t_pre, abs=1e-12)
+    assert win["non-causal"]["end"] == pytest.approx(plain.tf + t_post, abs=1e-12)
+    assert win["non-causal"]["window"] == pytest.approx(t_pre + plain.tf + t_post, abs=1e-12)
+    paths = report.write_report(str(tmp_path), compare.study(causal), headline="head", non_causal=plain)
+    name = report.CAUSAL_FIGURE[0]
+    assert str(tmp_path / name) in paths
+    assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    md = (tmp_path / "report.md").read_text()
+    assert f"]({name})" in md and md.index(name) < md.index("fig3_planned_trajectory.png")

@@ -62,6 +62,9 @@ def add_parsers(sub) -> None:  # noqa: ANN001
                     help="a causal plan: every motion inside [0, tf] (at rest at 0 and from tf on, no pre- or "
                          "post-actuation); needs a family larger than the paper's 3 harmonics (e.g. --family spline --size 20). "
                          "The same scenario is also planned non-causally and its tf* and whole actuation window are shown beside it")
+    pl.add_argument("--knot-grading", type=float, metavar="A",
+                    help="spline knots: 0 uniform, 1 Chebyshev-Lobatto (densest at both ends), in between a blend "
+                         "(default: the scenario's; absent there, uniform, and graded for causal plans)")
     pl.add_argument("--json", metavar="FILE", help="where to write every number as JSON (default: DIR/plan.json)")
     pl.add_argument("--pd", nargs=2, type=float, metavar=("KP", "KD"),
                     help="PD gains of Table 2 [N m/rad, N m s/rad] (default: 400 300)")
@@ -124,13 +127,13 @@ def _family_of(s, args):  # noqa: ANN001, ANN202
 
 def _best_mode(args) -> bool:  # noqa: ANN001
     """Whether ``flexspace plan`` plans the fastest flyable maneuver next to the paper's method."""
-    overrides = (args.family, args.size, args.harmonics, args.inverse, True if args.causal else None)
+    overrides = (args.family, args.size, args.harmonics, args.inverse, True if args.causal else None, args.knot_grading)
     if args.best:
         if any(x is not None for x in overrides):
             from ..errors import InvalidParameterError
 
             raise InvalidParameterError("--best picks the family, size and inverse itself: drop --family/--size/--harmonics/--inverse"
-                                        "/--causal")
+                                        "/--causal/--knot-grading")
         return True
     return args.scenario is None and all(x is None for x in overrides)
 
@@ -155,6 +158,8 @@ def cmd_plan(args) -> int:  # noqa: ANN001
         s = _family_of(s, args)
         if args.causal:
             s = s.replace(causal=True)
+        if args.knot_grading is not None:
+            s = s.replace(knot_grading=args.knot_grading)
     if args.budget is not None and not (args.budget > 0 and args.budget < float("inf")):
         raise InvalidParameterError(f"--budget must be a positive number of seconds, got {args.budget}")
     options = PlannerOptions(search=args.search, spacing=args.spacing)
