@@ -212,3 +212,33 @@ def test_the_causal_figure_shows_both_plans_and_their_windows(linear_plans, tmp_
     assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     md = (tmp_path / "report.md").read_text()
     assert f"]({name})" in md and md.index(name) < md.index("fig3_planned_trajectory.png")
+
+
+def test_a_graded_knot_causal_plan_flown_from_rest_stays_at_rest_after_tf():
+    """Graded knots (short spans at 0 and tf, where the internal state is brought
+    to rest): the nonlinear causal plan of 12 splines flown on the simulated
+    nonlinear robot from rest, zero torque after tf: tip error on [0, tf] and
+    residual q after tf below 1e-5 of the bounds, every bound held."""
+    s = fs.Scenario.paper(family="spline", n_harmonics=12, causal=True, knot_grading=1.0)
+    # A bracket narrower than tf_tol around the answer (measured: 14.24 s) keeps it to two fixed-tf loops.
+    p = fs.plan(s, options=PlannerOptions(spacing=0.02, tf_tol=0.5), inverse="nonlinear", initial_bracket=(13.95, 14.4))
+    assert p.verification.passed and p.scenario.grading == 1.0
+    assert p.trajectory.knot_grading == 1.0 and p.inverse.horizon == (0.0, p.tf)
+    fl = fs.causal_flight(p, after=5.0)
+    for g, peaks in fl.peaks.items():
+        assert float(peaks.max()) <= 1 + 1e-6, g
+    assert float(fl.tip_error.max()) < 1e-6  # [rad] (measured: 2e-9)
+    assert fl.residual_q < 1e-5  # of the bounds (measured: 3e-9)
+    assert fl.residual_dq < 1e-5  # [m/s]
+
+
+def test_linear_causal_spline_plans_do_not_get_longer_with_the_family_size():
+    """Issue 14: the causal linear-inverse tf* is non-increasing in the family
+    size (11 and 17 splines are nested: 6 | 12 spans, the same graded knots, so
+    every 11-spline plan is a 17-spline one). Graded knots (the causal default)
+    beat uniform ones at the same size (measured at 11: 16.05 s against 18.59 s)."""
+    tfs = [fs.plan(fs.Scenario.paper(family="spline", n_harmonics=n, causal=True), options=COARSE).tf for n in (11, 14, 17)]
+    assert all(b <= a + COARSE.tf_tol for a, b in zip(tfs, tfs[1:])), tfs
+    assert tfs[-1] < tfs[0] - 1.0  # and the gain is seconds, not the tolerance
+    uniform = fs.plan(fs.Scenario.paper(family="spline", n_harmonics=11, causal=True, knot_grading=0.0), options=COARSE)
+    assert uniform.tf > tfs[0] + 1.0

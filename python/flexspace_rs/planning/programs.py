@@ -114,9 +114,13 @@ class Csc:
 
 
 def _solve(P: Csc, q, A: Csc, b, cones, equilibrate: bool = True) -> tuple[np.ndarray, str, float]:
+    """Solve; a problem that fails without equilibration is solved once more with it
+    (causal spline plans with graded knots: InsufficientProgress otherwise at 30-40 splines)."""
     solver = clarabel.DefaultSolver(P, q, A, b, cones, _settings(equilibrate))
     sol = solver.solve()
     status = str(sol.status).split(".")[-1]
+    if sol.status not in _OK and not equilibrate:
+        return _solve(P, q, A, b, cones, equilibrate=True)
     if sol.status not in _OK:
         raise ConvergenceError(f"clarabel could not solve a planning subproblem: status {status}")
     return np.asarray(sol.x), status, float(sol.solve_time)
