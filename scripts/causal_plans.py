@@ -22,8 +22,9 @@ import time
 
 import flexspace_rs as fs
 
-ROWS = ["linear:harmonic:6", "linear:harmonic:8", "linear:harmonic:12", "linear:spline:11", "linear:spline:20",
-        "linear:spline:40", "nonlinear:harmonic:6", "nonlinear:spline:12", "nonlinear:spline:20", "nonlinear:spline:40"]
+ROWS = ["linear:harmonic:6", "linear:harmonic:8", "linear:harmonic:12", "linear:spline:11:0", "linear:spline:11:1",
+        "linear:spline:20:0", "linear:spline:20:1", "linear:spline:40:0", "linear:spline:40:1", "nonlinear:harmonic:6",
+        "nonlinear:spline:20:0", "nonlinear:spline:20:1", "nonlinear:spline:30:1", "nonlinear:spline:40:0"]
 
 
 def row(inverse: str, family: str, n: int, grading: float | None = None) -> str:

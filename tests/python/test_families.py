@@ -165,3 +165,23 @@ def test_knot_grading_is_checked():
     for fam in ("spline:graded=1.5", "spline:graded=x"):
         with pytest.raises(fs.InvalidParameterError, match="knot_grading"):
             fs._core.trajectory_samples(Y0, YF, 10.0, c, np.array([1.0]), fam)
+
+
+def test_knot_grading_in_plan_files_and_the_trajectory_of_a_plan():
+    """A plan file keeps the scenario's knot grading (None stays None: the
+    default), and the trajectory a plan file rebuilds uses those knots."""
+    import json
+
+    from flexspace_rs.compare import scenario_dict
+    from flexspace_rs.io import _Fields, _scenario
+    from flexspace_rs.planning.provider import family_trajectory
+
+    for sc in (fs.Scenario.paper(family="spline", family_size=12, knot_grading=0.5),
+               fs.Scenario.paper(family="spline", family_size=12, causal=True)):
+        doc = json.loads(json.dumps({"scenario": scenario_dict(sc)}))
+        back = _scenario(_Fields(doc, "plan.json"))
+        assert back == sc and back.knot_grading == sc.knot_grading
+        tr = family_trajectory(back, 10.0, fs.Trajectory.spline(Y0, YF, 10.0, 12).coeffs)
+        assert tr.knot_grading == sc.grading > 0
+    del doc["scenario"]["knot_grading"]  # older files: the default
+    assert _scenario(_Fields(doc, "old")).knot_grading is None
