@@ -62,6 +62,9 @@ def add_parsers(sub) -> None:  # noqa: ANN001
                     help="a causal plan: every motion inside [0, tf] (at rest at 0 and from tf on, no pre- or "
                          "post-actuation); needs a family larger than the paper's 3 harmonics (e.g. --family spline --size 20). "
                          "The same scenario is also planned non-causally and its tf* and whole actuation window are shown beside it")
+    pl.add_argument("--knot-grading", type=float, metavar="A",
+                    help="spline knots: 0 uniform, 1 Chebyshev-Lobatto (densest at both ends), in between a blend "
+                         "(default: the scenario's; absent there, uniform, and graded for causal plans)")
     pl.add_argument("--json", metavar="FILE", help="where to write every number as JSON (default: DIR/plan.json)")
     pl.add_argument("--pd", nargs=2, type=float, metavar=("KP", "KD"),
                     help="PD gains of Table 2 [N m/rad, N m s/rad] (default: 400 300)")
@@ -124,13 +127,13 @@ def _family_of(s, args):  # noqa: ANN001, ANN202
 
 def _best_mode(args) -> bool:  # noqa: ANN001
     """Whether ``flexspace plan`` plans the fastest flyable maneuver next to the paper's method."""
-    overrides = (args.family, args.size, args.harmonics, args.inverse, True if args.causal else None)
+    overrides = (args.family, args.size, args.harmonics, args.inverse, True if args.causal else None, args.knot_grading)
     if args.best:
         if any(x is not None for x in overrides):
             from ..errors import InvalidParameterError
 
             raise InvalidParameterError("--best picks the family, size and inverse itself: drop --family/--size/--harmonics/--inverse"
-                                        "/--causal")
+                                        "/--causal/--knot-grading")
         return True
     return args.scenario is None and all(x is None for x in overrides)
 
@@ -155,6 +158,8 @@ def cmd_plan(args) -> int:  # noqa: ANN001
         s = _family_of(s, args)
         if args.causal:
             s = s.replace(causal=True)
+        if args.knot_grading is not None:
+            s = s.replace(knot_grading=args.knot_grading)
     if args.budget is not None and not (args.budget > 0 and args.budget < float("inf")):
         raise InvalidParameterError(f"--budget must be a positive number of seconds, got {args.budget}")
     options = PlannerOptions(search=args.search, spacing=args.spacing)
@@ -172,11 +177,13 @@ def cmd_plan(args) -> int:  # noqa: ANN001
 
 
 
-def _write_outputs(args, stage: str, out: str, st, extra_json=(), figures=(), headline: str | None = None) -> list[str]:  # noqa: ANN001
+def _write_outputs(args, stage: str, out: str, st, extra_json=(), figures=(), headline: str | None = None,  # noqa: ANN001
+                   non_causal=None) -> list[str]:  # noqa: ANN001
     """plan.json, report.md and the figures of study ``st`` (plus extra JSON
     files (name, study) and figure writers), staged, then moved to --out.
     With a headline (the main job), plan.json keeps it and names the first
-    extra file as the paper's plan, for ``flexspace show``."""
+    extra file as the paper's plan, for ``flexspace show``. With ``non_causal``
+    (a causal study's twin), report.md leads with the two side by side."""
     from .. import report
 
     json_path = args.json or os.path.join(stage, "plan.json")
@@ -186,7 +193,7 @@ def _write_outputs(args, stage: str, out: str, st, extra_json=(), figures=(), he
 
     def write() -> None:
         report.write_json(json_path, st, args.spacing, headline, paper_plan)
-        paths.extend(report.write_report(stage, st, figures=not args.no_figures, headline=headline))
+        paths.extend(report.write_report(stage, st, figures=not args.no_figures, headline=headline, non_causal=non_causal))
         for name, other in extra_json:
             report.write_json(os.path.join(stage, name), other, args.spacing)
             paths.append(os.path.join(stage, name))
@@ -248,14 +255,15 @@ def _plan_into(args, s, options, out: str, stage: str) -> int:  # noqa: ANN001
         text += report.inverse_comparison_text(studies["linear"], studies["nonlinear"])
         extra = (("plan_nonlinear.json", studies["nonlinear"]),)
         figs = (lambda d: report.write_inverse_comparison(d, studies["linear"], studies["nonlinear"]),)
-    head = None
+    head = twin = None
     if s.causal and args.inverse != "both":  # issue 14: beside it, the same scenario non-causally
         say(f"flexspace: the same scenario non-causally ({args.inverse} inverse), for its tf* and actuation window ...",
             args.quiet)
-        head = report.causal_headline_text(st, plan(s.replace(causal=False), options=options, inverse=args.inverse))
+        twin = plan(s.replace(causal=False), options=options, inverse=args.inverse)
+        head = report.causal_headline_text(st, twin)
         text = head + "\n" + text
     sys.stdout.write(text)
-    paths = _write_outputs(args, stage, out, st, extra_json=extra, figures=figs, headline=head)
+    paths = _write_outputs(args, stage, out, st, extra_json=extra, figures=figs, headline=head, non_causal=twin)
     shown = args.json or os.path.join(args.out, "plan.json")
     say(f"flexspace: wrote {shown} and {len(paths)} files in {args.out} ({time.perf_counter() - t0:.1f} s in all)", args.quiet)
     return EXIT_OK
