@@ -129,7 +129,7 @@ def test_grid_peaks_refuses_a_shape_mismatch():
 
 #: tf* of the paper's case at c18103a (before the core survey), and its number of LPs.
 PAPER_TF = 12.053003861285452
-PAPER_LPS = 61
+PAPER_LPS = 32
 #: tf* at c18103a of two more of the README's scenarios (linear inverse).
 BEFORE = {"spline10": (dict(family="spline", n_harmonics=10), 11.724018304223522),
           "weighted": (dict(W_q=20.0, W_u=0.3), 14.978329348399491)}

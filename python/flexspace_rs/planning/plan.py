@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -430,26 +430,27 @@ def plan(
     results: dict[float, tuple[TfEvaluation, LoopResult]] = {}
     history: list[TfEvaluation] = []
 
-    def starts(tf: float, want_feasible: bool) -> list[tuple[str, np.ndarray]]:
+    def starts(tf: float, want_feasible: bool) -> list[tuple[str, np.ndarray, Any]]:
         """Where the loop at tf may start, best first: the feasible plan at the
         nearest larger tf (time-scaled: the same coefficients), the nearest plan,
         the plan's start, the family's default start (when the inverse cannot
-        follow one, the next is tried)."""
-        out: list[tuple[str, np.ndarray]] = []
-        above = [(t, r.c) for t, (e, r) in results.items() if e.feasible and t >= tf]
+        follow one, the next is tried); each with the working set of the loop
+        that ended there (None for the given starts)."""
+        out: list[tuple[str, np.ndarray, Any]] = []
+        above = [(t, r) for t, (e, r) in results.items() if e.feasible and t >= tf]
         if above:
-            t, c = min(above, key=lambda x: x[0])
-            out.append((f"the feasible plan at tf = {t:.6g} s, time-scaled", c))
-        near = [(t, r.c) for t, (e, r) in results.items() if (e.feasible or not want_feasible) and np.isfinite(e.r)]
+            t, r = min(above, key=lambda x: x[0])
+            out.append((f"the feasible plan at tf = {t:.6g} s, time-scaled", r.c, r.working_set))
+        near = [(t, r) for t, (e, r) in results.items() if (e.feasible or not want_feasible) and np.isfinite(e.r)]
         if near:
-            t, c = min(near, key=lambda x: abs(x[0] - tf))
-            out.append((f"the plan at tf = {t:.6g} s", c))
-        out.append((start_name, c_start))
-        out.append(("the family's default start", initial_guess(scenario)))
-        unique: list[tuple[str, np.ndarray]] = []
-        for name, c in out:
-            if not any(np.array_equal(c, u) for _, u in unique):
-                unique.append((name, c))
+            t, r = min(near, key=lambda x: abs(x[0] - tf))
+            out.append((f"the plan at tf = {t:.6g} s", r.c, r.working_set))
+        out.append((start_name, c_start, None))
+        out.append(("the family's default start", initial_guess(scenario), None))
+        unique: list[tuple[str, np.ndarray, Any]] = []
+        for name, c, ws in out:
+            if not any(np.array_equal(c, u) for _, u, _ in unique):
+                unique.append((name, c, ws))
         return unique
 
     def record(tf: float, phase: str, res: LoopResult, start: str) -> TfEvaluation:
@@ -465,23 +466,23 @@ def plan(
             progress(ev)
         return ev
 
-    def run(tf: float, phase: str, want_feasible: bool, loop: Callable[[FixedTf, np.ndarray], LoopResult]) -> TfEvaluation:
+    def run(tf: float, phase: str, want_feasible: bool, loop: Callable[[FixedTf, np.ndarray, Any], LoopResult]) -> TfEvaluation:
         prov = inverse_provider(scenario, tf, inverse)
         prob = None
-        for name, c0 in starts(tf, want_feasible):
+        for name, c0, ws in starts(tf, want_feasible):
             try:
                 c0 = _causal_start(prov, c0)
             except ConvergenceError:  # a start the causal equalities cannot be met from: as one the inverse cannot follow
                 res = _diverged(comps, c0)
                 continue
             prob = prob or FixedTf(prov, comps, opt.spacing, c0)
-            res = loop(prob, c0)
+            res = loop(prob, c0, ws)
             if res.status != "start_diverged":
                 break
         return record(tf, phase, res, name)
 
     def fastest(tf: float, phase: str) -> TfEvaluation:
-        return run(tf, phase, False, lambda prob, c0: minimize_peak(prob, c0, opt.loop))
+        return run(tf, phase, False, lambda prob, c0, ws: minimize_peak(prob, c0, opt.loop, ws))
 
     def fastest_once(tf: float, phase: str) -> TfEvaluation:
         return results[tf][0] if tf in results else fastest(tf, phase)
@@ -520,8 +521,8 @@ def plan(
                 return record(tf, phase, LoopResult(fastest_c, res.r, res.ratios, res.times, J, res.status, 0, 0, 0, 0.0),
                               "the fastest plan")
 
-            def peak_then_energy(prob: FixedTf, c0: np.ndarray) -> LoopResult:
-                start = minimize_peak(prob, c0, opt.loop)
+            def peak_then_energy(prob: FixedTf, c0: np.ndarray, ws: Any) -> LoopResult:
+                start = minimize_peak(prob, c0, opt.loop, ws)
                 if start.r > 1.0:
                     return start
                 return minimize_energy(prob, start.c, scenario.W_q, scenario.W_u, opt.loop)

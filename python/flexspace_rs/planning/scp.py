@@ -107,6 +107,9 @@ class LoopResult:
             "iteration_limit" or "start_diverged" (the inverse cannot follow the start).
         iterations: SCP iterations; subproblems: convex solves; rejected: rejected trials.
         trace: (iteration, accepted, r or J_e, predicted, delta, rows) per trial.
+        working_set: (tf, t, col) of the final working set of :func:`minimize_peak`
+            on an inverse with affine groups (None otherwise): where the loop at
+            a neighbouring tf may start its own (``carried``).
     """
 
     c: np.ndarray
@@ -120,6 +123,7 @@ class LoopResult:
     rejected: int
     wall_time: float
     trace: list[tuple] = field(default_factory=list)
+    working_set: tuple[float, np.ndarray, np.ndarray] | None = None
 
 
 def _full_survey(prob: FixedTf, c: np.ndarray, X_aff: np.ndarray, X_other: np.ndarray, floor: float | None) -> Survey:
@@ -198,6 +202,43 @@ def _seed_rows(prob: FixedTf, rows: Rows, c: np.ndarray, floor: float) -> None:
     """Rows at the grid peaks of c above ``floor`` (affine maps, and the model when set)."""
     idx, col = _dense_violations(prob, c, 0.0, floor=floor)
     _add_grid_rows(prob, rows, c, idx, col)
+
+
+def _carry_rows(prob: FixedTf, rows: Rows, c0: np.ndarray, carried: tuple[float, np.ndarray, np.ndarray]) -> None:
+    """Rows at the times of another tf's working set (tf_old, t, col), time-scaled
+    to this tf (t in [0, tf_old] by tf / tf_old, as the start c0 is; the tails
+    shifted with the ends they hang from), moved to the nearest dense-grid
+    sample and linearized at c0. Any row is a true sample of a bound, so the
+    loop's optimum does not depend on them: they only spare the exchange the
+    rounds that would find them again."""
+    tf_old, t, col = carried
+    t = np.where(t < 0, t, np.where(t > tf_old, t - tf_old + prob.tf, t * (prob.tf / tf_old)))
+    g = prob.grid
+    j = np.clip(np.searchsorted(g, t), 1, g.size - 1)
+    idx = np.where(t - g[j - 1] < g[j] - t, j - 1, j)
+    idx, col = np.unique(np.stack([idx, col]), axis=1)
+    aff = prob.affine[col]
+    _add_grid_rows(prob, rows, c0, idx[aff], col[aff])
+    prob.add_rows(rows, c0, g[idx[~aff]], col[~aff])
+
+
+def _certified(prob: FixedTf, rows: Rows, c_lin: np.ndarray, sol, delta: float, step: float, r_true: float,
+               tol: float) -> bool:
+    """Whether a trial ``sol`` is the minimum of the peak ratio r over every c,
+    to ``tol``, shown by its own subproblem: when the trust box and every
+    linearized (non-affine) row are slack at its solution, the solution also
+    minimizes the LP over the exact (affine) rows alone (an LP's optimum keeps
+    its value when inactive constraints are dropped). Those rows are true
+    samples of the bounds, so no c has r below ``sol.value``; a trial whose
+    true r is within ``tol`` of it is optimal to ``tol``, and the subproblem
+    the loop would solve next only confirms it. The margins (0.1% of r, of
+    delta) keep the solver's complementarity tolerance out of the test."""
+    if not prob.affine_cols.size or step > 0.999 * delta:
+        return False
+    lin = ~prob.affine[rows.col]
+    if np.any(np.abs(rows.h[lin] + rows.G[lin] @ (sol.c - c_lin)) > (1 - 1e-3) * sol.value):
+        return False
+    return r_true - sol.value <= tol * max(1.0, r_true)
 
 
 def _counters() -> tuple[int, int, str, list[tuple], list[float]]:
@@ -295,7 +336,8 @@ def _trial(prob: FixedTf, c: np.ndarray, sv_aff: Survey, floor: float):
     return X_other, sv_other, max(sv_aff.r, sv_other.r if sv_other else 0.0)
 
 
-def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions()) -> LoopResult:
+def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(),
+                  carried: tuple[float, np.ndarray, np.ndarray] | None = None) -> LoopResult:
     """min over c of the peak ratio r(c) = max_k,t |x_k(t; c)| / eps_k at this tf.
 
     Stops (``LoopResult.status``) when the predicted decrease is below
@@ -305,6 +347,10 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
     iterate so far is returned), or at ``opt.max_iterations``. A start that the
     (nonlinear) inverse cannot follow gives r = inf ("start_diverged"); a trial
     it cannot follow is a rejected step.
+
+    ``carried``: another tf's :attr:`LoopResult.working_set` (the loop whose
+    plan, time-scaled, is c0), added to the start's working set (on an inverse
+    with affine groups; ignored otherwise).
     """
     t_start = time.perf_counter()
     c0 = np.asarray(c0, dtype=float).ravel()
@@ -312,6 +358,8 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
     X0 = prob.affine_dense(c0)
     if prob.affine_cols.size:
         _seed_rows(prob, rows, c0, opt.seed * float(np.max(np.abs(X0) / prob.comps.eps[prob.affine_cols])))
+        if carried is not None:
+            _carry_rows(prob, rows, c0, carried)
     c_lin, c_k, r_k, X_other_k = c0, None, np.inf, None
     extra = opt.extra_rows(prob) if opt.extra_rows is not None else None
     if prob.affine_cols.size == 0:
@@ -369,6 +417,12 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
             except ConvergenceError:  # no tangents at the trial: a rejected step
                 ok, sv_other, r_true = False, None, np.inf
         shrink = False
+        exact = extra is None and eq_at is None and onto is None
+        if ok and exact and _certified(prob, rows, c_lin, sol, delta, step, r_true, tol):
+            c_k, r_k, X_other_k = sol.c, r_true, X_other
+            status = "converged"
+            trace.append((it, True, r_true, r_pred, delta, rows.size))
+            break
         if ok:
             prob.relinearize(rows, c_lin, sol.c)
             c_k, r_k, X_other_k = sol.c, r_true, X_other
@@ -397,6 +451,8 @@ def minimize_peak(prob: FixedTf, c0: np.ndarray, opt: LoopOptions = LoopOptions(
     # Every component's peak at the final iterate, refined.
     res = _result_at(prob, c_k, X_other_k, status, it, n_sub, n_rej, t_start, trace)
     res.r = max(r_k, res.r) if np.isfinite(r_k) else res.r
+    if prob.affine_cols.size:
+        res.working_set = (prob.tf, rows.t.copy(), rows.col.copy())
     if extra is not None:
         res.r = max(res.r, extra.ratio(c_k, prob.affine_dense(c_k), prob.other_dense(c_k) if X_other_k is None else X_other_k))
     return res
