@@ -2,14 +2,16 @@
 cold nonlinear spline plans of the paper's case and the default `flexspace plan`.
 
     python3 benches/planner_bench.py [--repeat 1] [--sizes 20 40] [--no-cli]
-    python3 benches/planner_bench.py --linear [--repeat 5]
+    python3 benches/planner_bench.py --linear [--repeat 5] [--clarabel-lps]
 
 ``--linear`` (issue 17, the linear inverse's planner) instead prints, with the
 load average before each figure: the paper's plan (3 harmonics, verification
 included) ours and driven by benches/baseline.py's inverse, interleaved, and
 their ratio; the cold plan of 50 spline coefficients; the 16-scenario sweep of
 examples/sweep_targets.toml by ``plan_many`` on 1 and 2 processes and their
-ratio; and a profile of the paper's plan (where its time goes).
+ratio; and a profile of the paper's plan (where its time goes). With
+``--clarabel-lps`` also the paper's plan and the 50-coefficient plan with the
+minimax LPs by clarabel against the core's LP (src/lp.rs), in the same run.
 
 Prints, per case, the median wall time over ``--repeat`` runs, tf*, the number
 of tf evaluations and fixed-tf iterations, and the nonlinear solves (values
@@ -40,7 +42,39 @@ def _load() -> str:
     return "load average " + " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def linear(repeat: int) -> None:
+def _clarabel_lps(paper, sc, repeat: int) -> None:
+    """The paper's plan and the 50-coefficient plan with the minimax LPs solved
+    by clarabel (the planner's LPs before src/lp.rs) against the core's LP,
+    interleaved in this run."""
+    from flexspace_rs.planning import programs
+
+    times = {"core": [], "clarabel": []}
+    plans = {}
+    for _ in range(repeat):
+        for name, solver in (("core", programs.lp_core), ("clarabel", programs.lp_clarabel)):
+            programs.minimax_lp = solver
+            try:
+                t0 = time.perf_counter()
+                plans[name] = fs.plan(paper)
+                times[name].append(time.perf_counter() - t0)
+            finally:
+                programs.minimax_lp = programs.lp_core
+    mc, mk = statistics.median(times["core"]), statistics.median(times["clarabel"])
+    print(f"{'paper plan, LPs by the core / by clarabel [ms]':<52s} {1e3 * mc:9.1f} / {1e3 * mk:.1f}   "
+          f"{mk / mc:.2f}x; tf* {plans['core'].tf:.9f} / {plans['clarabel'].tf:.9f} s; {_load()}", flush=True)
+    for name, solver in (("core", programs.lp_core), ("clarabel", programs.lp_clarabel)):
+        programs.minimax_lp = solver
+        try:
+            t0 = time.perf_counter()
+            p = fs.plan(sc)
+            dt = time.perf_counter() - t0
+        finally:
+            programs.minimax_lp = programs.lp_core
+        print(f"{f'50 spline coefficients, LPs by {name} [s]':<52s} {dt:9.2f}   tf* = {p.tf:.9f} s, "
+              f"{sum(e.subproblems for e in p.history)} LPs; {_load()}", flush=True)
+
+
+def linear(repeat: int, clarabel_lps: bool = False) -> None:
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("flexspace_bench", os.path.join(os.path.dirname(__file__), "bench.py"))
@@ -67,6 +101,8 @@ def linear(repeat: int) -> None:
     dt, p = median_time(lambda: fs.plan(sc), max(1, repeat // 2))
     print(f"{'50 spline coefficients, linear, cold [s]':<52s} {dt:9.2f}   tf* = {p.tf:.9f} s, "
           f"{sum(e.subproblems for e in p.history)} LPs (target <= 1.5 s); {_load()}", flush=True)
+    if clarabel_lps:
+        _clarabel_lps(paper, sc, repeat)
     from flexspace_rs.studies import plan_many
     from flexspace_rs.sweeps.spec import load_spec
 
@@ -103,11 +139,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--linear", action="store_true", help="the linear inverse's planner (issue 17)")
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--clarabel-lps", action="store_true",
+                    help="with --linear: also the plans with clarabel's minimax LPs (the core LP's gain)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[20, 40])
     ap.add_argument("--no-cli", action="store_true")
     args = ap.parse_args()
     if args.linear:
-        return linear(max(args.repeat, 1))
+        return linear(max(args.repeat, 1), args.clarabel_lps)
     print(f"{'case':<52s} {'wall [s]':>9s} {'tf* [s]':>9s} {'tf evals':>8s} {'SCP it':>7s}")
     for n in args.sizes:
         sc = fs.Scenario.paper(family="spline", n_harmonics=n)

@@ -20,6 +20,7 @@
 //!   struct of inverse samples, and the nonlinear inverse;
 //! - [`simulate`]: integrators, controllers, runs and batches;
 //! - [`survey`]: the planner's peaks of the bounded signals at one iterate;
+//! - [`lp`]: the planner's small dense LPs (its minimax subproblems);
 //! - [`limits`]: the caps on memory and work every entry point checks;
 //! - [`parallel`]: items across the cores, first error by index;
 //! - [`error`]: the one error type;
@@ -30,6 +31,7 @@ pub mod family;
 pub mod inversion;
 pub mod limits;
 pub mod linalg;
+pub mod lp;
 pub mod model;
 pub mod parallel;
 pub mod simulate;

@@ -152,3 +152,14 @@ def planner_survey(
     member: ratios, times (k,); peak_t, peak_component, peak_ratio (P,); with
     derivatives peak_h (P,) and peak_G (P, n_c)."""
     ...
+
+# The planner's minimax LPs (src/lp.rs, bindings src/python/survey.rs).
+
+def inequality_lp(a: Array, b: Array, c: Array, tol: float, max_iter: int) -> tuple[Array, int]:
+    """(x (n,), iterations): min c'x s.t. a x <= b (a (m, n) dense, b (m,), c (n,)) by
+    the core's primal-dual interior-point method, to tol (0, 1e-3] relative on the
+    residuals and the duality gap. Raises InvalidParameterError (shapes, non-finite
+    entries, tol, max_iter), ConvergenceError (not solved in max_iter iterations, or
+    an infeasible or unbounded LP) and SingularMatrixError (normal equations a' D a
+    that cannot be factored at the start, even regularized)."""
+    ...

@@ -1,4 +1,4 @@
-//! The planner's survey (`crate::survey`): conversions only.
+//! The planner's survey (`crate::survey`) and its LPs (`crate::lp`): conversions only.
 
 use numpy::ndarray::Array1;
 use numpy::{IntoPyArray, PyArray1, PyUntypedArrayMethods};
@@ -9,6 +9,7 @@ use super::convert::{array, detached, family_member, int_arg, vec1, vec2, InArra
 use super::robot::PyRobot;
 use super::zero_dynamics::PyZeroDynamics;
 use crate::inversion::TorqueModel;
+use crate::lp::solve_inequality_lp;
 use crate::survey::{components, grid_peaks, survey_linear, Request, MAX_ROUNDS};
 
 /// The (rows, cols) `array`, without its per-element walk when `a` is
@@ -102,8 +103,45 @@ pub(super) fn planner_survey<'py>(
     Ok(d)
 }
 
+/// min c'x s.t. A x <= b (A (m, n), b (m,), c (n,)) by the core's dense
+/// interior-point method: (x (n,), iterations).
+#[pyfunction]
+#[pyo3(signature = (a, b, c, tol, max_iter))]
+pub(super) fn inequality_lp<'py>(
+    py: Python<'py>,
+    a: InArray<'py>,
+    b: InArray<'py>,
+    c: InArray<'py>,
+    tol: f64,
+    max_iter: Bound<'py, PyAny>,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, usize)> {
+    let max_iter = int_arg(
+        py,
+        "max_iter",
+        &max_iter,
+        1,
+        crate::lp::MAX_LP_ITERATIONS as i64,
+    )? as usize;
+    let b = array(py, "b", &b, &[-1])?;
+    let c = array(py, "c", &c, &[-1])?;
+    let a = matrix(py, "A", &a, b.len(), c.len())?;
+    let (m, n) = (b.len(), c.len());
+    let sol = detached(py, move || {
+        let a = nalgebra::DMatrix::from_row_slice(m, n, &a);
+        solve_inequality_lp(
+            &a,
+            &nalgebra::DVector::from_vec(b),
+            &nalgebra::DVector::from_vec(c),
+            tol,
+            max_iter,
+        )
+    })?;
+    Ok((vec1(py, sol.x.as_slice().to_vec()), sol.iterations))
+}
+
 /// Registers this file's functions (one line in `mod.rs`).
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(inequality_lp, m)?)?;
     m.add_function(wrap_pyfunction!(grid_peaks_of, m)?)?;
     m.add_function(wrap_pyfunction!(planner_survey, m)?)?;
     Ok(())

@@ -129,7 +129,11 @@ def test_grid_peaks_refuses_a_shape_mismatch():
 
 #: tf* of the paper's case at c18103a (before the core survey), and its number of LPs.
 PAPER_TF = 12.053003861285452
-PAPER_LPS = 32
+#: 34 since the minimax LPs are the core's (src/lp.rs; 32 with clarabel's): the
+#: first LP at tf = 10 s has a non-unique optimum (10 rows, 6 coefficients) and
+#: the interior-point method returns another point of it, from which the
+#: exchange takes one more round at two of the five tf (same tf* to 4e-9 s).
+PAPER_LPS = 34
 #: tf* at c18103a of two more of the README's scenarios (linear inverse).
 BEFORE = {"spline10": (dict(family="spline", n_harmonics=10), 11.724018304223522),
           "weighted": (dict(W_q=20.0, W_u=0.3), 14.978329348399491)}

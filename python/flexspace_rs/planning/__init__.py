@@ -8,7 +8,8 @@ The pipeline, one module each:
 - :mod:`.components`: the bounded components (q, u, v, v') in one table.
 - :mod:`.grid`: dense grids, their 4x refinement, peaks between samples.
 - :mod:`.fixed_tf`: the problem at one tf: affine maps, peaks, working set.
-- :mod:`.programs`: the convex subproblems (LP / SOCP) for clarabel.
+- :mod:`.programs`: the convex subproblems: the minimax LPs by the core (``src/lp.rs``,
+  clarabel as its fallback), the energy SOCPs by clarabel.
 - :mod:`.scp`: the sequential convex loop at fixed tf.
 - :mod:`.search`: the searches over tf.
 - :mod:`.result`, :mod:`.plan`: ``plan(scenario) -> Plan``.

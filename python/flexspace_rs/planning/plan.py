@@ -312,7 +312,7 @@ def _infeasible_message(scenario: Scenario, comps: Components, opt: PlannerOptio
                 f"{inverse} stable inverse could not "
                 f"follow any start of the family ({scenario.family}, n = {scenario.n_harmonics}). Try a larger tf_max, "
                 f"a smaller maneuver or the linear inverse." + note)
-    k = int(np.argmax(res.ratios))
+    k = _binding(res.ratios)
     return (
         f"no maneuver time up to tf_max = {opt.tf_max:g} s satisfies the bounds: at tf = {tf:.6g} s the best "
         f"trajectory of the family ({scenario.family}, n = {scenario.n_harmonics}) still puts {comps.label(k)} at "
@@ -320,8 +320,21 @@ def _infeasible_message(scenario: Scenario, comps: Components, opt: PlannerOptio
     )
 
 
+#: Ratios within this (relative) of the largest are a tie: a minimax optimum
+#: equalizes its binding peaks, and the solver's last digits should not pick
+#: which bound a message or result names.
+TIE = 1e-6
+
+
+def _binding(ratios: np.ndarray) -> int:
+    """The component with the largest ratio; of a tie (:data:`TIE`), the first in the components' order."""
+    ratios = np.asarray(ratios, dtype=float)
+    top = float(np.max(ratios))
+    return int(np.flatnonzero(ratios >= top - TIE * abs(top))[0])
+
+
 def _active(comps: Components, ratios: np.ndarray, times: np.ndarray) -> ActiveConstraint:
-    k = int(np.argmax(ratios))
+    k = _binding(ratios)
     return ActiveConstraint(comps.groups[k], int(comps.index[k]), comps.names[k], comps.label(k), float(ratios[k]), float(times[k]))
 
 
@@ -455,7 +468,7 @@ def plan(
 
     def record(tf: float, phase: str, res: LoopResult, start: str) -> TfEvaluation:
         J = res.J_e if res.J_e is not None else 0.0
-        k = int(np.argmax(res.ratios))
+        k = _binding(res.ratios)
         ev = TfEvaluation(
             tf=tf, r=res.r, feasible=res.r <= 1.0, J_e=J, objective=tf + J, active=comps.label(k), status=res.status,
             phase=phase, iterations=res.iterations, subproblems=res.subproblems, wall_time=res.wall_time, start=start,

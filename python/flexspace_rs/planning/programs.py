@@ -1,4 +1,5 @@
-"""The convex subproblems of the sequential convex loop, solved by clarabel.
+"""The convex subproblems of the sequential convex loop: the minimax LPs by
+the core's interior-point method (``src/lp.rs``), the energy SOCPs by clarabel.
 
 Every subproblem lives in the flattened coefficients c (2 n,), linearized
 around a point c_lin, with the trajectory family's rest-to-rest equalities
@@ -23,12 +24,14 @@ P is CSC and only its upper triangle is read.
 from __future__ import annotations
 
 import functools
+import time
 from dataclasses import dataclass
 
 import clarabel
 import numpy as np
 
-from ..errors import ConvergenceError
+from .. import _core
+from ..errors import ConvergenceError, FlexspaceError
 from ..trajectory import rest_to_rest_constraints
 
 _OK = (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved)
@@ -41,7 +44,8 @@ class Subproblem:
     Attributes:
         c: (2 n,) coefficients.
         value: predicted objective: the peak ratio r (minimax) or J_e (energy).
-        status: clarabel's status, as a string.
+        status: the solver's status, as a string ("Solved" for an LP the core
+            solved, "clarabel <status>" for one that fell back to clarabel).
         rows: number of constraint rows.
         solve_time: [s].
     """
@@ -103,12 +107,6 @@ class Csc:
         return cls(indptr, rows[order].astype(np.int64), np.asarray(vals, dtype=float)[order], shape)
 
     @classmethod
-    def from_dense(cls, A: np.ndarray) -> "Csc":
-        """The nonzero entries of a dense matrix."""
-        cols, rows = np.nonzero(A.T)  # column-major order, rows ascending within a column
-        return cls.from_entries(rows, cols, A[rows, cols], A.shape)
-
-    @classmethod
     def zeros(cls, n: int) -> "Csc":
         return cls(np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), (n, n))
 
@@ -145,46 +143,88 @@ def _null_basis(E_bytes: bytes, m: int, p: int) -> np.ndarray:
     return N
 
 
+#: The minimax LPs' tolerance (duality gap and primal residual, relative) and
+#: iteration cap in the core's interior-point method (``src/lp.rs``); it takes
+#: 10-20 iterations on the planner's LPs.
+LP_TOL = 1e-9
+LP_MAX_ITERATIONS = 200
+
+
 def solve_minimax(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float, eq: Equalities | None = None) -> Subproblem:
     """min r over (c, r) s.t. |h_i + G_i (c - c_lin)| <= r, E c = e, |c - c_lin| <= delta.
 
-    Solved in z with c = c_lin + N z (c_lin must satisfy E c = e; see :func:`project`).
+    Solved in z with c = c_lin + N z (c_lin must satisfy E c = e; see :func:`project`),
+    by the core's dense interior-point method (``src/lp.rs``: a few dozen
+    variables against up to thousands of dense rows, where a sparse conic
+    solver spends most of its time on bookkeeping).
 
     Args:
         G: (R, p) row gradients, h: (R,) row values at c_lin (both divided by the bounds).
         c_lin: (p,) linearization point; delta: trust-region half-width.
         eq: (E, e), the rest-to-rest equalities E c = e (default: the harmonic column sums).
+
+    Raises:
+        ConvergenceError: the LP was not solved (non-finite rows, or neither
+            the core nor clarabel solved it).
     """
+    t0 = time.perf_counter()
     R, p = G.shape
+    if not (np.isfinite(G).all() and np.isfinite(h).all()):
+        raise ConvergenceError(f"a planning subproblem (an LP of {R} rows) was not solved: non-finite rows")
     E, e = _equalities(p, eq)
     c_lin = project(c_lin, (E, e))
     N = null_basis(E)
     k = N.shape[1]
-    n = k + 1
-    GN = G @ N
     # The box |N z| <= delta: rows of N that are zero (fixed entries) drop out.
     box = N[np.abs(N).max(axis=1, initial=0.0) > 0]
-    # Rows (nonnegative cone): +-(h + GN z) - r <= 0, the trust box, and
-    # r >= 0 (keeps the LP bounded with an empty working set).
-    e_r = np.zeros((1, n))
-    e_r[0, -1] = -1.0
-    A = np.vstack(
-        [
-            np.hstack([GN, -np.ones((R, 1))]),
-            np.hstack([-GN, -np.ones((R, 1))]),
-            np.hstack([box, np.zeros((box.shape[0], 1))]),
-            np.hstack([-box, np.zeros((box.shape[0], 1))]),
-            e_r,
-        ]
-    )
-    b = np.concatenate([-h, h, np.full(2 * box.shape[0], float(delta)), [0.0]])
-    q = np.zeros(n)
+    nb = box.shape[0]
+    # Rows of A x <= b in x = (z, r): +-(h + G N z) - r <= 0, the trust box,
+    # and r >= 0 (keeps the LP bounded with an empty working set).
+    A = np.zeros((2 * R + 2 * nb + 1, k + 1))
+    np.matmul(G, N, out=A[:R, :k])
+    A[R:2 * R, :k] = -A[:R, :k]
+    A[:2 * R, k] = -1.0
+    A[2 * R:2 * R + nb, :k] = box
+    A[2 * R + nb:2 * R + 2 * nb, :k] = -box
+    A[-1, k] = -1.0
+    b = np.concatenate([-h, h, np.full(2 * nb, float(delta)), [0.0]])
+    q = np.zeros(k + 1)
     q[-1] = 1.0
-    cones = [clarabel.NonnegativeConeT(A.shape[0])]
-    # The rows are already divided by their bounds and z is O(1): clarabel's
-    # equilibration only costs time here (~20% of the plan).
-    x, status, t = _solve(Csc.zeros(n), q, Csc.from_dense(A), b, cones, equilibrate=False)
-    return Subproblem(c=project(c_lin + N @ x[:k], (E, e)), value=float(x[-1]), status=status, rows=A.shape[0], solve_time=t)
+    x, status = minimax_lp(A, b, q)
+    return Subproblem(c=project(c_lin + N @ x[:k], (E, e)), value=float(x[-1]), status=status, rows=A.shape[0],
+                      solve_time=time.perf_counter() - t0)
+
+
+def lp_core(A: np.ndarray, b: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, str]:
+    """min q'x s.t. A x <= b (dense, finite) by the core's interior-point method,
+    and by :func:`lp_clarabel` when that fails (no convergence or singular
+    normal equations): (x, status), status "Solved" or "clarabel <status>"."""
+    try:
+        x, _ = _core.inequality_lp(A, b, q, LP_TOL, LP_MAX_ITERATIONS)
+        return x, "Solved"
+    except FlexspaceError:
+        x, status = lp_clarabel(A, b, q)
+        return x, f"clarabel {status}"
+
+
+def lp_clarabel(A: np.ndarray, b: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, str]:
+    """The same LP by clarabel: unequilibrated first (the rows are already
+    divided by their bounds and z is O(1), so equilibration only costs time),
+    then with equilibration when that fails (see :func:`_solve`).
+
+    Raises:
+        ConvergenceError: neither solved it.
+    """
+    cols, rows = np.nonzero(A.T)  # column-major order, rows ascending within a column
+    A_csc = Csc.from_entries(rows, cols, A[rows, cols], A.shape)
+    x, status, _ = _solve(Csc.zeros(A.shape[1]), q, A_csc, b, [clarabel.NonnegativeConeT(A.shape[0])], equilibrate=False)
+    return x, status
+
+
+#: The solver of the minimax LPs (A, b, q) -> (x, status): :func:`lp_core`;
+#: benches/planner_bench.py swaps in :func:`lp_clarabel` to time the plan
+#: with clarabel's LPs in the same run.
+minimax_lp = lp_core
 
 
 @dataclass(frozen=True)
