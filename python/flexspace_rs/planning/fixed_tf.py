@@ -140,9 +140,11 @@ class FixedTf:
 
     def affine_dense(self, c: np.ndarray) -> np.ndarray:
         """q, v, v' (m, k_aff) on the dense grid at c, from the affine maps (no inverse call)."""
-        m, k, p = self._J_ref.shape
-        # One matrix-vector product on the (m k, p) view (3x faster than the stacked one).
-        return self._X_ref + (self._J_ref.reshape(m * k, p) @ (np.asarray(c).ravel() - self.c_ref)).reshape(m, k)
+        # By einsum's own loop, not a BLAS matrix-vector product: OpenBLAS's
+        # threaded gemv on the (m k, p) view took 7 ms instead of 0.2-0.4 ms
+        # for (1264, 10, 50) on a loaded 2-core machine (its threads wait for
+        # a core), and this runs once per trial point.
+        return self._X_ref + np.einsum("mkp,p->mk", self._J_ref, np.asarray(c, dtype=float).ravel() - self.c_ref)
 
     def other_dense(self, c: np.ndarray) -> np.ndarray:
         """The non-affine groups (u) (m, k_other) on the dense grid at c (one inverse call)."""
