@@ -166,9 +166,9 @@ impl<'a> SplineInverse<'a> {
             .iter()
             .map(|&l| std::array::from_fn(|m| phi(m + 1, l * a) * a.powi(m as i32 + 1)))
             .collect();
-        let mut w = DMatrix::from_fn(n, 2 * nb, |i, c| {
-            p.z[knot][(i, c)] * (p.lambda[i] * a).exp()
-        });
+        // e^{lambda_i a} once per eigenvalue, not once per column.
+        let e: Vec<Complex<f64>> = p.lambda.iter().map(|&l| (l * a).exp()).collect();
+        let mut w = DMatrix::from_fn(n, 2 * nb, |i, c| p.z[knot][(i, c)] * e[i]);
         let sign = if reversed { -1.0 } else { 1.0 };
         for j in 0..nb {
             let mut poly = self.basis.acceleration_poly(l, j);
@@ -231,9 +231,8 @@ impl<'a> SplineInverse<'a> {
         let spans = self.basis.spans();
         let nc = 2 * self.basis.n_basis;
         let free = |p: &ModalPart, knot: usize, dt: f64| {
-            let e = DMatrix::from_fn(p.lambda.len(), nc, |i, c| {
-                p.z[knot][(i, c)] * (p.lambda[i] * dt).exp()
-            });
+            let ex: Vec<Complex<f64>> = p.lambda.iter().map(|&l| (l * dt).exp()).collect();
+            let e = DMatrix::from_fn(p.lambda.len(), nc, |i, c| p.z[knot][(i, c)] * ex[i]);
             (&p.V * e).map(|x| x.re)
         };
         if t <= 0.0 {
