@@ -97,6 +97,49 @@ pub fn solve_inequality_lp(
             max_iter,
         ));
     }
+    interior_point(&Dense(a), b, c, tol, max_iter)
+}
+
+/// The rows of an LP's A as the interior-point method uses them.
+trait Rows {
+    /// A x.
+    fn mul(&self, x: &DVector<f64>) -> DVector<f64>;
+    /// A' y.
+    fn tr_mul(&self, y: &DVector<f64>) -> DVector<f64>;
+    /// The normal equations A' diag(d) A (n x n).
+    fn normal(&self, d: &DVector<f64>) -> DMatrix<f64>;
+}
+
+/// A dense A.
+struct Dense<'a>(&'a DMatrix<f64>);
+
+impl Rows for Dense<'_> {
+    fn mul(&self, x: &DVector<f64>) -> DVector<f64> {
+        self.0 * x
+    }
+    fn tr_mul(&self, y: &DVector<f64>) -> DVector<f64> {
+        self.0.tr_mul(y)
+    }
+    fn normal(&self, d: &DVector<f64>) -> DMatrix<f64> {
+        // sqrt(d) times each column (contiguous: A is column-major).
+        let sq = d.map(f64::sqrt);
+        let mut sa = self.0.clone();
+        for mut col in sa.column_iter_mut() {
+            col.component_mul_assign(&sq);
+        }
+        sa.tr_mul(&sa)
+    }
+}
+
+/// The method on validated data (m rows, n variables; see the module doc).
+fn interior_point<A: Rows>(
+    a: &A,
+    b: &DVector<f64>,
+    c: &DVector<f64>,
+    tol: f64,
+    max_iter: usize,
+) -> Result<LpSolution> {
+    let (m, n) = (b.len(), c.len());
     let scale_p = 1.0 + b.amax();
     let scale_d = 1.0 + c.amax();
     // Start at x = 0 with every slack at least 1 and unit multipliers (the
@@ -105,7 +148,7 @@ pub fn solve_inequality_lp(
     let mut s = b.map(|bi| bi.max(0.0) + 1.0);
     let mut y = DVector::from_element(m, 1.0);
     for it in 0..max_iter {
-        let r_p = a * &x + &s - b; // A x + s - b
+        let r_p = a.mul(&x) + &s - b; // A x + s - b
         let r_d = a.tr_mul(&y) + c; // A' y + c
         let gap = s.dot(&y);
         let obj = c.dot(&x);
@@ -121,12 +164,7 @@ pub fn solve_inequality_lp(
         }
         let mu = gap / m.max(1) as f64;
         // Normal equations H = A' (Y / S) A, factored once for both solves.
-        let d = y.component_div(&s);
-        let mut sa = a.clone();
-        for (i, mut row) in sa.row_iter_mut().enumerate() {
-            row *= d[i].sqrt();
-        }
-        let h = sa.tr_mul(&sa);
+        let h = a.normal(&y.component_div(&s));
         // Singular at the start: A is rank deficient (the LP has no unique
         // solution to step toward). Later: the iterates are running off (an
         // infeasible or unbounded LP drives some y_i / s_i to 0 or infinity).
@@ -146,7 +184,7 @@ pub fn solve_inequality_lp(
         let newton = |r_c: &DVector<f64>| {
             let w = (r_c + y.component_mul(&r_p)).component_div(&s);
             let dx = chol.solve(&(-(&r_d) - a.tr_mul(&w)));
-            let ds = -(&r_p) - a * &dx;
+            let ds = -(&r_p) - a.mul(&dx);
             let dy = (r_c - y.component_mul(&ds)).component_div(&s);
             (dx, ds, dy)
         };
@@ -196,4 +234,138 @@ fn factor(h: DMatrix<f64>) -> Result<nalgebra::Cholesky<f64, nalgebra::Dyn>> {
         }
     }
     Err(singular())
+}
+
+/// The planner's minimax subproblem in the free coordinates z (k): min r over
+/// (z, r) s.t. |h_i + (G N z)_i| <= r for every row i of G (R, p), |(B z)_j|
+/// <= delta for every row of the trust box B (nb, k) and r >= 0, with N (p, k)
+/// the null basis of the equalities: the LP of [`solve_inequality_lp`] in
+/// x = (z, r) with those rows, solved by the same method without forming them
+/// ([`Minimax`]: G N is one product of the core, not a round trip through the
+/// caller's threaded BLAS, and each pair of opposite rows enters the normal
+/// equations once). Returns that LP's solution (x = (z, r)).
+///
+/// Errors: `DimensionMismatch` for inconsistent shapes, `InvalidParameter` for
+/// a `delta` not finite and positive (and `tol`, `max_iter` as there),
+/// `NotFinite`, and the method's `NoConvergence` and `Singular`.
+pub fn solve_minimax_lp(
+    g: &DMatrix<f64>,
+    h: &DVector<f64>,
+    null_basis: &DMatrix<f64>,
+    trust_box: &DMatrix<f64>,
+    delta: f64,
+    tol: f64,
+    max_iter: usize,
+) -> Result<LpSolution> {
+    let (r, p) = g.shape();
+    let k = null_basis.ncols();
+    if h.len() != r || null_basis.nrows() != p || trust_box.ncols() != k {
+        return Err(Error::shape(
+            "h, N, box",
+            format!("({r},), ({p}, k) and (nb, k) for G ({r}, {p})"),
+            format!(
+                "({},), {:?} and {:?}",
+                h.len(),
+                null_basis.shape(),
+                trust_box.shape()
+            ),
+        ));
+    }
+    if !(delta.is_finite() && delta > 0.0) {
+        return Err(Error::invalid("delta", "finite and > 0", delta));
+    }
+    check_finite("G", g.as_slice())?;
+    check_finite("h", h.as_slice())?;
+    check_finite("N", null_basis.as_slice())?;
+    check_finite("box", trust_box.as_slice())?;
+    if !(tol > 0.0 && tol <= 1e-3) {
+        return Err(Error::invalid("tol", "in (0, 1e-3]", tol));
+    }
+    if !(1..=MAX_LP_ITERATIONS).contains(&max_iter) {
+        return Err(Error::invalid(
+            "max_iter",
+            format!("in 1..={MAX_LP_ITERATIONS}"),
+            max_iter,
+        ));
+    }
+    let nb = trust_box.nrows();
+    let rows = Minimax {
+        gn: g * null_basis,
+        trust_box,
+    };
+    let m = 2 * r + 2 * nb + 1;
+    let mut b = DVector::zeros(m);
+    b.rows_mut(0, r).copy_from(&(-h));
+    b.rows_mut(r, r).copy_from(h);
+    b.rows_mut(2 * r, 2 * nb).fill(delta);
+    let mut c = DVector::zeros(k + 1);
+    c[k] = 1.0;
+    interior_point(&rows, &b, &c, tol, max_iter)
+}
+
+/// The rows of the minimax LP in x = (z, r): (GN, -1), (-GN, -1), (B, 0),
+/// (-B, 0), (0, -1) (R, R, nb, nb, 1 rows), used without forming them: each
+/// pair of opposite rows enters the normal equations once, with the sum of
+/// its two weights (half the product of the dense rows).
+struct Minimax<'a> {
+    gn: DMatrix<f64>,
+    trust_box: &'a DMatrix<f64>,
+}
+
+impl Minimax<'_> {
+    /// (R, nb, k).
+    fn dims(&self) -> (usize, usize, usize) {
+        (self.gn.nrows(), self.trust_box.nrows(), self.gn.ncols())
+    }
+}
+
+/// M' diag(w) M (w >= 0) for a dense M.
+fn weighted_gram(mat: &DMatrix<f64>, w: &DVector<f64>) -> DMatrix<f64> {
+    let sq = w.map(f64::sqrt);
+    let mut sm = mat.clone();
+    for mut col in sm.column_iter_mut() {
+        col.component_mul_assign(&sq);
+    }
+    sm.tr_mul(&sm)
+}
+
+impl Rows for Minimax<'_> {
+    fn mul(&self, x: &DVector<f64>) -> DVector<f64> {
+        let (r, nb, k) = self.dims();
+        let z = x.rows(0, k);
+        let t = x[k];
+        let u = &self.gn * z;
+        let v = self.trust_box * z;
+        let mut out = DVector::zeros(2 * r + 2 * nb + 1);
+        out.rows_mut(0, r).copy_from(&u.add_scalar(-t));
+        out.rows_mut(r, r).copy_from(&(-&u).add_scalar(-t));
+        out.rows_mut(2 * r, nb).copy_from(&v);
+        out.rows_mut(2 * r + nb, nb).copy_from(&(-&v));
+        out[2 * r + 2 * nb] = -t;
+        out
+    }
+    fn tr_mul(&self, y: &DVector<f64>) -> DVector<f64> {
+        let (r, nb, k) = self.dims();
+        let (y1, y2) = (y.rows(0, r), y.rows(r, r));
+        let (y3, y4) = (y.rows(2 * r, nb), y.rows(2 * r + nb, nb));
+        let mut out = DVector::zeros(k + 1);
+        let z = self.gn.tr_mul(&(y1 - y2)) + self.trust_box.tr_mul(&(y3 - y4));
+        out.rows_mut(0, k).copy_from(&z);
+        out[k] = -y1.sum() - y2.sum() - y[2 * r + 2 * nb];
+        out
+    }
+    fn normal(&self, d: &DVector<f64>) -> DMatrix<f64> {
+        let (r, nb, k) = self.dims();
+        let (d1, d2) = (d.rows(0, r), d.rows(r, r));
+        let (d3, d4) = (d.rows(2 * r, nb), d.rows(2 * r + nb, nb));
+        let mut h = DMatrix::zeros(k + 1, k + 1);
+        let hz = weighted_gram(&self.gn, &(d1 + d2)) + weighted_gram(self.trust_box, &(d3 + d4));
+        h.view_mut((0, 0), (k, k)).copy_from(&hz);
+        // (GN, -1) d1 and (-GN, -1) d2: the z-r block is GN' (d2 - d1).
+        let hzr = self.gn.tr_mul(&(d2 - d1));
+        h.view_mut((0, k), (k, 1)).copy_from(&hzr);
+        h.view_mut((k, 0), (1, k)).copy_from(&hzr.transpose());
+        h[(k, k)] = d1.sum() + d2.sum() + d[2 * r + 2 * nb];
+        h
+    }
 }

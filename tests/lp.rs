@@ -2,7 +2,7 @@
 //! rows (repeated, zero, redundant), infeasible and unbounded LPs ending in an
 //! error rather than a panic, and argument validation.
 
-use flexspace_rs::lp::{solve_inequality_lp, LpSolution, MAX_LP_ITERATIONS};
+use flexspace_rs::lp::{solve_inequality_lp, solve_minimax_lp, LpSolution, MAX_LP_ITERATIONS};
 use flexspace_rs::Error;
 use nalgebra::{DMatrix, DVector};
 
@@ -229,4 +229,122 @@ fn an_empty_lp_is_refused() {
         20,
     );
     assert!(matches!(r, Err(Error::DimensionMismatch { .. })), "{r:?}");
+}
+
+#[test]
+fn the_minimax_lp_is_built_as_its_rows_say() {
+    // min r s.t. |h_i + (G N z)_i| <= r, |z| <= delta, with G = (1, 1)',
+    // N = (1), h = (2, 3): z = -delta, r = 3 - delta (the closed form above).
+    let g = DMatrix::from_row_slice(2, 1, &[1.0, 1.0]);
+    let h = DVector::from_column_slice(&[2.0, 3.0]);
+    let one = DMatrix::from_element(1, 1, 1.0);
+    let sol = solve_minimax_lp(&g, &h, &one, &one, 0.4, 1e-10, 200).unwrap();
+    assert!(
+        (sol.x[0] + 0.4).abs() < 1e-8 && (sol.x[1] - 2.6).abs() < 1e-8,
+        "{}",
+        sol.x
+    );
+    // A null basis that mixes: G (2 x 2) on c = N z with N = (1, -1)' / sqrt 2
+    // (the equality c1 + c2 = 0): G N = (0, sqrt 2)', so r* = max(|h1|, |h2 +
+    // sqrt 2 z|) = |h1| when the box lets row 2 reach 0.
+    let g = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, -1.0]);
+    let n = DMatrix::from_column_slice(2, 1, &[1.0, -1.0]) / 2f64.sqrt();
+    let h = DVector::from_column_slice(&[0.5, 1.0]);
+    let sol = solve_minimax_lp(&g, &h, &n, &n, 1.0, 1e-10, 200).unwrap();
+    assert!((sol.x[1] - 0.5).abs() < 1e-8, "{}", sol.x);
+}
+
+#[test]
+fn bad_minimax_arguments_are_refused() {
+    let g = DMatrix::from_element(3, 2, 1.0);
+    let h = DVector::from_element(3, 1.0);
+    let n = DMatrix::identity(2, 2);
+    let ok = |r: flexspace_rs::Result<LpSolution>| r.map(|_| ()).unwrap_err();
+    let e = ok(solve_minimax_lp(
+        &g,
+        &DVector::from_element(2, 1.0),
+        &n,
+        &n,
+        0.5,
+        1e-9,
+        50,
+    ));
+    assert!(matches!(e, Error::DimensionMismatch { .. }), "{e:?}");
+    let e = ok(solve_minimax_lp(
+        &g,
+        &h,
+        &DMatrix::identity(3, 3),
+        &n,
+        0.5,
+        1e-9,
+        50,
+    ));
+    assert!(matches!(e, Error::DimensionMismatch { .. }), "{e:?}");
+    let e = ok(solve_minimax_lp(
+        &g,
+        &h,
+        &n,
+        &DMatrix::identity(3, 3),
+        0.5,
+        1e-9,
+        50,
+    ));
+    assert!(matches!(e, Error::DimensionMismatch { .. }), "{e:?}");
+    for delta in [0.0, -1.0, f64::INFINITY, f64::NAN] {
+        let e = ok(solve_minimax_lp(&g, &h, &n, &n, delta, 1e-9, 50));
+        assert!(matches!(e, Error::InvalidParameter { .. }), "{e:?}");
+    }
+    let mut bad = g.clone();
+    bad[(1, 1)] = f64::NAN;
+    let e = ok(solve_minimax_lp(&bad, &h, &n, &n, 0.5, 1e-9, 50));
+    assert!(matches!(e, Error::NotFinite { .. }), "{e:?}");
+}
+
+#[test]
+fn the_structured_minimax_lp_matches_its_dense_rows() {
+    // The minimax rows used without forming them (pairs of opposite rows once
+    // in the normal equations) against the same LP with its rows written out.
+    let (r, p, k) = (60, 8, 6);
+    let val = |i: usize| ((i as f64) * 12.9898).sin() * 43.7585 % 1.0;
+    let g = DMatrix::from_fn(r, p, |i, j| val(i * p + j + 1));
+    let h = DVector::from_fn(r, |i, _| val(7000 + i));
+    // An orthonormal basis of a k-dimensional subspace (QR of a fixed matrix).
+    let n = DMatrix::from_fn(p, k, |i, j| val(9000 + i * k + j))
+        .qr()
+        .q();
+    let delta = 0.3;
+    let sol = solve_minimax_lp(&g, &h, &n, &n, delta, 1e-10, 200).unwrap();
+    let gn = &g * &n;
+    let rows = 2 * r + 2 * p + 1;
+    let mut a = DMatrix::zeros(rows, k + 1);
+    let mut b = DVector::zeros(rows);
+    for i in 0..r {
+        for j in 0..k {
+            a[(i, j)] = gn[(i, j)];
+            a[(r + i, j)] = -gn[(i, j)];
+        }
+        a[(i, k)] = -1.0;
+        a[(r + i, k)] = -1.0;
+        b[i] = -h[i];
+        b[r + i] = h[i];
+    }
+    for i in 0..p {
+        for j in 0..k {
+            a[(2 * r + i, j)] = n[(i, j)];
+            a[(2 * r + p + i, j)] = -n[(i, j)];
+        }
+        b[2 * r + i] = delta;
+        b[2 * r + p + i] = delta;
+    }
+    a[(rows - 1, k)] = -1.0;
+    let mut c = DVector::zeros(k + 1);
+    c[k] = 1.0;
+    let dense = solve_inequality_lp(&a, &b, &c, 1e-10, 200).unwrap();
+    assert!(
+        (sol.x[k] - dense.x[k]).abs() < 1e-9,
+        "{} vs {}",
+        sol.x[k],
+        dense.x[k]
+    );
+    assert!((&a * &sol.x - &b).max() < 1e-9, "infeasible");
 }

@@ -163,3 +163,12 @@ def inequality_lp(a: Array, b: Array, c: Array, tol: float, max_iter: int) -> tu
     an infeasible or unbounded LP) and SingularMatrixError (normal equations a' D a
     that cannot be factored at the start, even regularized)."""
     ...
+
+def minimax_lp(g: Array, h: Array, null_basis: Array, trust_box: Array, delta: float, tol: float,
+               max_iter: int) -> tuple[Array, int]:
+    """(x = (z, r) (k + 1,), iterations): the planner's minimax LP min r s.t.
+    |h + g null_basis z| <= r, |trust_box z| <= delta, r >= 0 (g (R, p), h (R,),
+    null_basis (p, k), trust_box (nb, k)), built and solved in the core as
+    inequality_lp would solve its rows. Raises as inequality_lp, and
+    InvalidParameterError for a delta not finite and positive."""
+    ...

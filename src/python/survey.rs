@@ -9,7 +9,7 @@ use super::convert::{array, detached, family_member, int_arg, vec1, vec2, InArra
 use super::robot::PyRobot;
 use super::zero_dynamics::PyZeroDynamics;
 use crate::inversion::TorqueModel;
-use crate::lp::solve_inequality_lp;
+use crate::lp::{solve_inequality_lp, solve_minimax_lp};
 use crate::survey::{components, grid_peaks, survey_linear, Request, MAX_ROUNDS};
 
 /// The (rows, cols) `array`, without its per-element walk when `a` is
@@ -139,9 +139,57 @@ pub(super) fn inequality_lp<'py>(
     Ok((vec1(py, sol.x.as_slice().to_vec()), sol.iterations))
 }
 
+/// The planner's minimax LP min r s.t. |h + G N z| <= r, |box z| <= delta,
+/// r >= 0 (G (R, p), h (R,), N (p, k), box (nb, k)) by the core's
+/// interior-point method: (x = (z, r) (k + 1,), iterations).
+#[pyfunction]
+#[pyo3(signature = (g, h, null_basis, trust_box, delta, tol, max_iter))]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn minimax_lp<'py>(
+    py: Python<'py>,
+    g: InArray<'py>,
+    h: InArray<'py>,
+    null_basis: InArray<'py>,
+    trust_box: InArray<'py>,
+    delta: f64,
+    tol: f64,
+    max_iter: Bound<'py, PyAny>,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, usize)> {
+    let max_iter = int_arg(
+        py,
+        "max_iter",
+        &max_iter,
+        1,
+        crate::lp::MAX_LP_ITERATIONS as i64,
+    )? as usize;
+    let h = array(py, "h", &h, &[-1])?;
+    let (r, p, k) = (
+        h.len(),
+        null_basis.shape().first().copied().unwrap_or(0),
+        null_basis.shape().get(1).copied().unwrap_or(0),
+    );
+    let nb = trust_box.shape().first().copied().unwrap_or(0);
+    let g = matrix(py, "G", &g, r, p)?;
+    let n = matrix(py, "null_basis", &null_basis, p, k)?;
+    let bx = matrix(py, "trust_box", &trust_box, nb, k)?;
+    let sol = detached(py, move || {
+        solve_minimax_lp(
+            &nalgebra::DMatrix::from_row_slice(r, p, &g),
+            &nalgebra::DVector::from_vec(h),
+            &nalgebra::DMatrix::from_row_slice(p, k, &n),
+            &nalgebra::DMatrix::from_row_slice(nb, k, &bx),
+            delta,
+            tol,
+            max_iter,
+        )
+    })?;
+    Ok((vec1(py, sol.x.as_slice().to_vec()), sol.iterations))
+}
+
 /// Registers this file's functions (one line in `mod.rs`).
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(inequality_lp, m)?)?;
+    m.add_function(wrap_pyfunction!(minimax_lp, m)?)?;
     m.add_function(wrap_pyfunction!(grid_peaks_of, m)?)?;
     m.add_function(wrap_pyfunction!(planner_survey, m)?)?;
     Ok(())

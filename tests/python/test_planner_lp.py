@@ -9,7 +9,8 @@ import pytest
 
 from flexspace_rs import _core
 from flexspace_rs.errors import ConvergenceError, InvalidParameterError
-from flexspace_rs.planning.programs import Csc, solve_minimax
+from flexspace_rs.planning.programs import LP_MAX_ITERATIONS, LP_TOL, Csc, minimax_rows, null_basis, solve_minimax
+from flexspace_rs.trajectory import rest_to_rest_constraints
 
 
 def test_chebyshev_center_of_points_on_a_line():
@@ -105,8 +106,37 @@ def test_a_core_lp_failure_falls_back_to_clarabel(monkeypatch):
     def fail(*args):
         raise ConvergenceError("the interior-point LP did not converge")
 
-    monkeypatch.setattr(_core, "inequality_lp", fail)
+    monkeypatch.setattr(_core, "minimax_lp", fail)
     fallback = solve_minimax(G, h, np.zeros(12), 0.7, eq)
     assert fallback.status.startswith("clarabel ")
     assert abs(fallback.value - ours.value) < 1e-7 * max(1.0, ours.value)
     assert np.max(np.abs(h + G @ fallback.c)) <= fallback.value + 1e-7
+
+
+def test_the_core_builds_the_same_minimax_lp():
+    # _core.minimax_lp forms the rows of minimax_rows itself (G N in the core):
+    # the same LP, so the same solution as the generic LP on those rows.
+    rng = np.random.default_rng(5)
+    E, _ = rest_to_rest_constraints("spline", 12)
+    N = null_basis(E)
+    box = N[np.abs(N).max(axis=1) > 0]
+    G, h = rng.normal(size=(150, 24)), rng.normal(size=150)
+    x, _ = _core.minimax_lp(G, h, N, box, 0.4, LP_TOL, LP_MAX_ITERATIONS)
+    A, b, q = minimax_rows(G, h, N, box, 0.4)
+    y, _ = _core.inequality_lp(A, b, q, LP_TOL, LP_MAX_ITERATIONS)
+    assert x.shape == (N.shape[1] + 1,)
+    assert abs(x[-1] - y[-1]) < 1e-9 * max(1.0, y[-1])
+    assert np.max(A @ x - b) < 1e-8
+
+
+@pytest.mark.parametrize("args, named", [
+    ((np.ones((3, 4)), np.ones(2), np.eye(4), np.eye(4), 0.5), "G"),  # rows of G against h
+    ((np.ones((3, 4)), np.ones(3), np.eye(5), np.eye(5), 0.5), "G"),  # columns of G against N
+    ((np.ones((3, 4)), np.ones(3), np.eye(4), np.eye(3), 0.5), "trust_box"),
+    ((np.ones((3, 4)), np.ones(3), np.eye(4), np.eye(4), 0.0), "delta"),
+    ((np.ones((3, 4)), np.ones(3), np.eye(4), np.eye(4), np.inf), "delta"),
+    ((np.full((3, 4), np.nan), np.ones(3), np.eye(4), np.eye(4), 0.5), "G"),
+])
+def test_bad_minimax_input_is_an_invalid_parameter_naming_it(args, named):
+    with pytest.raises(InvalidParameterError, match=named):
+        _core.minimax_lp(*args, LP_TOL, LP_MAX_ITERATIONS)

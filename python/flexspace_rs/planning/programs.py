@@ -177,11 +177,20 @@ def solve_minimax(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float,
     k = N.shape[1]
     # The box |N z| <= delta: rows of N that are zero (fixed entries) drop out.
     box = N[np.abs(N).max(axis=1, initial=0.0) > 0]
+    x, status = minimax_lp(G, h, N, box, float(delta))
+    return Subproblem(c=project(c_lin + N @ x[:k], (E, e)), value=float(x[-1]), status=status, rows=2 * R + 2 * box.shape[0] + 1,
+                      solve_time=time.perf_counter() - t0)
+
+
+def minimax_rows(G: np.ndarray, h: np.ndarray, N: np.ndarray, box: np.ndarray, delta: float):
+    """(A, b, q) of the minimax LP min q'x s.t. A x <= b in x = (z, r): the rows
+    +-(h + G N z) - r <= 0, the trust box +-box z <= delta, and r >= 0 (keeps
+    the LP bounded with an empty working set). The core builds the same LP
+    itself (``src/lp.rs``, ``solve_minimax_lp``)."""
+    R, k = G.shape[0], N.shape[1]
     nb = box.shape[0]
-    # Rows of A x <= b in x = (z, r): +-(h + G N z) - r <= 0, the trust box,
-    # and r >= 0 (keeps the LP bounded with an empty working set).
     A = np.zeros((2 * R + 2 * nb + 1, k + 1))
-    np.matmul(G, N, out=A[:R, :k])
+    A[:R, :k] = G @ N
     A[R:2 * R, :k] = -A[:R, :k]
     A[:2 * R, k] = -1.0
     A[2 * R:2 * R + nb, :k] = box
@@ -190,24 +199,25 @@ def solve_minimax(G: np.ndarray, h: np.ndarray, c_lin: np.ndarray, delta: float,
     b = np.concatenate([-h, h, np.full(2 * nb, float(delta)), [0.0]])
     q = np.zeros(k + 1)
     q[-1] = 1.0
-    x, status = minimax_lp(A, b, q)
-    return Subproblem(c=project(c_lin + N @ x[:k], (E, e)), value=float(x[-1]), status=status, rows=A.shape[0],
-                      solve_time=time.perf_counter() - t0)
+    return A, b, q
 
 
-def lp_core(A: np.ndarray, b: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, str]:
-    """min q'x s.t. A x <= b (dense, finite) by the core's interior-point method,
-    and by :func:`lp_clarabel` when that fails (no convergence or singular
-    normal equations): (x, status), status "Solved" or "clarabel <status>"."""
+def lp_core(G: np.ndarray, h: np.ndarray, N: np.ndarray, box: np.ndarray, delta: float) -> tuple[np.ndarray, str]:
+    """The minimax LP (:func:`minimax_rows`) by the core's interior-point
+    method, which builds it too (G N as one single-threaded product in the
+    core: numpy's threaded BLAS waited ~12 ms per product for a core on a
+    loaded 2-core machine), and by :func:`lp_clarabel` when that fails (no
+    convergence or singular normal equations): (x, status), status "Solved"
+    or "clarabel <status>"."""
     try:
-        x, _ = _core.inequality_lp(A, b, q, LP_TOL, LP_MAX_ITERATIONS)
+        x, _ = _core.minimax_lp(G, h, N, box, delta, LP_TOL, LP_MAX_ITERATIONS)
         return x, "Solved"
     except FlexspaceError:
-        x, status = lp_clarabel(A, b, q)
+        x, status = lp_clarabel(G, h, N, box, delta)
         return x, f"clarabel {status}"
 
 
-def lp_clarabel(A: np.ndarray, b: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, str]:
+def lp_clarabel(G: np.ndarray, h: np.ndarray, N: np.ndarray, box: np.ndarray, delta: float) -> tuple[np.ndarray, str]:
     """The same LP by clarabel: unequilibrated first (the rows are already
     divided by their bounds and z is O(1), so equilibration only costs time),
     then with equilibration when that fails (see :func:`_solve`).
@@ -215,13 +225,14 @@ def lp_clarabel(A: np.ndarray, b: np.ndarray, q: np.ndarray) -> tuple[np.ndarray
     Raises:
         ConvergenceError: neither solved it.
     """
+    A, b, q = minimax_rows(G, h, N, box, delta)
     cols, rows = np.nonzero(A.T)  # column-major order, rows ascending within a column
     A_csc = Csc.from_entries(rows, cols, A[rows, cols], A.shape)
     x, status, _ = _solve(Csc.zeros(A.shape[1]), q, A_csc, b, [clarabel.NonnegativeConeT(A.shape[0])], equilibrate=False)
     return x, status
 
 
-#: The solver of the minimax LPs (A, b, q) -> (x, status): :func:`lp_core`;
+#: The solver of the minimax LPs (G, h, N, box, delta) -> (x, status): :func:`lp_core`;
 #: benches/planner_bench.py swaps in :func:`lp_clarabel` to time the plan
 #: with clarabel's LPs in the same run.
 minimax_lp = lp_core
