@@ -186,3 +186,29 @@ fn modal_and_exponential_paths_agree() {
         }
     }
 }
+
+#[test]
+fn modal_values_are_the_columns_times_the_coefficients() {
+    // decoupled_values (the planner's value-only evaluations) against the
+    // column maps of decoupled_columns times c, before, inside and after the motion.
+    let robot = Robot::new(RobotParams::default()).unwrap();
+    let zd = ZeroDynamics::new(&robot, [(Y0[0] + YF[0]) / 2.0, (Y0[1] + YF[1]) / 2.0]).unwrap();
+    for n in [7, 12, 30] {
+        let inv = SplineInverse::new(&zd, BSplineBasis::new(n).unwrap(), Y0, YF, 9.7).unwrap();
+        let c = DVector::from_fn(2 * n, |i, _| ((i as f64) * 1.7).sin() + 0.3);
+        for i in 0..=60 {
+            let t = -2.0 + 14.0 * i as f64 / 60.0;
+            let (a, b) = inv.decoupled_columns(t);
+            let (va, vb) = inv
+                .decoupled_values(t, &c)
+                .expect("the paper's parts diagonalize");
+            let (wa, wb) = (&a * &c, &b * &c);
+            let scale = 1.0 + wa.amax().max(wb.amax());
+            let err = (&va - &wa).amax().max((&vb - &wb).amax());
+            assert!(
+                err < 1e-13 * scale,
+                "n = {n}, t = {t}: {err:.3e} (scale {scale:.3e})"
+            );
+        }
+    }
+}

@@ -252,6 +252,80 @@ impl<'a> SplineInverse<'a> {
         )
     }
 
+    /// `(q~1 c, q~2 c)` at time t for the flat coefficients c, without the
+    /// column maps (the modal path: n complex numbers per part instead of
+    /// n x 2N); None when the parts do not diagonalize.
+    pub fn decoupled_values(
+        &self,
+        t: f64,
+        c: &DVector<f64>,
+    ) -> Option<(DVector<f64>, DVector<f64>)> {
+        let [ps, pu] = self.modal.as_ref()?;
+        let spans = self.basis.spans();
+        let free = |p: &ModalPart, knot: usize, dt: f64| {
+            let n = p.lambda.len();
+            let zc = &p.z[knot] * c.map(|x| Complex::new(x, 0.0));
+            let w = DVector::from_fn(n, |i, _| zc[i] * (p.lambda[i] * dt).exp());
+            (&p.V * w).map(|x| x.re)
+        };
+        Some(if t <= 0.0 {
+            (DVector::zeros(ps.lambda.len()), free(pu, 0, -t))
+        } else if t >= self.tf {
+            (
+                free(ps, spans, t - self.tf),
+                DVector::zeros(pu.lambda.len()),
+            )
+        } else {
+            let (l, a, b) = self.span_offsets(t);
+            (
+                self.modal_value(ps, l, l, a, false, c),
+                self.modal_value(pu, l + 1, l, b, true, c),
+            )
+        })
+    }
+
+    /// [`SplineInverse::modal_state`] times the flat coefficients c.
+    fn modal_value(
+        &self,
+        p: &ModalPart,
+        knot: usize,
+        l: usize,
+        a: f64,
+        reversed: bool,
+        c: &DVector<f64>,
+    ) -> DVector<f64> {
+        let n = p.lambda.len();
+        let nb = self.basis.n_basis;
+        let h = self.basis.span_width(l);
+        let fact = [1.0, 1.0, 2.0, 6.0];
+        let K: Vec<[Complex<f64>; 4]> = p
+            .lambda
+            .iter()
+            .map(|&l| std::array::from_fn(|m| phi(m + 1, l * a) * a.powi(m as i32 + 1)))
+            .collect();
+        let zc = &p.z[knot] * c.map(|x| Complex::new(x, 0.0));
+        let mut w = DVector::from_fn(n, |i, _| zc[i] * (p.lambda[i] * a).exp());
+        let sign = if reversed { -1.0 } else { 1.0 };
+        for j in 0..nb {
+            let mut poly = self.basis.acceleration_poly(l, j);
+            if reversed {
+                poly = reverse_poly(poly, h);
+            }
+            if poly.iter().all(|&x| x == 0.0) {
+                continue;
+            }
+            for i in 0..n {
+                let g: Complex<f64> = (0..4)
+                    .map(|m| K[i][m] * (poly[m] * fact[m] / self.tf.powi(m as i32 + 2)))
+                    .sum();
+                for k in 0..2 {
+                    w[i] += g * p.W[(i, k)] * (sign * self.dy[k] * c[2 * j + k]);
+                }
+            }
+        }
+        (&p.V * w).map(|x| x.re)
+    }
+
     /// [`SplineInverse::decoupled_columns`] by augmented matrix exponentials
     /// (any J_s, J_u; the reference for the modal path).
     pub fn decoupled_columns_expm(&self, t: f64) -> (DMatrix<f64>, DMatrix<f64>) {
@@ -358,5 +432,12 @@ impl FamilyColumns for SplineInverse<'_> {
 
     fn qbar_columns(&self, t: f64) -> DMatrix<f64> {
         SplineInverse::qbar_columns(self, t)
+    }
+
+    fn qbar_values_into(&self, t: f64, c: &DVector<f64>, out: &mut [f64]) {
+        match self.decoupled_values(t, c) {
+            Some((a, b)) => out.copy_from_slice((&self.zd.X_s * a + &self.zd.X_u * b).as_slice()),
+            None => out.copy_from_slice((SplineInverse::qbar_columns(self, t) * c).as_slice()),
+        }
     }
 }
