@@ -103,6 +103,19 @@ class Robot:
         family: str = "harmonic", directions: Array | None = None,
     ) -> dict[str, Any]: ...
 
+class NonlinearSolver:
+    """Repeated nonlinear stable inverses of one family at one tf (src/python/nonlinear.rs)."""
+
+    def __init__(
+        self, robot: Robot, zd: ZeroDynamics, y0: Sequence[float], yf: Sequence[float], tf: float, coeffs: Array,
+        nodes: int, tol: float, max_iter: int, anderson: int, family: str = "harmonic",
+    ) -> None: ...
+    def solve(
+        self, coeffs: Array, warm_rho: Array | None = None, warm_th0: Array | None = None, directions: Array | None = None,
+    ) -> dict[str, Any]: ...
+    @property
+    def has_chord(self) -> bool: ...
+
 def trajectory_samples(
     y0: Sequence[float], yf: Sequence[float], tf: float, coeffs: Array, t: Array, family: str = "harmonic"
 ) -> tuple[Array, Array, Array]: ...

@@ -233,23 +233,77 @@ def _nonlinear(robot, trajectory, t, zd, derivatives, nodes, tol, max_iter, ande
         directions = as_array("directions", directions, (nc, None))
     elif derivatives:
         directions = np.eye(nc)
-    nodes = as_int("nodes", nodes, _core.MIN_NODES, MAX_NODES)
-    tol = as_float("tol", tol, positive=True)
-    max_iter = as_int("max_iter", max_iter, 1, _core.MAX_ITERATIONS)
-    anderson = as_int("anderson", anderson, 0, _core.MAX_ANDERSON)
-    rho = th0 = None
-    if warm_start is not None:
-        try:
-            rho, th0 = warm_start
-        except (TypeError, ValueError):
-            raise InvalidParameterError("warm_start must be the (rho, th0) pair of StableInverse.warm_start()") from None
-        rho = as_array("warm_start rho", rho, (None, zd.N.shape[0]))
-        th0 = as_array("warm_start th0", th0, (rho.shape[0],))
+    options = _nonlinear_options(nodes, tol, max_iter, anderson)
+    rho, th0 = _warm_state(warm_start, zd)
     d = robot._core.nonlinear_stable_inverse(
-        zd._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs, nodes, tol, max_iter, anderson, rho, th0,
+        zd._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs, *options, rho, th0,
         trajectory.family, directions,
     )
     return StableInverse(trajectory=trajectory, zero_dynamics=zd, torque="nonlinear", method="nonlinear", **d)
+
+
+def _nonlinear_options(nodes, tol, max_iter, anderson) -> tuple[int, float, int, int]:
+    return (
+        as_int("nodes", nodes, _core.MIN_NODES, MAX_NODES),
+        as_float("tol", tol, positive=True),
+        as_int("max_iter", max_iter, 1, _core.MAX_ITERATIONS),
+        as_int("anderson", anderson, 0, _core.MAX_ANDERSON),
+    )
+
+
+def _warm_state(warm_start, zd) -> tuple[np.ndarray | None, np.ndarray | None]:
+    if warm_start is None:
+        return None, None
+    try:
+        rho, th0 = warm_start
+    except (TypeError, ValueError):
+        raise InvalidParameterError("warm_start must be the (rho, th0) pair of StableInverse.warm_start()") from None
+    rho = as_array("warm_start rho", rho, (None, zd.N.shape[0]))
+    return rho, as_array("warm_start th0", th0, (rho.shape[0],))
+
+
+class NonlinearSolver:
+    """Repeated nonlinear stable inverses (``stable_inverse(...,
+    method="nonlinear")``) of the members of one family at one final time:
+    the same ends, tf and size as ``trajectory``, any coefficients.
+
+    The grid, its operator and the family's exact columns are built once,
+    and after a solve with ``directions`` the next solves take chord steps
+    with that solve's factorization (a trial near it converges in a few
+    steps instead of ~20 Picard/Anderson ones), falling back to the plain
+    iteration when the chord does not converge. The result is that of
+    :func:`stable_inverse` with the same options, to its tolerance.
+    """
+
+    def __init__(self, robot, trajectory: Trajectory, *, linearize_at: LinearizeAt = "midpoint",
+                 zero_dynamics: ZeroDynamics | None = None, nodes: int = 2001, tol: float = 1e-11, max_iter: int = 200,
+                 anderson: int = 6) -> None:
+        self.robot = robot
+        self.trajectory = trajectory
+        _, (self.zero_dynamics,) = _torque_and_zero_dynamics(robot, (trajectory,), linearize_at, "nonlinear", False, zero_dynamics)
+        options = _nonlinear_options(nodes, tol, max_iter, anderson)
+        self._core = _core.NonlinearSolver(
+            robot._core, self.zero_dynamics._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs,
+            *options, trajectory.family,
+        )
+
+    def solve(self, trajectory: Trajectory, *, warm_start: tuple[np.ndarray, np.ndarray] | None = None,
+              directions: Any = None) -> StableInverse:
+        """The nonlinear stable inverse of ``trajectory`` (this solver's family,
+        ends and tf), warm-started and with tangents along ``directions`` (2 n,
+        p) as in :func:`stable_inverse`."""
+        ref = self.trajectory
+        if (trajectory.family, trajectory.tf, trajectory.coeffs.shape, tuple(trajectory.y0), tuple(trajectory.yf)) != (
+                ref.family, ref.tf, ref.coeffs.shape, tuple(ref.y0), tuple(ref.yf)):
+            raise InvalidParameterError(
+                "trajectory must have this solver's family, size, ends and tf "
+                f"({ref.family}, {ref.coeffs.shape[0]}, tf = {ref.tf}); make a NonlinearSolver for it"
+            )
+        if directions is not None:
+            directions = as_array("directions", directions, (trajectory.coeffs.size, None))
+        rho, th0 = _warm_state(warm_start, self.zero_dynamics)
+        d = self._core.solve(trajectory.coeffs, rho, th0, directions)
+        return StableInverse(trajectory=trajectory, zero_dynamics=self.zero_dynamics, torque="nonlinear", method="nonlinear", **d)
 
 
 @dataclass(frozen=True, kw_only=True)

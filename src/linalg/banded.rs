@@ -129,6 +129,9 @@ impl BandedLu {
     pub fn solve(&self, b: &mut [f64], p: usize) {
         let (n, kl, ku) = (self.u.n, self.u.kl, self.u.ku);
         assert_eq!(b.len(), n * p, "right-hand side of {n} x {p}");
+        if p == 1 {
+            return self.solve_vector(b);
+        }
         // L y = P b, one elimination step at a time.
         for k in 0..n {
             let q = self.piv[k];
@@ -161,6 +164,31 @@ impl BandedLu {
             }
             let d = self.u.a[self.u.at(k, k)];
             bk.iter_mut().for_each(|r| *r /= d);
+        }
+    }
+
+    /// [`BandedLu::solve`] for one right-hand side (the chord steps of the
+    /// nonlinear inverse): the same operations as contiguous dot products
+    /// and updates along the band's rows, without the per-entry slices of
+    /// the many-column loop.
+    fn solve_vector(&self, b: &mut [f64]) {
+        let (n, kl, ku) = (self.u.n, self.u.kl, self.u.ku);
+        for k in 0..n {
+            b.swap(k, self.piv[k]);
+            let bk = b[k];
+            let m = kl.min(n - k - 1);
+            let lower = &self.lower[k * kl..k * kl + m];
+            b[k + 1..k + 1 + m]
+                .iter_mut()
+                .zip(lower)
+                .for_each(|(r, l)| *r -= l * bk);
+        }
+        for k in (0..n).rev() {
+            let hi = (k + kl + ku + 1).min(n);
+            let at = self.u.at(k, k);
+            let row = &self.u.a[at + 1..at + (hi - k)];
+            let s: f64 = row.iter().zip(&b[k + 1..hi]).map(|(u, x)| u * x).sum();
+            b[k] = (b[k] - s) / self.u.a[at];
         }
     }
 }
@@ -197,6 +225,9 @@ mod tests {
             assert!((ax[i] - bm[(i, 0)]).abs() < 1e-12);
         }
         let lu = a.factor().unwrap();
+        let columns: Vec<Vec<f64>> = (0..p)
+            .map(|c| (0..n).map(|i| b[i * p + c]).collect())
+            .collect();
         lu.solve(&mut b, p);
         let err = b
             .iter()
@@ -204,6 +235,14 @@ mod tests {
             .map(|(u, v)| (u - v).abs())
             .fold(0.0, f64::max);
         assert!(err < 1e-10, "error {err:e}");
+        // One column at a time (the single right-hand side's own loop): the
+        // same solution.
+        for (c, mut col) in columns.into_iter().enumerate() {
+            lu.solve(&mut col, 1);
+            for i in 0..n {
+                assert!((col[i] - b[i * p + c]).abs() < 1e-12, "column {c}, row {i}");
+            }
+        }
     }
 
     #[test]

@@ -6,12 +6,15 @@
 //! - [`convert`]: numpy arrays in and out, errors and panics to exceptions;
 //! - [`robot`]: the `Robot` class (model, simulations, inverses);
 //! - [`zero_dynamics`]: the `ZeroDynamics` class;
+//! - [`nonlinear`]: the nonlinear inverse's `NonlinearSolver` class and the
+//!   conversions it shares with `Robot.nonlinear_stable_inverse`;
 //! - [`controllers`]: torque laws and integration methods of a simulation;
 //! - [`family`]: samples of a desired output.
 
 mod controllers;
 mod convert;
 mod family;
+mod nonlinear;
 mod robot;
 mod survey;
 mod zero_dynamics;
@@ -22,6 +25,7 @@ use pyo3::prelude::*;
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<robot::PyRobot>()?;
     m.add_class::<zero_dynamics::PyZeroDynamics>()?;
+    m.add_class::<nonlinear::PyNonlinearSolver>()?;
     m.add_function(wrap_pyfunction!(family::trajectory_samples, m)?)?;
     m.add_function(wrap_pyfunction!(controllers::tracking_linearization, m)?)?;
     m.add_function(wrap_pyfunction!(controllers::riccati_sweep, m)?)?;

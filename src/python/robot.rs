@@ -7,7 +7,7 @@
 //! share are the helpers below and in [`super::convert`].
 #![allow(non_snake_case)]
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 use numpy::ndarray::Array1;
 use numpy::{IntoPyArray, PyArray1, PyArray2};
 use pyo3::prelude::*;
@@ -16,14 +16,14 @@ use pyo3::types::PyDict;
 use super::controllers::{controller, integration_method};
 use super::convert::{
     array, arrayd, checked, concat, detached, family_member, int_arg, mat, one_or_each, pair,
-    samples_dict, to_py, vec1, InArray, IntoPy, OutVector,
+    samples_dict, vec1, InArray, IntoPy, OutVector,
 };
+use super::nonlinear;
 use super::zero_dynamics::PyZeroDynamics;
-use crate::error::Error;
 use crate::family::OutputFamily;
-use crate::inversion::nonlinear::{nonlinear_stable_inverse, NonlinearOptions};
+use crate::inversion::nonlinear::nonlinear_stable_inverse;
 use crate::inversion::{stable_inverse, stable_inverse_many, TorqueModel};
-use crate::limits::{MAX_ANDERSON, MAX_ITERATIONS, MAX_NODES, MAX_STEPS, MIN_NODES};
+use crate::limits::MAX_STEPS;
 use crate::model::params::{RobotParams, RootConvention};
 use crate::model::Robot;
 use crate::simulate::batch::simulate_many;
@@ -350,43 +350,15 @@ impl PyRobot {
         warm_rho: Option<InArray<'py>>, warm_th0: Option<InArray<'py>>, family: &str, directions: Option<InArray<'py>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let family = family_member(py, family, &y0, &yf, tf, &coeffs)?;
-        let nc = family.n_coeffs();
-        let directions = match directions {
-            None => None,
-            Some(d) => {
-                let flat = array(py, "directions", &d, &[nc as isize, -1])?;
-                Some(DMatrix::from_row_slice(nc, flat.len() / nc, &flat))
-            }
-        };
-        let opt = NonlinearOptions {
-            nodes: int_arg(py, "nodes", nodes, MIN_NODES as i64, MAX_NODES as i64)? as usize,
-            tol,
-            max_iter: int_arg(py, "max_iter", max_iter, 1, MAX_ITERATIONS as i64)? as usize,
-            anderson: int_arg(py, "anderson", anderson, 0, MAX_ANDERSON as i64)? as usize,
-        };
-        let warm = match (warm_rho, warm_th0) {
-            (Some(r), Some(t)) => Some((array(py, "warm_rho", &r, &[-1, -1])?, array(py, "warm_th0", &t, &[-1])?)),
-            (None, None) => None,
-            _ => {
-                let e = Error::invalid("warm start", "both rho and th0, or neither", "one of them");
-                return Err(to_py(py, e));
-            }
-        };
+        let directions = nonlinear::directions(py, family.n_coeffs(), directions)?;
+        let opt = nonlinear::options(py, nodes, tol, max_iter, anderson)?;
+        let warm = nonlinear::warm_start(py, warm_rho, warm_th0)?;
         let (robot, zd) = (&self.inner, &zd.inner);
-        let mut sol = detached(py, || {
+        let sol = detached(py, || {
             let w = warm.as_ref().map(|(r, t)| (r.as_slice(), t.as_slice()));
             nonlinear_stable_inverse(robot, zd, &family, &opt, w, directions.as_ref())
         })?;
-        let t = std::mem::take(&mut sol.samples.t);
-        let d = samples_dict(py, vec![sol.samples], t, directions.is_some(), false)?;
-        d.set_item("tangent_iterations", sol.tangent_iterations)?;
-        d.set_item("rho", super::convert::vec2(py, sol.rho, zd.n_q())?)?;
-        d.set_item("th0", vec1(py, sol.th0))?;
-        d.set_item("iterations", sol.iterations)?;
-        d.set_item("history", vec1(py, sol.history))?;
-        d.set_item("residual_v", sol.residual_v)?;
-        d.set_item("residual_q", sol.residual_q)?;
-        Ok(d)
+        nonlinear::solution_dict(py, sol, zd.n_q(), directions.is_some())
     }
 
     /// Stable inverses of n trajectories of one family in parallel, sampled at

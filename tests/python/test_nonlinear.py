@@ -157,3 +157,35 @@ def test_directions_are_checked(robot, cycloid):
         fs.stable_inverse(robot, cycloid, method="nonlinear", directions=np.full((6, 1), np.nan))
     with pytest.raises(fs.InvalidParameterError, match="directions is for method='nonlinear'"):
         fs.stable_inverse(robot, cycloid, directions=np.eye(6))
+
+
+def test_the_repeated_solver_equals_stable_inverse_and_takes_chord_steps(robot):
+    """NonlinearSolver (the planner's path: the grid built once, chord steps
+    with the last tangents' factorization) gives stable_inverse's solution
+    to 1e-10 of each signal's scale, and its tangents."""
+    from flexspace_rs.inversion import NonlinearSolver
+
+    traj = fs.Trajectory.spline(Y0, YF, 11.5, 8)
+    kw = dict(nodes=601, tol=1e-13)
+    solver = NonlinearSolver(robot, traj, **kw)
+    base = solver.solve(traj)
+    D = np.zeros((traj.coeffs.size, 2))
+    D[7, 0], D[8, 1] = 1.0, 1.0
+    with_tangents = solver.solve(traj, warm_start=base.warm_start(), directions=D)
+    ref = fs.stable_inverse(robot, traj, method="nonlinear", directions=D, warm_start=base.warm_start(), **kw)
+    for name in ("q", "v", "dv", "u", "psi", "dpsi", "ddpsi", "y_d", "dq_dc", "du_dc", "dv_dc", "ddv_dc"):
+        a, b = getattr(with_tangents, name), getattr(ref, name)
+        assert np.abs(a - b).max() <= 1e-10 * np.abs(b).max(), name
+    step = np.zeros_like(traj.coeffs)
+    step[3:-3] = 1e-3 * np.array([[1.0, -0.5]])  # the free rows (the first and last three fix the rest ends)
+    near = traj.with_coeffs(traj.coeffs + step)
+    chord = solver.solve(near, warm_start=base.warm_start())
+    plain = fs.stable_inverse(robot, near, method="nonlinear", warm_start=base.warm_start(), **kw)
+    assert chord.iterations < plain.iterations
+    for name in ("q", "v", "dv", "u", "theta"):
+        a, b = getattr(chord, name), getattr(plain, name)
+        assert np.abs(a - b).max() <= 1e-10 * np.abs(b).max(), name
+    with pytest.raises(fs.InvalidParameterError, match="this solver's family, size, ends and tf"):
+        solver.solve(fs.Trajectory.spline(Y0, YF, 11.0, 8))
+    with pytest.raises(fs.InvalidParameterError, match="directions must have shape"):
+        solver.solve(traj, directions=np.zeros((3, 1)))

@@ -24,7 +24,7 @@ from typing import Iterable
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
-from ..inversion import StableInverse, stable_inverse
+from ..inversion import NonlinearSolver, StableInverse
 from ..scenario import GROUPS, Scenario
 from ..trajectory import Trajectory, rest_to_rest_constraints
 from .programs import null_basis
@@ -144,6 +144,7 @@ class NonlinearInverse:
         self.solves = 0
         self._cache: dict[bytes, _Pieces] = {}
         self._warm: tuple[np.ndarray, np.ndarray] | None = None
+        self._solver: NonlinearSolver | None = None
         self._dirs = constraint_free_directions(self.n_harmonics, self.family)
         #: (c, solve with tangents) of the last derivative evaluation.
         self._jac_ref: tuple[np.ndarray, _Pieces] | None = None
@@ -153,30 +154,34 @@ class NonlinearInverse:
     def trajectory(self, c: np.ndarray) -> Trajectory:
         return family_trajectory(self.scenario, self.tf, c)
 
-    def _solve(self, c: np.ndarray, warm=None, tol: float | None = None) -> _Pieces:
+    def _solver_for(self, trajectory: Trajectory) -> NonlinearSolver:
+        """This provider's solver (its grid, the family's columns and the last
+        tangents' factorization kept between the solves at this tf)."""
+        if self._solver is None:
+            self._solver = NonlinearSolver(
+                self.robot, trajectory, zero_dynamics=self.zero_dynamics, nodes=self.nodes, tol=self.tol,
+            )
+        return self._solver
+
+    def _solve(self, c: np.ndarray) -> _Pieces:
         c = np.ascontiguousarray(np.reshape(c, -1), dtype=float)
         key = c.tobytes()
         if key not in self._cache:
-            tol = self.tol if tol is None else tol
-            inv = stable_inverse(
-                self.robot, self.trajectory(c), method="nonlinear", nodes=self.nodes, tol=tol,
-                zero_dynamics=self.zero_dynamics, warm_start=warm if warm is not None else self._warm,
-            )
+            trajectory = self.trajectory(c)
+            inv = self._solver_for(trajectory).solve(trajectory, warm_start=self._warm)
             self.solves += 1
             if len(self._cache) > 64:
                 self._cache.clear()
             self._cache[key] = _Pieces(inv)
-            if warm is None:
-                self._warm = inv.warm_start()
+            self._warm = inv.warm_start()
         return self._cache[key]
 
     def _tangent(self, c: np.ndarray, base: _Pieces) -> _Pieces:
         """The solve at c with its tangents along the constraint-free directions
-        (warm-started from the converged base: its iteration stops at once)."""
-        inv = stable_inverse(
-            self.robot, self.trajectory(c), method="nonlinear", nodes=self.nodes, zero_dynamics=self.zero_dynamics,
-            warm_start=base.inv.warm_start(), directions=self._dirs, tol=self.tol,
-        )
+        (warm-started from the converged base: its iteration stops at once);
+        its factorization serves the chord steps of the next solves."""
+        trajectory = self.trajectory(c)
+        inv = self._solver_for(trajectory).solve(trajectory, warm_start=base.inv.warm_start(), directions=self._dirs)
         self.tangent_solves += 1
         return _Pieces(inv)
 

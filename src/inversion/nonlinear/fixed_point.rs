@@ -55,6 +55,7 @@ use crate::inversion::{
 };
 use crate::limits::{MAX_ANDERSON, MIN_NODES};
 use crate::linalg::anderson::Anderson;
+use crate::linalg::banded::BandedLu;
 use crate::linalg::krylov::gmres;
 use crate::linalg::{gemv, row_major};
 use crate::model::{Robot, TH0};
@@ -180,30 +181,26 @@ pub fn nonlinear_stable_inverse_of(
         }
         crate::error::check_finite("directions", d.as_slice())?;
     }
-    let pb = Problem::new(robot, zd, fam, c, opt, tangents.map(|(d, _)| d.ncols()))?;
-    let x0 = pb.warm_state(warm)?;
-    let (x, last, iterations, history) = pb.iterate(x0, opt)?;
-    let mut samples = pb.samples(&last);
-    let mut tangent_iterations = 0;
-    if let Some((d, solver)) = tangents {
-        tangent_iterations = pb.tangents(&x, fam, d, solver, opt, &mut samples)?;
-    }
-    let n = pb.t.len();
-    Ok(NonlinearSolution {
-        samples,
-        rho: x.as_slice()[..n * pb.nq].to_vec(),
-        th0: x.as_slice()[n * pb.nq..].to_vec(),
-        iterations,
-        tangent_iterations,
-        history,
-        residual_v: last.res_v,
-        residual_q: last.res_q,
-    })
+    let grid = Grid::new(
+        robot,
+        zd,
+        fam.tf(),
+        fam.y0(),
+        opt,
+        tangents.map(|(d, _)| d.ncols()),
+    )?;
+    let pb = Problem::new(robot, zd, &grid, grid.family_inputs(robot, zd, fam, c)?);
+    let directions = tangents.map(|(d, solver)| (grid.family_columns(fam, d), d.ncols(), solver));
+    Ok(pb.solve(warm, opt, None, directions)?.0)
 }
 
 /// Relative change of the GMRES tangent iteration at which it stops (the
 /// planner needs far less).
 pub const TANGENT_TOL: f64 = 1e-8;
+
+/// Most chord steps a solve takes before it falls back to the plain
+/// iteration (a chord from a near reference needs 2-5).
+pub const CHORD_MAX_ITER: usize = 12;
 
 /// One application of the map (rho, th0) -> psi, psi', psi'' -> new (rho, th0').
 struct Eval {
@@ -218,47 +215,44 @@ struct Eval {
     scale: f64,
 }
 
-/// The fixed point `x = g(x)` of the module doc on its grid, x = (rho (n x
-/// n_q), th0 (n)): everything the iteration and the tangents share.
-struct Problem<'a> {
-    t: Vec<f64>,
+/// What every solve on one grid shares, whatever the coefficients: the
+/// uniform grid over the horizon, the remainder's solution operator, the
+/// constant maps of the node inputs and where the centre of mass stays.
+pub(super) struct Grid {
+    pub(super) t: Vec<f64>,
     nq: usize,
     nd: usize,
-    op: RemainderOperator,
-    /// The family's exact linear inverse on the grid: it carries y_d''.
-    lin: InverseSamples,
+    pub(super) op: RemainderOperator,
     A_low: DMatrix<f64>,
+    Bz_low: DMatrix<f64>,
     N_inv: DMatrix<f64>,
-    node: NodeMap<'a>,
-    zd: &'a ZeroDynamics,
+    /// `M_v2 M_v1^-1` of the node map's momentum elimination.
+    elim: DMatrix<f64>,
+    /// The centre of mass (at rest at y0 with the station at the origin).
+    com: [f64; 2],
 }
 
-impl<'a> Problem<'a> {
-    /// Setup: the grid (checked for size before allocating), the remainder's
-    /// operator, the linear inverse and the node map with its fixed centre of
-    /// mass (at rest at y0 with the station at the origin).
-    fn new(
-        robot: &'a Robot,
-        zd: &'a ZeroDynamics,
-        fam: &dyn FamilyColumns,
-        c: &DVector<f64>,
+impl Grid {
+    /// The grid of a family over tf starting at rest at `y0` (checked for
+    /// size before allocating; `directions` the tangents to be asked for).
+    pub(super) fn new(
+        robot: &Robot,
+        zd: &ZeroDynamics,
+        tf: f64,
+        y0: [f64; 2],
         opt: &NonlinearOptions,
         directions: Option<usize>,
     ) -> Result<Self> {
         opt.validate()?;
         let nq = zd.n_q();
         let nd = robot.n_dof();
-        let tf = fam.tf();
         exponent_window(zd, tf)?;
         let (pre, post) = zd.tail_lengths(TAIL_DECAY);
         let per_node =
             InverseSamples::values_per_time(nq, nd, directions.unwrap_or(0), directions.is_some());
         check_grid(tf, pre, post, opt.nodes, per_node)?;
         let (t, k0, kf) = uniform_grid(tf, pre, post, opt.nodes);
-        let n = t.len();
         let op = RemainderOperator::new(zd, &t, k0, kf)?;
-        let horizon = (t[0], t[n - 1]);
-        let lin = evaluate_family(robot, zd, fam, c, &t, TorqueModel::Linear, false, horizon)?;
         let singular = |what: &str| Error::Singular { what: what.into() };
         let N_inv = zd.N.clone().try_inverse().ok_or_else(|| singular("N"))?;
         let Mv1_inv = zd
@@ -267,26 +261,160 @@ impl<'a> Problem<'a> {
             .try_inverse()
             .ok_or_else(|| singular("M_v1"))?;
         let mut rest = vec![0.0; nd];
-        let th_start = crate::zero_dynamics::theta_of_y(fam.y0());
+        let th_start = crate::zero_dynamics::theta_of_y(y0);
         rest[3] = th_start[0];
         rest[4] = th_start[1];
-        let node = NodeMap::new(
-            robot,
-            zd,
-            &(&zd.M_v2 * &Mv1_inv),
-            robot.center_of_mass(&rest)?,
-        );
-        Ok(Problem {
+        Ok(Grid {
             t,
             nq,
             nd,
             op,
-            lin,
             A_low: zd.A.rows(nq, nq).into_owned(),
+            Bz_low: zd.B_z.rows(nq, nq).into_owned(),
             N_inv,
-            node,
-            zd,
+            elim: &zd.M_v2 * &Mv1_inv,
+            com: robot.center_of_mass(&rest)?,
         })
+    }
+
+    /// Inputs a node map takes: `[q, q', q'' (n_q each), th0, y, y', y'' (2 each)]`.
+    pub(super) fn inputs(&self) -> usize {
+        3 * self.nq + 7
+    }
+
+    /// The linear inverse's share of every node's inputs (n x n_in,
+    /// row-major; th0's entry zero): q, q', q'' of the linear inverse and the
+    /// output.
+    fn linear_inputs(&self, lin: &InverseSamples) -> Vec<f64> {
+        let (nq, nin) = (self.nq, self.inputs());
+        let mut w = Vec::with_capacity(self.t.len() * nin);
+        for k in 0..self.t.len() {
+            w.extend_from_slice(&lin.q[k * nq..(k + 1) * nq]);
+            w.extend_from_slice(&lin.dq[k * nq..(k + 1) * nq]);
+            w.extend_from_slice(&lin.ddq[k * nq..(k + 1) * nq]);
+            w.push(0.0);
+            w.extend_from_slice(&lin.y_d[2 * k..2 * k + 2]);
+            w.extend_from_slice(&lin.dy_d[2 * k..2 * k + 2]);
+            w.extend_from_slice(&lin.ddy_d[2 * k..2 * k + 2]);
+        }
+        w
+    }
+
+    /// The linear inverse's share of the node inputs for the coefficients c.
+    pub(super) fn family_inputs(
+        &self,
+        robot: &Robot,
+        zd: &ZeroDynamics,
+        fam: &dyn FamilyColumns,
+        c: &DVector<f64>,
+    ) -> Result<Vec<f64>> {
+        let n = self.t.len();
+        let horizon = (self.t[0], self.t[n - 1]);
+        let lin = evaluate_family(
+            robot,
+            zd,
+            fam,
+            c,
+            &self.t,
+            TorqueModel::Linear,
+            false,
+            horizon,
+        )?;
+        Ok(self.linear_inputs(&lin))
+    }
+
+    /// The node inputs' exact linear maps of the coefficients along the
+    /// columns of `D` (`g_c d`: q, q' from qbar's columns, q'' from (8), the
+    /// output's columns), row-major (n, n_in, p).
+    pub(super) fn family_columns(&self, fam: &dyn FamilyColumns, D: &DMatrix<f64>) -> Vec<f64> {
+        let (nq, p) = (self.nq, D.ncols());
+        let nin = self.inputs();
+        let per_node: Vec<Vec<f64>> = self
+            .t
+            .iter()
+            .map(|&tk| {
+                let Q = fam.qbar_columns(tk) * D;
+                let (_, _, Y, dY, ddY) = fam.output_columns(tk);
+                let ddY = ddY * D;
+                let mut b = DMatrix::zeros(nin, p);
+                b.rows_mut(0, 2 * nq).copy_from(&Q);
+                b.rows_mut(2 * nq, nq)
+                    .copy_from(&(&self.A_low * &Q + &self.Bz_low * &ddY));
+                b.rows_mut(3 * nq + 1, 2).copy_from(&(Y * D));
+                b.rows_mut(3 * nq + 3, 2).copy_from(&(dY * D));
+                b.rows_mut(3 * nq + 5, 2).copy_from(&ddY);
+                row_major(&b)
+            })
+            .collect();
+        per_node.concat()
+    }
+}
+
+/// The fixed point `x = g(x)` of the module doc on its grid, x = (rho (n x
+/// n_q), th0 (n)), for one set of coefficients: everything the iteration and
+/// the tangents share.
+pub(super) struct Problem<'a> {
+    g: &'a Grid,
+    t: &'a [f64],
+    nq: usize,
+    nd: usize,
+    op: &'a RemainderOperator,
+    /// The family's exact linear inverse's share of the node inputs (n x
+    /// n_in, [`Grid::family_inputs`]): it carries y_d''.
+    lin: Vec<f64>,
+    A_low: &'a DMatrix<f64>,
+    N_inv: &'a DMatrix<f64>,
+    node: NodeMap<'a>,
+    zd: &'a ZeroDynamics,
+}
+
+impl<'a> Problem<'a> {
+    /// The problem on `g` for the linear inverse's node inputs `lin`.
+    pub(super) fn new(robot: &'a Robot, zd: &'a ZeroDynamics, g: &'a Grid, lin: Vec<f64>) -> Self {
+        Problem {
+            g,
+            t: &g.t,
+            nq: g.nq,
+            nd: g.nd,
+            op: &g.op,
+            lin,
+            A_low: &g.A_low,
+            N_inv: &g.N_inv,
+            node: NodeMap::new(robot, zd, &g.elim, g.com),
+            zd,
+        }
+    }
+
+    /// The solve from `warm` (chord steps with `chord` when given), with the
+    /// tangents along `directions` (their direct inputs `g_c D`, (n, n_in,
+    /// p) row-major, p and the solver) when asked; also the banded
+    /// factorization the tangents made, for later chord steps.
+    pub(super) fn solve(
+        &self,
+        warm: Option<(&[f64], &[f64])>,
+        opt: &NonlinearOptions,
+        chord: Option<&BandedLu>,
+        directions: Option<(Vec<f64>, usize, TangentSolver)>,
+    ) -> Result<(NonlinearSolution, Option<BandedLu>)> {
+        let x0 = self.warm_state(warm)?;
+        let (x, last, iterations, history) = self.converge(x0, opt, chord)?;
+        let mut samples = self.samples(&last);
+        let (mut tangent_iterations, mut lu) = (0, None);
+        if let Some((base, p, solver)) = directions {
+            (tangent_iterations, lu) = self.tangents(&x, &base, p, solver, opt, &mut samples)?;
+        }
+        let n = self.t.len();
+        let sol = NonlinearSolution {
+            samples,
+            rho: x.as_slice()[..n * self.nq].to_vec(),
+            th0: x.as_slice()[n * self.nq..].to_vec(),
+            iterations,
+            tangent_iterations,
+            history,
+            residual_v: last.res_v,
+            residual_q: last.res_q,
+        };
+        Ok((sol, lu))
     }
 
     /// The starting state: zero, or a previous solution on the same grid.
@@ -311,20 +439,23 @@ impl<'a> Problem<'a> {
     /// inverse plus the operator's response `qbar_r` to rho, q'' from (8),
     /// th0 and the output.
     fn node_inputs(&self, x: &DVector<f64>, qbar_r: &[f64], k: usize) -> Vec<f64> {
-        let (n, nq, lin) = (self.t.len(), self.nq, &self.lin);
+        let (n, nq) = (self.t.len(), self.nq);
+        let nin = self.g.inputs();
+        let mut w = self.lin[k * nin..(k + 1) * nin].to_vec();
         let rho = &x.as_slice()[k * nq..(k + 1) * nq];
-        let qb = DVector::from_column_slice(&qbar_r[k * 2 * nq..(k + 1) * 2 * nq]);
-        let row = |a: &Vec<f64>, w: usize| DVector::from_column_slice(&a[k * w..(k + 1) * w]);
-        let ddq =
-            row(&lin.ddq, nq) + &self.A_low * &qb - &self.N_inv * DVector::from_column_slice(rho);
-        let mut w = Vec::with_capacity(self.node.inputs());
-        w.extend((row(&lin.q, nq) + qb.rows(0, nq)).iter());
-        w.extend((row(&lin.dq, nq) + qb.rows(nq, nq)).iter());
-        w.extend(ddq.iter());
-        w.push(x[n * nq + k]);
-        w.extend_from_slice(&lin.y_d[2 * k..2 * k + 2]);
-        w.extend_from_slice(&lin.dy_d[2 * k..2 * k + 2]);
-        w.extend_from_slice(&lin.ddy_d[2 * k..2 * k + 2]);
+        let qb = &qbar_r[k * 2 * nq..(k + 1) * 2 * nq];
+        for i in 0..2 * nq {
+            w[i] += qb[i];
+        }
+        for m in 0..nq {
+            for i in 0..2 * nq {
+                w[2 * nq + m] += self.A_low[(m, i)] * qb[i];
+            }
+            for i in 0..nq {
+                w[2 * nq + m] -= self.N_inv[(m, i)] * rho[i];
+            }
+        }
+        w[3 * nq] = x[n * nq + k];
         w
     }
 
@@ -369,8 +500,13 @@ impl<'a> Problem<'a> {
         &self,
         mut x: DVector<f64>,
         opt: &NonlinearOptions,
+        chord: Option<&BandedLu>,
     ) -> Result<(DVector<f64>, Eval, usize, Vec<f64>)> {
         let (n, nq) = (self.t.len(), self.nq);
+        let max_iter = match chord {
+            Some(_) => opt.max_iter.min(CHORD_MAX_ITER),
+            None => opt.max_iter,
+        };
         let mut acc = Anderson::new(opt.anderson);
         let mut history = Vec::new();
         let mut iterations = 0;
@@ -390,7 +526,7 @@ impl<'a> Problem<'a> {
             if rel <= opt.tol {
                 return Ok((x, e, iterations, history));
             }
-            if iterations >= opt.max_iter {
+            if iterations >= max_iter {
                 return Err(Error::NoConvergence {
                     what: "nonlinear stable inversion".into(),
                     detail: format!(
@@ -403,24 +539,59 @@ impl<'a> Problem<'a> {
             gx.rows_mut(0, n * nq).copy_from_slice(&e.rho);
             gx.rows_mut(n * nq, n)
                 .copy_from_slice(&self.op.integrate(&e.dth0));
+            if let Some(lu) = chord {
+                // The chord step x + (I - g_x(x_ref))^-1 (g(x) - x): the same
+                // fixed point, a map that contracts like Newton's near x_ref.
+                let r = &gx - &x;
+                let mut rhs = self
+                    .op
+                    .linearized_residual(&r.as_slice()[..n * nq], &r.as_slice()[n * nq..]);
+                lu.solve(&mut rhs, 1);
+                gx = &x + DVector::from_vec(self.op.linearized_state(&rhs, 1, 0));
+            }
             x = acc.step(x, gx);
             iterations += 1;
         }
     }
 
+    /// [`Problem::iterate`] by chord steps with `chord` (the factored
+    /// `I - g_x` of a nearby fixed point on this grid) when given, and by
+    /// plain Picard/Anderson from the same start when those do not converge
+    /// within [`CHORD_MAX_ITER`] steps (a reference too far away).
+    fn converge(
+        &self,
+        x0: DVector<f64>,
+        opt: &NonlinearOptions,
+        chord: Option<&BandedLu>,
+    ) -> Result<(DVector<f64>, Eval, usize, Vec<f64>)> {
+        if chord.is_some() {
+            if let Ok(done) = self.iterate(x0.clone(), opt, chord) {
+                return Ok(done);
+            }
+        }
+        self.iterate(x0, opt, None)
+    }
+
     /// Sample assembly: the signals of the map's evaluation at the fixed
     /// point, split from psi = (v, theta, q) into the linear inverse's layout.
     fn samples(&self, last: &Eval) -> InverseSamples {
-        let (t, nd, lin) = (&self.t, self.nd, &self.lin);
+        let (t, nd, nq) = (self.t, self.nd, self.nq);
+        let nin = self.g.inputs();
+        let output = |at: usize| -> Vec<f64> {
+            self.lin
+                .chunks(nin)
+                .flat_map(|w| [w[3 * nq + at], w[3 * nq + at + 1]])
+                .collect()
+        };
         let mut s = InverseSamples {
-            t: t.clone(),
+            t: t.to_vec(),
             n_q: self.nq,
             n_dof: nd,
             n_c: 0,
             horizon: (t[0], t[t.len() - 1]),
-            y_d: lin.y_d.clone(),
-            dy_d: lin.dy_d.clone(),
-            ddy_d: lin.ddy_d.clone(),
+            y_d: output(1),
+            dy_d: output(3),
+            ddy_d: output(5),
             u: last.u.clone(),
             psi: last.psi.clone(),
             dpsi: last.dpsi.clone(),
@@ -451,13 +622,13 @@ impl<'a> Problem<'a> {
     fn tangents(
         &self,
         x: &DVector<f64>,
-        fam: &dyn FamilyColumns,
-        D: &DMatrix<f64>,
+        base: &[f64],
+        p: usize,
         solver: TangentSolver,
         opt: &NonlinearOptions,
         s: &mut InverseSamples,
-    ) -> Result<usize> {
-        let (n, nq, p) = (self.t.len(), self.nq, D.ncols());
+    ) -> Result<(usize, Option<BandedLu>)> {
+        let (n, nq) = (self.t.len(), self.nq);
         let nin = self.node.inputs();
         let nout = nq + 12;
         let qbar_r = self.op.solve(&x.as_slice()[..n * nq], nq);
@@ -466,10 +637,15 @@ impl<'a> Problem<'a> {
             .into_par_iter()
             .map(|k| self.node.jacobian_exact(&self.node_inputs(x, &qbar_r, k)))
             .collect::<Result<_>>()?;
-        let base = self.direct_inputs(fam, D);
-        let (states, steps) = match solver {
-            TangentSolver::Banded => (self.tangent_states_banded(&jac, &base, p)?, 1),
-            TangentSolver::Gmres => self.tangent_states_gmres(&jac, &base, p, opt)?,
+        let (states, steps, lu) = match solver {
+            TangentSolver::Banded => {
+                let (states, lu) = self.tangent_states_banded(&jac, base, p)?;
+                (states, 1, Some(lu))
+            }
+            TangentSolver::Gmres => {
+                let (states, steps) = self.tangent_states_gmres(&jac, base, p, opt)?;
+                (states, steps, None)
+            }
         };
         // Every node's (input, output) tangents per direction, gathered into
         // (n, width, p) row-major from the inputs (dw) or outputs (o).
@@ -506,34 +682,7 @@ impl<'a> Problem<'a> {
         s.dv_dc = gather(3, nq + 1, false);
         s.ddv_dc = gather(3, nq + 4, false);
         s.du_dc = gather(2, nq + 10, false);
-        Ok(steps)
-    }
-
-    /// `g_c d`: each node input's share from the linear inverse along each
-    /// direction (q, q' from qbar's columns, q'' from (8), the output's
-    /// columns), row-major (n, n_in, p).
-    fn direct_inputs(&self, fam: &dyn FamilyColumns, D: &DMatrix<f64>) -> Vec<f64> {
-        let (nq, p) = (self.nq, D.ncols());
-        let nin = self.node.inputs();
-        let Bz_low = self.zd.B_z.rows(nq, nq).into_owned();
-        let per_node: Vec<Vec<f64>> = self
-            .t
-            .iter()
-            .map(|&tk| {
-                let Q = fam.qbar_columns(tk) * D;
-                let (_, _, Y, dY, ddY) = fam.output_columns(tk);
-                let ddY = ddY * D;
-                let mut b = DMatrix::zeros(nin, p);
-                b.rows_mut(0, 2 * nq).copy_from(&Q);
-                b.rows_mut(2 * nq, nq)
-                    .copy_from(&(&self.A_low * &Q + &Bz_low * &ddY));
-                b.rows_mut(3 * nq + 1, 2).copy_from(&(Y * D));
-                b.rows_mut(3 * nq + 3, 2).copy_from(&(dY * D));
-                b.rows_mut(3 * nq + 5, 2).copy_from(&ddY);
-                row_major(&b)
-            })
-            .collect();
-        per_node.concat()
+        Ok((steps, lu))
     }
 
     /// Node k's input tangent for the state tangent x along direction j
@@ -578,7 +727,7 @@ impl<'a> Problem<'a> {
         jac: &[Vec<f64>],
         base: &[f64],
         p: usize,
-    ) -> Result<Vec<Vec<f64>>> {
+    ) -> Result<(Vec<Vec<f64>>, BandedLu)> {
         let (n, nq) = (self.t.len(), self.nq);
         let nin = self.node.inputs();
         let b = self.op.node_block();
@@ -590,9 +739,9 @@ impl<'a> Problem<'a> {
         let mut P = DMatrix::zeros(nin, b);
         P.view_mut((0, 0), (2 * nq, nz)).copy_from(&X);
         P.view_mut((2 * nq, 0), (nq, nz))
-            .copy_from(&(&self.A_low * &X));
+            .copy_from(&(self.A_low * &X));
         P.view_mut((2 * nq, nz + 1), (nq, nq))
-            .copy_from(&(-&self.N_inv));
+            .copy_from(&(-self.N_inv));
         P[(3 * nq, nz)] = 1.0;
         let (local, sources): (Vec<Vec<f64>>, Vec<DMatrix<f64>>) = (0..n)
             .into_par_iter()
@@ -617,9 +766,10 @@ impl<'a> Problem<'a> {
             })?;
         let mut sol = self.op.linearized_rhs(&rho_src, &dth0_src, p);
         lu.solve(&mut sol, p);
-        Ok((0..p)
+        let states = (0..p)
             .map(|c| self.op.linearized_state(&sol, p, c))
-            .collect())
+            .collect();
+        Ok((states, lu))
     }
 
     /// The state tangents by GMRES, one direction at a time: G is affine,

@@ -333,6 +333,27 @@ impl RemainderOperator {
         r
     }
 
+    /// The right-hand side of [`RemainderOperator::linearized`] (one
+    /// column) whose solution's (rho, th0) part solves `(I - g_x) dx = r`
+    /// for a residual of the fixed point itself, `r = g(x) - x`: `r_rho` (n x
+    /// n_q) on the node map's rows, `r_th0` (n) as the running quadrature's
+    /// differences (the recursions' rows hold exactly: zero).
+    pub(super) fn linearized_residual(&self, r_rho: &[f64], r_th0: &[f64]) -> Vec<f64> {
+        let (nq, b) = (self.nq, self.node_block());
+        let n = self.steps.len() + 1;
+        let (th, rh) = (self.ns + self.nu, self.ns + self.nu + 1);
+        let mut r = vec![0.0; n * b];
+        for k in 0..n {
+            r[k * b + rh..k * b + rh + nq].copy_from_slice(&r_rho[k * nq..(k + 1) * nq]);
+            r[k * b + th] = if k == 0 {
+                r_th0[0]
+            } else {
+                r_th0[k] - r_th0[k - 1]
+            };
+        }
+        r
+    }
+
     /// The (rho, th0) part of a solution of [`RemainderOperator::linearized`]
     /// for column `c` of `p`: one state of the fixed point (n n_q + n).
     pub(super) fn linearized_state(&self, sol: &[f64], p: usize, c: usize) -> Vec<f64> {

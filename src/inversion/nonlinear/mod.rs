@@ -6,14 +6,18 @@
 //! - `node_map`: the nonlinear map of one node;
 //! - `node_jacobian`: its exact Jacobian by dual numbers;
 //! - `fixed_point`: the Picard/Anderson iteration and its tangents (one
-//!   banded LU of the linearized fixed point, or GMRES as the reference).
+//!   banded LU of the linearized fixed point, or GMRES as the reference);
+//! - `solver`: repeated solves of one family at one tf, the grid built
+//!   once and chord steps with the last tangents' factorization.
 
 mod fixed_point;
 pub mod grid;
 mod node_jacobian;
 mod node_map;
+mod solver;
 
 pub use fixed_point::*;
+pub use solver::NonlinearSolver;
 
 use nalgebra::DMatrix;
 
@@ -58,14 +62,18 @@ pub fn nonlinear_stable_inverse_by(
     let (inv, c) = linear_inverse(robot, zd, family, TorqueModel::Linear)?;
     let sol = nonlinear_stable_inverse_of(robot, zd, inv.as_ref(), &c, opt, warm, tangents);
     sol.and_then(|sol| sol.samples.check_finite().map(|_| sol))
-        .map_err(|e| match e {
-            // Every input was finite: a NaN inside means the iteration ran away.
-            Error::NotFinite { what, found } => Error::NoConvergence {
-                what: "nonlinear stable inversion".into(),
-                detail: format!(
-                    "the iteration diverged ({what} became {found}); try a longer tf, a smaller maneuver or method='linear'"
-                ),
-            },
-            other => other,
-        })
+        .map_err(diverged_as_no_convergence)
+}
+
+/// Every input was finite: a NaN inside means the iteration ran away.
+fn diverged_as_no_convergence(e: Error) -> Error {
+    match e {
+        Error::NotFinite { what, found } => Error::NoConvergence {
+            what: "nonlinear stable inversion".into(),
+            detail: format!(
+                "the iteration diverged ({what} became {found}); try a longer tf, a smaller maneuver or method='linear'"
+            ),
+        },
+        other => other,
+    }
 }
