@@ -146,7 +146,7 @@ pub fn linear_inverse<'a>(
     zd: &'a ZeroDynamics,
     family: &OutputFamily,
     torque: TorqueModel,
-) -> Result<(Box<dyn FamilyColumns + 'a>, DVector<f64>)> {
+) -> Result<(Box<dyn FamilyColumns + Sync + 'a>, DVector<f64>)> {
     Ok(match family {
         OutputFamily::Harmonic(h) => (
             Box::new(HarmonicInverse::new(robot, zd, h.clone(), torque)?),

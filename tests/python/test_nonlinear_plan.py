@@ -55,3 +55,28 @@ def test_cli_offers_the_inverse_switch(capsys):
     with pytest.raises(SystemExit):
         main(["plan", "--help"])
     assert "--inverse {linear,nonlinear,both}" in capsys.readouterr().out
+
+
+def test_the_providers_hermite_sampling_is_scipys_cubic_hermite_interpolant():
+    """The provider samples q, v, v' from a solve's nodes by the cubic Hermite
+    interpolant of each step, evaluated directly: the same numbers as
+    scipy's CubicHermiteSpline of each piece (pre-actuation, [0, tf],
+    post-actuation), at the nodes, between them and at 0 and tf."""
+    from scipy.interpolate import CubicHermiteSpline
+
+    from flexspace_rs.planning.nonlinear_provider import NonlinearInverse
+
+    sc = fs.Scenario.paper(family="spline", n_harmonics=8)
+    tf = 12.0
+    prov = NonlinearInverse(sc, tf)
+    pieces = prov._solve(fs.Trajectory.spline(sc.y0, sc.yf, tf, 8).coeffs)
+    nodes = pieces.t
+    t = np.concatenate([np.linspace(nodes[0], nodes[-1], 2001), [0.0, tf], nodes[::5]])
+    for name, (x, dx) in (("q", ("q", "dq")), ("v", ("v", "dv")), ("dv", ("dv", "ddv"))):
+        got = pieces(name, t)
+        want = np.empty_like(got)
+        for a, b in pieces.cuts:
+            fit = CubicHermiteSpline(nodes[a:b + 1], getattr(pieces.inv, x)[a:b + 1], getattr(pieces.inv, dx)[a:b + 1], axis=0)
+            inside = (t >= nodes[a]) & (t <= nodes[b])
+            want[inside] = fit(t[inside])
+        assert np.abs(got - want).max() <= 1e-14 * np.abs(want).max(), name

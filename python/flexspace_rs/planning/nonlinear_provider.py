@@ -22,7 +22,7 @@ from dataclasses import replace
 from typing import Iterable
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline, CubicSpline
+from scipy.interpolate import CubicSpline
 
 from ..inversion import NonlinearSolver, StableInverse
 from ..scenario import GROUPS, Scenario
@@ -61,8 +61,25 @@ def constraint_free_directions(n: int, family: str = "harmonic") -> np.ndarray:
     return null_basis(A)
 
 
+#: The signals sampled by cubic Hermite interpolation: (values, derivatives).
+_HERMITE = {
+    "q": ("q", "dq"),
+    "dq": ("dq", "ddq"),
+    "v": ("v", "dv"),
+    "dv": ("dv", "ddv"),
+    "psi": ("psi", "dpsi"),
+    "dpsi": ("dpsi", "ddpsi"),
+}
+
+
 class _Pieces:
-    """Interpolation of one solve's signals that never crosses 0 or tf."""
+    """Interpolation of one solve's signals that never crosses 0 or tf.
+
+    A signal with its derivative (:data:`_HERMITE`) is the cubic Hermite
+    interpolant of each grid step, evaluated directly from the step's two
+    nodes (0 and tf are nodes, so no step crosses them; no fit to build);
+    the others are not-a-knot cubic splines on each of the three pieces
+    (pre-actuation, [0, tf], post-actuation), fitted once when first asked."""
 
     def __init__(self, inv: StableInverse) -> None:
         t, tf = inv.t, inv.trajectory.tf
@@ -75,29 +92,28 @@ class _Pieces:
 
     def _fit(self, name: str):
         if name not in self._fits:
-            inv = self.inv
-            pairs = {
-                "q": ("q", "dq"),
-                "dq": ("dq", "ddq"),
-                "v": ("v", "dv"),
-                "dv": ("dv", "ddv"),
-                "psi": ("psi", "dpsi"),
-                "dpsi": ("dpsi", "ddpsi"),
-            }
-            fits = []
-            if getattr(inv, name) is None:
+            if getattr(self.inv, name) is None:
                 raise ValueError(f"this solve has no {name}")
-            for a, b in self.cuts:
-                sl = slice(a, b + 1)
-                if name in pairs:
-                    x, dx = pairs[name]
-                    fits.append(CubicHermiteSpline(self.t[sl], getattr(inv, x)[sl], getattr(inv, dx)[sl], axis=0))
-                else:
-                    fits.append(CubicSpline(self.t[sl], getattr(inv, name)[sl], axis=0))
-            self._fits[name] = fits
+            values = getattr(self.inv, name)
+            self._fits[name] = [CubicSpline(self.t[a:b + 1], values[a:b + 1], axis=0) for a, b in self.cuts]
         return self._fits[name]
 
+    def _hermite(self, name: str, t: np.ndarray) -> np.ndarray:
+        x, dx = _HERMITE[name]
+        f, df = getattr(self.inv, x), getattr(self.inv, dx)
+        nodes = self.t
+        i = np.clip(np.searchsorted(nodes, t, side="right") - 1, 0, nodes.size - 2)
+        h = nodes[i + 1] - nodes[i]
+        s = (t - nodes[i]) / h
+        s2 = s * s
+        s3 = s2 * s
+        shape = (-1,) + (1,) * (f.ndim - 1)
+        w = [np.reshape(b, shape) for b in (2 * s3 - 3 * s2 + 1, (s3 - 2 * s2 + s) * h, 3 * s2 - 2 * s3, (s3 - s2) * h)]
+        return w[0] * f[i] + w[1] * df[i] + w[2] * f[i + 1] + w[3] * df[i + 1]
+
     def __call__(self, name: str, t: np.ndarray) -> np.ndarray:
+        if name in _HERMITE:
+            return self._hermite(name, t)
         fits = self._fit(name)
         piece = np.where(t < 0.0, 0, np.where(t <= self.tf, 1, 2))
         out = np.empty((t.size,) + getattr(self.inv, name).shape[1:])

@@ -165,7 +165,7 @@ pub enum TangentSolver {
 pub fn nonlinear_stable_inverse_of(
     robot: &Robot,
     zd: &ZeroDynamics,
-    fam: &dyn FamilyColumns,
+    fam: &(dyn FamilyColumns + Sync),
     c: &DVector<f64>,
     opt: &NonlinearOptions,
     warm: Option<(&[f64], &[f64])>,
@@ -326,12 +326,16 @@ impl Grid {
     /// The node inputs' exact linear maps of the coefficients along the
     /// columns of `D` (`g_c d`: q, q' from qbar's columns, q'' from (8), the
     /// output's columns), row-major (n, n_in, p).
-    pub(super) fn family_columns(&self, fam: &dyn FamilyColumns, D: &DMatrix<f64>) -> Vec<f64> {
+    pub(super) fn family_columns(
+        &self,
+        fam: &(dyn FamilyColumns + Sync),
+        D: &DMatrix<f64>,
+    ) -> Vec<f64> {
         let (nq, p) = (self.nq, D.ncols());
         let nin = self.inputs();
         let per_node: Vec<Vec<f64>> = self
             .t
-            .iter()
+            .par_iter()
             .map(|&tk| {
                 let Q = fam.qbar_columns(tk) * D;
                 let (_, _, Y, dY, ddY) = fam.output_columns(tk);
@@ -647,41 +651,45 @@ impl<'a> Problem<'a> {
                 (states, steps, None)
             }
         };
-        // Every node's (input, output) tangents per direction, gathered into
-        // (n, width, p) row-major from the inputs (dw) or outputs (o).
-        let per_dir: Vec<Vec<(Vec<f64>, Vec<f64>)>> = states
+        // Per direction, every node's tangents of q (its inputs) and of v,
+        // v', v'', u (its outputs), `kept` a node; then gathered into (n,
+        // width, p) row-major.
+        let kept = nq + 8;
+        let per_dir: Vec<Vec<f64>> = states
             .par_iter()
             .enumerate()
             .map(|(j, xj)| {
                 let dqbar = self.op.solve(&xj[..n * nq], nq);
-                (0..n)
-                    .map(|k| {
-                        let mut dw = vec![0.0; nin];
-                        self.input_tangent(&base, p, j, xj, &dqbar, k, &mut dw);
-                        let mut o = vec![0.0; nout];
-                        gemv(&jac[k], &dw, &mut o, 1.0);
-                        (dw, o)
-                    })
-                    .collect()
+                let (mut dw, mut o) = (vec![0.0; nin], vec![0.0; nout]);
+                let mut out = Vec::with_capacity(n * kept);
+                for k in 0..n {
+                    self.input_tangent(base, p, j, xj, &dqbar, k, &mut dw);
+                    o.iter_mut().for_each(|v| *v = 0.0);
+                    gemv(&jac[k], &dw, &mut o, 1.0);
+                    out.extend_from_slice(&dw[..nq]);
+                    out.extend_from_slice(&o[nq + 1..nq + 4]);
+                    out.extend_from_slice(&o[nq + 4..nq + 7]);
+                    out.extend_from_slice(&o[nq + 10..nq + 12]);
+                }
+                out
             })
             .collect();
-        let gather = |width: usize, row0: usize, input: bool| {
+        let gather = |width: usize, at: usize| {
             let mut v = vec![0.0; n * width * p];
             for (j, nodes) in per_dir.iter().enumerate() {
-                for (k, (dw, o)) in nodes.iter().enumerate() {
-                    let m = if input { dw } else { o };
+                for (k, node) in nodes.chunks(kept).enumerate() {
                     for i in 0..width {
-                        v[(k * width + i) * p + j] = m[row0 + i];
+                        v[(k * width + i) * p + j] = node[at + i];
                     }
                 }
             }
             v
         };
         s.n_c = p;
-        s.dq_dc = gather(nq, 0, true);
-        s.dv_dc = gather(3, nq + 1, false);
-        s.ddv_dc = gather(3, nq + 4, false);
-        s.du_dc = gather(2, nq + 10, false);
+        s.dq_dc = gather(nq, 0);
+        s.dv_dc = gather(3, nq);
+        s.ddv_dc = gather(3, nq + 3);
+        s.du_dc = gather(2, nq + 6);
         Ok((steps, lu))
     }
 

@@ -45,6 +45,8 @@ pub struct NonlinearSolver {
     columns: Vec<f64>,
     /// The factorization of `I - g_x` the last tangents made.
     chord: Option<BandedLu>,
+    /// The last tangents' directions and their direct inputs.
+    direct: Option<(DMatrix<f64>, Vec<f64>)>,
 }
 
 impl NonlinearSolver {
@@ -71,6 +73,7 @@ impl NonlinearSolver {
             offset,
             columns,
             chord: None,
+            direct: None,
         })
     }
 
@@ -113,15 +116,8 @@ impl NonlinearSolver {
             check_finite("directions", d.as_slice())?;
         }
         let lin = self.apply_columns(&self.offset, &DMatrix::from_column_slice(self.n_c, 1, c));
+        let base = directions.map(|d| (self.direct_inputs(d), d.ncols(), TangentSolver::Banded));
         let pb = Problem::new(&self.robot, &self.zd, &self.grid, lin);
-        let base = directions.map(|d| {
-            let zero = vec![0.0; self.offset.len() * d.ncols()];
-            (
-                self.apply_columns(&zero, d),
-                d.ncols(),
-                TangentSolver::Banded,
-            )
-        });
         let (sol, lu) = pb
             .solve(warm, &self.opt, self.chord.as_ref(), base)
             .and_then(|r| r.0.samples.check_finite().map(|_| r))
@@ -130,6 +126,21 @@ impl NonlinearSolver {
             self.chord = lu;
         }
         Ok(sol)
+    }
+
+    /// The tangents' direct inputs `g_c D` ((n, n_in, p) row-major), kept
+    /// for the next tangent solve along the same directions (the planner's
+    /// are always the same).
+    fn direct_inputs(&mut self, D: &DMatrix<f64>) -> Vec<f64> {
+        match &self.direct {
+            Some((kept, base)) if kept == D => base.clone(),
+            _ => {
+                let zero = vec![0.0; self.offset.len() * D.ncols()];
+                let base = self.apply_columns(&zero, D);
+                self.direct = Some((D.clone(), base.clone()));
+                base
+            }
+        }
     }
 
     /// `start + columns D` node by node ((n, n_in, p) row-major, p = D's columns).
