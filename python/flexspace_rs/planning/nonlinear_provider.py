@@ -24,7 +24,7 @@ from typing import Iterable
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from ..inversion import NonlinearSolver, StableInverse
+from ..inversion import NonlinearSolver, StableInverse, stable_inverse
 from ..scenario import GROUPS, Scenario
 from ..trajectory import Trajectory, rest_to_rest_constraints
 from .programs import null_basis
@@ -170,21 +170,21 @@ class NonlinearInverse:
     def trajectory(self, c: np.ndarray) -> Trajectory:
         return family_trajectory(self.scenario, self.tf, c)
 
-    def _solver_for(self, trajectory: Trajectory) -> NonlinearSolver:
-        """This provider's solver (its grid, the family's columns and the last
-        tangents' factorization kept between the solves at this tf)."""
-        if self._solver is None:
-            self._solver = NonlinearSolver(
-                self.robot, trajectory, zero_dynamics=self.zero_dynamics, nodes=self.nodes, tol=self.tol,
-            )
-        return self._solver
-
     def _solve(self, c: np.ndarray) -> _Pieces:
         c = np.ascontiguousarray(np.reshape(c, -1), dtype=float)
         key = c.tobytes()
         if key not in self._cache:
             trajectory = self.trajectory(c)
-            inv = self._solver_for(trajectory).solve(trajectory, warm_start=self._warm)
+            if self._solver is None:
+                # Before the first derivatives: one-shot solves (a provider
+                # that never asks for derivatives, such as the refining and
+                # verifying ones, would not pay back the solver's setup).
+                inv = stable_inverse(
+                    self.robot, trajectory, method="nonlinear", nodes=self.nodes, tol=self.tol,
+                    zero_dynamics=self.zero_dynamics, warm_start=self._warm,
+                )
+            else:
+                inv = self._solver.solve(trajectory, warm_start=self._warm)
             self.solves += 1
             if len(self._cache) > 64:
                 self._cache.clear()
@@ -194,10 +194,17 @@ class NonlinearInverse:
 
     def _tangent(self, c: np.ndarray, base: _Pieces) -> _Pieces:
         """The solve at c with its tangents along the constraint-free directions
-        (warm-started from the converged base: its iteration stops at once);
-        its factorization serves the chord steps of the next solves."""
+        (warm-started from the converged base: its iteration stops at once).
+        From the first one on, the solves go through this provider's
+        :class:`~flexspace_rs.inversion.NonlinearSolver` (its grid and the
+        family's columns kept), whose chord steps use the last tangents'
+        factorization."""
         trajectory = self.trajectory(c)
-        inv = self._solver_for(trajectory).solve(trajectory, warm_start=base.inv.warm_start(), directions=self._dirs)
+        if self._solver is None:
+            self._solver = NonlinearSolver(
+                self.robot, trajectory, zero_dynamics=self.zero_dynamics, nodes=self.nodes, tol=self.tol,
+            )
+        inv = self._solver.solve(trajectory, warm_start=base.inv.warm_start(), directions=self._dirs)
         self.tangent_solves += 1
         return _Pieces(inv)
 
