@@ -196,7 +196,7 @@ def stable_inverse(
     t = as_vector("t", t)
     d = robot._core.stable_inverse(
         zero_dynamics._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs, t, torque, bool(derivatives),
-        trajectory.family,
+        trajectory.core_family,
     )
     return StableInverse(trajectory=trajectory, zero_dynamics=zero_dynamics, torque=torque, **d)
 
@@ -237,7 +237,7 @@ def _nonlinear(robot, trajectory, t, zd, derivatives, nodes, tol, max_iter, ande
     rho, th0 = _warm_state(warm_start, zd)
     d = robot._core.nonlinear_stable_inverse(
         zd._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs, *options, rho, th0,
-        trajectory.family, directions,
+        trajectory.core_family, directions,
     )
     return StableInverse(trajectory=trajectory, zero_dynamics=zd, torque="nonlinear", method="nonlinear", **d)
 
@@ -284,7 +284,7 @@ class NonlinearSolver:
         options = _nonlinear_options(nodes, tol, max_iter, anderson)
         self._core = _core.NonlinearSolver(
             robot._core, self.zero_dynamics._core, list(trajectory.y0), list(trajectory.yf), trajectory.tf, trajectory.coeffs,
-            *options, trajectory.family,
+            *options, trajectory.core_family,
         )
 
     def solve(self, trajectory: Trajectory, *, warm_start: tuple[np.ndarray, np.ndarray] | None = None,
@@ -293,11 +293,11 @@ class NonlinearSolver:
         ends and tf), warm-started and with tangents along ``directions`` (2 n,
         p) as in :func:`stable_inverse`."""
         ref = self.trajectory
-        if (trajectory.family, trajectory.tf, trajectory.coeffs.shape, tuple(trajectory.y0), tuple(trajectory.yf)) != (
-                ref.family, ref.tf, ref.coeffs.shape, tuple(ref.y0), tuple(ref.yf)):
+        if (trajectory.core_family, trajectory.tf, trajectory.coeffs.shape, tuple(trajectory.y0), tuple(trajectory.yf)) != (
+                ref.core_family, ref.tf, ref.coeffs.shape, tuple(ref.y0), tuple(ref.yf)):
             raise InvalidParameterError(
-                "trajectory must have this solver's family, size, ends and tf "
-                f"({ref.family}, {ref.coeffs.shape[0]}, tf = {ref.tf}); make a NonlinearSolver for it"
+                "trajectory must have this solver's family, size, ends and tf (and knots) "
+                f"({ref.core_family}, {ref.coeffs.shape[0]}, tf = {ref.tf}); make a NonlinearSolver for it"
             )
         if directions is not None:
             directions = as_array("directions", directions, (trajectory.coeffs.size, None))
@@ -358,7 +358,7 @@ def stable_inverse_many(
         raise InvalidParameterError("trajectories must be a non-empty sequence of flexspace_rs.Trajectory")
     first = trajectories[0]
     for i, tr in enumerate(trajectories):
-        if tr.family != first.family or tr.coeffs.shape != first.coeffs.shape:
+        if tr.core_family != first.core_family or tr.coeffs.shape != first.coeffs.shape:
             raise InvalidParameterError(
                 f"trajectories must share one family and coefficient shape to be stacked: trajectory {i} is "
                 f"{tr.family} {tr.coeffs.shape}, trajectory 0 {first.family} {first.coeffs.shape}"
@@ -375,6 +375,6 @@ def stable_inverse_many(
         [zd._core for zd in zds],
         np.array([tr.y0 for tr in trajectories]), np.array([tr.yf for tr in trajectories]),
         np.array([tr.tf for tr in trajectories]), np.ascontiguousarray([tr.coeffs for tr in trajectories]),
-        t, torque, bool(options["derivatives"]), first.family,
+        t, torque, bool(options["derivatives"]), first.core_family,
     )
     return StableInverseBatch(trajectories=trajectories, zero_dynamics=tuple(zds), torque=torque, **d)

@@ -159,6 +159,27 @@ def test_directions_are_checked(robot, cycloid):
         fs.stable_inverse(robot, cycloid, directions=np.eye(6))
 
 
+def test_the_repeated_solver_iterates_as_far_down_as_stable_inverse(robot):
+    """NonlinearSolver's node inputs (the family's columns applied to the step
+    from the coefficients it was made with) are as consistent as
+    stable_inverse's direct ones: both reach a relative residual of 1e-14 at
+    those coefficients and 0.1 away (taken about zero coefficients, the
+    columns' cancellation left a floor of ~1e-13)."""
+    from flexspace_rs.inversion import NonlinearSolver
+
+    traj = fs.Trajectory.spline(Y0, YF, 11.5, 8)
+    kw = dict(nodes=601, tol=1e-14, max_iter=60)
+    solver = NonlinearSolver(robot, traj, **kw)
+    step = np.zeros_like(traj.coeffs)
+    step[3:-3] = 0.1 * np.array([[1.0, -0.5]])
+    for tr in (traj, traj.with_coeffs(traj.coeffs + step)):
+        got = solver.solve(tr)
+        ref = fs.stable_inverse(robot, tr, method="nonlinear", **kw)
+        for name in ("q", "v", "u"):
+            a, b = getattr(got, name), getattr(ref, name)
+            assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max(), name
+
+
 def test_the_repeated_solver_equals_stable_inverse_and_takes_chord_steps(robot):
     """NonlinearSolver (the planner's path: the grid built once, chord steps
     with the last tangents' factorization) gives stable_inverse's solution

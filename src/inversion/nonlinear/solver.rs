@@ -17,7 +17,7 @@
 //! same start, so a solve converges whenever the one-shot call would.
 #![allow(non_snake_case)]
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 use rayon::prelude::*;
 
 use crate::error::{check_finite, Error, Result};
@@ -38,11 +38,17 @@ pub struct NonlinearSolver {
     opt: NonlinearOptions,
     n_c: usize,
     grid: Grid,
-    /// The linear inverse's node inputs at zero coefficients (n x n_in) and
-    /// their exact columns (n, n_in, n_c), row-major: the inputs of c are
-    /// `offset + columns c` (the family is affine in c).
+    /// The linear inverse's node inputs at the coefficients `c_ref` the
+    /// solver was made with (n x n_in, evaluated directly) and their exact
+    /// columns (n, n_in, n_c), row-major: the inputs of c are `offset +
+    /// columns (c - c_ref)` (the family is affine in c). Taken about c_ref,
+    /// not zero: the columns of single basis functions are large and cancel
+    /// in their sum, so `columns c` alone leaves rounding of ~1e-13 of the
+    /// inputs that the fixed point cannot iterate below; `c - c_ref` is the
+    /// planner's short step.
     offset: Vec<f64>,
     columns: Vec<f64>,
+    c_ref: Vec<f64>,
     /// The factorization of `I - g_x` the last tangents made.
     chord: Option<BandedLu>,
     /// The last tangents' directions and their direct inputs.
@@ -59,10 +65,10 @@ impl NonlinearSolver {
         opt: NonlinearOptions,
     ) -> Result<Self> {
         zd.check_robot(robot)?;
-        let (fam, _) = linear_inverse(robot, zd, family, TorqueModel::Linear)?;
+        let (fam, c_ref) = linear_inverse(robot, zd, family, TorqueModel::Linear)?;
         let n_c = fam.n_c();
         let grid = Grid::new(robot, zd, fam.tf(), fam.y0(), &opt, Some(n_c))?;
-        let offset = grid.family_inputs(robot, zd, fam.as_ref(), &DVector::zeros(n_c))?;
+        let offset = grid.family_inputs(robot, zd, fam.as_ref(), &c_ref)?;
         let columns = grid.family_columns(fam.as_ref(), &DMatrix::identity(n_c, n_c));
         Ok(NonlinearSolver {
             robot: robot.clone(),
@@ -72,6 +78,7 @@ impl NonlinearSolver {
             grid,
             offset,
             columns,
+            c_ref: c_ref.as_slice().to_vec(),
             chord: None,
             direct: None,
         })
@@ -115,7 +122,11 @@ impl NonlinearSolver {
             }
             check_finite("directions", d.as_slice())?;
         }
-        let lin = self.apply_columns(&self.offset, &DMatrix::from_column_slice(self.n_c, 1, c));
+        let step: Vec<f64> = c.iter().zip(&self.c_ref).map(|(a, b)| a - b).collect();
+        let lin = self.apply_columns(
+            &self.offset,
+            &DMatrix::from_column_slice(self.n_c, 1, &step),
+        );
         let base = directions.map(|d| (self.direct_inputs(d), d.ncols(), TangentSolver::Banded));
         let pb = Problem::new(&self.robot, &self.zd, &self.grid, lin);
         let (sol, lu) = pb
