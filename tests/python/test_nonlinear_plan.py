@@ -80,3 +80,40 @@ def test_the_providers_hermite_sampling_is_scipys_cubic_hermite_interpolant():
             inside = (t >= nodes[a]) & (t <= nodes[b])
             want[inside] = fit(t[inside])
         assert np.abs(got - want).max() <= 1e-14 * np.abs(want).max(), name
+
+
+def test_the_providers_spline_sampling_is_scipys_cubic_spline():
+    """u and the tangents, which have no derivative to interpolate with, are
+    sampled by each piece's not-a-knot cubic spline through the slopes of
+    spline_slopes: the same numbers as scipy's CubicSpline of each piece
+    (the piece holding t: t < 0, 0 <= t <= tf, t > tf) to rounding, at the
+    nodes, between them, at 0 and tf and just beyond the grid's ends; and the
+    slopes are CubicSpline's on a non-uniform grid too."""
+    from scipy.interpolate import CubicSpline
+
+    from flexspace_rs.planning.nonlinear_provider import NonlinearInverse, spline_slopes
+
+    sc = fs.Scenario.paper(family="spline", n_harmonics=8)
+    tf = 12.0
+    prov = NonlinearInverse(sc, tf)
+    c = fs.Trajectory.spline(sc.y0, sc.yf, tf, 8).coeffs
+    base = prov._solve(c)
+    tan = prov._tangent(c, base)
+    nodes = base.t
+    h = nodes[1] - nodes[0]
+    inside = np.concatenate([np.linspace(nodes[0], nodes[-1], 2001), [0.0, tf], nodes[::5]])
+    # Half a step beyond either end (the extrapolated end cubics, where the
+    # two forms' rounding grows with the distance).
+    for t, tol in ((inside, 1e-14), (np.array([nodes[0] - 0.5 * h, nodes[-1] + 0.5 * h]), 1e-12)):
+        piece = np.where(t < 0.0, 0, np.where(t <= tf, 1, 2))
+        for pieces, name in ((base, "u"), (tan, "du_dc"), (tan, "dq_dc"), (tan, "dv_dc"), (tan, "ddv_dc")):
+            got = pieces(name, t)
+            want = np.empty_like(got)
+            values = getattr(pieces.inv, name)
+            for p, (a, b) in enumerate(pieces.cuts):
+                m = piece == p
+                want[m] = CubicSpline(nodes[a:b + 1], values[a:b + 1], axis=0)(t[m])
+            assert np.abs(got - want).max() <= tol * np.abs(values).max(), name
+    x = np.sort(np.random.default_rng(3).uniform(0.0, 2.0, 40))
+    y = np.stack([np.sin(3 * x), np.exp(x)], axis=1)
+    np.testing.assert_allclose(spline_slopes(x, y), CubicSpline(x, y, axis=0)(x, 1), rtol=1e-12, atol=1e-12)

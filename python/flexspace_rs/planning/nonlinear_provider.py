@@ -23,6 +23,7 @@ from typing import Iterable
 
 import numpy as np
 from scipy.interpolate import CubicSpline
+from scipy.linalg import solve_banded
 
 from ..inversion import NonlinearSolver, StableInverse, stable_inverse
 from ..scenario import GROUPS, Scenario
@@ -72,14 +73,43 @@ _HERMITE = {
 }
 
 
+def spline_slopes(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The node slopes of the not-a-knot cubic spline through (x, y) along
+    y's first axis (x increasing, at least 4 nodes): scipy's CubicSpline
+    system (the same tridiagonal equations and end conditions), solved for
+    all of y's columns at once without its input checks and polynomial
+    form; with them, the spline is the cubic Hermite interpolant."""
+    n = x.size
+    dx = np.diff(x)
+    dxr = dx.reshape((n - 1,) + (1,) * (y.ndim - 1))
+    slope = np.diff(y, axis=0) / dxr
+    A = np.zeros((3, n))
+    b = np.empty(y.shape)
+    A[1, 1:-1] = 2 * (dx[:-1] + dx[1:])
+    A[0, 2:] = dx[:-1]
+    A[-1, :-2] = dx[1:]
+    b[1:-1] = 3 * (dxr[1:] * slope[:-1] + dxr[:-1] * slope[1:])
+    d = x[2] - x[0]  # not-a-knot at the start
+    A[1, 0], A[0, 1] = dx[1], d
+    b[0] = ((dxr[0] + 2 * d) * dxr[1] * slope[0] + dxr[0] ** 2 * slope[1]) / d
+    d = x[-1] - x[-3]  # and at the end
+    A[1, -1], A[-1, -2] = dx[-2], d
+    b[-1] = (dxr[-1] ** 2 * slope[-2] + (2 * d + dxr[-1]) * dxr[-2] * slope[-1]) / d
+    return solve_banded((1, 1), A, b.reshape(n, -1), overwrite_ab=True, overwrite_b=True,
+                        check_finite=False).reshape(y.shape)
+
+
 class _Pieces:
     """Interpolation of one solve's signals that never crosses 0 or tf.
 
-    A signal with its derivative (:data:`_HERMITE`) is the cubic Hermite
-    interpolant of each grid step, evaluated directly from the step's two
-    nodes (0 and tf are nodes, so no step crosses them; no fit to build);
-    the others are not-a-knot cubic splines on each of the three pieces
-    (pre-actuation, [0, tf], post-actuation), fitted once when first asked."""
+    Every signal is a cubic Hermite interpolant of each grid step, evaluated
+    directly from the step's two nodes (0 and tf are nodes, so no step
+    crosses them): a signal with its derivative (:data:`_HERMITE`) with that
+    derivative as the slopes (no fit to build); the others (u and the
+    tangents) with the slopes of the not-a-knot cubic spline on each of the
+    three pieces (pre-actuation, [0, tf], post-actuation,
+    :func:`spline_slopes`), found once when first asked: scipy's CubicSpline
+    of each piece, at a fraction of its cost."""
 
     def __init__(self, inv: StableInverse) -> None:
         t, tf = inv.t, inv.trajectory.tf
@@ -88,19 +118,31 @@ class _Pieces:
         self.cuts = [(0, k0), (k0, kf), (kf, t.size - 1)]
         self.t, self.tf = t, tf
         self.inv = inv
-        self._fits: dict[str, list] = {}
+        #: name -> (slopes at each step's left node, at its right node), each (n - 1, ...).
+        self._slopes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
-    def _fit(self, name: str):
-        if name not in self._fits:
-            if getattr(self.inv, name) is None:
-                raise ValueError(f"this solve has no {name}")
-            values = getattr(self.inv, name)
-            self._fits[name] = [CubicSpline(self.t[a:b + 1], values[a:b + 1], axis=0) for a, b in self.cuts]
-        return self._fits[name]
+    def _step_slopes(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        if name not in self._slopes:
+            if name in _HERMITE:
+                df = getattr(self.inv, _HERMITE[name][1])
+                self._slopes[name] = (df[:-1], df[1:])
+            else:
+                values = getattr(self.inv, name)
+                if values is None:
+                    raise ValueError(f"this solve has no {name}")
+                left = np.empty((values.shape[0] - 1,) + values.shape[1:])
+                right = np.empty_like(left)
+                for a, b in self.cuts:
+                    x, y = self.t[a:b + 1], values[a:b + 1]
+                    # (A piece of fewer than 4 nodes, possible on a coarse grid: scipy's own end cases.)
+                    s = spline_slopes(x, y) if x.size >= 4 else CubicSpline(x, y, axis=0)(x, 1)
+                    left[a:b], right[a:b] = s[:-1], s[1:]
+                self._slopes[name] = (left, right)
+        return self._slopes[name]
 
-    def _hermite(self, name: str, t: np.ndarray) -> np.ndarray:
-        x, dx = _HERMITE[name]
-        f, df = getattr(self.inv, x), getattr(self.inv, dx)
+    def __call__(self, name: str, t: np.ndarray) -> np.ndarray:
+        f = getattr(self.inv, _HERMITE[name][0] if name in _HERMITE else name)
+        left, right = self._step_slopes(name)
         nodes = self.t
         i = np.clip(np.searchsorted(nodes, t, side="right") - 1, 0, nodes.size - 2)
         h = nodes[i + 1] - nodes[i]
@@ -109,19 +151,7 @@ class _Pieces:
         s3 = s2 * s
         shape = (-1,) + (1,) * (f.ndim - 1)
         w = [np.reshape(b, shape) for b in (2 * s3 - 3 * s2 + 1, (s3 - 2 * s2 + s) * h, 3 * s2 - 2 * s3, (s3 - s2) * h)]
-        return w[0] * f[i] + w[1] * df[i] + w[2] * f[i + 1] + w[3] * df[i + 1]
-
-    def __call__(self, name: str, t: np.ndarray) -> np.ndarray:
-        if name in _HERMITE:
-            return self._hermite(name, t)
-        fits = self._fit(name)
-        piece = np.where(t < 0.0, 0, np.where(t <= self.tf, 1, 2))
-        out = np.empty((t.size,) + getattr(self.inv, name).shape[1:])
-        for p in range(3):
-            m = piece == p
-            if np.any(m):
-                out[m] = fits[p](t[m])
-        return out
+        return w[0] * f[i] + w[1] * left[i] + w[2] * f[i + 1] + w[3] * right[i]
 
 
 class NonlinearInverse:
