@@ -288,12 +288,15 @@ fn a_far_reference_falls_back_to_the_plain_iteration() {
     let Case { robot, zd } = Case::new(2);
     let c_ref = coeffs();
     let mut solver = NonlinearSolver::new(&robot, &zd, &family(&c_ref), opt()).unwrap();
-    solver.solve(&c_ref, None, Some(&directions())).unwrap();
-    // Far from the reference and cold: the chord does not converge within
-    // its cap, and the plain iteration from zero gives the one-shot answer.
+    let base = solver.solve(&c_ref, None, Some(&directions())).unwrap();
+    // Far from the reference: the chord from the tangents' first-order
+    // prediction does not converge within its cap, and the plain iteration
+    // from the last solve's state (the reference's) gives the one-shot
+    // answer from that warm start.
     let c = shifted(0.3);
     let got = solver.solve(&c, None, None).unwrap();
-    let once = nonlinear_stable_inverse(&robot, &zd, &family(&c), &opt(), None, None).unwrap();
+    let warm = Some((base.rho.as_slice(), base.th0.as_slice()));
+    let once = nonlinear_stable_inverse(&robot, &zd, &family(&c), &opt(), warm, None).unwrap();
     assert_same(&got, &once, 1e-10, "far trial");
     // The record is the plain iteration's (the chord's steps were dropped).
     assert_eq!(got.iterations, once.iterations);

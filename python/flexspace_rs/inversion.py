@@ -291,7 +291,10 @@ class NonlinearSolver:
               directions: Any = None) -> StableInverse:
         """The nonlinear stable inverse of ``trajectory`` (this solver's family,
         ends and tf), warm-started and with tangents along ``directions`` (2 n,
-        p) as in :func:`stable_inverse`."""
+        p) as in :func:`stable_inverse`. Without ``warm_start``, after a solve
+        with directions, the iteration starts from that solve's state moved
+        to these coefficients along its tangents (first order in the step's
+        part along the directions); before one, cold."""
         ref = self.trajectory
         if (trajectory.core_family, trajectory.tf, trajectory.coeffs.shape, tuple(trajectory.y0), tuple(trajectory.yf)) != (
                 ref.core_family, ref.tf, ref.coeffs.shape, tuple(ref.y0), tuple(ref.yf)):

@@ -180,6 +180,36 @@ def test_the_repeated_solver_iterates_as_far_down_as_stable_inverse(robot):
             assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max(), name
 
 
+def test_the_repeated_solver_starts_from_its_tangents_prediction(robot):
+    """After a solve with directions, a solve without a warm start begins at
+    that solve's state moved along its state tangents: first order, so the
+    starting residual falls ~4x when the step halves (it is the step's
+    square), the chord takes fewer steps than from the base's state, and
+    the solution is stable_inverse's."""
+    from flexspace_rs.inversion import NonlinearSolver
+    from flexspace_rs.planning.nonlinear_provider import constraint_free_directions
+
+    traj = fs.Trajectory.spline(Y0, YF, 11.5, 8)
+    kw = dict(nodes=601, tol=1e-13)
+    solver = NonlinearSolver(robot, traj, **kw)
+    base = solver.solve(traj)
+    N = constraint_free_directions(8, "spline")
+    solver.solve(traj, warm_start=base.warm_start(), directions=N)
+    a = np.linspace(1.0, -1.0, N.shape[1])
+    first = {}
+    for h in (2e-3, 1e-3):
+        near = traj.with_coeffs(traj.coeffs + h * (N @ a).reshape(traj.coeffs.shape))
+        predicted = solver.solve(near)
+        from_base = solver.solve(near, warm_start=base.warm_start())
+        ref = fs.stable_inverse(robot, near, method="nonlinear", **kw)
+        assert predicted.iterations < from_base.iterations
+        for name in ("q", "v", "dv", "u", "theta"):
+            x, y = getattr(predicted, name), getattr(ref, name)
+            assert np.abs(x - y).max() <= 1e-10 * np.abs(y).max(), name
+        first[h] = predicted.history[0]
+    assert 3.0 < first[2e-3] / first[1e-3] < 5.0, first
+
+
 def test_the_repeated_solver_equals_stable_inverse_and_takes_chord_steps(robot):
     """NonlinearSolver (the planner's path: the grid built once, chord steps
     with the last tangents' factorization) gives stable_inverse's solution

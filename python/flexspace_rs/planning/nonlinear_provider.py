@@ -214,7 +214,10 @@ class NonlinearInverse:
                     zero_dynamics=self.zero_dynamics, warm_start=self._warm,
                 )
             else:
-                inv = self._solver.solve(trajectory, warm_start=self._warm)
+                # From the last tangents' first-order prediction at c (the
+                # solver's start without a warm one): a trial's chord then
+                # starts O(step^2) from its fixed point.
+                inv = self._solver.solve(trajectory)
             self.solves += 1
             if len(self._cache) > 64:
                 self._cache.clear()

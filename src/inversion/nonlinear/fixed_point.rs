@@ -191,7 +191,7 @@ pub fn nonlinear_stable_inverse_of(
     )?;
     let pb = Problem::new(robot, zd, &grid, grid.family_inputs(robot, zd, fam, c)?);
     let directions = tangents.map(|(d, solver)| (grid.family_columns(fam, d), d.ncols(), solver));
-    Ok(pb.solve(warm, opt, None, directions)?.0)
+    Ok(pb.solve(warm, opt, None, directions, None)?.0)
 }
 
 /// Relative change of the GMRES tangent iteration at which it stops (the
@@ -392,16 +392,21 @@ impl<'a> Problem<'a> {
     /// The solve from `warm` (chord steps with `chord` when given), with the
     /// tangents along `directions` (their direct inputs `g_c D`, (n, n_in,
     /// p) row-major, p and the solver) when asked; also the banded
-    /// factorization the tangents made, for later chord steps.
+    /// factorization the tangents made, for later chord steps, with the
+    /// state's tangents (one (rho, th0) vector per direction). `fallback`:
+    /// where the plain iteration starts when the chord's does not converge
+    /// (`warm` when not given).
     pub(super) fn solve(
         &self,
         warm: Option<(&[f64], &[f64])>,
         opt: &NonlinearOptions,
         chord: Option<&BandedLu>,
         directions: Option<(Vec<f64>, usize, TangentSolver)>,
-    ) -> Result<(NonlinearSolution, Option<BandedLu>)> {
+        fallback: Option<(&[f64], &[f64])>,
+    ) -> Result<(NonlinearSolution, Option<(BandedLu, Vec<Vec<f64>>)>)> {
         let x0 = self.warm_state(warm)?;
-        let (x, last, iterations, history) = self.converge(x0, opt, chord)?;
+        let plain = fallback.map(|f| self.warm_state(Some(f))).transpose()?;
+        let (x, last, iterations, history) = self.converge(x0, opt, chord, plain)?;
         let mut samples = self.samples(&last);
         let (mut tangent_iterations, mut lu) = (0, None);
         if let Some((base, p, solver)) = directions {
@@ -560,20 +565,22 @@ impl<'a> Problem<'a> {
 
     /// [`Problem::iterate`] by chord steps with `chord` (the factored
     /// `I - g_x` of a nearby fixed point on this grid) when given, and by
-    /// plain Picard/Anderson from the same start when those do not converge
-    /// within [`CHORD_MAX_ITER`] steps (a reference too far away).
+    /// plain Picard/Anderson from the same start (or from `plain` when
+    /// given) when those do not converge within [`CHORD_MAX_ITER`] steps (a
+    /// reference too far away).
     fn converge(
         &self,
         x0: DVector<f64>,
         opt: &NonlinearOptions,
         chord: Option<&BandedLu>,
+        plain: Option<DVector<f64>>,
     ) -> Result<(DVector<f64>, Eval, usize, Vec<f64>)> {
         if chord.is_some() {
             if let Ok(done) = self.iterate(x0.clone(), opt, chord) {
                 return Ok(done);
             }
         }
-        self.iterate(x0, opt, None)
+        self.iterate(plain.unwrap_or(x0), opt, None)
     }
 
     /// Sample assembly: the signals of the map's evaluation at the fixed
@@ -622,7 +629,8 @@ impl<'a> Problem<'a> {
 
     /// Tangents: the derivatives of the signals at the fixed point x along
     /// the columns of `D`, into `s` (`n_c`, `dq_dc`, `dv_dc`, `ddv_dc`,
-    /// `du_dc`). Returns the most GMRES steps a direction took (1 banded).
+    /// `du_dc`). Returns the most GMRES steps a direction took (1 banded),
+    /// and for the banded solver its factorization and the state tangents.
     fn tangents(
         &self,
         x: &DVector<f64>,
@@ -631,7 +639,7 @@ impl<'a> Problem<'a> {
         solver: TangentSolver,
         opt: &NonlinearOptions,
         s: &mut InverseSamples,
-    ) -> Result<(usize, Option<BandedLu>)> {
+    ) -> Result<(usize, Option<(BandedLu, Vec<Vec<f64>>)>)> {
         let (n, nq) = (self.t.len(), self.nq);
         let nin = self.node.inputs();
         let nout = nq + 12;
@@ -690,7 +698,7 @@ impl<'a> Problem<'a> {
         s.dv_dc = gather(3, nq);
         s.ddv_dc = gather(3, nq + 3);
         s.du_dc = gather(2, nq + 6);
-        Ok((steps, lu))
+        Ok((steps, lu.map(|lu| (lu, states))))
     }
 
     /// Node k's input tangent for the state tangent x along direction j

@@ -15,9 +15,16 @@
 //! (2-5 steps for the planner's trial steps). A chord that does not converge
 //! within [`CHORD_MAX_ITER`](super::CHORD_MAX_ITER) steps falls back to the plain iteration from the
 //! same start, so a solve converges whenever the one-shot call would.
+//!
+//! A solve without a warm start after a tangent call starts from that
+//! call's fixed point moved along its state tangents to the new
+//! coefficients (first order: the chord starts O(step^2) from its fixed
+//! point, one or two steps fewer than from the old state); when its chord
+//! does not converge (a step too long for it), the plain iteration starts
+//! from the last solve's state, as it would without the prediction.
 #![allow(non_snake_case)]
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
 use crate::error::{check_finite, Error, Result};
@@ -53,6 +60,52 @@ pub struct NonlinearSolver {
     chord: Option<BandedLu>,
     /// The last tangents' directions and their direct inputs.
     direct: Option<(DMatrix<f64>, Vec<f64>)>,
+    /// The last tangent solve's state, for a start without a warm one.
+    predictor: Option<Predictor>,
+    /// The last solve's (rho, th0): the start when the predicted one fails.
+    last: Option<(Vec<f64>, Vec<f64>)>,
+}
+
+/// A solve's state x = (rho, th0) at coefficients `c` with its tangents
+/// along the columns of `D`: the first-order start `x + S a` for the
+/// coefficients `c + D a` (+ a part outside D's span, not predicted).
+struct Predictor {
+    c: Vec<f64>,
+    x: DVector<f64>,
+    /// (D^T D)^-1 D^T: the step's coordinates along D (least squares).
+    coords: DMatrix<f64>,
+    /// The state tangents, one column per direction.
+    S: DMatrix<f64>,
+}
+
+impl Predictor {
+    fn new(
+        c: &[f64],
+        sol: &NonlinearSolution,
+        D: &DMatrix<f64>,
+        states: &[Vec<f64>],
+    ) -> Option<Self> {
+        let x = DVector::from_iterator(
+            sol.rho.len() + sol.th0.len(),
+            sol.rho.iter().chain(&sol.th0).copied(),
+        );
+        let coords = (D.transpose() * D).try_inverse()? * D.transpose();
+        let S = DMatrix::from_fn(x.len(), states.len(), |i, j| states[j][i]);
+        Some(Predictor {
+            c: c.to_vec(),
+            x,
+            coords,
+            S,
+        })
+    }
+
+    /// The predicted (rho, th0) for c (rho's n n_q entries first).
+    fn start(&self, c: &[f64]) -> Vec<f64> {
+        let dc = DVector::from_iterator(c.len(), c.iter().zip(&self.c).map(|(a, b)| a - b));
+        (&self.x + &self.S * (&self.coords * dc))
+            .as_slice()
+            .to_vec()
+    }
 }
 
 impl NonlinearSolver {
@@ -81,6 +134,8 @@ impl NonlinearSolver {
             c_ref: c_ref.as_slice().to_vec(),
             chord: None,
             direct: None,
+            predictor: None,
+            last: None,
         })
     }
 
@@ -98,6 +153,9 @@ impl NonlinearSolver {
     /// solution's (rho, th0) on this grid), by chord steps when a tangent
     /// call came before; with `directions` (n_c x p) also the tangents
     /// along them (banded), whose factorization is kept for the next solves.
+    /// Without `warm`, after a tangent solve: from that solve's state moved
+    /// along its tangents to c (first order: the chord starts O(|c - c_t|^2)
+    /// from the fixed point instead of O(|c - c_t|) from c_t's), else cold.
     pub fn solve(
         &mut self,
         c: &[f64],
@@ -128,13 +186,32 @@ impl NonlinearSolver {
             &DMatrix::from_column_slice(self.n_c, 1, &step),
         );
         let base = directions.map(|d| (self.direct_inputs(d), d.ncols(), TangentSolver::Banded));
+        let predicted = match (warm, &self.predictor) {
+            (None, Some(p)) => Some(p.start(c)),
+            _ => None,
+        };
+        let nr = self.grid.t.len() * self.zd.n_q();
         let pb = Problem::new(&self.robot, &self.zd, &self.grid, lin);
+        // A step too long for the predicted start (its chord does not
+        // converge): the plain iteration from the last solve's state, as
+        // without the prediction.
+        let (start, fallback) = match &predicted {
+            Some(x) => (
+                Some((&x[..nr], &x[nr..])),
+                self.last
+                    .as_ref()
+                    .map(|(r, t)| (r.as_slice(), t.as_slice())),
+            ),
+            None => (warm, None),
+        };
         let (sol, lu) = pb
-            .solve(warm, &self.opt, self.chord.as_ref(), base)
+            .solve(start, &self.opt, self.chord.as_ref(), base, fallback)
             .and_then(|r| r.0.samples.check_finite().map(|_| r))
             .map_err(diverged_as_no_convergence)?;
-        if lu.is_some() {
-            self.chord = lu;
+        self.last = Some((sol.rho.clone(), sol.th0.clone()));
+        if let (Some((lu, states)), Some(d)) = (lu, directions) {
+            self.chord = Some(lu);
+            self.predictor = Predictor::new(c, &sol, d, &states);
         }
         Ok(sol)
     }
