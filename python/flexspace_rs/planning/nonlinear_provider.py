@@ -22,7 +22,6 @@ from dataclasses import replace
 from typing import Iterable
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 from scipy.linalg import solve_banded
 
 from ..inversion import NonlinearSolver, StableInverse, stable_inverse
@@ -135,7 +134,12 @@ class _Pieces:
                 for a, b in self.cuts:
                     x, y = self.t[a:b + 1], values[a:b + 1]
                     # (A piece of fewer than 4 nodes, possible on a coarse grid: scipy's own end cases.)
-                    s = spline_slopes(x, y) if x.size >= 4 else CubicSpline(x, y, axis=0)(x, 1)
+                    if x.size >= 4:
+                        s = spline_slopes(x, y)
+                    else:
+                        from scipy.interpolate import CubicSpline  # rare; scipy.interpolate alone takes ~1 s to import
+
+                        s = CubicSpline(x, y, axis=0)(x, 1)
                     left[a:b], right[a:b] = s[:-1], s[1:]
                 self._slopes[name] = (left, right)
         return self._slopes[name]
