@@ -242,3 +242,25 @@ def test_linear_causal_spline_plans_do_not_get_longer_with_the_family_size():
     assert tfs[-1] < tfs[0] - 1.0  # and the gain is seconds, not the tolerance
     uniform = fs.plan(fs.Scenario.paper(family="spline", n_harmonics=11, causal=True, knot_grading=0.0), options=COARSE)
     assert uniform.tf > tfs[0] + 1.0
+
+
+def test_flexspace_plan_causal_alone_plans_the_graded_spline_family_not_the_papers_3_harmonics(tmp_path):
+    # The paper's 3 harmonics cannot meet the 8 causal equalities: `flexspace plan --causal` on the paper's
+    # case plans the README's causal family (graded splines: the causal default grading); a family or
+    # size given, or a scenario file, is kept as asked.
+    from flexspace_rs.cli import _parser
+    from flexspace_rs.cli.plan import _DEFAULT_CAUSAL, _family_of
+
+    def chosen(*argv):
+        return _family_of(fs.Scenario.paper(), _parser().parse_args(["plan", *argv]))
+
+    s = chosen("--causal")
+    assert (s.family, s.n_harmonics) == _DEFAULT_CAUSAL == ("spline", 30)
+    assert s.replace(causal=True).grading == fs.scenario.CAUSAL_KNOT_GRADING == 1.0
+    assert (chosen("--causal", "--family", "harmonic", "--size", "6").n_harmonics) == 6
+    assert (chosen("--causal", "--size", "8").family, chosen("--causal", "--size", "8").n_harmonics) == ("harmonic", 8)
+    assert chosen().n_harmonics == 3  # without --causal: the paper's family
+    path = tmp_path / "s.toml"
+    path.write_text(fs.Scenario.paper().to_toml())
+    s = _family_of(fs.Scenario.paper(), _parser().parse_args(["plan", str(path), "--causal"]))
+    assert (s.family, s.n_harmonics) == ("harmonic", 3)  # a file's family is the user's choice

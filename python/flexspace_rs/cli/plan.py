@@ -12,6 +12,9 @@ import time
 from .common import DESCRIPTION, EXIT_OK, add_output_options, progress_printer, publish, say, staging
 
 _DEFAULT_SPLINE_SIZE = 10
+#: The family of ``flexspace plan --causal`` on the paper's case when no family or size is given: 30 quintic
+#: B-splines on graded knots, nonlinear inverse (README "Causal plans": 10.124 s, every bound held, ~40 s at rest).
+_DEFAULT_CAUSAL = ("spline", 30)
 #: Default --budget [s] (planning.continuation.BEST_BUDGET; not imported here to keep --help fast).
 _BEST_BUDGET = 40.0
 
@@ -26,6 +29,7 @@ examples:
   flexspace plan --family spline --size 14   the paper's case with 14 quintic B-splines per tip angle
   flexspace scenario --paper > my.toml    start a scenario file from the paper's
   flexspace plan --inverse both           the paper's plan next to one that holds on the nonlinear robot
+  flexspace plan --causal                 every motion inside [0, tf] (30 graded splines, nonlinear inverse), beside the non-causal plan
 
 units: SI (m, kg, s, N m); angles in radians in Python, in degrees in TOML
 files (keys ending in _deg, _deg_s). Bounds are component-wise, |x(t)| <= eps.
@@ -60,7 +64,8 @@ def add_parsers(sub) -> None:  # noqa: ANN001
     pl.add_argument("--harmonics", type=int, metavar="N", help="alias of --size for the harmonic family")
     pl.add_argument("--causal", action="store_true",
                     help="a causal plan: every motion inside [0, tf] (at rest at 0 and from tf on, no pre- or "
-                         "post-actuation); needs a family larger than the paper's 3 harmonics (e.g. --family spline --size 20). "
+                         "post-actuation); needs a family larger than the paper's 3 harmonics. On the paper's case with no "
+                         f"--family/--size: {_DEFAULT_CAUSAL[1]} {_DEFAULT_CAUSAL[0]}s on graded knots, nonlinear inverse. "
                          "The same scenario is also planned non-causally and its tf* and whole actuation window are shown beside it")
     pl.add_argument("--knot-grading", type=float, metavar="A",
                     help="spline knots: 0 uniform, 1 Chebyshev-Lobatto (densest at both ends), in between a blend "
@@ -110,6 +115,8 @@ def _family_of(s, args):  # noqa: ANN001, ANN202
     """The scenario with --family / --size / --harmonics applied."""
     from ..errors import InvalidParameterError
 
+    if args.causal and args.scenario is None and args.family is None and args.size is None and args.harmonics is None:
+        return s.replace(family=_DEFAULT_CAUSAL[0], n_harmonics=_DEFAULT_CAUSAL[1])  # the paper's 3 harmonics cannot be causal
     family = args.family or s.family
     size = args.size
     if args.harmonics is not None:
