@@ -35,7 +35,8 @@ seconds over [0, T] and --settle seconds beyond; peaks / bounds on that grid
 show what the node-only bounds let through between the nodes.
 
 Our side: fs.plan(fs.Scenario.paper(family="spline", n_harmonics=SIZE,
-causal=True), inverse="nonlinear") when Scenario takes ``causal``; until then
+causal=True), inverse="nonlinear") (SIZE 30 by default, on graded knots: what
+``flexspace plan --causal`` plans) when Scenario takes ``causal``; until then
 our non-causal nonlinear plan, labelled so, with its actuation window
 (pre-actuation + tf + post-actuation). Flown the same way from the start of
 its window.
@@ -434,7 +435,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     ap.add_argument("--ipopt-print", type=int, default=0, help="IPOPT's print level (0 quiet, 5 one line per iteration)")
     ap.add_argument("--ipopt", nargs="*", default=[], metavar="KEY=VALUE",
                     help="extra IPOPT options, e.g. mu_strategy=adaptive (numbers are converted)")
-    ap.add_argument("--family-size", type=int, default=20, help="spline family size of our plan (default 20)")
+    ap.add_argument("--family-size", type=int, default=30,
+                    help="spline family size of our causal plan, on the causal default's graded knots (default 30: "
+                         "flexspace plan --causal's)")
     ap.add_argument("--skip-ours", action="store_true", help="only the collocation")
     ap.add_argument("--spacing", type=float, default=1e-3, help="replay grid spacing [s] (default 1e-3)")
     ap.add_argument("--settle", type=float, default=5.0, help="zero-torque time after the window for the residual [s] (default 5)")
