@@ -71,6 +71,25 @@ def test_smooth_start_is_the_quintic_profile_and_the_nonlinear_inverse_follows_i
             NonlinearInverse(sc, tf).signals(ramp, np.array([0.0]), groups=("q",))
 
 
+@pytest.mark.parametrize("n", [7, 8, 11, 20, 30, 41])
+@pytest.mark.parametrize("grading", [0.0, 0.5, 1.0])
+def test_smooth_start_is_the_quintic_profile_on_graded_knots_too(n, grading):
+    """The same exactness on every knot grading (the causal default is 1), by
+    the core's family; and scipy's B-spline basis agrees with the coefficients."""
+    from scipy.interpolate import BSpline
+
+    from flexspace_rs.trajectory import spline_knots
+
+    c = smooth_start(n, grading)
+    assert np.all(c[:3] == 0.0) and np.all(c[-3:] == 1.0)
+    tf = 7.0
+    tr = fs.Trajectory(Y0, YF, tf, c, "spline", knot_grading=grading)
+    s = np.linspace(0, 1, 601)
+    sigma = 10 * s**3 - 15 * s**4 + 6 * s**5
+    np.testing.assert_allclose(tr.y_d(s * tf), np.asarray(Y0) + np.outer(sigma, np.subtract(YF, Y0)), atol=1e-12)
+    np.testing.assert_allclose(BSpline(spline_knots(n, grading), c[:, 0], 5)(s), sigma, atol=1e-12)
+
+
 def test_a_smaller_nested_plan_is_feasible_in_the_larger_family():
     """The 10-spline plan, knot-inserted, has the same peaks in the 20-spline
     family at its tf* (so tf*(20) <= tf*(10)), and the warm plan confirms it."""
