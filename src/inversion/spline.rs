@@ -145,6 +145,44 @@ impl<'a> SplineInverse<'a> {
         ])
     }
 
+    /// The forced response of span l's acceleration cubics at offset `a`
+    /// (reversed for the backward part), mode by mode: `add(i, j, g)` for each
+    /// mode i and each basis function j nonzero on the span, whose columns
+    /// (j, k) then carry `g W_ik sign dy_k` (shared by the column maps and the
+    /// values).
+    fn forced_gains(
+        &self,
+        p: &ModalPart,
+        l: usize,
+        a: f64,
+        reversed: bool,
+        mut add: impl FnMut(usize, usize, Complex<f64>),
+    ) {
+        let h = self.basis.span_width(l);
+        let fact = [1.0, 1.0, 2.0, 6.0];
+        // K_m(a) per eigenvalue, m = 0..=3.
+        let K: Vec<[Complex<f64>; 4]> = p
+            .lambda
+            .iter()
+            .map(|&l| std::array::from_fn(|m| phi(m + 1, l * a) * a.powi(m as i32 + 1)))
+            .collect();
+        for j in 0..self.basis.n_basis {
+            let mut poly = self.basis.acceleration_poly(l, j);
+            if reversed {
+                poly = reverse_poly(poly, h);
+            }
+            if poly.iter().all(|&x| x == 0.0) {
+                continue;
+            }
+            for (i, Ki) in K.iter().enumerate() {
+                let g: Complex<f64> = (0..4)
+                    .map(|m| Ki[m] * (poly[m] * fact[m] / self.tf.powi(m as i32 + 2)))
+                    .sum();
+                add(i, j, g);
+            }
+        }
+    }
+
     /// One part's state at offset `a` into span l from the knot state `z0`:
     /// `Re V (diag(e^{lambda a}) z0 + sign F)`, F the forced response of the
     /// span's acceleration cubics (reversed for the backward part).
@@ -157,36 +195,15 @@ impl<'a> SplineInverse<'a> {
         reversed: bool,
     ) -> DMatrix<f64> {
         let n = p.lambda.len();
-        let nb = self.basis.n_basis;
-        let h = self.basis.span_width(l);
-        let fact = [1.0, 1.0, 2.0, 6.0];
-        // K_m(a) per eigenvalue, m = 0..=3.
-        let K: Vec<[Complex<f64>; 4]> = p
-            .lambda
-            .iter()
-            .map(|&l| std::array::from_fn(|m| phi(m + 1, l * a) * a.powi(m as i32 + 1)))
-            .collect();
         // e^{lambda_i a} once per eigenvalue, not once per column.
         let e: Vec<Complex<f64>> = p.lambda.iter().map(|&l| (l * a).exp()).collect();
-        let mut w = DMatrix::from_fn(n, 2 * nb, |i, c| p.z[knot][(i, c)] * e[i]);
+        let mut w = DMatrix::from_fn(n, 2 * self.basis.n_basis, |i, c| p.z[knot][(i, c)] * e[i]);
         let sign = if reversed { -1.0 } else { 1.0 };
-        for j in 0..nb {
-            let mut poly = self.basis.acceleration_poly(l, j);
-            if reversed {
-                poly = reverse_poly(poly, h);
+        self.forced_gains(p, l, a, reversed, |i, j, g| {
+            for k in 0..2 {
+                w[(i, 2 * j + k)] += g * p.W[(i, k)] * (sign * self.dy[k]);
             }
-            if poly.iter().all(|&x| x == 0.0) {
-                continue;
-            }
-            for i in 0..n {
-                let g: Complex<f64> = (0..4)
-                    .map(|m| K[i][m] * (poly[m] * fact[m] / self.tf.powi(m as i32 + 2)))
-                    .sum();
-                for k in 0..2 {
-                    w[(i, 2 * j + k)] += g * p.W[(i, k)] * (sign * self.dy[k]);
-                }
-            }
-        }
+        });
         (&p.V * w).map(|x| x.re)
     }
 
@@ -295,34 +312,14 @@ impl<'a> SplineInverse<'a> {
         c: &DVector<f64>,
     ) -> DVector<f64> {
         let n = p.lambda.len();
-        let nb = self.basis.n_basis;
-        let h = self.basis.span_width(l);
-        let fact = [1.0, 1.0, 2.0, 6.0];
-        let K: Vec<[Complex<f64>; 4]> = p
-            .lambda
-            .iter()
-            .map(|&l| std::array::from_fn(|m| phi(m + 1, l * a) * a.powi(m as i32 + 1)))
-            .collect();
         let zc = &p.z[knot] * c.map(|x| Complex::new(x, 0.0));
         let mut w = DVector::from_fn(n, |i, _| zc[i] * (p.lambda[i] * a).exp());
         let sign = if reversed { -1.0 } else { 1.0 };
-        for j in 0..nb {
-            let mut poly = self.basis.acceleration_poly(l, j);
-            if reversed {
-                poly = reverse_poly(poly, h);
+        self.forced_gains(p, l, a, reversed, |i, j, g| {
+            for k in 0..2 {
+                w[i] += g * p.W[(i, k)] * (sign * self.dy[k] * c[2 * j + k]);
             }
-            if poly.iter().all(|&x| x == 0.0) {
-                continue;
-            }
-            for i in 0..n {
-                let g: Complex<f64> = (0..4)
-                    .map(|m| K[i][m] * (poly[m] * fact[m] / self.tf.powi(m as i32 + 2)))
-                    .sum();
-                for k in 0..2 {
-                    w[i] += g * p.W[(i, k)] * (sign * self.dy[k] * c[2 * j + k]);
-                }
-            }
-        }
+        });
         (&p.V * w).map(|x| x.re)
     }
 
