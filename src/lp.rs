@@ -52,6 +52,21 @@ fn step_to_boundary(v: &DVector<f64>, dv: &DVector<f64>) -> f64 {
         .fold(1.0, f64::min)
 }
 
+/// `tol` in (0, 1e-3] and `max_iter` in 1..=[`MAX_LP_ITERATIONS`] (both entry points).
+fn check_stopping(tol: f64, max_iter: usize) -> Result<()> {
+    if !(tol > 0.0 && tol <= 1e-3) {
+        return Err(Error::invalid("tol", "in (0, 1e-3]", tol));
+    }
+    if !(1..=MAX_LP_ITERATIONS).contains(&max_iter) {
+        return Err(Error::invalid(
+            "max_iter",
+            format!("in 1..={MAX_LP_ITERATIONS}"),
+            max_iter,
+        ));
+    }
+    Ok(())
+}
+
 /// min c'x s.t. A x <= b, A (m, n) dense; the LP must have an optimum (the
 /// planner's always has: a bounded trust box and a feasible point).
 ///
@@ -87,16 +102,7 @@ pub fn solve_inequality_lp(
     check_finite("A", a.as_slice())?;
     check_finite("b", b.as_slice())?;
     check_finite("c", c.as_slice())?;
-    if !(tol > 0.0 && tol <= 1e-3) {
-        return Err(Error::invalid("tol", "in (0, 1e-3]", tol));
-    }
-    if !(1..=MAX_LP_ITERATIONS).contains(&max_iter) {
-        return Err(Error::invalid(
-            "max_iter",
-            format!("in 1..={MAX_LP_ITERATIONS}"),
-            max_iter,
-        ));
-    }
+    check_stopping(tol, max_iter)?;
     interior_point(&Dense(a), b, c, tol, max_iter)
 }
 
@@ -278,16 +284,7 @@ pub fn solve_minimax_lp(
     check_finite("h", h.as_slice())?;
     check_finite("N", null_basis.as_slice())?;
     check_finite("box", trust_box.as_slice())?;
-    if !(tol > 0.0 && tol <= 1e-3) {
-        return Err(Error::invalid("tol", "in (0, 1e-3]", tol));
-    }
-    if !(1..=MAX_LP_ITERATIONS).contains(&max_iter) {
-        return Err(Error::invalid(
-            "max_iter",
-            format!("in 1..={MAX_LP_ITERATIONS}"),
-            max_iter,
-        ));
-    }
+    check_stopping(tol, max_iter)?;
     let nb = trust_box.nrows();
     let rows = Minimax {
         gn: g * null_basis,

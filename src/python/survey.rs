@@ -103,6 +103,17 @@ pub(super) fn planner_survey<'py>(
     Ok(d)
 }
 
+/// The LPs' `max_iter` argument: an int in 1..=`MAX_LP_ITERATIONS`.
+fn lp_iterations(py: Python<'_>, max_iter: &Bound<'_, PyAny>) -> PyResult<usize> {
+    Ok(int_arg(
+        py,
+        "max_iter",
+        max_iter,
+        1,
+        crate::lp::MAX_LP_ITERATIONS as i64,
+    )? as usize)
+}
+
 /// min c'x s.t. A x <= b (A (m, n), b (m,), c (n,)) by the core's dense
 /// interior-point method: (x (n,), iterations).
 #[pyfunction]
@@ -115,13 +126,7 @@ pub(super) fn inequality_lp<'py>(
     tol: f64,
     max_iter: Bound<'py, PyAny>,
 ) -> PyResult<(Bound<'py, PyArray1<f64>>, usize)> {
-    let max_iter = int_arg(
-        py,
-        "max_iter",
-        &max_iter,
-        1,
-        crate::lp::MAX_LP_ITERATIONS as i64,
-    )? as usize;
+    let max_iter = lp_iterations(py, &max_iter)?;
     let b = array(py, "b", &b, &[-1])?;
     let c = array(py, "c", &c, &[-1])?;
     let a = matrix(py, "A", &a, b.len(), c.len())?;
@@ -155,13 +160,7 @@ pub(super) fn minimax_lp<'py>(
     tol: f64,
     max_iter: Bound<'py, PyAny>,
 ) -> PyResult<(Bound<'py, PyArray1<f64>>, usize)> {
-    let max_iter = int_arg(
-        py,
-        "max_iter",
-        &max_iter,
-        1,
-        crate::lp::MAX_LP_ITERATIONS as i64,
-    )? as usize;
+    let max_iter = lp_iterations(py, &max_iter)?;
     let h = array(py, "h", &h, &[-1])?;
     let (r, p, k) = (
         h.len(),
