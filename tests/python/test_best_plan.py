@@ -92,3 +92,19 @@ def test_the_default_plan_is_the_fastest_flyable_next_to_the_papers(tmp_path, ca
         a, b = (json.loads((folder / name).read_text()) for folder in (out, again))
         a.pop("comparisons_wall_time"), b.pop("comparisons_wall_time")
         assert a == b, name
+
+
+def test_the_budget_estimate_keeps_the_default_jobs_answer_off_the_budgets_edge():
+    """The step times measured at rest (10, 15, 25, 45 splines: 3.8, 6.9, 11.1,
+    51.0 s, each warm from the last): under the default 40 s budget the
+    25-spline step is planned with seconds to spare and the 45-spline one is
+    not, so that machine noise does not flip the default job's answer (the
+    square law put the 25-spline decision within 2 s of the budget)."""
+    from types import SimpleNamespace
+
+    from flexspace_rs.planning.continuation import BEST_BUDGET, _next_cost
+
+    elapsed_15, elapsed_25 = 3.8 + 6.9, 3.8 + 6.9 + 11.1
+    assert elapsed_15 + _next_cost(SimpleNamespace(size=15, wall_time=6.9), 25) < BEST_BUDGET - 5.0
+    assert elapsed_25 + _next_cost(SimpleNamespace(size=25, wall_time=11.1), 45) > BEST_BUDGET + 5.0
+    assert _next_cost(SimpleNamespace(size=25, wall_time=11.1), 45) < 51.0  # it does not overstate the real step

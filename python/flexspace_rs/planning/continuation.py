@@ -250,12 +250,22 @@ class BestPlan:
     wall_time: float
 
 
+#: The growth exponent of :func:`_next_cost`. Measured on the paper's case at
+#: rest (2026-12-17, each size warm-started from the last): 10, 15, 25, 45
+#: splines took 3.8, 6.9, 11.1 and 51.0 s, exponents 0.7 (15 -> 25) and 2.1
+#: (25 -> 45) in the free coefficients. 1.5 lies between: the 25-spline step
+#: fits the default budget with ~8 s to spare at rest and the 45-spline one
+#: clearly does not, so that the default job's answer does not hinge on the
+#: machine's noise (with 2, the 25-spline decision sat within 2 s of the budget).
+COST_EXPONENT = 1.5
+
+
 def _next_cost(last: FamilyStep, n: int) -> float:
     """[s] the expected wall time of size n after ``last``: its time scaled by
-    the square of the ratio of free coefficients (the tangent solves grow with
-    them, and so do the iterations; measured: 10 -> 15 splines cost ~8x)."""
+    the ratio of free coefficients to the power :data:`COST_EXPONENT` (the
+    tangent solves grow with them, and so do the iterations)."""
     free = lambda m: max(m - 6, 1)  # noqa: E731 (six coefficients per output are fixed)
-    return last.wall_time * (free(n) / free(last.size)) ** 2
+    return last.wall_time * (free(n) / free(last.size)) ** COST_EXPONENT
 
 
 def plan_best(
