@@ -29,13 +29,12 @@ def _clarabel_minimax(G, h, delta):
     A = np.vstack([np.hstack([G, -np.ones((R, 1))]), np.hstack([-G, -np.ones((R, 1))]),
                    np.hstack([np.eye(n), np.zeros((n, 1))]), np.hstack([-np.eye(n), np.zeros((n, 1))])])
     b = np.concatenate([-h, h, np.full(2 * n, delta)])
-    cols, rows = np.nonzero(A.T)
     s = clarabel.DefaultSettings()
     s.verbose = False
     s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = 1e-11
     q = np.zeros(n + 1)
     q[-1] = 1.0
-    sol = clarabel.DefaultSolver(Csc.zeros(n + 1), q, Csc.from_entries(rows, cols, A[rows, cols], A.shape), b,
+    sol = clarabel.DefaultSolver(Csc.zeros(n + 1), q, Csc.from_dense(A), b,
                                  [clarabel.NonnegativeConeT(A.shape[0])], s).solve()
     return float(sol.x[-1])
 

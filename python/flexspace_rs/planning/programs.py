@@ -107,6 +107,12 @@ class Csc:
         return cls(indptr, rows[order].astype(np.int64), np.asarray(vals, dtype=float)[order], shape)
 
     @classmethod
+    def from_dense(cls, A: np.ndarray) -> "Csc":
+        """The nonzero entries of a dense matrix."""
+        cols, rows = np.nonzero(A.T)  # column-major order, rows ascending within a column
+        return cls.from_entries(rows, cols, A[rows, cols], A.shape)
+
+    @classmethod
     def zeros(cls, n: int) -> "Csc":
         return cls(np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), (n, n))
 
@@ -226,9 +232,7 @@ def lp_clarabel(G: np.ndarray, h: np.ndarray, N: np.ndarray, box: np.ndarray, de
         ConvergenceError: neither solved it.
     """
     A, b, q = minimax_rows(G, h, N, box, delta)
-    cols, rows = np.nonzero(A.T)  # column-major order, rows ascending within a column
-    A_csc = Csc.from_entries(rows, cols, A[rows, cols], A.shape)
-    x, status, _ = _solve(Csc.zeros(A.shape[1]), q, A_csc, b, [clarabel.NonnegativeConeT(A.shape[0])], equilibrate=False)
+    x, status, _ = _solve(Csc.zeros(A.shape[1]), q, Csc.from_dense(A), b, [clarabel.NonnegativeConeT(A.shape[0])], equilibrate=False)
     return x, status
 
 
