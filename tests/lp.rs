@@ -260,36 +260,12 @@ fn bad_minimax_arguments_are_refused() {
     let h = DVector::from_element(3, 1.0);
     let n = DMatrix::identity(2, 2);
     let ok = |r: flexspace_rs::Result<LpSolution>| r.map(|_| ()).unwrap_err();
-    let e = ok(solve_minimax_lp(
-        &g,
-        &DVector::from_element(2, 1.0),
-        &n,
-        &n,
-        0.5,
-        1e-9,
-        50,
-    ));
-    assert!(matches!(e, Error::DimensionMismatch { .. }), "{e:?}");
-    let e = ok(solve_minimax_lp(
-        &g,
-        &h,
-        &DMatrix::identity(3, 3),
-        &n,
-        0.5,
-        1e-9,
-        50,
-    ));
-    assert!(matches!(e, Error::DimensionMismatch { .. }), "{e:?}");
-    let e = ok(solve_minimax_lp(
-        &g,
-        &h,
-        &n,
-        &DMatrix::identity(3, 3),
-        0.5,
-        1e-9,
-        50,
-    ));
-    assert!(matches!(e, Error::DimensionMismatch { .. }), "{e:?}");
+    // h, N and box each of the wrong length in turn.
+    let (h2, i3) = (DVector::from_element(2, 1.0), DMatrix::identity(3, 3));
+    for (h, nb, bx) in [(&h2, &n, &n), (&h, &i3, &n), (&h, &n, &i3)] {
+        let e = ok(solve_minimax_lp(&g, h, nb, bx, 0.5, 1e-9, 50));
+        assert!(matches!(e, Error::DimensionMismatch { .. }), "{e:?}");
+    }
     for delta in [0.0, -1.0, f64::INFINITY, f64::NAN] {
         let e = ok(solve_minimax_lp(&g, &h, &n, &n, delta, 1e-9, 50));
         assert!(matches!(e, Error::InvalidParameter { .. }), "{e:?}");
