@@ -19,7 +19,8 @@
 
 use crate::error::{check_finite, Error, Result};
 use crate::family::OutputFamily;
-use crate::inversion::{stable_inverse, InverseSamples, TorqueModel};
+use crate::inversion::{InverseSamples, PreparedInverse, TorqueModel};
+use crate::limits::check_output_size;
 use crate::model::Robot;
 use crate::zero_dynamics::ZeroDynamics;
 
@@ -139,6 +140,33 @@ fn check_values(values: &[f64], m: usize, k: usize) -> Result<()> {
         ));
     }
     check_finite("values", values)
+}
+
+/// The dense values of the groups affine in the coefficients at fixed tf
+/// (q, v, v', (13)-(14)) at c, from their values `x_ref` (n,) and Jacobian
+/// `jac` (n, p) row-major at c_ref: `x_ref + jac dc`, dc = c - c_ref (p,).
+pub fn affine_values(x_ref: &[f64], jac: &[f64], dc: &[f64]) -> Result<Vec<f64>> {
+    let p = dc.len();
+    if jac.len() != x_ref.len() * p {
+        return Err(Error::shape(
+            "jac",
+            format!(
+                "({}, {p}) for {} values and {p} coefficients",
+                x_ref.len(),
+                x_ref.len()
+            ),
+            format!("{} numbers", jac.len()),
+        ));
+    }
+    check_finite("dc", dc)?;
+    if p == 0 {
+        return Ok(x_ref.to_vec());
+    }
+    Ok(x_ref
+        .iter()
+        .zip(jac.chunks_exact(p))
+        .map(|(x, row)| x + row.iter().zip(dc).map(|(a, b)| a * b).sum::<f64>())
+        .collect())
 }
 
 /// The local peaks of |R[:, k]| (R (m, k) row-major) at or above `floors[k]`,
@@ -412,18 +440,49 @@ pub struct LinearEvaluator<'a> {
     pub family: &'a OutputFamily,
     pub torque: TorqueModel,
     pub comps: &'a [Component],
+    /// The inverse, built at the first evaluation and kept for the survey's
+    /// later rounds (building it costs more than evaluating a round's few times).
+    inverse: Option<PreparedInverse<'a>>,
+}
+
+impl<'a> LinearEvaluator<'a> {
+    pub fn new(
+        robot: &'a Robot,
+        zd: &'a ZeroDynamics,
+        family: &'a OutputFamily,
+        torque: TorqueModel,
+        comps: &'a [Component],
+    ) -> Self {
+        LinearEvaluator {
+            robot,
+            zd,
+            family,
+            torque,
+            comps,
+            inverse: None,
+        }
+    }
 }
 
 impl Evaluate for LinearEvaluator<'_> {
     fn evaluate(&mut self, t: &[f64], component: &[usize], derivatives: bool) -> Evaluated {
-        let s = stable_inverse(
-            self.robot,
-            self.zd,
-            self.family,
-            t,
-            self.torque,
+        let per_time = InverseSamples::values_per_time(
+            self.zd.n_q(),
+            self.robot.n_dof(),
+            self.family.n_coeffs(),
             derivatives,
-        )?;
+        );
+        check_output_size("t", &format!("{} times", t.len()), t.len() as f64, per_time)?;
+        let inverse = match &mut self.inverse {
+            Some(inv) => inv,
+            slot => slot.insert(PreparedInverse::new(
+                self.robot,
+                self.zd,
+                self.family,
+                self.torque,
+            )?),
+        };
+        let s = inverse.evaluate(t, derivatives)?;
         let p = s.n_c;
         let mut v = Vec::with_capacity(t.len());
         let mut g = Vec::with_capacity(if derivatives { t.len() * p } else { 0 });
@@ -466,14 +525,10 @@ pub fn survey_linear(
             ));
         }
     }
-    let mut eval = LinearEvaluator {
-        robot,
-        zd,
-        family,
-        torque,
-        comps,
-    };
-    survey(req, &mut eval)
+    survey(
+        req,
+        &mut LinearEvaluator::new(robot, zd, family, torque, comps),
+    )
 }
 
 /// The components named by parallel lists of groups ("q", "u", "v", "dv"),

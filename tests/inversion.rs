@@ -253,3 +253,39 @@ fn station_follows_momentum_and_ends_at_its_trajectory_independent_value() {
         &s.v
     );
 }
+
+/// An inverse built once and evaluated in pieces (the planner's survey rounds)
+/// gives exactly the numbers of one `stable_inverse` call at all the times.
+#[test]
+fn a_prepared_inverse_evaluated_in_pieces_equals_one_call() {
+    use flexspace_rs::family::OutputFamily;
+    use flexspace_rs::inversion::{stable_inverse, PreparedInverse};
+    let (robot, zd) = paper();
+    let tf = 11.3;
+    let family = OutputFamily::Harmonic(Harmonic::new(Y0, YF, tf, sample_coeffs()).unwrap());
+    let t: Vec<f64> = (0..90).map(|i| -4.0 + 0.2 * i as f64).collect();
+    for (torque, derivatives) in [(TorqueModel::Nonlinear, true), (TorqueModel::Linear, false)] {
+        let one = stable_inverse(&robot, &zd, &family, &t, torque, derivatives).unwrap();
+        let prepared = PreparedInverse::new(&robot, &zd, &family, torque).unwrap();
+        let (a, b) = (
+            prepared.evaluate(&t[..37], derivatives).unwrap(),
+            prepared.evaluate(&t[37..], derivatives).unwrap(),
+        );
+        for (whole, first, second) in [
+            (&one.q, &a.q, &b.q),
+            (&one.u, &a.u, &b.u),
+            (&one.dv, &a.dv, &b.dv),
+            (&one.du_dc, &a.du_dc, &b.du_dc),
+        ] {
+            assert_eq!(whole, &[first.as_slice(), second.as_slice()].concat());
+        }
+        assert_eq!((a.t.as_slice(), a.horizon), (&t[..37], one.horizon));
+    }
+    // Its preconditions are its own: zero dynamics of another robot are refused.
+    let other = Robot::new(RobotParams {
+        tip_mass: [1.0, 1.0],
+        ..Default::default()
+    })
+    .unwrap();
+    assert!(PreparedInverse::new(&other, &zd, &family, TorqueModel::Linear).is_err());
+}

@@ -197,3 +197,28 @@ fn bad_input_is_an_error_naming_it() {
         .contains("components"));
     assert_eq!(e.calls, 0);
 }
+
+/// The affine groups' dense values x_ref + J dc against the sum written out,
+/// and a Jacobian of the wrong size refused.
+#[test]
+fn affine_values_are_the_map_at_the_step() {
+    use flexspace_rs::survey::affine_values;
+    let (n, p) = (7, 3);
+    let x: Vec<f64> = (0..n).map(|i| 0.5 * i as f64 - 1.0).collect();
+    let jac: Vec<f64> = (0..n * p)
+        .map(|i| ((i * 37) % 11) as f64 / 7.0 - 0.6)
+        .collect();
+    let dc = [0.3, -1.2, 2.5];
+    let got = affine_values(&x, &jac, &dc).unwrap();
+    for i in 0..n {
+        let want = x[i] + jac[i * p] * dc[0] + jac[i * p + 1] * dc[1] + jac[i * p + 2] * dc[2];
+        assert!(
+            (got[i] - want).abs() <= 1e-15 * want.abs().max(1.0),
+            "{i}: {} vs {want}",
+            got[i]
+        );
+    }
+    assert_eq!(affine_values(&x, &[], &[]).unwrap(), x);
+    assert!(affine_values(&x, &jac[1..], &dc).is_err());
+    assert!(affine_values(&x, &jac, &[f64::NAN, 0.0, 0.0]).is_err());
+}

@@ -79,37 +79,87 @@ pub fn stable_inverse(
     let per_time =
         InverseSamples::values_per_time(zd.n_q(), robot.n_dof(), family.n_coeffs(), derivatives);
     check_output_size("t", &format!("{} times", t.len()), t.len() as f64, per_time)?;
-    let tf = family.tf();
-    // Far outside the horizon every tail has decayed to exactly 0 in f64:
-    // evaluating there at the window's edge gives the same numbers without
-    // matrix exponentials of huge arguments (which never return).
-    let (lo, hi) = exponent_window(zd, tf)?;
-    let inside: Vec<f64> = t.iter().map(|&x| x.clamp(lo, hi)).collect();
-    let (pre, post) = zd.tail_lengths(TAIL_DECAY);
-    let (inv, c) = linear_inverse(robot, zd, family, torque)?;
-    let horizon = (-pre, tf + post);
-    let s = evaluate_family(
-        robot,
-        zd,
-        inv.as_ref(),
-        &c,
-        &inside,
-        torque,
-        derivatives,
-        horizon,
-    )
-    .and_then(|s| s.check_finite().map(|_| s));
-    let mut s = s.map_err(|e| match e {
-        // Every input was finite: a NaN inside is an overflow of the maneuver's scale.
-        Error::NotFinite { what, found } => Error::invalid(
-            "the maneuver",
-            "slow and small enough for the stable inverse to stay finite",
-            format!("tf = {tf:e} s: {what} = {found}"),
-        ),
-        other => other,
-    })?;
-    s.t = t.to_vec();
-    Ok(s)
+    PreparedInverse::new(robot, zd, family, torque)?.evaluate(t, derivatives)
+}
+
+/// The linear stable inverse of one family member built once (its maps of
+/// the coefficients: the resolvents, matrix exponentials and modal sums of
+/// (11)-(13), or the splines' span-by-span inverse) and evaluated at any
+/// times: what [`stable_inverse`] does in one call, for callers that
+/// evaluate the same member many times (the planner's survey refines its
+/// peaks in rounds of a few times each, where building the inverse cost
+/// more than evaluating it).
+pub struct PreparedInverse<'a> {
+    robot: &'a Robot,
+    zd: &'a ZeroDynamics,
+    inv: Box<dyn FamilyColumns + Sync + 'a>,
+    c: DVector<f64>,
+    torque: TorqueModel,
+    window: (f64, f64),
+    horizon: (f64, f64),
+    tf: f64,
+}
+
+impl<'a> PreparedInverse<'a> {
+    /// The inverse of `family` on `zd` (which must belong to `robot`).
+    pub fn new(
+        robot: &'a Robot,
+        zd: &'a ZeroDynamics,
+        family: &OutputFamily,
+        torque: TorqueModel,
+    ) -> Result<Self> {
+        zd.check_robot(robot)?;
+        let tf = family.tf();
+        // Far outside the horizon every tail has decayed to exactly 0 in f64:
+        // evaluating there at the window's edge gives the same numbers without
+        // matrix exponentials of huge arguments (which never return).
+        let window = exponent_window(zd, tf)?;
+        let (pre, post) = zd.tail_lengths(TAIL_DECAY);
+        let (inv, c) = linear_inverse(robot, zd, family, torque)?;
+        Ok(PreparedInverse {
+            robot,
+            zd,
+            inv,
+            c,
+            torque,
+            window,
+            horizon: (-pre, tf + post),
+            tf,
+        })
+    }
+
+    /// The samples at the times `t` [s] (with coefficient derivatives when
+    /// `derivatives` is set), returned at the times asked for, every signal
+    /// finite. The caller checks the output's size
+    /// ([`crate::limits::check_output_size`]), as [`stable_inverse`] does.
+    pub fn evaluate(&self, t: &[f64], derivatives: bool) -> Result<InverseSamples> {
+        check_finite("t", t)?;
+        let (lo, hi) = self.window;
+        let inside: Vec<f64> = t.iter().map(|&x| x.clamp(lo, hi)).collect();
+        let s = evaluate_family(
+            self.robot,
+            self.zd,
+            self.inv.as_ref(),
+            &self.c,
+            &inside,
+            self.torque,
+            derivatives,
+            self.horizon,
+        )
+        .and_then(|s| s.check_finite().map(|_| s));
+        let tf = self.tf;
+        let mut s = s.map_err(|e| match e {
+            // Every input was finite: a NaN inside is an overflow of the maneuver's scale.
+            Error::NotFinite { what, found } => Error::invalid(
+                "the maneuver",
+                "slow and small enough for the stable inverse to stay finite",
+                format!("tf = {tf:e} s: {what} = {found}"),
+            ),
+            other => other,
+        })?;
+        s.t = t.to_vec();
+        Ok(s)
+    }
 }
 
 /// Stable inverses of many trajectories (each with its zero dynamics) at the

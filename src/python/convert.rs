@@ -260,7 +260,26 @@ pub(super) fn detached<T: Send>(
     py: Python<'_>,
     f: impl FnOnce() -> Result<T, Error> + Send,
 ) -> PyResult<T> {
-    match py.detach(|| crate::parallel::in_process_pool(|| catch_unwind(AssertUnwindSafe(f)))) {
+    caught(
+        py.detach(|| crate::parallel::in_process_pool(|| catch_unwind(AssertUnwindSafe(f)))),
+        py,
+    )
+}
+
+/// [`detached`] for work without parallel iterators, run in the calling
+/// thread: entering the pool hands the call to one of its threads and
+/// wakes the caller again when it is done, which cost more than the
+/// planner's small calls themselves (an LP of a few hundred microseconds,
+/// a survey round, an affine map; hundreds of them per plan).
+pub(super) fn detached_serial<T: Send>(
+    py: Python<'_>,
+    f: impl FnOnce() -> Result<T, Error> + Send,
+) -> PyResult<T> {
+    caught(py.detach(|| catch_unwind(AssertUnwindSafe(f))), py)
+}
+
+fn caught<T>(r: std::thread::Result<Result<T, Error>>, py: Python<'_>) -> PyResult<T> {
+    match r {
         Ok(r) => r.py_err(py),
         Err(panic) => {
             let what = panic

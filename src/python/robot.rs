@@ -15,8 +15,8 @@ use pyo3::types::PyDict;
 
 use super::controllers::{controller, integration_method};
 use super::convert::{
-    array, arrayd, checked, concat, detached, family_member, int_arg, mat, one_or_each, pair,
-    samples_dict, vec1, InArray, IntoPy, OutVector,
+    array, arrayd, checked, concat, detached, detached_serial, family_member, int_arg, mat,
+    one_or_each, pair, samples_dict, vec1, InArray, IntoPy, OutVector,
 };
 use super::nonlinear;
 use super::zero_dynamics::PyZeroDynamics;
@@ -414,7 +414,7 @@ impl PyRobot {
         let t = array(py, "t", &t, &[-1])?;
         let torque = TorqueModel::parse(torque).py_err(py)?;
         let (robot, zd) = (&self.inner, &zd.inner);
-        let s = detached(py, || stable_inverse(robot, zd, &family, &t, torque, derivatives))?;
+        let s = detached_serial(py, || stable_inverse(robot, zd, &family, &t, torque, derivatives))?;
         samples_dict(py, vec![s], t, derivatives, false)
     }
 }

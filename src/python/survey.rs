@@ -5,7 +5,7 @@ use numpy::{IntoPyArray, PyArray1, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::convert::{array, detached, family_member, int_arg, vec1, vec2, InArray, IntoPy};
+use super::convert::{array, detached_serial, family_member, int_arg, vec1, vec2, InArray, IntoPy};
 use super::robot::PyRobot;
 use super::zero_dynamics::PyZeroDynamics;
 use crate::inversion::TorqueModel;
@@ -47,6 +47,41 @@ pub(super) fn grid_peaks_of<'py>(
     Ok((indices(py, idx), indices(py, comp)))
 }
 
+/// The dense values x_ref + J (c - c_ref) (m, k) of the groups affine in the
+/// coefficients, from their values `x_ref` (m, k) and Jacobian `jac` (m, k, p)
+/// at c_ref, with `dc` = c - c_ref (p,): one single-threaded pass in the
+/// calling thread (numpy's threaded BLAS product waited milliseconds for a
+/// core on a loaded 2-core machine; einsum's loop took 0.1-0.2 ms).
+#[pyfunction]
+#[pyo3(name = "affine_values")]
+pub(super) fn affine_values_of<'py>(
+    py: Python<'py>,
+    x_ref: InArray<'py>,
+    jac: InArray<'py>,
+    dc: InArray<'py>,
+) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+    let dc = array(py, "dc", &dc, &[-1])?;
+    let (m, k) = match x_ref.shape() {
+        [m, k] => (*m, *k),
+        _ => (0, 0),
+    };
+    let x = matrix(py, "x_ref", &x_ref, m, k)?;
+    let j = match jac.as_slice() {
+        Ok(v) if jac.shape() == [m, k, dc.len()] => std::borrow::Cow::Borrowed(v),
+        _ => std::borrow::Cow::Owned(array(
+            py,
+            "jac",
+            &jac,
+            &[m as isize, k as isize, dc.len() as isize],
+        )?),
+    };
+    let out = detached_serial(py, || crate::survey::affine_values(&x, &j, &dc))?;
+    // (m, k) also when k = 0 (an inverse with nothing affine).
+    numpy::ndarray::Array2::from_shape_vec((m, k), out)
+        .map(|a| a.into_pyarray(py))
+        .map_err(|_| super::convert::internal(format!("affine values do not fill ({m}, {k})")))
+}
+
 /// The survey of components (groups, index, eps) with dense values (m, k) on
 /// `grid`, refined by the closed-form stable inverse of the family member
 /// (y0, yf, tf, coeffs, family); a dict of ratios, times, peak_t,
@@ -80,7 +115,7 @@ pub(super) fn planner_survey<'py>(
     let comps = components(&groups, &index, &eps).py_err(py)?;
     let values = matrix(py, "values", &values, grid.len(), comps.len())?;
     let (r, z) = (&robot.inner, &zd.inner);
-    let s = detached(py, || {
+    let s = detached_serial(py, || {
         let req = Request {
             floor,
             rounds,
@@ -131,7 +166,7 @@ pub(super) fn inequality_lp<'py>(
     let c = array(py, "c", &c, &[-1])?;
     let a = matrix(py, "A", &a, b.len(), c.len())?;
     let (m, n) = (b.len(), c.len());
-    let sol = detached(py, move || {
+    let sol = detached_serial(py, move || {
         let a = nalgebra::DMatrix::from_row_slice(m, n, &a);
         solve_inequality_lp(
             &a,
@@ -171,7 +206,7 @@ pub(super) fn minimax_lp<'py>(
     let g = matrix(py, "G", &g, r, p)?;
     let n = matrix(py, "null_basis", &null_basis, p, k)?;
     let bx = matrix(py, "trust_box", &trust_box, nb, k)?;
-    let sol = detached(py, move || {
+    let sol = detached_serial(py, move || {
         solve_minimax_lp(
             &nalgebra::DMatrix::from_row_slice(r, p, &g),
             &nalgebra::DVector::from_vec(h),
@@ -190,6 +225,7 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(inequality_lp, m)?)?;
     m.add_function(wrap_pyfunction!(minimax_lp, m)?)?;
     m.add_function(wrap_pyfunction!(grid_peaks_of, m)?)?;
+    m.add_function(wrap_pyfunction!(affine_values_of, m)?)?;
     m.add_function(wrap_pyfunction!(planner_survey, m)?)?;
     Ok(())
 }

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import _core
 from ..scenario import GROUPS
 from .components import Components
 from .grid import dense_grid, local_peaks, refine_peaks
@@ -140,11 +141,12 @@ class FixedTf:
 
     def affine_dense(self, c: np.ndarray) -> np.ndarray:
         """q, v, v' (m, k_aff) on the dense grid at c, from the affine maps (no inverse call)."""
-        # By einsum's own loop, not a BLAS matrix-vector product: OpenBLAS's
-        # threaded gemv on the (m k, p) view took 7 ms instead of 0.2-0.4 ms
-        # for (1264, 10, 50) on a loaded 2-core machine (its threads wait for
-        # a core), and this runs once per trial point.
-        return self._X_ref + np.einsum("mkp,p->mk", self._J_ref, np.asarray(c, dtype=float).ravel() - self.c_ref)
+        # One pass of the core in the calling thread (src/survey.rs): numpy's
+        # threaded BLAS product on the (m k, p) view took 7 ms instead of
+        # 0.2-0.4 ms for (1264, 10, 50) on a loaded 2-core machine (its threads
+        # wait for a core), einsum's own loop 0.1-0.2 ms for the paper's
+        # (1383, 10, 6); this runs several times per trial point.
+        return _core.affine_values(self._X_ref, self._J_ref, np.asarray(c, dtype=float).ravel() - self.c_ref)
 
     def other_dense(self, c: np.ndarray) -> np.ndarray:
         """The non-affine groups (u) (m, k_other) on the dense grid at c (one inverse call)."""
