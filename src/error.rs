@@ -84,6 +84,20 @@ pub fn check_len(what: &str, x: &[f64], n: usize) -> Result<()> {
 
 /// Check that every entry of a slice is finite.
 pub fn check_finite(what: &str, x: &[f64]) -> Result<()> {
+    // v - v is 0 for a finite v and NaN otherwise: one pass over 8 lanes
+    // (vectorized; it runs on every sample the inverse returns), and the
+    // search for the first bad entry only when there is one.
+    let mut lanes = [0.0f64; 8];
+    let mut chunks = x.chunks_exact(8);
+    for c in &mut chunks {
+        for (l, v) in lanes.iter_mut().zip(c) {
+            *l += v - v;
+        }
+    }
+    let rest: f64 = chunks.remainder().iter().map(|v| v - v).sum();
+    if lanes.iter().sum::<f64>() + rest == 0.0 {
+        return Ok(());
+    }
     if let Some((i, v)) = x.iter().enumerate().find(|(_, v)| !v.is_finite()) {
         return Err(Error::NotFinite {
             what: format!("{what}[{i}]"),

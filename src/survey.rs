@@ -56,7 +56,7 @@ impl Group {
     }
 
     /// (values (m, width), coefficient derivatives (m, width, n_c), width) of this group.
-    fn of<'a>(&self, s: &'a InverseSamples) -> (&'a [f64], &'a [f64], usize) {
+    pub(crate) fn of<'a>(&self, s: &'a InverseSamples) -> (&'a [f64], &'a [f64], usize) {
         match self {
             Group::Q => (&s.q, &s.dq_dc, s.n_q),
             Group::U => (&s.u, &s.du_dc, 2),
@@ -65,7 +65,7 @@ impl Group {
         }
     }
 
-    fn width(&self, n_q: usize) -> usize {
+    pub fn width(&self, n_q: usize) -> usize {
         match self {
             Group::Q => n_q,
             Group::U => 2,
@@ -529,6 +529,38 @@ pub fn survey_linear(
         req,
         &mut LinearEvaluator::new(robot, zd, family, torque, comps),
     )
+}
+
+/// The groups' signals at the times `t`, side by side in the order given
+/// (each group's full width: q (2 n_modes), u (2), v (3), v' (3)), by the
+/// closed-form stable inverse of `family` (the torque by `torque`): values
+/// (m, k) row-major and, with `derivatives`, their coefficient derivatives
+/// (m, k, n_c). What the planner's dense grid needs from the inverse, without
+/// the signals it does not bound.
+pub fn group_signals(
+    robot: &Robot,
+    zd: &ZeroDynamics,
+    family: &OutputFamily,
+    torque: TorqueModel,
+    t: &[f64],
+    groups: &[Group],
+    derivatives: bool,
+) -> Result<(Vec<f64>, Vec<f64>)> {
+    let s = crate::inversion::stable_inverse(robot, zd, family, t, torque, derivatives)?;
+    let (m, p) = (t.len(), s.n_c);
+    let k: usize = groups.iter().map(|g| g.width(s.n_q)).sum();
+    let mut v = Vec::with_capacity(m * k);
+    let mut d = Vec::with_capacity(if derivatives { m * k * p } else { 0 });
+    for l in 0..m {
+        for g in groups {
+            let (x, dx, w) = g.of(&s);
+            v.extend_from_slice(&x[l * w..(l + 1) * w]);
+            if derivatives {
+                d.extend_from_slice(&dx[l * w * p..(l + 1) * w * p]);
+            }
+        }
+    }
+    Ok((v, d))
 }
 
 /// The components named by parallel lists of groups ("q", "u", "v", "dv"),

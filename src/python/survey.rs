@@ -10,7 +10,7 @@ use super::robot::PyRobot;
 use super::zero_dynamics::PyZeroDynamics;
 use crate::inversion::TorqueModel;
 use crate::lp::{solve_inequality_lp, solve_minimax_lp};
-use crate::survey::{components, grid_peaks, survey_linear, Request, MAX_ROUNDS};
+use crate::survey::{components, grid_peaks, group_signals, survey_linear, Group, Request, MAX_ROUNDS};
 
 /// The (rows, cols) `array`, without its per-element walk when `a` is
 /// contiguous (the survey's values are tens of thousands of numbers, converted
@@ -80,6 +80,39 @@ pub(super) fn affine_values_of<'py>(
     numpy::ndarray::Array2::from_shape_vec((m, k), out)
         .map(|a| a.into_pyarray(py))
         .map_err(|_| super::convert::internal(format!("affine values do not fill ({m}, {k})")))
+}
+
+/// The groups' signals (values (m, k) and, with derivatives, (m, k, n_c))
+/// at times `t` by the closed-form stable inverse of the family member, the
+/// groups side by side in the order given (`crate::survey::group_signals`).
+#[pyfunction]
+#[pyo3(signature = (robot, zd, y0, yf, tf, coeffs, family, torque, t, groups, derivatives))]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn planner_signals<'py>(
+    py: Python<'py>,
+    robot: &PyRobot,
+    zd: &PyZeroDynamics,
+    y0: Bound<'py, PyAny>,
+    yf: Bound<'py, PyAny>,
+    tf: f64,
+    coeffs: InArray<'py>,
+    family: &str,
+    torque: &str,
+    t: InArray<'py>,
+    groups: Vec<String>,
+    derivatives: bool,
+) -> PyResult<(Bound<'py, PyAny>, Option<Bound<'py, PyAny>>)> {
+    let family = family_member(py, family, &y0, &yf, tf, &coeffs)?;
+    let torque = TorqueModel::parse(torque).py_err(py)?;
+    let t = array(py, "t", &t, &[-1])?;
+    let groups = groups.iter().map(|g| Group::parse(g)).collect::<crate::Result<Vec<_>>>().py_err(py)?;
+    let (r, z) = (&robot.inner, &zd.inner);
+    let (v, d) = detached_serial(py, || group_signals(r, z, &family, torque, &t, &groups, derivatives))?;
+    let (m, p) = (t.len(), family.n_coeffs());
+    let k = if m == 0 { 0 } else { v.len() / m };
+    let values = super::convert::arrayd(py, v, &[m, k])?.into_any();
+    let jac = if derivatives { Some(super::convert::arrayd(py, d, &[m, k, p])?.into_any()) } else { None };
+    Ok((values, jac))
 }
 
 /// The survey of components (groups, index, eps) with dense values (m, k) on
@@ -227,5 +260,6 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(grid_peaks_of, m)?)?;
     m.add_function(wrap_pyfunction!(affine_values_of, m)?)?;
     m.add_function(wrap_pyfunction!(planner_survey, m)?)?;
+    m.add_function(wrap_pyfunction!(planner_signals, m)?)?;
     Ok(())
 }

@@ -127,6 +127,7 @@ class FixedTf:
         else:  # an inverse with nothing affine: every group is re-evaluated
             X, J = np.zeros((self.grid.size, 0)), np.zeros((self.grid.size, 0, self.p))
         self._X_ref, self._J_ref = X, J  # (m, k_aff), (m, k_aff, p)
+        self._last_affine: tuple[np.ndarray, np.ndarray] | None = None  # (c, affine_dense(c))
         #: (c, values (m, k_other), Jacobian (m, k_other, p)): the other groups
         #: linearized on the dense grid at c (:meth:`set_model`), or None.
         self._model: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -136,6 +137,10 @@ class FixedTf:
     def _call(self, c: np.ndarray, t: np.ndarray, derivatives: bool, groups: tuple[str, ...]):
         self.evaluations += 1
         self.samples += int(np.size(t))
+        stacked = getattr(self.provider, "stacked", None)
+        if stacked is not None:  # the linear inverse: the groups side by side from the core
+            X, J = stacked(c, t, derivatives, groups)
+            return self.comps.columns_of(groups), X, J
         s = self.provider.signals(c, t, derivatives=derivatives, groups=groups)
         return self.comps.stack(s)
 
@@ -146,7 +151,16 @@ class FixedTf:
         # 0.2-0.4 ms for (1264, 10, 50) on a loaded 2-core machine (its threads
         # wait for a core), einsum's own loop 0.1-0.2 ms for the paper's
         # (1383, 10, 6); this runs several times per trial point.
-        return _core.affine_values(self._X_ref, self._J_ref, np.asarray(c, dtype=float).ravel() - self.c_ref)
+        # The loop asks again for the point it just asked for (about half of
+        # its calls): the last answer is kept, read-only so that no caller can
+        # change it for the next.
+        c = np.asarray(c, dtype=float).ravel()
+        if self._last_affine is not None and np.array_equal(self._last_affine[0], c):
+            return self._last_affine[1]
+        X = _core.affine_values(self._X_ref, self._J_ref, c - self.c_ref)
+        X.flags.writeable = False
+        self._last_affine = (c.copy(), X)
+        return X
 
     def other_dense(self, c: np.ndarray) -> np.ndarray:
         """The non-affine groups (u) (m, k_other) on the dense grid at c (one inverse call)."""

@@ -89,6 +89,19 @@ class LinearizedInverse:
             jac = {g: getattr(inv, names[g]) for g in groups}
         return Signals(t=inv.t, values=values, jacobians=jac)
 
+    def stacked(self, c: np.ndarray, t: np.ndarray, derivatives: bool, groups: tuple[str, ...]):
+        """(values (m, k), jacobian (m, k, p) or None) of ``groups`` at times t,
+        side by side in table order (:meth:`Components.stack` of :meth:`signals`),
+        in one core call that returns nothing else (``src/survey.rs``)."""
+        groups = tuple(g for g in GROUPS if g in groups)
+        torque = self.scenario.torque if "u" in groups else "linear"
+        sc = self.scenario
+        return _core.planner_signals(
+            self.robot._core, self.zero_dynamics._core, list(sc.y0), list(sc.yf), self.tf,
+            np.reshape(np.asarray(c, dtype=float), (self.n_harmonics, 2)), core_family(self.family, sc.grading), torque,
+            np.asarray(t, dtype=float), list(groups), bool(derivatives),
+        )
+
     def survey(self, c: np.ndarray, grid: np.ndarray, X: np.ndarray, groups: tuple[str, ...], comp_groups: list[str],
                comp_index: np.ndarray, eps: np.ndarray, floor: float | None, rounds: int, derivatives: bool) -> dict:
         """The core's survey (``src/survey.rs``) of components (comp_groups,
