@@ -144,17 +144,25 @@ class _Pieces:
                 self._slopes[name] = (left, right)
         return self._slopes[name]
 
-    def __call__(self, name: str, t: np.ndarray) -> np.ndarray:
-        f = getattr(self.inv, _HERMITE[name][0] if name in _HERMITE else name)
-        left, right = self._step_slopes(name)
+    def weights(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(step index i (m,), Hermite weights (4, m)) of the times t on this
+        solve's grid: what :meth:`__call__` needs of t, the same for every
+        signal (and for every solve on the same grid), found once per call of
+        the provider instead of once per signal."""
         nodes = self.t
         i = np.clip(np.searchsorted(nodes, t, side="right") - 1, 0, nodes.size - 2)
         h = nodes[i + 1] - nodes[i]
         s = (t - nodes[i]) / h
         s2 = s * s
         s3 = s2 * s
-        shape = (-1,) + (1,) * (f.ndim - 1)
-        w = [np.reshape(b, shape) for b in (2 * s3 - 3 * s2 + 1, (s3 - 2 * s2 + s) * h, 3 * s2 - 2 * s3, (s3 - s2) * h)]
+        return i, np.stack([2 * s3 - 3 * s2 + 1, (s3 - 2 * s2 + s) * h, 3 * s2 - 2 * s3, (s3 - s2) * h])
+
+    def __call__(self, name: str, t: np.ndarray, at: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """Signal ``name`` at times t (``at``: :meth:`weights` of t on this grid, if known)."""
+        f = getattr(self.inv, _HERMITE[name][0] if name in _HERMITE else name)
+        left, right = self._step_slopes(name)
+        i, w = self.weights(t) if at is None else at
+        w = w.reshape((4, -1) + (1,) * (f.ndim - 1))
         return w[0] * f[i] + w[1] * left[i] + w[2] * f[i + 1] + w[3] * right[i]
 
 
@@ -252,17 +260,19 @@ class NonlinearInverse:
         t = np.asarray(t, dtype=float)
         c = np.reshape(np.asarray(c, dtype=float), -1)
         base = self._solve(c)
-        values = {g: base(g, t) for g in groups}
+        at = base.weights(t)
+        values = {g: base(g, t, at) for g in groups}
         jac = {}
         if derivatives:
             ref = self._jac_ref
             if ref is None or np.abs(ref[0] - c).max() > JACOBIAN_REUSE:
                 ref = self._jac_ref = (c.copy(), self._tangent(c, base))
             names = {"q": "dq_dc", "u": "du_dc", "v": "dv_dc", "dv": "ddv_dc"}
+            at_ref = at if np.array_equal(ref[1].t, base.t) else None  # (one grid per provider: always)
             for g in groups:
                 # Directional derivatives D (m, k, p) along the orthonormal
                 # directions N: the Jacobian D N^T acts right on every feasible step.
-                jac[g] = ref[1](names[g], t) @ self._dirs.T
+                jac[g] = ref[1](names[g], t, at_ref) @ self._dirs.T
         return Signals(t=t, values=values, jacobians=jac)
 
     def inverse(self, c: np.ndarray, t: np.ndarray) -> StableInverse:
@@ -271,5 +281,6 @@ class NonlinearInverse:
         t = np.asarray(t, dtype=float)
         y, dy, ddy = base.inv.trajectory.sample(t)
         names = ("q", "dq", "ddq", "v", "dv", "ddv", "theta", "psi", "dpsi", "ddpsi", "u")
-        fields = {name: base(name, t) for name in names}
+        at = base.weights(t)
+        fields = {name: base(name, t, at) for name in names}
         return replace(base.inv, t=t, y_d=y, dy_d=dy, ddy_d=ddy, horizon=self.horizon, **fields)

@@ -20,7 +20,7 @@ from .fixed_tf import FixedTf
 from ..quadrature import trapezoid_weights
 from .grid import DEFAULT_SPACING, dense_grid, subdivide
 from ..trajectory import GUESS_TOL, check_rest_to_rest
-from .provider import family_constraints, inverse_provider, model_of
+from .provider import InverseProvider, family_constraints, inverse_provider, model_of
 from .result import BOUND_TOL, ActiveConstraint, Plan, TfEvaluation, Verification
 from .scp import LoopOptions, LoopResult, energy, minimize_energy, minimize_peak
 from .search import minimize_objective, smallest_feasible_tf
@@ -229,13 +229,15 @@ MAX_REFINEMENTS = 3
 
 
 def _refine(scenario: Scenario, comps: Components, opt: PlannerOptions, tf: float, c: np.ndarray,
-            record: Callable[[float, str, LoopResult, str], TfEvaluation]) -> float:
+            record: Callable[[float, str, LoopResult, str], TfEvaluation]) -> tuple[float, InverseProvider | None]:
     """The nonlinear plan at tf, checked on the finer solve (FINE_NODES): when
     its peaks there exceed the bounds (by the search solve's discretization
     error, ~1e-4 for 40 splines), the fixed-tf loop runs on the finer solve
     from it until r <= 1, at tf and, if that is not enough, at tf lengthened by
     the r ~ tf^-2 scaling. Returns the refined tf (recorded in the history,
-    phase "refine"); the search's plan when it already holds."""
+    phase "refine"; the search's plan when it already holds) and the finer
+    solve's provider at that tf, which holds the plan's solve for its
+    verification (None when the refined tf is not the last one solved)."""
     loop = replace(opt.loop, target=1.0)
     eps = scenario.bounds()
     recorded = tf  # the last tf with a plan in the history
@@ -244,18 +246,18 @@ def _refine(scenario: Scenario, comps: Components, opt: PlannerOptions, tf: floa
         try:
             c_search, c = c, _causal_start(prov, c)  # causal: the equalities met on the finer solve too
         except ConvergenceError:  # (the plan's verification on the finer solve says how far off it is)
-            return recorded
+            return recorded, None
         prob = FixedTf(prov, comps, opt.spacing, c)
         s = prov.signals(c, subdivide(prob.grid, 4))
         if k == 0 and np.array_equal(c, c_search) and max(float((np.abs(s.values[g]) / eps[g]).max()) for g in GROUPS) <= 1 + BOUND_TOL:
-            return tf
+            return tf, prov
         res = minimize_peak(prob, c, loop)
         record(tf, "refine", res, f"the plan on {FINE_NODES} nodes")
         recorded = tf
         if res.r <= 1.0 or k == MAX_REFINEMENTS:
-            return tf  # (not holding after the last: the plan's verification says so)
+            return tf, prov  # (not holding after the last: the plan's verification says so)
         tf, c = min(opt.tf_max, tf * math.sqrt(res.r) + 0.5 * opt.tf_tol), res.c
-    return tf
+    return tf, None
 
 
 def _causal_start(prov, c: np.ndarray) -> np.ndarray:
@@ -348,10 +350,16 @@ def energy_cost(scenario: Scenario, tf: float, coeffs: np.ndarray, spacing: floa
     return float(w @ (scenario.W_q * np.linalg.norm(s.values["q"], axis=1) + scenario.W_u * np.linalg.norm(s.values["u"], axis=1)))
 
 
-def _verify(scenario: Scenario, comps: Components, tf: float, c: np.ndarray, spacing: float, inverse: str):
-    # A nonlinear plan is verified on the finer solve it was refined on.
-    prov = causal(NonlinearInverse(scenario, tf, nodes=FINE_NODES)) if inverse == "nonlinear" else \
-        inverse_provider(scenario, tf, inverse)
+def _verify(scenario: Scenario, comps: Components, tf: float, c: np.ndarray, spacing: float, inverse: str,
+            fine: InverseProvider | None = None):
+    # A nonlinear plan is verified on the finer solve it was refined on
+    # (``fine``: _refine's provider at tf, which has solved c already).
+    if fine is not None:
+        prov = fine
+    elif inverse == "nonlinear":
+        prov = causal(NonlinearInverse(scenario, tf, nodes=FINE_NODES))
+    else:
+        prov = inverse_provider(scenario, tf, inverse)
     grid = dense_grid(prov, spacing)
     inv = prov.inverse(c, grid)
     fine = prov.signals(c, subdivide(grid, 4))
@@ -517,9 +525,9 @@ def plan(
         tf_guess = lo.tf
     if hi is None:
         raise InfeasibleError(_infeasible_message(scenario, comps, opt, results[lo.tf][1], lo.tf, history, inverse))
-    best_tf = hi.tf
+    best_tf, fine = hi.tf, None
     if inverse == "nonlinear" and not scenario.weighted:
-        best_tf = _refine(scenario, comps, opt, hi.tf, results[hi.tf][1].c, record)
+        best_tf, fine = _refine(scenario, comps, opt, hi.tf, results[hi.tf][1].c, record)
     bracket = (lo.tf, best_tf) if lo is not None else None
     if scenario.weighted:
         fastest_c = results[hi.tf][1].c
@@ -547,7 +555,7 @@ def plan(
         status = st if status == "optimal" else status
     ev, res = results[best_tf]
     c = res.c
-    inv, ver = _verify(scenario, comps, best_tf, c, opt.spacing, inverse)
+    inv, ver = _verify(scenario, comps, best_tf, c, opt.spacing, inverse, fine if fine is not None and fine.tf == best_tf else None)
     peaks = comps.peaks_by_group(res.ratios)
     peak_times = comps.peaks_by_group(res.times)
     J_e = energy_cost(scenario, best_tf, c, opt.spacing, inverse) if scenario.weighted else 0.0
