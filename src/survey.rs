@@ -546,7 +546,17 @@ pub fn group_signals(
     groups: &[Group],
     derivatives: bool,
 ) -> Result<(Vec<f64>, Vec<f64>)> {
-    let s = crate::inversion::stable_inverse(robot, zd, family, t, torque, derivatives)?;
+    let station_only = derivatives && !groups.contains(&Group::U);
+    let s = if station_only {
+        // q, v, v' and their columns alone (no joint angles or torque).
+        check_finite("t", t)?;
+        let per_time =
+            InverseSamples::values_per_time(zd.n_q(), robot.n_dof(), family.n_coeffs(), true);
+        check_output_size("t", &format!("{} times", t.len()), t.len() as f64, per_time)?;
+        PreparedInverse::new(robot, zd, family, torque)?.evaluate_station(t)?
+    } else {
+        crate::inversion::stable_inverse(robot, zd, family, t, torque, derivatives)?
+    };
     let (m, p) = (t.len(), s.n_c);
     let k: usize = groups.iter().map(|g| g.width(s.n_q)).sum();
     let mut v = Vec::with_capacity(m * k);

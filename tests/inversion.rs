@@ -281,6 +281,44 @@ fn a_prepared_inverse_evaluated_in_pieces_equals_one_call() {
         }
         assert_eq!((a.t.as_slice(), a.horizon), (&t[..37], one.horizon));
     }
+    // The planner's stacked groups: q, v, v' with their columns alone (no
+    // torque computed) are the same numbers as the full inverse's.
+    use flexspace_rs::survey::{group_signals, Group};
+    let one = stable_inverse(&robot, &zd, &family, &t, TorqueModel::Linear, true).unwrap();
+    let (nq, p) = (one.n_q, one.n_c);
+    for groups in [
+        vec![Group::Q, Group::V, Group::Dv],
+        vec![Group::Q, Group::U, Group::V, Group::Dv],
+    ] {
+        let (v, d) =
+            group_signals(&robot, &zd, &family, TorqueModel::Linear, &t, &groups, true).unwrap();
+        let k: usize = groups.iter().map(|g| g.width(nq)).sum();
+        assert_eq!((v.len(), d.len()), (t.len() * k, t.len() * k * p));
+        for l in 0..t.len() {
+            let mut want = one.q[l * nq..(l + 1) * nq].to_vec();
+            let mut want_d = one.dq_dc[l * nq * p..(l + 1) * nq * p].to_vec();
+            if groups.contains(&Group::U) {
+                want.extend_from_slice(&one.u[2 * l..2 * l + 2]);
+                want_d.extend_from_slice(&one.du_dc[2 * l * p..(2 * l + 2) * p]);
+            }
+            want.extend_from_slice(&one.v[3 * l..3 * l + 3]);
+            want.extend_from_slice(&one.dv[3 * l..3 * l + 3]);
+            want_d.extend_from_slice(&one.dv_dc[3 * l * p..(3 * l + 3) * p]);
+            want_d.extend_from_slice(&one.ddv_dc[3 * l * p..(3 * l + 3) * p]);
+            assert_eq!(
+                &v[l * k..(l + 1) * k],
+                want.as_slice(),
+                "values at t = {}",
+                t[l]
+            );
+            assert_eq!(
+                &d[l * k * p..(l + 1) * k * p],
+                want_d.as_slice(),
+                "columns at t = {}",
+                t[l]
+            );
+        }
+    }
     // Its preconditions are its own: zero dynamics of another robot are refused.
     let other = Robot::new(RobotParams {
         tip_mass: [1.0, 1.0],

@@ -166,3 +166,62 @@ pub fn evaluate_family<F: FamilyColumns + ?Sized>(
     }
     Ok(out)
 }
+
+/// q, v, v' and their coefficient columns alone at the times `t` (the
+/// groups the planner's affine maps hold, (13)-(14)): the same numbers as
+/// [`evaluate_family`] with derivatives, without the joint angles, the
+/// accelerations and the torque, whose columns cost most of a sample. The
+/// samples' other signals are left empty.
+pub(crate) fn evaluate_station_columns<F: FamilyColumns + ?Sized>(
+    zd: &ZeroDynamics,
+    n_dof: usize,
+    fam: &F,
+    c: &DVector<f64>,
+    t: &[f64],
+    horizon: (f64, f64),
+) -> Result<InverseSamples> {
+    check_finite("t", t)?;
+    let (nq, nc) = (zd.n_q(), fam.n_c());
+    if c.len() != nc {
+        return Err(Error::shape(
+            "coefficients",
+            format!("({nc},)"),
+            format!("({},)", c.len()),
+        ));
+    }
+    let mut out = InverseSamples {
+        n_q: nq,
+        n_dof,
+        n_c: nc,
+        t: t.to_vec(),
+        horizon,
+        ..Default::default()
+    };
+    let m = t.len();
+    for (v, w) in [(&mut out.q, nq), (&mut out.v, 3), (&mut out.dv, 3)] {
+        v.reserve(m * w);
+    }
+    for (v, w) in [
+        (&mut out.dq_dc, nq),
+        (&mut out.dv_dc, 3),
+        (&mut out.ddv_dc, 3),
+    ] {
+        v.reserve(m * w * nc);
+    }
+    let maps = Maps::new(zd);
+    let mut w = Columns::new(nq, nc);
+    for &ti in t {
+        let (mut psi, mut dpsi) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
+        fam.output_columns_into(ti, &mut w.out);
+        fam.qbar_columns_into(ti, &mut w.Qbar);
+        w.derived_station(&maps);
+        w.station_values(&maps, c, &mut psi, &mut dpsi);
+        out.q.extend_from_slice(&psi[5..5 + nq]);
+        out.v.extend_from_slice(&psi[..3]);
+        out.dv.extend_from_slice(&dpsi[..3]);
+        push_rows(&mut out.dq_dc, &w.Qbar.rows(0, nq));
+        push_rows(&mut out.dv_dc, &w.V);
+        push_rows(&mut out.ddv_dc, &w.dV);
+    }
+    Ok(out)
+}

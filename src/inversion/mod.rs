@@ -133,20 +133,46 @@ impl<'a> PreparedInverse<'a> {
     /// finite. The caller checks the output's size
     /// ([`crate::limits::check_output_size`]), as [`stable_inverse`] does.
     pub fn evaluate(&self, t: &[f64], derivatives: bool) -> Result<InverseSamples> {
+        self.run(t, |ts| {
+            evaluate_family(
+                self.robot,
+                self.zd,
+                self.inv.as_ref(),
+                &self.c,
+                ts,
+                self.torque,
+                derivatives,
+                self.horizon,
+            )
+        })
+    }
+
+    /// q, v, v' with their coefficient derivatives at the times `t` (the
+    /// same numbers as [`PreparedInverse::evaluate`] with derivatives), every
+    /// other signal of the samples left empty: the planner's affine maps.
+    pub(crate) fn evaluate_station(&self, t: &[f64]) -> Result<InverseSamples> {
+        self.run(t, |ts| {
+            evaluate::evaluate_station_columns(
+                self.zd,
+                self.robot.n_dof(),
+                self.inv.as_ref(),
+                &self.c,
+                ts,
+                self.horizon,
+            )
+        })
+    }
+
+    /// `eval` at `t` clamped to the exponent window, checked finite, at `t`.
+    fn run(
+        &self,
+        t: &[f64],
+        eval: impl FnOnce(&[f64]) -> Result<InverseSamples>,
+    ) -> Result<InverseSamples> {
         check_finite("t", t)?;
         let (lo, hi) = self.window;
         let inside: Vec<f64> = t.iter().map(|&x| x.clamp(lo, hi)).collect();
-        let s = evaluate_family(
-            self.robot,
-            self.zd,
-            self.inv.as_ref(),
-            &self.c,
-            &inside,
-            self.torque,
-            derivatives,
-            self.horizon,
-        )
-        .and_then(|s| s.check_finite().map(|_| s));
+        let s = eval(&inside).and_then(|s| s.check_finite().map(|_| s));
         let tf = self.tf;
         let mut s = s.map_err(|e| match e {
             // Every input was finite: a NaN inside is an overflow of the maneuver's scale.

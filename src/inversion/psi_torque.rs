@@ -162,15 +162,51 @@ impl Columns {
     /// ddQ, V, dV, ddV, Th, dTh, ddTh from Qbar and the output columns.
     pub(super) fn derived(&mut self, maps: &Maps) {
         let (r, nq) = (&maps.rows, maps.nq);
+        self.derived_station(maps);
         let (o, Qb) = (&self.out, &self.Qbar);
         // q'' rows of (8), then station (Sec. 5) and joints: theta = T_y y - G q.
         affine(&mut self.ddQ, &r.A_low, Qb, 0, &r.Bz_low, &o.ddY, 1.0);
-        affine(&mut self.V, &r.S_q, Qb, 0, &r.S_y, &o.Y, 1.0);
-        affine(&mut self.dV, &r.S_q, Qb, nq, &r.S_y, &o.dY, 1.0);
         affine(&mut self.ddV, &r.S_q, &self.ddQ, 0, &r.S_y, &o.ddY, 1.0);
         affine(&mut self.Th, &r.G, Qb, 0, &r.T_y, &o.Y, -1.0);
         affine(&mut self.dTh, &r.G, Qb, nq, &r.T_y, &o.dY, -1.0);
         affine(&mut self.ddTh, &r.G, &self.ddQ, 0, &r.T_y, &o.ddY, -1.0);
+    }
+
+    /// V and dV alone (the station and its rate, Sec. 5): all that the
+    /// groups affine in the coefficients need besides Qbar.
+    pub(super) fn derived_station(&mut self, maps: &Maps) {
+        let (r, nq) = (&maps.rows, maps.nq);
+        let (o, Qb) = (&self.out, &self.Qbar);
+        affine(&mut self.V, &r.S_q, Qb, 0, &r.S_y, &o.Y, 1.0);
+        affine(&mut self.dV, &r.S_q, Qb, nq, &r.S_y, &o.dY, 1.0);
+    }
+
+    /// v, v' (psi*[0..3], psi*'[0..3]) and q, q' (psi*[5..], psi*'[5..]) at
+    /// the coefficients c, base plus columns times c: the part of
+    /// [`Columns::values`] that [`Columns::derived_station`] provides for.
+    pub(super) fn station_values(
+        &self,
+        maps: &Maps,
+        c: &DVector<f64>,
+        psi: &mut [f64; MAX_DOF],
+        dpsi: &mut [f64; MAX_DOF],
+    ) {
+        let (zd, nq) = (maps.zd, maps.nq);
+        let o = &self.out;
+        let dot = |m: &DMatrix<f64>, r: usize| -> f64 {
+            (0..c.len()).map(|j| m[(r, j)] * c[j]).sum::<f64>()
+        };
+        for r in 0..3 {
+            // v = S_y y_base + V c, v' = S_y y'_base + V' c.
+            let vb = zd.S_y[(r, 0)] * o.y_base[0] + zd.S_y[(r, 1)] * o.y_base[1];
+            let dvb = zd.S_y[(r, 0)] * o.dy_base[0] + zd.S_y[(r, 1)] * o.dy_base[1];
+            psi[r] = vb + dot(&self.V, r);
+            dpsi[r] = dvb + dot(&self.dV, r);
+        }
+        for i in 0..nq {
+            psi[5 + i] = dot(&self.Qbar, i);
+            dpsi[5 + i] = dot(&self.Qbar, nq + i);
+        }
     }
 
     /// The values at the coefficients c, base plus columns times c, into
@@ -191,13 +227,9 @@ impl Columns {
         let dy = [o.dy_base[0] + dot(&o.dY, 0), o.dy_base[1] + dot(&o.dY, 1)];
         let ddy = [dot(&o.ddY, 0), dot(&o.ddY, 1)];
         let [psi, dpsi, ddpsi] = out;
+        self.station_values(maps, c, psi, dpsi);
         let yb = [o.y_base[0] + y0[0], o.y_base[1] + y0[1]];
         for r in 0..3 {
-            // v = S_y y_base + V c, v' = S_y y'_base + V' c.
-            let vb = zd.S_y[(r, 0)] * o.y_base[0] + zd.S_y[(r, 1)] * o.y_base[1];
-            let dvb = zd.S_y[(r, 0)] * o.dy_base[0] + zd.S_y[(r, 1)] * o.dy_base[1];
-            psi[r] = vb + dot(&self.V, r);
-            dpsi[r] = dvb + dot(&self.dV, r);
             ddpsi[r] = dot(&self.ddV, r);
         }
         for r in 0..2 {
@@ -208,8 +240,6 @@ impl Columns {
             ddpsi[3 + r] = dot(&self.ddTh, r);
         }
         for i in 0..nq {
-            psi[5 + i] = dot(&self.Qbar, i);
-            dpsi[5 + i] = dot(&self.Qbar, nq + i);
             ddpsi[5 + i] = dot(&self.ddQ, i);
         }
         (y, dy, ddy)

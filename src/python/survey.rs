@@ -10,7 +10,9 @@ use super::robot::PyRobot;
 use super::zero_dynamics::PyZeroDynamics;
 use crate::inversion::TorqueModel;
 use crate::lp::{solve_inequality_lp, solve_minimax_lp};
-use crate::survey::{components, grid_peaks, group_signals, survey_linear, Group, Request, MAX_ROUNDS};
+use crate::survey::{
+    components, grid_peaks, group_signals, survey_linear, Group, Request, MAX_ROUNDS,
+};
 
 /// The (rows, cols) `array`, without its per-element walk when `a` is
 /// contiguous (the survey's values are tens of thousands of numbers, converted
@@ -105,13 +107,23 @@ pub(super) fn planner_signals<'py>(
     let family = family_member(py, family, &y0, &yf, tf, &coeffs)?;
     let torque = TorqueModel::parse(torque).py_err(py)?;
     let t = array(py, "t", &t, &[-1])?;
-    let groups = groups.iter().map(|g| Group::parse(g)).collect::<crate::Result<Vec<_>>>().py_err(py)?;
+    let groups = groups
+        .iter()
+        .map(|g| Group::parse(g))
+        .collect::<crate::Result<Vec<_>>>()
+        .py_err(py)?;
     let (r, z) = (&robot.inner, &zd.inner);
-    let (v, d) = detached_serial(py, || group_signals(r, z, &family, torque, &t, &groups, derivatives))?;
+    let (v, d) = detached_serial(py, || {
+        group_signals(r, z, &family, torque, &t, &groups, derivatives)
+    })?;
     let (m, p) = (t.len(), family.n_coeffs());
     let k = if m == 0 { 0 } else { v.len() / m };
     let values = super::convert::arrayd(py, v, &[m, k])?.into_any();
-    let jac = if derivatives { Some(super::convert::arrayd(py, d, &[m, k, p])?.into_any()) } else { None };
+    let jac = if derivatives {
+        Some(super::convert::arrayd(py, d, &[m, k, p])?.into_any())
+    } else {
+        None
+    };
     Ok((values, jac))
 }
 
