@@ -133,7 +133,7 @@ impl Rows for Dense<'_> {
         for mut col in sa.column_iter_mut() {
             col.component_mul_assign(&sq);
         }
-        sa.tr_mul(&sa)
+        gram(&sa)
     }
 }
 
@@ -323,7 +323,15 @@ fn weighted_gram(mat: &DMatrix<f64>, w: &DVector<f64>) -> DMatrix<f64> {
     for mut col in sm.column_iter_mut() {
         col.component_mul_assign(&sq);
     }
-    sm.tr_mul(&sm)
+    gram(&sm)
+}
+
+/// A' A by a blocked matrix product (nalgebra's `*`, matrixmultiply's
+/// kernel) instead of `tr_mul`, which forms each entry as its own dot
+/// product: for the nonlinear planner's LPs (up to ~2,000 rows x 68 free
+/// coefficients, tens of iterations each) this product is most of an LP.
+fn gram(a: &DMatrix<f64>) -> DMatrix<f64> {
+    a.transpose() * a
 }
 
 impl Rows for Minimax<'_> {
