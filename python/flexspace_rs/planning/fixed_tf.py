@@ -128,6 +128,7 @@ class FixedTf:
             X, J = np.zeros((self.grid.size, 0)), np.zeros((self.grid.size, 0, self.p))
         self._X_ref, self._J_ref = X, J  # (m, k_aff), (m, k_aff, p)
         self._last_affine: tuple[np.ndarray, np.ndarray] | None = None  # (c, affine_dense(c))
+        self._survey_args: dict[bytes, tuple] = {}  # cols -> _survey_components(cols)
         #: (c, values (m, k_other), Jacobian (m, k_other, p)): the other groups
         #: linearized on the dense grid at c (:meth:`set_model`), or None.
         self._model: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -219,16 +220,25 @@ class FixedTf:
         does all of it in one call; any other is refined through its
         ``signals`` (:func:`survey_by_signals`).
         """
-        present = {self.comps.groups[k] for k in cols}
-        groups = tuple(g for g in GROUPS if g in present)
         core = getattr(self.provider, "survey", None)
         if core is None:
             return survey_by_signals(self, c, X, cols, floor, derivatives, rounds)
         self.evaluations += 1
-        d = core(c, self.grid, X, groups, [self.comps.groups[k] for k in cols], self.comps.index[cols],
-                 self.comps.eps[cols], floor, rounds, derivatives)
+        groups, comp_groups, index, eps = self._survey_components(cols)
+        d = core(c, self.grid, X, groups, comp_groups, index, eps, floor, rounds, derivatives)
         return Survey(cols, d["ratios"], d["times"], d["peak_t"], cols[d["peak_component"]], d["peak_ratio"],
                       (d["peak_h"], d["peak_G"]) if derivatives else None)
+
+    def _survey_components(self, cols: np.ndarray) -> tuple[tuple[str, ...], list[str], list[int], list[float]]:
+        """(groups present, each component's group, index and bound) of
+        ``cols`` as the core survey takes them, kept per set of columns (the
+        loop surveys the same two sets over and over)."""
+        key = np.asarray(cols).tobytes()
+        if key not in self._survey_args:
+            present = {self.comps.groups[k] for k in cols}
+            self._survey_args[key] = (tuple(g for g in GROUPS if g in present), [self.comps.groups[k] for k in cols],
+                                      [int(i) for i in self.comps.index[cols]], [float(e) for e in self.comps.eps[cols]])
+        return self._survey_args[key]
 
     def dense_rows(self, c_lin: np.ndarray, idx: np.ndarray, col: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(t, h, G) of components ``col`` at grid samples ``idx``, linearized at

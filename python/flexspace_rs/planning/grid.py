@@ -8,6 +8,7 @@ steps of parabolic interpolation, plus any sample an iterate violates.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Callable
 
@@ -39,13 +40,21 @@ def _segment(a: float, b: float, h: float, min_intervals: int = 4) -> np.ndarray
     return np.linspace(a, b, n + 1)
 
 
-def _tail_segments(length: float, spacing: float, modes: np.ndarray | None) -> list[tuple[float, float, float, int]]:
+def _tail_segments(length: float, spacing: float, modes: np.ndarray | None) -> tuple[tuple[float, float, float, int], ...]:
     """The pieces (a, b, h, min_intervals) of :func:`tail_offsets`, without allocating them."""
     if length <= 0:
-        return []
+        return ()
     if modes is None or np.size(modes) == 0:
-        return [(0.0, length, spacing, 4)]
-    lam = np.asarray(modes, dtype=complex)
+        return ((0.0, length, spacing, 4),)
+    lam = np.ascontiguousarray(modes, dtype=complex).ravel()
+    # The same tail (a scenario's, at every tf of its search) is asked for
+    # four times per fixed-tf problem: its pieces are kept.
+    return _graded_segments(float(length), float(spacing), lam.tobytes())
+
+
+@functools.lru_cache(maxsize=64)
+def _graded_segments(length: float, spacing: float, modes: bytes) -> tuple[tuple[float, float, float, int], ...]:
+    lam = np.frombuffer(modes, dtype=complex)
     rate = np.maximum(np.abs(lam.real), 1e-300)
     alive_until = np.minimum(TAIL_E_FOLDINGS / rate, length)
     freq = np.abs(lam.imag)
@@ -58,7 +67,7 @@ def _tail_segments(length: float, spacing: float, modes: np.ndarray | None) -> l
         alive = alive_until > a
         h = max(spacing, float(need[alive].min())) if np.any(alive) else max(spacing, (b - a) / 8)
         out.append((float(a), float(b), h, 1))
-    return out
+    return tuple(out)
 
 
 def _intervals(a: float, b: float, h: float, min_intervals: int) -> int:

@@ -84,7 +84,22 @@ def project(c: np.ndarray, eq: Equalities | None = None) -> np.ndarray:
     A, b = _equalities(c.size, eq)
     if A.shape[0] == 0:
         return c
-    return c + A.T @ np.linalg.solve(A @ A.T, b - A @ c)
+    return c + _least_norm(A) @ (b - A @ c)
+
+
+def _least_norm(A: np.ndarray) -> np.ndarray:
+    """A^T (A A^T)^-1 (p, m), read-only and cached like :func:`null_basis`
+    (two projections per LP, always onto the same few A)."""
+    A = np.ascontiguousarray(A, dtype=float)
+    return _least_norm_of(A.tobytes(), *A.shape)
+
+
+@functools.lru_cache(maxsize=32)
+def _least_norm_of(A_bytes: bytes, m: int, p: int) -> np.ndarray:
+    A = np.frombuffer(A_bytes).reshape(m, p)
+    P = np.linalg.solve(A @ A.T, A).T
+    P.setflags(write=False)
+    return P
 
 
 @dataclass(frozen=True)

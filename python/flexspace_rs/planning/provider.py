@@ -112,7 +112,9 @@ class LinearizedInverse:
         return _core.planner_survey(
             self.robot._core, self.zero_dynamics._core, list(sc.y0), list(sc.yf), self.tf,
             np.reshape(np.asarray(c, dtype=float), (self.n_harmonics, 2)), core_family(self.family, sc.grading), torque, grid, X,
-            list(comp_groups), [int(i) for i in comp_index], [float(e) for e in eps], floor, rounds, derivatives,
+            comp_groups if isinstance(comp_groups, list) else list(comp_groups),
+            comp_index if isinstance(comp_index, list) else [int(i) for i in comp_index],
+            eps if isinstance(eps, list) else [float(e) for e in eps], floor, rounds, derivatives,
         )
 
     def inverse(self, c: np.ndarray, t: np.ndarray) -> StableInverse:
