@@ -19,8 +19,7 @@
 
 use crate::error::{check_finite, Error, Result};
 use crate::family::OutputFamily;
-use crate::inversion::{InverseSamples, PreparedInverse, TorqueModel};
-use crate::limits::check_output_size;
+use crate::inversion::{check_samples_size, InverseSamples, PreparedInverse, TorqueModel};
 use crate::model::Robot;
 use crate::zero_dynamics::ZeroDynamics;
 
@@ -466,13 +465,7 @@ impl<'a> LinearEvaluator<'a> {
 
 impl Evaluate for LinearEvaluator<'_> {
     fn evaluate(&mut self, t: &[f64], component: &[usize], derivatives: bool) -> Evaluated {
-        let per_time = InverseSamples::values_per_time(
-            self.zd.n_q(),
-            self.robot.n_dof(),
-            self.family.n_coeffs(),
-            derivatives,
-        );
-        check_output_size("t", &format!("{} times", t.len()), t.len() as f64, per_time)?;
+        check_samples_size(self.robot, self.zd, self.family, t.len(), derivatives)?;
         let inverse = match &mut self.inverse {
             Some(inv) => inv,
             slot => slot.insert(PreparedInverse::new(
@@ -550,9 +543,7 @@ pub fn group_signals(
     let s = if station_only {
         // q, v, v' and their columns alone (no joint angles or torque).
         check_finite("t", t)?;
-        let per_time =
-            InverseSamples::values_per_time(zd.n_q(), robot.n_dof(), family.n_coeffs(), true);
-        check_output_size("t", &format!("{} times", t.len()), t.len() as f64, per_time)?;
+        check_samples_size(robot, zd, family, t.len(), true)?;
         PreparedInverse::new(robot, zd, family, torque)?.evaluate_station(t)?
     } else {
         crate::inversion::stable_inverse(robot, zd, family, t, torque, derivatives)?

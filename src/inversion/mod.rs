@@ -76,10 +76,23 @@ pub fn stable_inverse(
 ) -> Result<InverseSamples> {
     check_finite("t", t)?;
     zd.check_robot(robot)?;
+    check_samples_size(robot, zd, family, t.len(), derivatives)?;
+    PreparedInverse::new(robot, zd, family, torque)?.evaluate(t, derivatives)
+}
+
+/// The samples of `m` times (every signal, the derivatives if asked for)
+/// within [`crate::limits::MAX_OUTPUT_VALUES`], checked before anything is
+/// allocated (naming `t`).
+pub fn check_samples_size(
+    robot: &Robot,
+    zd: &ZeroDynamics,
+    family: &OutputFamily,
+    m: usize,
+    derivatives: bool,
+) -> Result<()> {
     let per_time =
         InverseSamples::values_per_time(zd.n_q(), robot.n_dof(), family.n_coeffs(), derivatives);
-    check_output_size("t", &format!("{} times", t.len()), t.len() as f64, per_time)?;
-    PreparedInverse::new(robot, zd, family, torque)?.evaluate(t, derivatives)
+    check_output_size("t", &format!("{m} times"), m as f64, per_time)
 }
 
 /// The linear stable inverse of one family member built once (its maps of

@@ -95,16 +95,17 @@ def test_the_default_plan_is_the_fastest_flyable_next_to_the_papers(tmp_path, ca
 
 
 def test_the_budget_estimate_keeps_the_default_jobs_answer_off_the_budgets_edge():
-    """The step times measured at rest (10, 15, 25, 45 splines: 3.8, 6.9, 11.1,
-    51.0 s, each warm from the last): under the default 40 s budget the
-    25-spline step is planned with seconds to spare and the 45-spline one is
-    not, so that machine noise does not flip the default job's answer (the
-    square law put the 25-spline decision within 2 s of the budget)."""
+    """The step times measured at rest (10, 15, 25, 45 splines: 2.45, 4.7,
+    7.9, 28.9 s on 2026-12-23, each warm from the last): under the default
+    40 s budget the 25-spline step is planned with seconds to spare and the
+    45-spline one, which would end at 43.9 s, is not started; and the
+    estimate does not understate that step, so a step it lets start fits
+    (without the reserve it estimated 23 s and the job overran the budget)."""
     from types import SimpleNamespace
 
     from flexspace_rs.planning.continuation import BEST_BUDGET, _next_cost
 
-    elapsed_15, elapsed_25 = 3.8 + 6.9, 3.8 + 6.9 + 11.1
-    assert elapsed_15 + _next_cost(SimpleNamespace(size=15, wall_time=6.9), 25) < BEST_BUDGET - 5.0
-    assert elapsed_25 + _next_cost(SimpleNamespace(size=25, wall_time=11.1), 45) > BEST_BUDGET + 5.0
-    assert _next_cost(SimpleNamespace(size=25, wall_time=11.1), 45) < 51.0  # it does not overstate the real step
+    elapsed_15, elapsed_25 = 2.45 + 4.7, 2.45 + 4.7 + 7.9
+    assert elapsed_15 + _next_cost(SimpleNamespace(size=15, wall_time=4.7), 25) < BEST_BUDGET - 10.0
+    assert elapsed_25 + _next_cost(SimpleNamespace(size=25, wall_time=7.9), 45) > BEST_BUDGET + 3.0
+    assert 28.9 <= _next_cost(SimpleNamespace(size=25, wall_time=7.9), 45) <= 1.25 * 28.9  # not under, not far over

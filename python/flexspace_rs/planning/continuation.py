@@ -253,19 +253,26 @@ class BestPlan:
 #: The growth exponent of :func:`_next_cost`. Measured on the paper's case at
 #: rest (2026-12-17, each size warm-started from the last): 10, 15, 25, 45
 #: splines took 3.8, 6.9, 11.1 and 51.0 s, exponents 0.7 (15 -> 25) and 2.1
-#: (25 -> 45) in the free coefficients. 1.5 lies between: the 25-spline step
-#: fits the default budget with ~8 s to spare at rest and the 45-spline one
-#: clearly does not, so that the default job's answer does not hinge on the
-#: machine's noise (with 2, the 25-spline decision sat within 2 s of the budget).
+#: (25 -> 45) in the free coefficients; after the core's LP and survey work
+#: (2026-12-23) 2.45, 4.7, 7.9 and 28.9 s, exponents 0.7 and 1.8. 1.5 lies
+#: between: the 25-spline step fits the default budget with seconds to spare
+#: on either code (with 2, the 25-spline decision sat within 2 s of the budget).
 COST_EXPONENT = 1.5
+#: The estimate's reserve: the 45-spline step took 1.24x its 1.5-power
+#: estimate (2026-12-23), so without it the default job started that step
+#: with 23 s estimated and 25 left of its 40 s, and ran 4 s over the budget
+#: (the whole command 44-56 s instead of ~30). With it, a step that starts
+#: fits in what is left.
+COST_RESERVE = 1.25
 
 
 def _next_cost(last: FamilyStep, n: int) -> float:
     """[s] the expected wall time of size n after ``last``: its time scaled by
     the ratio of free coefficients to the power :data:`COST_EXPONENT` (the
-    tangent solves grow with them, and so do the iterations)."""
+    tangent solves grow with them, and so do the iterations), with the
+    reserve :data:`COST_RESERVE`."""
     free = lambda m: max(m - 6, 1)  # noqa: E731 (six coefficients per output are fixed)
-    return last.wall_time * (free(n) / free(last.size)) ** COST_EXPONENT
+    return COST_RESERVE * last.wall_time * (free(n) / free(last.size)) ** COST_EXPONENT
 
 
 def plan_best(
