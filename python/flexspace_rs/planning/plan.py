@@ -362,12 +362,18 @@ def _verify(scenario: Scenario, comps: Components, tf: float, c: np.ndarray, spa
         prov = inverse_provider(scenario, tf, inverse)
     grid = dense_grid(prov, spacing)
     inv = prov.inverse(c, grid)
-    fine = prov.signals(c, subdivide(grid, 4))
+    t_fine = subdivide(grid, 4)
+    stacked = getattr(prov, "stacked", None)
+    if stacked is not None:  # the linear inverse: the bounded groups side by side from the core
+        X_fine = stacked(c, t_fine, False, GROUPS)[0]
+        values = {g: X_fine[:, comps.columns[g]] for g in GROUPS}
+    else:
+        values = prov.signals(c, t_fine).values
     eps = scenario.bounds()
     peaks = {g: np.abs(getattr(inv, g)).max(axis=0) / eps[g] for g in GROUPS}
-    fine_peaks = {g: np.abs(fine.values[g]).max(axis=0) / eps[g] for g in GROUPS}
+    fine_peaks = {g: np.abs(values[g]).max(axis=0) / eps[g] for g in GROUPS}
     ok = all(float(v.max()) <= 1 + BOUND_TOL for d in (peaks, fine_peaks) for v in d.values())
-    return inv, Verification(grid.size, fine.t.size, peaks, fine_peaks, ok)
+    return inv, Verification(grid.size, t_fine.size, peaks, fine_peaks, ok)
 
 
 #: The robust planner, registered by flexspace_rs.robustness on import: plan()
