@@ -10,6 +10,10 @@ from ._startup import install_startup_guard as _install_startup_guard
 
 _install_startup_guard()  # first: the flexspace command exits 130, not a traceback, on Ctrl-C while importing
 
+from ._memory import keep_large_buffers as _keep_large_buffers  # noqa: E402
+
+_keep_large_buffers()  # the dense grids' buffers reused from the heap, not fresh pages per call (glibc)
+
 from .errors import (  # noqa: E402
     ConvergenceError,
     FlexspaceError,

@@ -158,7 +158,7 @@ def test_trapezoid_weights_integrate_exactly_what_the_rule_should():
 #: The order of docs/ARCHITECTURE.md's Python table: a module imports only
 #: modules of groups above its own (or of its own package: planning/, sweeps/, report/).
 #: "io" (plan files, exports) has its place before the report that may use it.
-ORDER = ["_startup", "_core", "errors", "_validate", "params", "uncertainty", "quadrature", "trajectory", "zero_dynamics",
+ORDER = ["_startup", "_memory", "_core", "errors", "_validate", "params", "uncertainty", "quadrature", "trajectory", "zero_dynamics",
          "control", "robot", "inversion", "scenario", "limits", "planning", "compare", "tracking", "flights", "robustness",
          "studies", "output_folder", "sweeps", "io", "export", "report", "cli", "__main__", ""]
 #: Upward reaches being removed elsewhere: planning/continuation's lazy import of
