@@ -95,6 +95,18 @@ class Rows:
         self.t, self.col, self.h, self.G = self.t[mask], self.col[mask], self.h[mask], self.G[mask]
 
 
+def stacked_signals(provider: InverseProvider, comps: Components, c: np.ndarray, t: np.ndarray, derivatives: bool,
+                    groups: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(columns (k,), values (m, k), jacobian (m, k, p) or None) of ``groups``
+    at times t: from the core in one call when the provider stacks them itself
+    (the linear inverse's ``stacked``), else :meth:`Components.stack` of its ``signals``."""
+    stacked = getattr(provider, "stacked", None)
+    if stacked is not None:
+        X, J = stacked(c, t, derivatives, groups)
+        return comps.columns_of(groups), X, J
+    return comps.stack(provider.signals(c, t, derivatives=derivatives, groups=groups))
+
+
 class FixedTf:
     """The bounded signals of one scenario at one tf, and the tools of the convex loop.
 
@@ -138,12 +150,7 @@ class FixedTf:
     def _call(self, c: np.ndarray, t: np.ndarray, derivatives: bool, groups: tuple[str, ...]):
         self.evaluations += 1
         self.samples += int(np.size(t))
-        stacked = getattr(self.provider, "stacked", None)
-        if stacked is not None:  # the linear inverse: the groups side by side from the core
-            X, J = stacked(c, t, derivatives, groups)
-            return self.comps.columns_of(groups), X, J
-        s = self.provider.signals(c, t, derivatives=derivatives, groups=groups)
-        return self.comps.stack(s)
+        return stacked_signals(self.provider, self.comps, c, t, derivatives, groups)
 
     def affine_dense(self, c: np.ndarray) -> np.ndarray:
         """q, v, v' (m, k_aff) on the dense grid at c, from the affine maps (no inverse call)."""

@@ -16,7 +16,7 @@ from .._validate import as_choice, as_float, as_int
 from ..errors import ConvergenceError, InfeasibleError, InvalidParameterError
 from ..scenario import GROUPS, Scenario
 from .components import Components
-from .fixed_tf import FixedTf
+from .fixed_tf import FixedTf, stacked_signals
 from ..quadrature import trapezoid_weights
 from .grid import DEFAULT_SPACING, dense_grid, subdivide
 from ..trajectory import GUESS_TOL, check_rest_to_rest
@@ -363,12 +363,8 @@ def _verify(scenario: Scenario, comps: Components, tf: float, c: np.ndarray, spa
     grid = dense_grid(prov, spacing)
     inv = prov.inverse(c, grid)
     t_fine = subdivide(grid, 4)
-    stacked = getattr(prov, "stacked", None)
-    if stacked is not None:  # the linear inverse: the bounded groups side by side from the core
-        X_fine = stacked(c, t_fine, False, GROUPS)[0]
-        values = {g: X_fine[:, comps.columns[g]] for g in GROUPS}
-    else:
-        values = prov.signals(c, t_fine).values
+    _, X_fine, _ = stacked_signals(prov, comps, c, t_fine, False, GROUPS)  # every component, in table order
+    values = {g: X_fine[:, comps.columns[g]] for g in GROUPS}
     eps = scenario.bounds()
     peaks = {g: np.abs(getattr(inv, g)).max(axis=0) / eps[g] for g in GROUPS}
     fine_peaks = {g: np.abs(values[g]).max(axis=0) / eps[g] for g in GROUPS}
