@@ -61,7 +61,7 @@ pub(super) fn affine_values_of<'py>(
     x_ref: InArray<'py>,
     jac: InArray<'py>,
     dc: InArray<'py>,
-) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+) -> PyResult<Bound<'py, numpy::PyArrayDyn<f64>>> {
     let dc = array(py, "dc", &dc, &[-1])?;
     let (m, k) = match x_ref.shape() {
         [m, k] => (*m, *k),
@@ -79,9 +79,7 @@ pub(super) fn affine_values_of<'py>(
     };
     let out = detached_serial(py, || crate::survey::affine_values(&x, &j, &dc))?;
     // (m, k) also when k = 0 (an inverse with nothing affine).
-    numpy::ndarray::Array2::from_shape_vec((m, k), out)
-        .map(|a| a.into_pyarray(py))
-        .map_err(|_| super::convert::internal(format!("affine values do not fill ({m}, {k})")))
+    super::convert::arrayd(py, out, &[m, k])
 }
 
 /// The groups' signals (values (m, k) and, with derivatives, (m, k, n_c))
