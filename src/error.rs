@@ -106,3 +106,26 @@ pub fn check_finite(what: &str, x: &[f64]) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod finite_tests {
+    use super::*;
+
+    /// The 8-lane fast path and its remainder: a NaN or an infinity at any
+    /// position of any length is found, and named by its index.
+    #[test]
+    fn every_non_finite_entry_is_found_at_its_index() {
+        for n in 0..21 {
+            let x: Vec<f64> = (0..n).map(|i| 1e300 * (i as f64 - 7.5)).collect();
+            assert!(check_finite("x", &x).is_ok(), "n = {n}");
+            for i in 0..n {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    let mut y = x.clone();
+                    y[i] = bad;
+                    let e = check_finite("x", &y).unwrap_err().to_string();
+                    assert!(e.contains(&format!("x[{i}]")), "n = {n}, i = {i}: {e}");
+                }
+            }
+        }
+    }
+}

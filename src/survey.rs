@@ -19,7 +19,9 @@
 
 use crate::error::{check_finite, Error, Result};
 use crate::family::OutputFamily;
-use crate::inversion::{check_samples_size, InverseSamples, PreparedInverse, TorqueModel};
+use crate::inversion::{
+    check_samples_size, prepared_for, InverseSamples, PreparedInverse, TorqueModel,
+};
 use crate::model::Robot;
 use crate::zero_dynamics::ZeroDynamics;
 
@@ -539,14 +541,11 @@ pub fn group_signals(
     groups: &[Group],
     derivatives: bool,
 ) -> Result<(Vec<f64>, Vec<f64>)> {
-    let station_only = derivatives && !groups.contains(&Group::U);
-    let s = if station_only {
-        // q, v, v' and their columns alone (no joint angles or torque).
-        check_finite("t", t)?;
-        check_samples_size(robot, zd, family, t.len(), true)?;
-        PreparedInverse::new(robot, zd, family, torque)?.evaluate_station(t)?
+    let inverse = prepared_for(robot, zd, family, t, torque, derivatives)?;
+    let s = if derivatives && !groups.contains(&Group::U) {
+        inverse.evaluate_station(t)? // q, v, v' and their columns alone (no joint angles or torque)
     } else {
-        crate::inversion::stable_inverse(robot, zd, family, t, torque, derivatives)?
+        inverse.evaluate(t, derivatives)?
     };
     let (m, p) = (t.len(), s.n_c);
     let k: usize = groups.iter().map(|g| g.width(s.n_q)).sum();

@@ -171,7 +171,8 @@ pub fn evaluate_family<F: FamilyColumns + ?Sized>(
 /// groups the planner's affine maps hold, (13)-(14)): the same numbers as
 /// [`evaluate_family`] with derivatives, without the joint angles, the
 /// accelerations and the torque, whose columns cost most of a sample. The
-/// samples' other signals are left empty.
+/// samples' other signals are left empty. The caller checked `t` (finite,
+/// within the exponent window: [`super::PreparedInverse::evaluate_station`]).
 pub(crate) fn evaluate_station_columns<F: FamilyColumns + ?Sized>(
     zd: &ZeroDynamics,
     n_dof: usize,
@@ -180,7 +181,6 @@ pub(crate) fn evaluate_station_columns<F: FamilyColumns + ?Sized>(
     t: &[f64],
     horizon: (f64, f64),
 ) -> Result<InverseSamples> {
-    check_finite("t", t)?;
     let (nq, nc) = (zd.n_q(), fam.n_c());
     if c.len() != nc {
         return Err(Error::shape(

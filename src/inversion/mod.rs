@@ -74,10 +74,26 @@ pub fn stable_inverse(
     torque: TorqueModel,
     derivatives: bool,
 ) -> Result<InverseSamples> {
+    prepared_for(robot, zd, family, t, torque, derivatives)?.evaluate(t, derivatives)
+}
+
+/// The inverse of `family` prepared for the times `t`, their checks first
+/// (finite, `zd` of `robot`, the output within
+/// [`crate::limits::MAX_OUTPUT_VALUES`] before anything is allocated): what
+/// [`stable_inverse`] evaluates, for callers that evaluate it otherwise
+/// (the planner's q, v, v' alone: [`PreparedInverse::evaluate_station`]).
+pub fn prepared_for<'a>(
+    robot: &'a Robot,
+    zd: &'a ZeroDynamics,
+    family: &OutputFamily,
+    t: &[f64],
+    torque: TorqueModel,
+    derivatives: bool,
+) -> Result<PreparedInverse<'a>> {
     check_finite("t", t)?;
     zd.check_robot(robot)?;
     check_samples_size(robot, zd, family, t.len(), derivatives)?;
-    PreparedInverse::new(robot, zd, family, torque)?.evaluate(t, derivatives)
+    PreparedInverse::new(robot, zd, family, torque)
 }
 
 /// The samples of `m` times (every signal, the derivatives if asked for)
