@@ -8,7 +8,8 @@ kernel map and zero-fill new pages, and the page faults of two worker
 processes slow each other down. Raising the mmap threshold to
 :data:`MMAP_THRESHOLD` and the trim threshold to :data:`TRIM_THRESHOLD` keeps
 such blocks in the heap, where the next call reuses them (the paper's plan:
-~54 -> ~46 ms at rest, side by side, 2026-12-23; the process keeps up to
+62-87 -> 50-52 ms, ``FLEXSPACE_MALLOC=default python3 benches/planner_bench.py
+--linear`` against the same without it, 2026-12-23; the process keeps up to
 :data:`TRIM_THRESHOLD` of freed memory instead of returning it at once).
 
 Set at import, as the first thing the package does after its Ctrl-C guard,
