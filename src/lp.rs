@@ -43,13 +43,28 @@ pub struct LpSolution {
     pub iterations: usize,
 }
 
-/// The largest alpha in (0, 1] with v + alpha dv >= 0 (v > 0).
+/// The largest alpha in (0, 1] with v + alpha dv >= 0 (v > 0): 1 over the
+/// largest of 1 and every -dv_i / v_i, in four running maxima (one would wait
+/// on each comparison; this runs four times per iteration over every row).
 fn step_to_boundary(v: &DVector<f64>, dv: &DVector<f64>) -> f64 {
-    v.iter()
-        .zip(dv.iter())
-        .filter(|(_, &d)| d < 0.0)
-        .map(|(&vi, &d)| -vi / d)
-        .fold(1.0, f64::min)
+    let (v, dv) = (v.as_slice(), dv.as_slice());
+    let (cv, cd) = (v.chunks_exact(4), dv.chunks_exact(4));
+    let mut top = [1.0f64; 4];
+    for (&vi, &d) in cv.remainder().iter().zip(cd.remainder()) {
+        let t = -d / vi;
+        if t > top[0] {
+            top[0] = t;
+        }
+    }
+    for (x, d) in cv.zip(cd) {
+        for l in 0..4 {
+            let t = -d[l] / x[l];
+            if t > top[l] {
+                top[l] = t;
+            }
+        }
+    }
+    1.0 / top[0].max(top[1]).max(top[2].max(top[3]))
 }
 
 /// `tol` in (0, 1e-3] and `max_iter` in 1..=[`MAX_LP_ITERATIONS`] (both entry points).
@@ -106,12 +121,16 @@ pub fn solve_inequality_lp(
     interior_point(&Dense(a), b, c, tol, max_iter)
 }
 
-/// The rows of an LP's A as the interior-point method uses them.
+/// The rows of an LP's A as the interior-point method uses them, each
+/// product into a buffer of the caller's (the method allocates its vectors
+/// once per LP, not once per operation: for the planner's LPs of a few
+/// hundred rows and a handful of variables the allocations were most of an
+/// iteration).
 trait Rows {
-    /// A x.
-    fn mul(&self, x: &DVector<f64>) -> DVector<f64>;
-    /// A' y.
-    fn tr_mul(&self, y: &DVector<f64>) -> DVector<f64>;
+    /// out = A x (m).
+    fn mul_into(&self, x: &DVector<f64>, out: &mut DVector<f64>);
+    /// out = A' y (n).
+    fn tr_mul_into(&self, y: &DVector<f64>, out: &mut DVector<f64>);
     /// The normal equations A' diag(d) A (n x n).
     fn normal(&self, d: &DVector<f64>) -> DMatrix<f64>;
 }
@@ -120,20 +139,94 @@ trait Rows {
 struct Dense<'a>(&'a DMatrix<f64>);
 
 impl Rows for Dense<'_> {
-    fn mul(&self, x: &DVector<f64>) -> DVector<f64> {
-        self.0 * x
+    fn mul_into(&self, x: &DVector<f64>, out: &mut DVector<f64>) {
+        mat_vec(self.0, x.as_slice(), out.as_mut_slice());
     }
-    fn tr_mul(&self, y: &DVector<f64>) -> DVector<f64> {
-        self.0.tr_mul(y)
+    fn tr_mul_into(&self, y: &DVector<f64>, out: &mut DVector<f64>) {
+        mat_tr_vec(self.0, y.as_slice(), out.as_mut_slice());
     }
     fn normal(&self, d: &DVector<f64>) -> DMatrix<f64> {
-        // sqrt(d) times each column (contiguous: A is column-major).
-        let sq = d.map(f64::sqrt);
-        let mut sa = self.0.clone();
-        for mut col in sa.column_iter_mut() {
-            col.component_mul_assign(&sq);
+        weighted_gram(self.0, d)
+    }
+}
+
+/// out = M z for a column-major M (R x k): one axpy per column (a matrix
+/// times a vector by nalgebra's `*` on dynamic sizes goes through its
+/// blocked matrix-matrix kernel, which packs both operands first).
+fn mat_vec(mat: &DMatrix<f64>, z: &[f64], out: &mut [f64]) {
+    out.fill(0.0);
+    for (col, &zj) in mat.column_iter().zip(z) {
+        for (o, &a) in out.iter_mut().zip(col.iter()) {
+            *o += a * zj;
         }
-        gram(&sa)
+    }
+}
+
+/// The dot product of two equal-length slices with four running sums
+/// (one sum would wait on each add: the LPs' products are short dots).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    let mut acc = [0.0; 4];
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// out = M' v for a column-major M (R x k): one dot product per column.
+fn mat_tr_vec(mat: &DMatrix<f64>, v: &[f64], out: &mut [f64]) {
+    for (o, col) in out.iter_mut().zip(mat.column_iter()) {
+        *o = dot(col.as_slice(), v);
+    }
+}
+
+/// The vectors of one interior-point iteration, allocated once per LP.
+struct Work {
+    /// m-vectors: A x or A dx, the residual A x + s - b, the weights y / s,
+    /// the Newton step's w, ds, dy, the predictor's ds, dy, the
+    /// complementarity target and 1 / s.
+    ax: DVector<f64>,
+    r_p: DVector<f64>,
+    d: DVector<f64>,
+    w: DVector<f64>,
+    ds: DVector<f64>,
+    dy: DVector<f64>,
+    ds_a: DVector<f64>,
+    dy_a: DVector<f64>,
+    r_c: DVector<f64>,
+    inv_s: DVector<f64>,
+    /// n-vectors: A' y or A' w, the residual A' y + c, the Newton right-hand side.
+    aty: DVector<f64>,
+    r_d: DVector<f64>,
+    rhs: DVector<f64>,
+}
+
+impl Work {
+    fn new(m: usize, n: usize) -> Self {
+        let (vm, vn) = (|| DVector::zeros(m), || DVector::zeros(n));
+        Work {
+            ax: vm(),
+            r_p: vm(),
+            d: vm(),
+            w: vm(),
+            ds: vm(),
+            dy: vm(),
+            ds_a: vm(),
+            dy_a: vm(),
+            r_c: vm(),
+            inv_s: vm(),
+            aty: vn(),
+            r_d: vn(),
+            rhs: vn(),
+        }
     }
 }
 
@@ -153,13 +246,29 @@ fn interior_point<A: Rows>(
     let mut x = DVector::zeros(n);
     let mut s = b.map(|bi| bi.max(0.0) + 1.0);
     let mut y = DVector::from_element(m, 1.0);
+    let mut wk = Work::new(m, n);
+    let per_row = 1.0 / m.max(1) as f64;
     for it in 0..max_iter {
-        let r_p = a.mul(&x) + &s - b; // A x + s - b
-        let r_d = a.tr_mul(&y) + c; // A' y + c
+        a.mul_into(&x, &mut wk.ax);
+        {
+            let (r, ax, sv, bv) = (
+                wk.r_p.as_mut_slice(),
+                &wk.ax.as_slice()[..m],
+                &s.as_slice()[..m],
+                &b.as_slice()[..m],
+            );
+            for i in 0..m {
+                r[i] = ax[i] + sv[i] - bv[i]; // A x + s - b
+            }
+        }
+        a.tr_mul_into(&y, &mut wk.aty);
+        for ((r, &aty), &cj) in wk.r_d.iter_mut().zip(wk.aty.iter()).zip(c.iter()) {
+            *r = aty + cj; // A' y + c
+        }
         let gap = s.dot(&y);
         let obj = c.dot(&x);
-        if r_p.amax() <= tol * scale_p
-            && r_d.amax() <= tol.max(DUAL_FLOOR) * scale_d
+        if wk.r_p.amax() <= tol * scale_p
+            && wk.r_d.amax() <= tol.max(DUAL_FLOOR) * scale_d
             && gap <= tol * (1.0 + obj.abs())
         {
             return Ok(LpSolution {
@@ -168,9 +277,22 @@ fn interior_point<A: Rows>(
                 iterations: it,
             });
         }
-        let mu = gap / m.max(1) as f64;
+        let mu = gap * per_row;
         // Normal equations H = A' (Y / S) A, factored once for both solves.
-        let h = a.normal(&y.component_div(&s));
+        {
+            // 1 / s once: the Newton steps below divide by s four times more.
+            let (d, inv, yv, sv) = (
+                wk.d.as_mut_slice(),
+                &mut wk.inv_s.as_mut_slice()[..m],
+                &y.as_slice()[..m],
+                &s.as_slice()[..m],
+            );
+            for i in 0..m {
+                inv[i] = 1.0 / sv[i];
+                d[i] = yv[i] * inv[i];
+            }
+        }
+        let h = a.normal(&wk.d);
         // Singular at the start: A is rank deficient (the LP has no unique
         // solution to step toward). Later: the iterates are running off (an
         // infeasible or unbounded LP drives some y_i / s_i to 0 or infinity).
@@ -186,25 +308,51 @@ fn interior_point<A: Rows>(
                 })
             }
         };
-        // The Newton step for the complementarity target r_c (= S dy + Y ds).
-        let newton = |r_c: &DVector<f64>| {
-            let w = (r_c + y.component_mul(&r_p)).component_div(&s);
-            let dx = chol.solve(&(-(&r_d) - a.tr_mul(&w)));
-            let ds = -(&r_p) - a.mul(&dx);
-            let dy = (r_c - y.component_mul(&ds)).component_div(&s);
-            (dx, ds, dy)
-        };
-        let (_, ds_a, dy_a) = newton(&(-s.component_mul(&y)));
-        let (ap, ad) = (step_to_boundary(&s, &ds_a), step_to_boundary(&y, &dy_a));
-        let mu_aff = (&s + ap * &ds_a).dot(&(&y + ad * &dy_a)) / m.max(1) as f64;
+        // The affine predictor: complementarity target r_c = -S y.
+        {
+            let (r, sv, yv) = (
+                wk.r_c.as_mut_slice(),
+                &s.as_slice()[..m],
+                &y.as_slice()[..m],
+            );
+            for i in 0..m {
+                r[i] = -(sv[i] * yv[i]);
+            }
+        }
+        newton_step(a, &chol, &s, &y, &mut wk);
+        std::mem::swap(&mut wk.ds, &mut wk.ds_a);
+        std::mem::swap(&mut wk.dy, &mut wk.dy_a);
+        let (ap, ad) = (
+            step_to_boundary(&s, &wk.ds_a),
+            step_to_boundary(&y, &wk.dy_a),
+        );
+        let mu_aff: f64 = s
+            .iter()
+            .zip(wk.ds_a.iter())
+            .zip(y.iter().zip(wk.dy_a.iter()))
+            .map(|((&si, &dsi), (&yi, &dyi))| (si + ap * dsi) * (yi + ad * dyi))
+            .sum::<f64>()
+            * per_row;
         let sigma = (mu_aff / mu.max(f64::MIN_POSITIVE)).powi(3).min(1.0);
-        let r_c = (-s.component_mul(&y) - ds_a.component_mul(&dy_a)).add_scalar(sigma * mu);
-        let (dx, ds, dy) = newton(&r_c);
-        let ap = (0.995 * step_to_boundary(&s, &ds)).min(1.0);
-        let ad = (0.995 * step_to_boundary(&y, &dy)).min(1.0);
-        x += ap * dx;
-        s += ap * ds;
-        y += ad * dy;
+        // The corrector: centring and the predictor's second-order term.
+        let centre = sigma * mu;
+        {
+            let (r, sv, yv) = (
+                wk.r_c.as_mut_slice(),
+                &s.as_slice()[..m],
+                &y.as_slice()[..m],
+            );
+            let (dsa, dya) = (&wk.ds_a.as_slice()[..m], &wk.dy_a.as_slice()[..m]);
+            for i in 0..m {
+                r[i] = -(sv[i] * yv[i]) - dsa[i] * dya[i] + centre;
+            }
+        }
+        let dx = newton_step(a, &chol, &s, &y, &mut wk);
+        let ap = (0.995 * step_to_boundary(&s, &wk.ds)).min(1.0);
+        let ad = (0.995 * step_to_boundary(&y, &wk.dy)).min(1.0);
+        x.axpy(ap, &dx, 1.0);
+        s.axpy(ap, &wk.ds, 1.0);
+        y.axpy(ad, &wk.dy, 1.0);
         if !(x
             .iter()
             .chain(s.iter())
@@ -218,6 +366,51 @@ fn interior_point<A: Rows>(
         what: "the interior-point LP".into(),
         detail: format!("residuals above tol = {tol:e} after {max_iter} iterations (an infeasible or unbounded LP?)"),
     })
+}
+
+/// The Newton step of A x + s = b, A' y + c = 0, S dy + Y ds = r_c (the
+/// residuals and r_c in `wk`) by the factored normal equations: dx
+/// returned, ds and dy into `wk`.
+fn newton_step<A: Rows>(
+    a: &A,
+    chol: &nalgebra::Cholesky<f64, nalgebra::Dyn>,
+    s: &DVector<f64>,
+    y: &DVector<f64>,
+    wk: &mut Work,
+) -> DVector<f64> {
+    let m = s.len();
+    {
+        let (w, rc, yv) = (
+            wk.w.as_mut_slice(),
+            &wk.r_c.as_slice()[..m],
+            &y.as_slice()[..m],
+        );
+        let (rp, inv) = (&wk.r_p.as_slice()[..m], &wk.inv_s.as_slice()[..m]);
+        for i in 0..m {
+            w[i] = (rc[i] + yv[i] * rp[i]) * inv[i];
+        }
+    }
+    a.tr_mul_into(&wk.w, &mut wk.aty);
+    for ((r, &rd), &aty) in wk.rhs.iter_mut().zip(wk.r_d.iter()).zip(wk.aty.iter()) {
+        *r = -rd - aty;
+    }
+    let dx = chol.solve(&wk.rhs);
+    a.mul_into(&dx, &mut wk.ax);
+    let (ds, dy) = (
+        &mut wk.ds.as_mut_slice()[..m],
+        &mut wk.dy.as_mut_slice()[..m],
+    );
+    let (rp, ax, rc) = (
+        &wk.r_p.as_slice()[..m],
+        &wk.ax.as_slice()[..m],
+        &wk.r_c.as_slice()[..m],
+    );
+    let (yv, inv) = (&y.as_slice()[..m], &wk.inv_s.as_slice()[..m]);
+    for i in 0..m {
+        ds[i] = -rp[i] - ax[i];
+        dy[i] = (rc[i] - yv[i] * ds[i]) * inv[i];
+    }
+    dx
 }
 
 /// The Cholesky factor of the normal equations, regularized on the diagonal
@@ -316,8 +509,27 @@ impl Minimax<'_> {
     }
 }
 
-/// M' diag(w) M (w >= 0) for a dense M.
+/// M' diag(w) M (w >= 0) for a dense M (R x k): entry by entry for a few
+/// columns (k <= [`GRAM_DIRECT`]: the paper's harmonics, k = 4), where the
+/// products are tiny and the blocked kernel's packing cost more than they
+/// do; otherwise by [`gram`] of the rows scaled by sqrt(w).
 fn weighted_gram(mat: &DMatrix<f64>, w: &DVector<f64>) -> DMatrix<f64> {
+    let k = mat.ncols();
+    if k <= GRAM_DIRECT {
+        let mut out = DMatrix::zeros(k, k);
+        let mut wa = vec![0.0; mat.nrows()];
+        for a in 0..k {
+            for ((o, &x), &wi) in wa.iter_mut().zip(mat.column(a).iter()).zip(w.iter()) {
+                *o = wi * x;
+            }
+            for b in a..k {
+                let v = dot(&wa, mat.column(b).as_slice());
+                out[(a, b)] = v;
+                out[(b, a)] = v;
+            }
+        }
+        return out;
+    }
     let sq = w.map(f64::sqrt);
     let mut sm = mat.clone();
     for mut col in sm.column_iter_mut() {
@@ -325,6 +537,9 @@ fn weighted_gram(mat: &DMatrix<f64>, w: &DVector<f64>) -> DMatrix<f64> {
     }
     gram(&sm)
 }
+
+/// Up to this many columns [`weighted_gram`] forms each entry as a dot product.
+const GRAM_DIRECT: usize = 12;
 
 /// A' A by a blocked matrix product (nalgebra's `*`, matrixmultiply's
 /// kernel) instead of `tr_mul`, which forms each entry as its own dot
@@ -335,29 +550,39 @@ fn gram(a: &DMatrix<f64>) -> DMatrix<f64> {
 }
 
 impl Rows for Minimax<'_> {
-    fn mul(&self, x: &DVector<f64>) -> DVector<f64> {
+    fn mul_into(&self, x: &DVector<f64>, out: &mut DVector<f64>) {
         let (r, nb, k) = self.dims();
-        let z = x.rows(0, k);
         let t = x[k];
-        let u = &self.gn * z;
-        let v = self.trust_box * z;
-        let mut out = DVector::zeros(2 * r + 2 * nb + 1);
-        out.rows_mut(0, r).copy_from(&u.add_scalar(-t));
-        out.rows_mut(r, r).copy_from(&(-&u).add_scalar(-t));
-        out.rows_mut(2 * r, nb).copy_from(&v);
-        out.rows_mut(2 * r + nb, nb).copy_from(&(-&v));
-        out[2 * r + 2 * nb] = -t;
-        out
+        let z = &x.as_slice()[..k];
+        let out = out.as_mut_slice();
+        let (u, rest) = out.split_at_mut(r);
+        let (minus_u, rest) = rest.split_at_mut(r);
+        let (v, rest) = rest.split_at_mut(nb);
+        let (minus_v, last) = rest.split_at_mut(nb);
+        mat_vec(&self.gn, z, u);
+        mat_vec(self.trust_box, z, v);
+        for (mu, ui) in minus_u.iter_mut().zip(u.iter_mut()) {
+            *mu = -*ui - t;
+            *ui -= t;
+        }
+        for (mv, vi) in minus_v.iter_mut().zip(v.iter()) {
+            *mv = -vi;
+        }
+        last[0] = -t;
     }
-    fn tr_mul(&self, y: &DVector<f64>) -> DVector<f64> {
+    fn tr_mul_into(&self, y: &DVector<f64>, out: &mut DVector<f64>) {
         let (r, nb, k) = self.dims();
-        let (y1, y2) = (y.rows(0, r), y.rows(r, r));
-        let (y3, y4) = (y.rows(2 * r, nb), y.rows(2 * r + nb, nb));
-        let mut out = DVector::zeros(k + 1);
-        let z = self.gn.tr_mul(&(y1 - y2)) + self.trust_box.tr_mul(&(y3 - y4));
-        out.rows_mut(0, k).copy_from(&z);
-        out[k] = -y1.sum() - y2.sum() - y[2 * r + 2 * nb];
-        out
+        let y = y.as_slice();
+        let (y1, y2) = (&y[..r], &y[r..2 * r]);
+        let (y3, y4) = (&y[2 * r..2 * r + nb], &y[2 * r + nb..2 * r + 2 * nb]);
+        let dz: Vec<f64> = y1.iter().zip(y2).map(|(a, b)| a - b).collect();
+        let db: Vec<f64> = y3.iter().zip(y4).map(|(a, b)| a - b).collect();
+        let out = out.as_mut_slice();
+        mat_tr_vec(&self.gn, &dz, &mut out[..k]);
+        for (j, o) in out[..k].iter_mut().enumerate() {
+            *o += dot(self.trust_box.column(j).as_slice(), &db);
+        }
+        out[k] = -y1.iter().sum::<f64>() - y2.iter().sum::<f64>() - y[2 * r + 2 * nb];
     }
     fn normal(&self, d: &DVector<f64>) -> DMatrix<f64> {
         let (r, nb, k) = self.dims();
