@@ -18,6 +18,21 @@ pub const COLUMN_SUM_TOL: f64 = 1e-9;
 /// Largest |yf - y0| [rad], speed and acceleration [rad/s^2] of a maneuver.
 pub const MAX_SCALE: f64 = 1e150;
 
+/// The phases of the harmonics 1..=n at scaled time s: `(w_i, sin(w_i s),
+/// cos(w_i s))` with `w_i = 2 pi i`, by the angle-addition recurrence from
+/// the first harmonic's (one `sin_cos` per sample instead of one per
+/// harmonic: the inverse evaluates these at every sample of every call).
+/// The recurrence's rounding grows like i eps, as the rounding of the
+/// argument `w_i s` of a direct `sin_cos` does.
+pub fn phases(s: f64, n: usize) -> impl Iterator<Item = (f64, f64, f64)> {
+    let w1 = 2.0 * std::f64::consts::PI;
+    let (s1, c1) = (w1 * s).sin_cos();
+    (0..n).scan((0.0, 1.0), move |(sn, cs), i| {
+        (*sn, *cs) = (*sn * c1 + *cs * s1, *cs * c1 - *sn * s1);
+        Some((w1 * (i + 1) as f64, *sn, *cs))
+    })
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Harmonic {
     pub y0: [f64; 2],
@@ -132,9 +147,7 @@ impl Harmonic {
             dy: [1.0, 1.0],
             ddy: [0.0; 2],
         };
-        for (i, c) in self.coeffs.iter().enumerate() {
-            let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
-            let (sn, cs) = (w * s).sin_cos();
+        for (c, (w, sn, cs)) in self.coeffs.iter().zip(phases(s, self.coeffs.len())) {
             for k in 0..2 {
                 out.y[k] -= c[k] * sn / w;
                 out.dy[k] -= c[k] * cs;

@@ -30,7 +30,7 @@
 use nalgebra::{Complex, DMatrix, DVector};
 
 use crate::error::{Error, Result};
-use crate::family::harmonic::Harmonic;
+use crate::family::harmonic::{phases, Harmonic};
 use crate::linalg::spectral::Diagonalization;
 use crate::model::Robot;
 use crate::zero_dynamics::{ZeroDynamics, TAIL_DECAY};
@@ -165,9 +165,7 @@ impl ModalInverse {
         } else {
             out.add_tail(&self.inside[0], t);
             out.add_tail(&self.inside[1], t);
-            for i in 0..self.trig.len() {
-                let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
-                let (sn, cs) = (w * s).sin_cos();
+            for (i, (_, sn, cs)) in phases(s, self.trig.len()).enumerate() {
                 out.add_harmonic(self, i, cs, sn);
             }
         }
@@ -444,9 +442,7 @@ impl FamilyColumns for HarmonicInverse<'_> {
         if inside {
             y_base = DVector::from_column_slice(&[d[0] * s, d[1] * s]);
             dy_base = DVector::from_column_slice(&[d[0] / tf, d[1] / tf]);
-            for i in 0..nh {
-                let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
-                let (sn, cs) = (w * s).sin_cos();
+            for (i, (w, sn, cs)) in phases(s, nh).enumerate() {
                 for k in 0..2 {
                     Y[(k, 2 * i + k)] = -d[k] * sn / w;
                     dY[(k, 2 * i + k)] = -d[k] / tf * cs;
@@ -473,9 +469,7 @@ impl FamilyColumns for HarmonicInverse<'_> {
             return [d, [0.0; 2], [0.0; 2]];
         }
         let (mut y, mut dy, mut ddy) = ([s; 2], [1.0; 2], [0.0; 2]);
-        for i in 0..self.traj.n_harmonics() {
-            let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
-            let (sn, cs) = (w * s).sin_cos();
+        for (i, (w, sn, cs)) in phases(s, self.traj.n_harmonics()).enumerate() {
             for k in 0..2 {
                 let cik = c[2 * i + k];
                 y[k] -= cik * sn / w;
@@ -503,9 +497,7 @@ impl FamilyColumns for HarmonicInverse<'_> {
         if s > 0.0 && s < 1.0 {
             out.y_base = [d[0] * s, d[1] * s];
             out.dy_base = [d[0] / tf, d[1] / tf];
-            for i in 0..self.traj.n_harmonics() {
-                let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
-                let (sn, cs) = (w * s).sin_cos();
+            for (i, (w, sn, cs)) in phases(s, self.traj.n_harmonics()).enumerate() {
                 for k in 0..2 {
                     out.Y[(k, 2 * i + k)] = -d[k] * sn / w;
                     out.dY[(k, 2 * i + k)] = -d[k] / tf * cs;
