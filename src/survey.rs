@@ -477,7 +477,15 @@ impl Evaluate for LinearEvaluator<'_> {
                 self.torque,
             )?),
         };
-        let s = inverse.evaluate(t, derivatives)?;
+        // Rows of q, v, v' alone need neither the torque nor its derivatives
+        // on dual numbers (most of a sample's cost): the station's signals
+        // with their columns, the same numbers as the full evaluation's.
+        let station = derivatives && component.iter().all(|&c| self.comps[c].group != Group::U);
+        let s = if station {
+            inverse.evaluate_station(t)?
+        } else {
+            inverse.evaluate(t, derivatives)?
+        };
         let p = s.n_c;
         let mut v = Vec::with_capacity(t.len());
         let mut g = Vec::with_capacity(if derivatives { t.len() * p } else { 0 });
