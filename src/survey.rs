@@ -124,9 +124,13 @@ fn local_peaks(a: &[f64], floor: f64, out: &mut Vec<usize>) {
         return;
     }
     for i in 0..m {
+        // The floor first: most samples of a high floor's survey fail it.
+        if !(a[i] >= floor) {
+            continue;
+        }
         let left = i == 0 || a[i] >= a[i - 1];
         let right = i == m - 1 || a[i] > a[i + 1] || (a[i] == a[i + 1] && a[i] > 0.0);
-        if left && right && a[i] >= floor {
+        if left && right {
             out.push(i);
         }
     }
