@@ -9,7 +9,8 @@ load average before each figure: the paper's plan (3 harmonics, verification
 included) ours and driven by benches/baseline.py's inverse, interleaved, and
 their ratio; the cold plan of 50 spline coefficients; the 16-scenario sweep of
 examples/sweep_targets.toml by ``plan_many`` on 1 and 2 processes and their
-ratio; and a profile of the paper's plan (where its time goes). With
+ratio (``--repeat`` pairs, 1 process then 2, at least 3: the median of their
+ratios, each pair's printed); and a profile of the paper's plan (where its time goes). With
 ``--clarabel-lps`` also the paper's plan and the 50-coefficient plan with the
 minimax LPs by clarabel against the core's LP (src/lp.rs), in the same run.
 
@@ -74,6 +75,35 @@ def _clarabel_lps(paper, sc, repeat: int) -> None:
               f"{sum(e.subproblems for e in p.history)} LPs; {_load()}", flush=True)
 
 
+def _spin(n: int = 2_000_000) -> float:
+    """A fixed CPU-bound pure-Python loop; its wall time [s]."""
+    t0 = time.perf_counter()
+    x = 0
+    for i in range(n):
+        x += i * i
+    return time.perf_counter() - t0
+
+
+def machine_ceiling() -> float:
+    """This machine's own speed-up of two processes over one on the same
+    CPU-bound work (a loop alone, then two copies side by side: 2 x alone /
+    side by side): what no sweep on 2 processes can beat (on this VM the two
+    cores' speeds differ by up to 1.6x from minute to minute)."""
+    alone = _spin()
+    t0 = time.perf_counter()
+    pids = []
+    for _ in range(2):
+        pid = os.fork()
+        if pid == 0:  # the child: the same loop, then out without any clean-up
+            _spin()
+            os._exit(0)
+        pids.append(pid)
+    for pid in pids:
+        os.waitpid(pid, 0)
+    both = time.perf_counter() - t0
+    return 2 * alone / both
+
+
 def linear(repeat: int, clarabel_lps: bool = False) -> None:
     import importlib.util
 
@@ -108,14 +138,23 @@ def linear(repeat: int, clarabel_lps: bool = False) -> None:
 
     scen = [pt.scenario for pt in load_spec(os.path.join(os.path.dirname(__file__), "..", "examples",
                                                          "sweep_targets.toml")).points()]
-    walls = {}
+    # Pairs in turn (1 process, then 2 with a pool of their own), the median of
+    # their ratios: one pair's ratio moves by 0.2 with this machine's minute.
+    ratios, walls, ceilings = [], {1: [], 2: []}, []
+    for _ in range(max(3, repeat)):
+        ceilings.append(machine_ceiling())
+        for workers in (1, 2):
+            t0 = time.perf_counter()
+            plan_many(scen, workers=workers, progress=False)
+            walls[workers].append(time.perf_counter() - t0)
+        ratios.append(walls[1][-1] / walls[2][-1])
     for workers in (1, 2):
-        t0 = time.perf_counter()
-        plan_many(scen, workers=workers, progress=False)
-        walls[workers] = time.perf_counter() - t0
-        print(f"{f'{len(scen)}-scenario sweep, {workers} process(es) [s]':<52s} {walls[workers]:9.2f}   {_load()}",
-              flush=True)
-    print(f"{'sweep speed-up, 2 processes over 1':<52s} {walls[1] / walls[2]:9.2f}x  (target >= 1.8x)")
+        print(f"{f'{len(scen)}-scenario sweep, {workers} process(es), median [s]':<52s} "
+              f"{statistics.median(walls[workers]):9.2f}   {_load()}", flush=True)
+    print(f"{'sweep speed-up, 2 processes over 1 (median of pairs)':<52s} {statistics.median(ratios):9.2f}x  "
+          f"(target >= 1.8x); pairs {' '.join(f'{r:.2f}' for r in ratios)}")
+    print(f"{'the machine: 2 CPU-bound loops over 1 (median)':<52s} {statistics.median(ceilings):9.2f}x  "
+          f"(its ceiling in these minutes); each {' '.join(f'{r:.2f}' for r in ceilings)}", flush=True)
     # The same with a pool started once and kept (fs.local_executor passed to plan_many), against the
     # serial sweep warm too: medians of 3, so that neither side pays its first plan's imports.
     from flexspace_rs.studies import local_executor
