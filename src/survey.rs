@@ -538,6 +538,59 @@ pub fn survey_linear(
     )
 }
 
+/// What one exchange round of the planner's fixed-tf loop finds at a
+/// subproblem's solution c (Sec. 3: the semi-infinite bounds kept finite
+/// by the samples that matter).
+pub enum Round {
+    /// Grid samples (indices, components) whose |x| / eps reaches the
+    /// round's level, component by component: rows for the next subproblem.
+    Violations(Vec<usize>, Vec<usize>),
+    /// None does: the survey of every component at c (peaks refined between
+    /// the samples, with their rows).
+    Survey(Survey),
+}
+
+/// One exchange round at c from the affine maps of q, v, v' at fixed tf:
+/// their dense values x_ref + jac (c - c_ref) ([`affine_values`], returned
+/// first), the grid samples at or above `level` ([`grid_peaks`] of |x| / eps)
+/// and, when there are none, the survey of `req` (its values those dense
+/// values) refined by the closed-form inverse of `family` (the member at c).
+/// The planner's exchange in one call instead of three round trips.
+#[allow(clippy::too_many_arguments)]
+pub fn exchange_round(
+    robot: &Robot,
+    zd: &ZeroDynamics,
+    family: &OutputFamily,
+    torque: TorqueModel,
+    x_ref: &[f64],
+    jac: &[f64],
+    dc: &[f64],
+    level: f64,
+    req: &Request<'_>,
+) -> Result<(Vec<f64>, Round)> {
+    let (m, comps) = (req.grid.len(), req.comps);
+    if x_ref.len() != m * comps.len() {
+        return Err(Error::shape(
+            "x_ref",
+            format!("({m}, {}): grid samples x components", comps.len()),
+            format!("{} numbers", x_ref.len()),
+        ));
+    }
+    let x = affine_values(x_ref, jac, dc)?;
+    let k = comps.len();
+    let r: Vec<f64> = x
+        .iter()
+        .enumerate()
+        .map(|(i, v)| v / comps[i % k].eps)
+        .collect();
+    let (idx, comp) = grid_peaks(&r, m, &vec![level; k])?;
+    if !idx.is_empty() {
+        return Ok((x, Round::Violations(idx, comp)));
+    }
+    let s = survey_linear(robot, zd, family, torque, &Request { values: &x, ..*req })?;
+    Ok((x, Round::Survey(s)))
+}
+
 /// The groups' signals at the times `t`, side by side in the order given
 /// (each group's full width: q (2 n_modes), u (2), v (3), v' (3)), by the
 /// closed-form stable inverse of `family` (the torque by `torque`): values

@@ -166,6 +166,32 @@ def planner_survey(
     derivatives peak_h (P,) and peak_G (P, n_c)."""
     ...
 
+def planner_round(
+    robot: Robot,
+    zd: ZeroDynamics,
+    y0: Sequence[float],
+    yf: Sequence[float],
+    tf: float,
+    coeffs: Array,
+    family: str,
+    torque: str,
+    grid: Array,
+    x_ref: Array,
+    jac: Array,
+    dc: Array,
+    level: float,
+    groups: Sequence[str],
+    index: Sequence[int],
+    eps: Sequence[float],
+    floor: float | None,
+    rounds: int,
+) -> dict[str, Array]:
+    """One exchange round of the fixed-tf loop at coeffs: values (m, k) =
+    x_ref + jac dc of the affine components (groups[i], index[i], eps[i]) on
+    grid; then grid_idx, grid_component (the samples with |x| / eps >= level)
+    or, when there are none, the survey of planner_survey with derivatives."""
+    ...
+
 # The planner's minimax LPs (src/lp.rs, bindings src/python/survey.rs).
 
 def inequality_lp(a: Array, b: Array, c: Array, tol: float, max_iter: int) -> tuple[Array, int]:

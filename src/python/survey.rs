@@ -11,7 +11,8 @@ use super::zero_dynamics::PyZeroDynamics;
 use crate::inversion::TorqueModel;
 use crate::lp::{solve_inequality_lp, solve_minimax_lp};
 use crate::survey::{
-    components, grid_peaks, group_signals, survey_linear, Group, Request, MAX_ROUNDS,
+    components, exchange_round, grid_peaks, group_signals, survey_linear, Group, Request, Round,
+    MAX_ROUNDS,
 };
 
 /// The (rows, cols) `array`, without its per-element walk when `a` is
@@ -167,8 +168,19 @@ pub(super) fn planner_survey<'py>(
         };
         survey_linear(r, z, &family, torque, &req)
     })?;
-    let p = family.n_coeffs();
     let d = PyDict::new(py);
+    survey_items(py, &d, s, family.n_coeffs())?;
+    Ok(d)
+}
+
+/// A survey's entries in `d`: ratios, times, peak_t, peak_component,
+/// peak_ratio and, with derivatives, peak_h and peak_G (P, p).
+fn survey_items(
+    py: Python<'_>,
+    d: &Bound<'_, PyDict>,
+    s: crate::survey::Survey,
+    p: usize,
+) -> PyResult<()> {
     d.set_item("ratios", vec1(py, s.ratios))?;
     d.set_item("times", vec1(py, s.times))?;
     d.set_item("peak_t", vec1(py, s.peak_t))?;
@@ -177,6 +189,80 @@ pub(super) fn planner_survey<'py>(
     if let (Some(h), Some(g)) = (s.peak_h, s.peak_g) {
         d.set_item("peak_h", vec1(py, h))?;
         d.set_item("peak_G", vec2(py, g, p)?)?;
+    }
+    Ok(())
+}
+
+/// One exchange round of the fixed-tf loop at coefficients `coeffs`
+/// (`crate::survey::exchange_round`): the dense values x_ref + jac dc (m, k)
+/// of the affine components (groups, index, eps) on `grid`, and either their
+/// grid samples at or above `level` (dict keys grid_idx, grid_component) or,
+/// when there are none, their survey as `planner_survey` returns it.
+#[pyfunction]
+#[pyo3(signature = (robot, zd, y0, yf, tf, coeffs, family, torque, grid, x_ref, jac, dc, level, groups, index, eps, floor, rounds))]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn planner_round<'py>(
+    py: Python<'py>,
+    robot: &PyRobot,
+    zd: &PyZeroDynamics,
+    y0: Bound<'py, PyAny>,
+    yf: Bound<'py, PyAny>,
+    tf: f64,
+    coeffs: InArray<'py>,
+    family: &str,
+    torque: &str,
+    grid: InArray<'py>,
+    x_ref: InArray<'py>,
+    jac: InArray<'py>,
+    dc: InArray<'py>,
+    level: f64,
+    groups: Vec<String>,
+    index: Vec<i64>,
+    eps: Vec<f64>,
+    floor: Option<f64>,
+    rounds: Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let rounds = int_arg(py, "rounds", &rounds, 0, MAX_ROUNDS as i64)? as usize;
+    let family = family_member(py, family, &y0, &yf, tf, &coeffs)?;
+    let torque = TorqueModel::parse(torque).py_err(py)?;
+    let grid = array(py, "grid", &grid, &[-1])?;
+    let comps = components(&groups, &index, &eps).py_err(py)?;
+    let (m, k) = (grid.len(), comps.len());
+    let x_ref = matrix(py, "x_ref", &x_ref, m, k)?;
+    let dc = array(py, "dc", &dc, &[-1])?;
+    let jac = match jac.as_slice() {
+        Ok(v) if jac.shape() == [m, k, dc.len()] => std::borrow::Cow::Borrowed(v),
+        _ => std::borrow::Cow::Owned(array(
+            py,
+            "jac",
+            &jac,
+            &[m as isize, k as isize, dc.len() as isize],
+        )?),
+    };
+    if !level.is_finite() {
+        return Err(super::convert::to_py(
+            py,
+            crate::Error::invalid("level", "finite", level),
+        ));
+    }
+    let (r, z) = (&robot.inner, &zd.inner);
+    let (x, round) = detached_serial(py, || {
+        let req = Request {
+            floor,
+            rounds,
+            derivatives: true,
+            ..Request::new(&grid, &[], &comps)
+        };
+        exchange_round(r, z, &family, torque, &x_ref, &jac, &dc, level, &req)
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("values", super::convert::arrayd(py, x, &[m, k])?)?;
+    match round {
+        Round::Violations(idx, comp) => {
+            d.set_item("grid_idx", indices(py, idx))?;
+            d.set_item("grid_component", indices(py, comp))?;
+        }
+        Round::Survey(s) => survey_items(py, &d, s, family.n_coeffs())?,
     }
     Ok(d)
 }
@@ -270,6 +356,7 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(grid_peaks_of, m)?)?;
     m.add_function(wrap_pyfunction!(affine_values_of, m)?)?;
     m.add_function(wrap_pyfunction!(planner_survey, m)?)?;
+    m.add_function(wrap_pyfunction!(planner_round, m)?)?;
     m.add_function(wrap_pyfunction!(planner_signals, m)?)?;
     Ok(())
 }

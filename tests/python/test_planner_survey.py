@@ -127,6 +127,45 @@ def test_grid_peaks_refuses_a_shape_mismatch():
         _core.grid_peaks_of(np.zeros((5, 3)), np.zeros(2))
 
 
+@pytest.mark.parametrize("family,n,tf,seed,shift", CASES)
+@pytest.mark.parametrize("scale", [0.5, 1.001])
+def test_exchange_round_is_the_three_calls_it_replaces(family, n, tf, seed, shift, scale):
+    """The exchange's one core call (the affine values, their grid samples at the
+    level, or the survey when there are none) gives exactly what the affine
+    map, the grid peaks and the core survey give one after the other: at half
+    the grid maximum (violations) and just above it (a survey with peaks)."""
+    prob, c = _problem(family, n, tf, seed, shift)
+    X = np.array(prob.affine_dense(c))
+    level = scale * np.abs(X / prob.comps.eps[prob.affine_cols]).max()
+    idx, col = _grid_violations(prob, X, level)
+    ref = prob.survey(c, X, prob.affine_cols, floor=0.9 * level, derivatives=True)
+    prob._last_affine = None
+    got_idx, got_col, sv = prob.exchange_round(c, level * (1 + 1e-9) + 1e-12, floor=0.9 * level)
+    np.testing.assert_array_equal(prob.affine_dense(c), X)  # the round's values, kept for the point
+    np.testing.assert_array_equal(got_idx, idx)
+    np.testing.assert_array_equal(got_col, col)
+    if scale < 1:
+        assert idx.size and sv is None
+        return
+    assert idx.size == 0 and sv.peak_t.size > 0
+    for name in ("cols", "ratios", "times", "peak_t", "peak_col", "peak_ratio", "peak_h", "peak_G"):
+        np.testing.assert_array_equal(getattr(sv, name), getattr(ref, name))
+
+
+def test_exchange_round_refuses_bad_input_naming_it():
+    prob, c = _problem("harmonic", 3, 12.05, 7)
+    _, groups, index, eps = prob._survey_components(prob.affine_cols)
+    prov = prob.provider
+    args = dict(c=c, grid=prob.grid, x_ref=prob._X_ref, jac=prob._J_ref, dc=c - prob.c_ref, level=1.0,
+                comp_groups=groups, comp_index=index, eps=eps, floor=None, rounds=3)
+    prov.round(**args)
+    for change, named in ((dict(level=float("nan")), "level"), (dict(x_ref=prob._X_ref[:5]), "x_ref"),
+                          (dict(jac=prob._J_ref[:, :, :2]), "jac"), (dict(dc=np.full(c.size, np.inf)), "dc"),
+                          (dict(rounds=-2), "rounds")):
+        with pytest.raises(InvalidParameterError, match=named):
+            prov.round(**{**args, **change})
+
+
 #: tf* of the paper's case at c18103a (before the core survey), and its number of LPs.
 PAPER_TF = 12.053003861285452
 #: 34 since the minimax LPs are the core's (src/lp.rs; 32 with clarabel's): the

@@ -236,6 +236,31 @@ class FixedTf:
         return Survey(cols, d["ratios"], d["times"], d["peak_t"], cols[d["peak_component"]], d["peak_ratio"],
                       (d["peak_h"], d["peak_G"]) if derivatives else None)
 
+    def exchange_round(self, c: np.ndarray, level: float, floor: float, rounds: int = 3):
+        """One round of the exchange at a subproblem's solution c, for the
+        affine components, in one core call when the provider has it (the
+        linear inverse: ``src/survey.rs``) and no model of other groups is set:
+        (idx, col, None), the grid samples at or above ``level``, or (empty,
+        empty, survey) with derivatives above ``floor`` when there are none.
+        None when the provider has no such call (the caller then asks
+        :func:`scp._dense_violations` and :meth:`survey` in turn)."""
+        core = getattr(self.provider, "round", None)
+        if core is None or self._model is not None or not self.affine_cols.size:
+            return None
+        c = np.asarray(c, dtype=float).ravel()
+        _, comp_groups, index, eps = self._survey_components(self.affine_cols)
+        d = core(c, self.grid, self._X_ref, self._J_ref, c - self.c_ref, level, comp_groups, index, eps, floor, rounds)
+        X = d["values"]
+        X.flags.writeable = False
+        self._last_affine = (c.copy(), X)  # what affine_dense(c) would compute: the same core pass
+        cols = self.affine_cols
+        if "grid_idx" in d:
+            return d["grid_idx"], cols[d["grid_component"]], None
+        self.evaluations += 1
+        z = np.zeros(0, dtype=int)
+        return z, z, Survey(cols, d["ratios"], d["times"], d["peak_t"], cols[d["peak_component"]], d["peak_ratio"],
+                            (d["peak_h"], d["peak_G"]))
+
     def _survey_components(self, cols: np.ndarray) -> tuple[tuple[str, ...], list[str], list[int], list[float]]:
         """(groups present, each component's group, index and bound) of
         ``cols`` as the core survey takes them, kept per set of columns (the

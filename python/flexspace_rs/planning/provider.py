@@ -117,6 +117,19 @@ class LinearizedInverse:
             eps if isinstance(eps, list) else [float(e) for e in eps], floor, rounds, derivatives,
         )
 
+    def round(self, c: np.ndarray, grid: np.ndarray, x_ref: np.ndarray, jac: np.ndarray, dc: np.ndarray, level: float,
+              comp_groups: list[str], comp_index: list[int], eps: list[float], floor: float | None, rounds: int) -> dict:
+        """One exchange round in the core (``src/survey.rs``, ``exchange_round``):
+        the affine components' dense values x_ref + jac dc at c, their grid
+        samples at or above ``level``, or (none) their survey refined on this
+        inverse at c with derivatives."""
+        sc = self.scenario
+        return _core.planner_round(
+            self.robot._core, self.zero_dynamics._core, list(sc.y0), list(sc.yf), self.tf,
+            np.reshape(np.asarray(c, dtype=float), (self.n_harmonics, 2)), core_family(self.family, sc.grading), "linear",
+            grid, x_ref, jac, dc, float(level), comp_groups, comp_index, eps, floor, rounds,
+        )
+
     def inverse(self, c: np.ndarray, t: np.ndarray) -> StableInverse:
         """The full stable inverse of coefficients c at times t (for results and figures)."""
         return stable_inverse(

@@ -144,13 +144,18 @@ def _per_component(prob: FixedTf, s: Survey) -> tuple[np.ndarray, np.ndarray]:
     return ratios, times
 
 
+def _grid_level(level: float) -> float:
+    """The grid value that violates ``level``: above it by more than the LP's rounding."""
+    return level * (1 + 1e-9) + 1e-12
+
+
 def _grid_violations(prob: FixedTf, X: np.ndarray, level: float, floor: float | None = None,
                      cols: np.ndarray | None = None):
     """Grid samples (idx, col) of components ``cols`` (default: the affine ones),
     dense values X (m, len(cols)), at their local peaks above ``level`` (or
     ``floor``), component by component (one core call: ``src/survey.rs``)."""
     cols = prob.affine_cols if cols is None else cols
-    thr = level * (1 + 1e-9) + 1e-12 if floor is None else floor
+    thr = _grid_level(level) if floor is None else floor
     idx, k = _core.grid_peaks_of(X / prob.comps.eps[cols], np.full(cols.size, float(thr)))
     return idx, cols[k]
 
@@ -186,11 +191,13 @@ def _exchange(prob: FixedTf, rows: Rows, c_lin: np.ndarray, solve, level_of, opt
         sol = solve()
         n += 1
         level = level_of(sol)
-        idx, col = _dense_violations(prob, sol.c, level)
+        # The grid samples at the level, or the survey when there are none: one core call on the linear inverse.
+        rnd = prob.exchange_round(sol.c, _grid_level(level), floor=0.9 * level)
+        idx, col, sv = _dense_violations(prob, sol.c, level) + (None,) if rnd is None else rnd
         if idx.size and n < opt.max_exchanges and _add_grid_rows(prob, rows, c_lin, idx, col):
             continue
-        X = prob.affine_dense(sol.c)
-        sv = prob.survey(sol.c, X, prob.affine_cols, floor=0.9 * level, derivatives=True)
+        if sv is None:
+            sv = prob.survey(sol.c, prob.affine_dense(sol.c), prob.affine_cols, floor=0.9 * level, derivatives=True)
         bad = sv.above(level * (1 + opt.exchange_tol) + 1e-12)
         if not np.any(bad) or n >= opt.max_exchanges:
             return sol, sv, n
