@@ -155,8 +155,14 @@ impl Rows for Dense<'_> {
 /// blocked matrix-matrix kernel, which packs both operands first).
 fn mat_vec(mat: &DMatrix<f64>, z: &[f64], out: &mut [f64]) {
     out.fill(0.0);
-    for (col, &zj) in mat.column_iter().zip(z) {
-        for (o, &a) in out.iter_mut().zip(col.iter()) {
+    let rows = mat.nrows();
+    if rows == 0 {
+        return;
+    }
+    // The columns as plain slices (a column view's own iterator is strided
+    // and stays scalar).
+    for (col, &zj) in mat.as_slice().chunks_exact(rows).zip(z) {
+        for (o, &a) in out[..rows].iter_mut().zip(col) {
             *o += a * zj;
         }
     }
@@ -183,8 +189,13 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 /// out = M' v for a column-major M (R x k): one dot product per column.
 fn mat_tr_vec(mat: &DMatrix<f64>, v: &[f64], out: &mut [f64]) {
-    for (o, col) in out.iter_mut().zip(mat.column_iter()) {
-        *o = dot(col.as_slice(), v);
+    let rows = mat.nrows();
+    if rows == 0 {
+        out.fill(0.0);
+        return;
+    }
+    for (o, col) in out.iter_mut().zip(mat.as_slice().chunks_exact(rows)) {
+        *o = dot(col, v);
     }
 }
 
