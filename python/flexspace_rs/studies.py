@@ -10,12 +10,17 @@ core's objects, which do not pickle; plan one scenario again with
 :func:`flexspace_rs.plan` and ``initial_bracket=summary.tf_bracket`` to get the
 full Plan in two or three tf evaluations).
 
-Warm starts: with ``warm_start=True`` the list is cut into ``chains``
-contiguous runs that are planned in parallel, each item of a run starting
-from its predecessor's coefficients and tf bracket (``plan(...,
-initial_coeffs=, initial_bracket=)``). Neighbouring scenarios should then be
-neighbours in the list (the sweeps of :mod:`flexspace_rs.sweeps` order their
-points so).
+Warm starts: with ``warm_start=True`` each item starts from another's
+coefficients and tf bracket (``plan(..., initial_coeffs=,
+initial_bracket=)``): by default the list is cut into ``chains`` contiguous
+runs planned in parallel, each item starting from its predecessor's plan
+(neighbouring scenarios should then be neighbours in the list); with
+``parents``, item i starts from item ``parents[i]``'s plan, and is planned as
+soon as that one is done, as many at once as the executor runs (a tree of
+warm starts: the sweeps of :mod:`flexspace_rs.sweeps` start each point of a
+2-D grid from its neighbour, so that the cores never wait on one long chain).
+Which plan starts which is fixed by the list and ``parents`` (or ``chains``)
+alone, never by which worker finished first.
 """
 
 from __future__ import annotations
@@ -271,6 +276,7 @@ def plan_many(
     workers: int | None = None,
     warm_start: bool = False,
     chains: int | None = None,
+    parents: Sequence[int | None] | None = None,
     seeds: Sequence[PlanSummary | None] | None = None,
     on_outcome: Callable[[Outcome], None] | None = None,
     **plan_kwargs: Any,
@@ -297,6 +303,10 @@ def plan_many(
         on_outcome: called here with each outcome as it completes (any
             order); an exception it raises stops the batch and propagates.
         chains: the number of warm-start runs (a positive integer).
+        parents: with ``warm_start``, instead of ``chains``: one entry per
+            scenario, the index of an earlier item (``0 <= parents[i] < i``)
+            whose plan starts item i, or None (item i starts cold, or from
+            ``seeds[i]``); item i is planned as soon as its parent is done.
         **plan_kwargs: passed to :func:`flexspace_rs.plan` (``options``,
             ``inverse``; not ``progress``).
 
@@ -336,20 +346,22 @@ def plan_many(
                     if x is not None and not all(hasattr(x, a) for a in ("tf", "tf_bracket", "coeffs"))), None)
         if bad is not None:
             raise InvalidParameterError(f"seeds[{bad}] must be a PlanSummary, a Plan or None, got {_short(seeds[bad])}")
+    if parents is not None:
+        parents = _parent_list(parents, n, warm_start, chains)
     report = _progress_function(progress, n)
     n_local = min(n, workers or os.cpu_count() or 1)
     own = executor is None and n_local > 1
     ex: Any = local_executor(n_local) if own else (_Serial() if executor is None else executor)
     width = 1 if isinstance(ex, _Serial) else executor_width(ex, n_local if own else None)
-    if warm_start:
-        k = max(1, min(n, chains if chains is not None else width))
-        bounds = np.linspace(0, n, k + 1).round().astype(int)
-        runs = [list(range(bounds[j], bounds[j + 1])) for j in range(k)]
-    else:
-        runs = [[i] for i in range(n)]
+    if parents is None:
+        parents = [None] * n
+        if warm_start:  # contiguous chains: each item from its predecessor, but the first of each
+            k = max(1, min(n, chains if chains is not None else width))
+            starts = set(np.linspace(0, n, k + 1).round().astype(int)[:-1].tolist())
+            parents = [None if i in starts else i - 1 for i in range(n)]
     out: list[Outcome | None] = [None] * n
     try:
-        _schedule(ex, scenarios, runs, seeds, plan_kwargs, out, report, on_outcome)
+        _schedule(ex, scenarios, parents, seeds, plan_kwargs, out, report, on_outcome)
     except BaseException:
         if own:
             ex.shutdown(wait=False, cancel_futures=True)
@@ -393,13 +405,41 @@ def _check_plan_kwargs(kw: dict[str, Any], warm_start: bool) -> None:
         raise InvalidParameterError("warm_start=True sets initial_coeffs and initial_bracket itself; do not pass them")
 
 
-def _schedule(ex, scenarios, runs, seeds, plan_kwargs, out, report, on_outcome) -> None:
-    """Keep the head of every run in flight; a finished item submits its run's next."""
-    pending: dict[cf.Future, tuple[int, int, Any]] = {}  # future -> (run, position, seed used)
+def _parent_list(parents: Any, n: int, warm_start: bool, chains: int | None) -> list[int | None]:
+    """``parents`` checked: one entry per scenario, None or an earlier index."""
+    if not warm_start:
+        raise InvalidParameterError("parents is for warm_start=True (which plan starts which)")
+    if chains is not None:
+        raise InvalidParameterError("give chains or parents, not both")
+    try:
+        if isinstance(parents, (str, bytes, dict)):
+            raise TypeError
+        parents = list(parents)
+    except TypeError:
+        raise InvalidParameterError(f"parents must be a list of one index (or None) per scenario, got {_short(parents)}") from None
+    if len(parents) != n:
+        raise InvalidParameterError(f"parents must have one entry per scenario ({n}), got {len(parents)}")
+    out: list[int | None] = []
+    for i, p in enumerate(parents):
+        if p is not None and (isinstance(p, (bool, np.bool_)) or not isinstance(p, (int, np.integer)) or not 0 <= p < i):
+            raise InvalidParameterError(
+                f"parents[{i}] must be None or the index of an earlier scenario (0 <= parents[{i}] < {i}), got {_short(p)}")
+        out.append(None if p is None else int(p))
+    return out
+
+
+def _schedule(ex, scenarios, parents, seeds, plan_kwargs, out, report, on_outcome) -> None:
+    """Submit every item whose parent is done (at once: those without one);
+    a finished item submits its children, each starting from its plan (a
+    failed one passes on the seed it was given)."""
+    children: dict[int, list[int]] = {}
+    for i, p in enumerate(parents):
+        if p is not None:
+            children.setdefault(p, []).append(i)
+    pending: dict[cf.Future, tuple[int, Any]] = {}  # future -> (item, seed used)
     done = 0
 
-    def submit(run: int, pos: int, seed: PlanSummary | None) -> None:
-        i = runs[run][pos]
+    def submit(i: int, seed: PlanSummary | None) -> None:
         if seed is None and seeds is not None:
             seed = seeds[i]
         try:
@@ -407,16 +447,15 @@ def _schedule(ex, scenarios, runs, seeds, plan_kwargs, out, report, on_outcome) 
         except Exception as e:  # noqa: BLE001 (e.g. a broken pool: this item's failure, like a lost task)
             f = cf.Future()
             f.set_exception(e)
-        pending[f] = (run, pos, seed)
+        pending[f] = (i, seed)
 
-    for r in range(len(runs)):
-        if runs[r]:
-            submit(r, 0, None)
+    for i, p in enumerate(parents):
+        if p is None:
+            submit(i, None)
     while pending:
         finished, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
-        for f in finished:
-            run, pos, seed = pending.pop(f)
-            i = runs[run][pos]
+        for f in sorted(finished, key=lambda f: pending[f][0]):
+            i, seed = pending.pop(f)
             try:
                 summary, failure, wall, cpu = f.result()
             except (KeyboardInterrupt, SystemExit):
@@ -430,8 +469,8 @@ def _schedule(ex, scenarios, runs, seeds, plan_kwargs, out, report, on_outcome) 
                 on_outcome(o)
             if report is not None:
                 report(done, len(out), o)
-            if pos + 1 < len(runs[run]):
-                submit(run, pos + 1, summary if summary is not None else seed)  # a failure passes its seed on
+            for c in children.get(i, ()):
+                submit(c, summary if summary is not None else seed)  # a failure passes its seed on
 
 
 def dask_executor(address: str | None = None):

@@ -306,6 +306,12 @@ def no_planning(monkeypatch):
     (dict(on_outcome="print"), "on_outcome"), (dict(progress=3), "progress"), (dict(warm_start="yes"), "warm_start"),
     (dict(seeds=7), "seeds"), (dict(seeds=np.array(0)), "seeds"), (dict(seeds=[1, 2]), "seeds"), (dict(options=5), "options"),
     (dict(options={"tf_max": 5}), "options"), (dict(inverse="exact"), "inverse"), (dict(workers="2"), "workers"),
+    (dict(parents=[None, 0]), "parents is for warm_start=True"),
+    (dict(parents=[None, 0], chains=2, warm_start=True), "chains or parents"),
+    (dict(parents=[None], warm_start=True), "parents must have one entry per scenario"),
+    (dict(parents=[None, 1], warm_start=True), r"parents\[1\] must be None or the index of an earlier"),
+    (dict(parents=[0, None], warm_start=True), r"parents\[0\]"), (dict(parents=[None, True], warm_start=True), r"parents\[1\]"),
+    (dict(parents=[None, 0.0], warm_start=True), r"parents\[1\]"), (dict(parents="ab", warm_start=True), "parents must be a list"),
 ])
 def test_plan_many_refuses_options_of_the_wrong_type_up_front(kw, name, no_planning):
     s = fs.Scenario.paper(n_harmonics=1)

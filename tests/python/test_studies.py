@@ -176,6 +176,34 @@ def test_warm_starts_give_the_same_tf_with_fewer_evaluations(batch, serial):
     assert abs(p.tf - serial[3].plan.tf) <= TF_TOL and len(p.history) <= 3
 
 
+def test_a_tree_of_warm_starts_starts_each_item_from_its_parent_whatever_the_workers():
+    """With ``parents``, item i starts from item parents[i]'s plan, and the
+    outcome does not depend on the executor or on which item finished first."""
+    s = fs.Scenario.paper()
+    grid = [s.replace(yf=(y1 * DEG, y2 * DEG)) for y1 in (30, 33) for y2 in (138, 141)]  # 2 x 2, row by row
+    parents = [None, 0, 0, 2]  # rows from their left neighbour, the second row's first from the first's
+    serial = fs.plan_many(grid, workers=1, progress=False, warm_start=True, parents=parents)
+    with cf.ThreadPoolExecutor(2) as ex:
+        pooled = fs.plan_many(grid, executor=ex, progress=False, warm_start=True, parents=parents)
+    assert [o.warm for o in serial] == [False, True, True, True]
+    for a, b in zip(serial, pooled):
+        assert a.ok and b.ok and a.plan.tf == b.plan.tf and np.array_equal(a.plan.coeffs, b.plan.coeffs)
+    # Item 3 is the plan of its scenario started from item 2's (not item 1's, its predecessor in the list).
+    again = fs.plan(grid[3], **studies.warm_kwargs(grid[3], serial[2].plan))
+    assert again.tf == serial[3].plan.tf and np.array_equal(again.coeffs, serial[3].plan.coeffs)
+
+
+def test_a_2d_sweep_warm_starts_as_a_tree_and_a_1d_sweep_as_chains():
+    spec = sweep.parse_spec(SWEEP)
+    todo = sorted(spec.order())
+    assert sweep.run._grid_parents(spec, todo) == [None, 0, None, 2]  # two roots: rows 0 and 1 of 2
+    five = sweep.parse_spec(SWEEP.replace("values = [30.0, 35.0]", "values = [30.0, 31.0, 32.0, 33.0, 34.0]"))
+    assert sweep.run._grid_parents(five, list(range(10))) == [None, 0, 0, 2, None, 4, 4, 6, 6, 8]
+    assert sweep.run._grid_parents(five, [6, 7, 8, 9]) == [None, 0, 0, 2]  # (3, 0)'s parent planned before
+    line = sweep.parse_spec('[[axis]]\nquantity = "weights.W_u"\nvalues = [0.0, 0.02, 0.04]\n')
+    assert sweep.run._grid_parents(line, [0, 1, 2]) is None
+
+
 def test_plan_many_refuses_bad_arguments(batch):
     with pytest.raises(fs.InvalidParameterError, match="bad keyword argument"):
         fs.plan_many(batch[:1], workers=1, optoins=None)

@@ -81,10 +81,13 @@ def run_sweep(
         write_table(spec, csv_path, [done[k].row for k in sorted(done)])
     write_text_atomic(spec_path, _spec_copy(spec))
     todo = [k for k in spec.order() if k not in done]
+    if spec.warm_start and len(spec.shape) == 2:
+        todo.sort()  # row by row: every point's parent (_grid_parents) comes before it
     if max_points is not None:
         todo = todo[:max_points]
     reused = len(done)
     seeds = _seeds(spec, done, todo) if spec.warm_start else None
+    parents = _grid_parents(spec, todo) if spec.warm_start else None
     rows: dict[int, dict[str, str]] = {}
     with open(csv_path, "a", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=columns(spec), lineterminator="\n")
@@ -114,8 +117,8 @@ def run_sweep(
 
         if todo:
             plan_many([points[k].scenario for k in todo], executor, progress if progress is not None else False,
-                      workers=workers, warm_start=spec.warm_start, seeds=seeds, on_outcome=finished,
-                      options=spec.options)
+                      workers=workers, warm_start=spec.warm_start, parents=parents, seeds=seeds,
+                      on_outcome=finished, options=spec.options)
     complete = len(done) == len(points)
     if complete and rows:
         write_table(spec, csv_path, [done[k].row for k in sorted(done)])  # in point order
@@ -153,6 +156,30 @@ def _fingerprint_of(path: str) -> str | None:
     except (OSError, UnicodeDecodeError):
         return None
     return first[len(_FINGERPRINT):].split()[0] if first.startswith(_FINGERPRINT) and first[len(_FINGERPRINT):].split() else None
+
+
+def _grid_parents(spec: SweepSpec, todo: list[int]) -> list[int | None] | None:
+    """The warm starts of a 2-D sweep as two trees (plan_many's ``parents``,
+    positions in ``todo``, row by row): point (i, j) starts from its row
+    neighbour (i, j - 1), a row's first point from the one above it (i - 1, 0),
+    but (0, 0) and (n1 // 2, 0), the roots, start cold; each point is planned
+    as soon as its parent is. A parent planned in an earlier run is None here
+    (the point then starts from its nearest finished neighbour, ``_seeds``).
+    Every other point starts from one a grid step away, two cores are busy
+    from the start, and soon more points are ready than cores: one chain per
+    core instead left a core idle whenever its chain ran slower. None for a
+    1-D sweep (contiguous chains, one per core)."""
+    if len(spec.shape) != 2:
+        return None
+    n1, n2 = spec.shape
+    at = {k: p for p, k in enumerate(todo)}
+    out: list[int | None] = []
+    for k in todo:
+        i, j = divmod(k, n2)
+        # Two roots, (0, 0) and (n1 // 2, 0): two cores busy from the start.
+        parent = k - 1 if j > 0 else (k - n2 if i not in (0, n1 // 2) else None)
+        out.append(None if parent is None else at.get(parent))
+    return out
 
 
 def _seeds(spec: SweepSpec, done: dict[int, Finished], todo: list[int]) -> list[Finished | None]:
