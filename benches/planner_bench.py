@@ -10,7 +10,10 @@ included) ours and driven by benches/baseline.py's inverse, interleaved, and
 their ratio; the cold plan of 50 spline coefficients; the 16-scenario sweep of
 examples/sweep_targets.toml by ``plan_many`` on 1 and 2 processes and their
 ratio (``--repeat`` pairs, 1 process then 2, at least 3: the median of their
-ratios, each pair's printed); and a profile of the paper's plan (where its time goes). With
+ratios, each pair's printed), the same for ``flexspace sweep`` of that file (its
+warm starts, its table written), beside the machine's own ceiling in those minutes
+(a CPU-bound loop alone against two side by side); and a profile of the paper's
+plan (where its time goes). With
 ``--clarabel-lps`` also the paper's plan and the 50-coefficient plan with the
 minimax LPs by clarabel against the core's LP (src/lp.rs), in the same run.
 
@@ -153,6 +156,21 @@ def linear(repeat: int, clarabel_lps: bool = False) -> None:
               f"{statistics.median(walls[workers]):9.2f}   {_load()}", flush=True)
     print(f"{'sweep speed-up, 2 processes over 1 (median of pairs)':<52s} {statistics.median(ratios):9.2f}x  "
           f"(target >= 1.8x); pairs {' '.join(f'{r:.2f}' for r in ratios)}")
+    # `flexspace sweep examples/sweep_targets.toml` as the CLI runs it (warm starts, sweep.csv written).
+    from flexspace_rs.sweeps import run_sweep
+
+    cli_ratios = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(max(3, repeat)):
+            w = {}
+            for workers in (1, 2):
+                t0 = time.perf_counter()
+                run_sweep(load_spec(os.path.join(os.path.dirname(__file__), "..", "examples", "sweep_targets.toml")),
+                          os.path.join(tmp, "out"), workers=workers, force=True, progress=False)
+                w[workers] = time.perf_counter() - t0
+            cli_ratios.append(w[1] / w[2])
+    print(f"{'flexspace sweep (warm starts), 2 processes over 1':<52s} {statistics.median(cli_ratios):9.2f}x  "
+          f"median of pairs {' '.join(f'{r:.2f}' for r in cli_ratios)}", flush=True)
     print(f"{'the machine: 2 CPU-bound loops over 1 (median)':<52s} {statistics.median(ceilings):9.2f}x  "
           f"(its ceiling in these minutes); each {' '.join(f'{r:.2f}' for r in ceilings)}", flush=True)
     # The same with a pool started once and kept (fs.local_executor passed to plan_many), against the
