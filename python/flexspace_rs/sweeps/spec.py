@@ -253,7 +253,9 @@ class SweepSpec:
 
     def order(self) -> list[int]:
         """Point indices in planning order: a serpentine through the grid, so
-        that consecutive points are neighbours (warm starts)."""
+        that consecutive points are neighbours (a 1-D sweep's warm-start
+        chains; a warm-started 2-D sweep plans its points as two trees over
+        the grid instead, ``run._grid_parents``)."""
         if len(self.shape) == 1:
             return list(range(self.shape[0]))
         n1, n2 = self.shape
