@@ -327,3 +327,73 @@ fn a_prepared_inverse_evaluated_in_pieces_equals_one_call() {
     .unwrap();
     assert!(PreparedInverse::new(&other, &zd, &family, TorqueModel::Linear).is_err());
 }
+
+/// The inverse keeps the part of each (zero dynamics, tf, dy, harmonics)
+/// before the coefficients enter and reuses it for the next coefficients:
+/// through builds, reuses and evictions (more combinations than it keeps),
+/// every evaluation is bit for bit the first one of its combination, and
+/// combinations that differ in one input (the reference angles, tf, the
+/// target, the number of harmonics) give different numbers.
+#[test]
+fn kept_bases_give_the_same_numbers_as_fresh_ones_and_never_mix_combinations() {
+    let robot = Robot::new(RobotParams::default()).unwrap();
+    let zds: Vec<ZeroDynamics> = [midpoint(), [midpoint()[0] + 1e-9, midpoint()[1]]]
+        .iter()
+        .map(|&y| ZeroDynamics::new(&robot, y).unwrap())
+        .collect();
+    let t: Vec<f64> = (0..40).map(|i| -2.0 + 0.4 * i as f64).collect();
+    let mut combos = vec![];
+    for (z, zd) in zds.iter().enumerate() {
+        for tf in [10.0, 10.0 + 1e-12, 12.5] {
+            for (yf, nh) in [(YF, 3), ([YF[0], YF[1] + 1e-3], 3), (YF, 4)] {
+                combos.push((z, zd, tf, yf, nh));
+            }
+        }
+    }
+    assert!(
+        combos.len() > 16,
+        "more combinations than the inverse keeps"
+    );
+    let eval = |zd: &ZeroDynamics, tf: f64, yf: [f64; 2], nh: usize, k: usize| {
+        let mut coeffs = Harmonic::cycloidal(Y0, yf, tf, nh).unwrap().coeffs;
+        coeffs[1] = [0.1 * k as f64, -0.05 * k as f64];
+        coeffs[0] = [
+            1.0 - coeffs[1][0] - coeffs[2][0],
+            1.0 - coeffs[1][1] - coeffs[2][1],
+        ];
+        let traj = Harmonic::new(Y0, yf, tf, coeffs).unwrap();
+        let s = HarmonicInverse::new(&robot, zd, traj, TorqueModel::Nonlinear)
+            .and_then(|inv| inv.evaluate(&t, true))
+            .unwrap();
+        [s.q, s.dq_dc, s.u, s.du_dc, s.v].concat()
+    };
+    // Coefficients 2 right after 1: on the basis kept from 1's build.
+    let first: Vec<[Vec<f64>; 2]> = combos
+        .iter()
+        .map(|&(_, zd, tf, yf, nh)| [eval(zd, tf, yf, nh, 1), eval(zd, tf, yf, nh, 2)])
+        .collect();
+    // Backwards, 2 before 1: the kept bases evicted meanwhile are built afresh.
+    for round in 0..2 {
+        for (i, &(_, zd, tf, yf, nh)) in combos.iter().enumerate().rev() {
+            assert_eq!(
+                eval(zd, tf, yf, nh, 2),
+                first[i][1],
+                "combination {i}, round {round}"
+            );
+            assert_eq!(
+                eval(zd, tf, yf, nh, 1),
+                first[i][0],
+                "combination {i}, round {round}"
+            );
+        }
+    }
+    let first: Vec<Vec<f64>> = first.into_iter().map(|[a, _]| a).collect();
+    for i in 0..combos.len() {
+        for j in 0..i {
+            assert_ne!(
+                first[i], first[j],
+                "combinations {j} and {i} gave the same numbers"
+            );
+        }
+    }
+}

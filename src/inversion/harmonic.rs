@@ -46,12 +46,10 @@ pub struct HarmonicInverse<'a> {
     zd: &'a ZeroDynamics,
     traj: Harmonic,
     torque: TorqueModel,
-    /// Per harmonic: `P_i = R_i B_f diag(dy)` and `P'_i = R_i J_f B_f diag(dy) / w_i`, stable and unstable.
-    ps: Vec<(DMatrix<f64>, DMatrix<f64>)>,
-    pu: Vec<(DMatrix<f64>, DMatrix<f64>)>,
-    /// q~1(1) and q~2(0) per harmonic (n_s x 2 and n_u x 2 blocks).
-    q1_end: Vec<DMatrix<f64>>,
-    q2_start: Vec<DMatrix<f64>>,
+    /// Per harmonic: `P_i = R_i B_f diag(dy)` and `P'_i = R_i J_f B_f diag(dy) / w_i`,
+    /// stable and unstable; q~1(1) and q~2(0) (n_s x 2 and n_u x 2 blocks); the
+    /// modal terms: everything before the coefficients enter, shared per tf.
+    basis: std::sync::Arc<HarmonicBasis>,
     /// The phases of (13) as sums of exponentials, when J_s and J_u diagonalize.
     modal: Option<ModalInverse>,
 }
@@ -71,46 +69,24 @@ struct ExpSum {
 }
 
 impl ExpSum {
-    /// No terms (an empty stable or unstable part).
-    fn new_empty(shift: f64) -> Self {
-        ExpSum {
-            shift,
-            lambda: vec![],
-            ab: vec![],
-            abc: vec![],
-        }
-    }
-
-    /// `X e^{J t'} W` through the diagonalization `d` of J.
-    fn new(
-        d: &Diagonalization,
-        X: &DMatrix<f64>,
-        W: &DMatrix<f64>,
-        c: &DVector<f64>,
-        shift: f64,
-    ) -> Self {
-        let XV = X.map(|x| Complex::new(x, 0.0)) * &d.V;
-        let VW = &d.V_inv * W.map(|x| Complex::new(x, 0.0));
+    /// The sum at the coefficients c from its coefficient-free terms.
+    fn new(terms: &ExpTerms, c: &DVector<f64>) -> Self {
         let cc = c.map(|x| Complex::new(x, 0.0));
-        let mut out = ExpSum::new_empty(shift);
-        let split = |v: &mut dyn Iterator<Item = Complex<f64>>| -> (Vec<f64>, Vec<f64>) {
-            v.map(|z| (z.re, z.im)).unzip()
-        };
-        for (k, &l) in d.lambda.iter().enumerate() {
-            // Conjugate pairs are adjacent, upper half-plane first.
-            if l.im < 0.0 {
-                continue;
-            }
-            let w = Complex::new(if l.im > 0.0 { 2.0 } else { 1.0 }, 0.0);
-            let a = XV.column(k) * w;
-            let b = VW.row(k);
-            let ab = &a * b;
-            let bc = b.transpose().dot(&cc);
-            out.lambda.push(l);
-            out.ab.push(split(&mut ab.iter().copied()));
-            out.abc.push(split(&mut a.iter().map(|z| z * bc)));
+        let abc = terms
+            .a
+            .iter()
+            .zip(&terms.b)
+            .map(|(a, b)| {
+                let bc = b.transpose().dot(&cc);
+                split(&mut a.iter().map(|z| z * bc))
+            })
+            .collect();
+        ExpSum {
+            shift: terms.shift,
+            lambda: terms.lambda.clone(),
+            ab: terms.ab.clone(),
+            abc,
         }
-        out
     }
 
     /// `out += Re sum_k ...` at the coefficients (2 nq,).
@@ -135,6 +111,240 @@ impl ExpSum {
             }
         }
     }
+}
+
+/// Real and imaginary parts of complex numbers.
+fn split(v: &mut dyn Iterator<Item = Complex<f64>>) -> (Vec<f64>, Vec<f64>) {
+    v.map(|z| (z.re, z.im)).unzip()
+}
+
+/// The terms of one [`ExpSum`] that do not depend on the coefficients:
+/// `a_k = w_k (X V)[:, k]`, `b_k = (V^-1 W)[k, :]` and `a_k b_k^T`.
+#[derive(Debug, Clone)]
+struct ExpTerms {
+    shift: f64,
+    lambda: Vec<Complex<f64>>,
+    a: Vec<DVector<Complex<f64>>>,
+    b: Vec<nalgebra::RowDVector<Complex<f64>>>,
+    ab: Vec<(Vec<f64>, Vec<f64>)>,
+}
+
+impl ExpTerms {
+    fn new_empty(shift: f64) -> Self {
+        ExpTerms {
+            shift,
+            lambda: vec![],
+            a: vec![],
+            b: vec![],
+            ab: vec![],
+        }
+    }
+
+    /// `X e^{J t'} W` through the diagonalization `d` of J.
+    fn new(d: &Diagonalization, X: &DMatrix<f64>, W: &DMatrix<f64>, shift: f64) -> Self {
+        let XV = X.map(|x| Complex::new(x, 0.0)) * &d.V;
+        let VW = &d.V_inv * W.map(|x| Complex::new(x, 0.0));
+        let mut out = ExpTerms::new_empty(shift);
+        for (k, &l) in d.lambda.iter().enumerate() {
+            // Conjugate pairs are adjacent, upper half-plane first.
+            if l.im < 0.0 {
+                continue;
+            }
+            let w = Complex::new(if l.im > 0.0 { 2.0 } else { 1.0 }, 0.0);
+            let a = XV.column(k) * w;
+            let b = VW.row(k).into_owned();
+            out.ab.push(split(&mut (&a * &b).iter().copied()));
+            out.lambda.push(l);
+            out.a.push(a);
+            out.b.push(b);
+        }
+        out
+    }
+}
+
+/// What the harmonic inverse of one tf, output change `dy` and number of
+/// harmonics is before its coefficients enter: `P_i`, `P'_i`, `q~1(1)_i`,
+/// `q~2(0)_i` and the modal terms of (13). The planner builds the inverse of
+/// many coefficient sets at each tf (every trial point, every survey): this
+/// part is built once per tf and kept ([`basis`]).
+#[derive(Debug)]
+struct HarmonicBasis {
+    ps: Vec<(DMatrix<f64>, DMatrix<f64>)>,
+    pu: Vec<(DMatrix<f64>, DMatrix<f64>)>,
+    q1_end: Vec<DMatrix<f64>>,
+    q2_start: Vec<DMatrix<f64>>,
+    /// The modal terms, when J_s and J_u diagonalize.
+    modal: Option<ModalTerms>,
+}
+
+/// The coefficient-free terms of a [`ModalInverse`]: the exponential sums
+/// inside (stable, unstable), before and after, and each harmonic's
+/// cos and sin blocks.
+#[derive(Debug)]
+struct ModalTerms {
+    inside: [ExpTerms; 2],
+    pre: ExpTerms,
+    post: ExpTerms,
+    trig: Vec<(DMatrix<f64>, DMatrix<f64>)>,
+}
+
+/// The most bases [`basis`] keeps (the planner's search visits a few tf at a
+/// time; a sweep's workers one scenario each).
+const BASES_KEPT: usize = 16;
+
+/// The bases built so far, newest last, each under the exact bits of what
+/// it was built from ([`basis_key`]): a hit is the same numbers, never a
+/// near match.
+static BASES: std::sync::Mutex<Vec<(Vec<u64>, std::sync::Arc<HarmonicBasis>)>> =
+    std::sync::Mutex::new(Vec::new());
+
+/// The bits a basis depends on: the zero dynamics' J, B, X (and their
+/// diagonalizations), tf, dy and the number of harmonics.
+fn basis_key(zd: &ZeroDynamics, tf: f64, d: [f64; 2], nh: usize) -> Vec<u64> {
+    let mut key = vec![nh as u64, tf.to_bits(), d[0].to_bits(), d[1].to_bits()];
+    for m in [&zd.J_s, &zd.B_s, &zd.J_u, &zd.B_u, &zd.X_s, &zd.X_u] {
+        key.push(m.nrows() as u64);
+        key.extend(m.iter().map(|x| x.to_bits()));
+    }
+    for diag in [&zd.diag_s, &zd.diag_u] {
+        match diag {
+            None => key.push(u64::MAX),
+            Some(dg) => {
+                let zs = dg.lambda.iter().chain(dg.V.iter()).chain(dg.V_inv.iter());
+                key.extend(zs.flat_map(|z| [z.re.to_bits(), z.im.to_bits()]));
+            }
+        }
+    }
+    key
+}
+
+/// The basis of (zd, tf, dy, nh), from the kept ones or built (and kept).
+fn basis(
+    zd: &ZeroDynamics,
+    tf: f64,
+    d: [f64; 2],
+    nh: usize,
+) -> Result<std::sync::Arc<HarmonicBasis>> {
+    let key = basis_key(zd, tf, d, nh);
+    let kept = |bases: &mut Vec<(Vec<u64>, std::sync::Arc<HarmonicBasis>)>| {
+        let i = bases.iter().position(|(k, _)| *k == key)?;
+        let hit = bases.remove(i);
+        let b = hit.1.clone();
+        bases.push(hit);
+        Some(b)
+    };
+    // A panic elsewhere while the list was held leaves it as it was: still usable.
+    let lock = || BASES.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(b) = kept(&mut lock()) {
+        return Ok(b);
+    }
+    // Built outside the lock (parallel batches build theirs side by side).
+    let b = std::sync::Arc::new(HarmonicBasis::new(zd, tf, d, nh)?);
+    let mut bases = lock();
+    if let Some(other) = kept(&mut bases) {
+        return Ok(other); // another thread built the same one meanwhile
+    }
+    if bases.len() >= BASES_KEPT {
+        bases.remove(0);
+    }
+    bases.push((key, b.clone()));
+    Ok(b)
+}
+
+impl HarmonicBasis {
+    fn new(zd: &ZeroDynamics, tf: f64, d: [f64; 2], nh: usize) -> Result<Self> {
+        let Dy = DMatrix::from_diagonal(&DVector::from_column_slice(&d));
+        let coeffs =
+            |J: &DMatrix<f64>, B: &DMatrix<f64>| -> Result<Vec<(DMatrix<f64>, DMatrix<f64>)>> {
+                let (Jf, Bf) = (J * tf, B / tf);
+                let n = J.nrows();
+                (0..nh)
+                    .map(|i| {
+                        let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
+                        let R = (DMatrix::identity(n, n) + &Jf * &Jf / (w * w))
+                            .try_inverse()
+                            .ok_or_else(|| Error::Singular {
+                                what: format!("I + J_f^2 / w_{}^2 (resonance)", i + 1),
+                            })?;
+                        let P = &R * &Bf * &Dy;
+                        let Pp = &R * &Jf * &Bf * &Dy / w;
+                        Ok((P, Pp))
+                    })
+                    .collect()
+            };
+        let ps = coeffs(&zd.J_s, &zd.B_s)?;
+        let pu = coeffs(&zd.J_u, &zd.B_u)?;
+        let es = (&zd.J_s * tf).exp();
+        let q1_end = (0..nh).map(|i| q_harmonic(&ps[i], i, 1.0, &es)).collect();
+        let eu = (&zd.J_u * (-tf)).exp();
+        let q2_start = (0..nh).map(|i| q_harmonic(&pu[i], i, 0.0, &eu)).collect();
+        let mut b = HarmonicBasis {
+            ps,
+            pu,
+            q1_end,
+            q2_start,
+            modal: None,
+        };
+        b.modal = b.modal_terms(zd, tf);
+        Ok(b)
+    }
+
+    /// The coefficient-free terms of (13) in modal form, when both J_s and
+    /// J_u diagonalize (an empty part needs none).
+    fn modal_terms(&self, zd: &ZeroDynamics, tf: f64) -> Option<ModalTerms> {
+        let (ns, nu) = (zd.J_s.nrows(), zd.J_u.nrows());
+        let stack = |blocks: &[DMatrix<f64>], rows: usize| {
+            let mut m = DMatrix::zeros(rows, 2 * blocks.len());
+            for (i, b) in blocks.iter().enumerate() {
+                m.columns_mut(2 * i, 2).copy_from(b);
+            }
+            m
+        };
+        let part = |d: &Option<Diagonalization>, X: &DMatrix<f64>, W: DMatrix<f64>, shift: f64| {
+            if X.ncols() == 0 {
+                return Some(ExpTerms::new_empty(shift));
+            }
+            Some(ExpTerms::new(d.as_ref()?, X, &W, shift))
+        };
+        let P_s: Vec<DMatrix<f64>> = self.ps.iter().map(|p| p.0.clone()).collect();
+        let P_u: Vec<DMatrix<f64>> = self.pu.iter().map(|p| p.0.clone()).collect();
+        let inside = [
+            part(&zd.diag_s, &zd.X_s, stack(&P_s, ns), 0.0)?,
+            part(&zd.diag_u, &zd.X_u, stack(&P_u, nu), tf)?,
+        ];
+        let pre = part(&zd.diag_u, &zd.X_u, stack(&self.q2_start, nu), 0.0)?;
+        let post = part(&zd.diag_s, &zd.X_s, stack(&self.q1_end, ns), tf)?;
+        let trig = self
+            .ps
+            .iter()
+            .zip(&self.pu)
+            .map(|((P, Pp), (Pu, Ppu))| {
+                let cos = -(&zd.X_s * P + &zd.X_u * Pu);
+                let sin = -(&zd.X_s * Pp + &zd.X_u * Ppu);
+                debug_assert_eq!(cos.nrows(), zd.A.nrows());
+                (cos, sin)
+            })
+            .collect();
+        Some(ModalTerms {
+            inside,
+            pre,
+            post,
+            trig,
+        })
+    }
+}
+
+/// (11) / (12): harmonic i's share of q~1(s) or q~2(s) (its `(P_i, P'_i)`),
+/// given `e^{J_f s}` or `e^{J_f (s - 1)}`.
+fn q_harmonic(
+    p: &(DMatrix<f64>, DMatrix<f64>),
+    i: usize,
+    s: f64,
+    exp: &DMatrix<f64>,
+) -> DMatrix<f64> {
+    let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
+    let (P, Pp) = p;
+    exp * P - P * (w * s).cos() - Pp * (w * s).sin()
 }
 
 /// The harmonic inverse of (13) in modal form.
@@ -222,98 +432,44 @@ impl<'a> HarmonicInverse<'a> {
                 format!("{}", zd.n_q()),
             ));
         }
-        let tf = traj.tf;
-        let d = traj.delta();
-        let Dy = DMatrix::from_diagonal(&DVector::from_column_slice(&d));
-        let coeffs =
-            |J: &DMatrix<f64>, B: &DMatrix<f64>| -> Result<Vec<(DMatrix<f64>, DMatrix<f64>)>> {
-                let (Jf, Bf) = (J * tf, B / tf);
-                let n = J.nrows();
-                (0..traj.n_harmonics())
-                    .map(|i| {
-                        let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
-                        let R = (DMatrix::identity(n, n) + &Jf * &Jf / (w * w))
-                            .try_inverse()
-                            .ok_or_else(|| Error::Singular {
-                                what: format!("I + J_f^2 / w_{}^2 (resonance)", i + 1),
-                            })?;
-                        let P = &R * &Bf * &Dy;
-                        let Pp = &R * &Jf * &Bf * &Dy / w;
-                        Ok((P, Pp))
-                    })
-                    .collect()
-            };
-        let ps = coeffs(&zd.J_s, &zd.B_s)?;
-        let pu = coeffs(&zd.J_u, &zd.B_u)?;
+        let basis = basis(zd, traj.tf, traj.delta(), traj.n_harmonics())?;
         let mut inv = HarmonicInverse {
             robot,
             zd,
             traj,
             torque,
-            ps,
-            pu,
-            q1_end: vec![],
-            q2_start: vec![],
+            basis,
             modal: None,
         };
-        inv.q1_end = (0..inv.traj.n_harmonics())
-            .map(|i| inv.q1_harmonic(i, 1.0, &(&zd.J_s * tf).exp()))
-            .collect();
-        let eu = (&zd.J_u * (-tf)).exp();
-        inv.q2_start = (0..inv.traj.n_harmonics())
-            .map(|i| inv.q2_harmonic(i, 0.0, &eu))
-            .collect();
         inv.modal = inv.modal_form();
         Ok(inv)
     }
 
-    /// The sums of exponentials of (13), when both J_s and J_u diagonalize
-    /// (an empty part needs none).
+    /// The sums of exponentials of (13) at the trajectory's coefficients.
     fn modal_form(&self) -> Option<ModalInverse> {
-        let zd = self.zd;
-        let (ns, nu) = (zd.J_s.nrows(), zd.J_u.nrows());
-        let n2 = zd.A.nrows();
-        let tf = self.traj.tf;
-        let c = self.flat_coeffs();
-        let stack = |blocks: &[DMatrix<f64>], rows: usize| {
-            let mut m = DMatrix::zeros(rows, 2 * blocks.len());
-            for (i, b) in blocks.iter().enumerate() {
-                m.columns_mut(2 * i, 2).copy_from(b);
-            }
-            m
-        };
-        let part = |d: &Option<Diagonalization>, X: &DMatrix<f64>, W: DMatrix<f64>, shift: f64| {
-            if X.ncols() == 0 {
-                return Some(ExpSum::new_empty(shift));
-            }
-            Some(ExpSum::new(d.as_ref()?, X, &W, &c, shift))
-        };
-        let P_s: Vec<DMatrix<f64>> = self.ps.iter().map(|p| p.0.clone()).collect();
-        let P_u: Vec<DMatrix<f64>> = self.pu.iter().map(|p| p.0.clone()).collect();
-        let inside = [
-            part(&zd.diag_s, &zd.X_s, stack(&P_s, ns), 0.0)?,
-            part(&zd.diag_u, &zd.X_u, stack(&P_u, nu), tf)?,
-        ];
-        let pre = part(&zd.diag_u, &zd.X_u, stack(&self.q2_start, nu), 0.0)?;
-        let post = part(&zd.diag_s, &zd.X_s, stack(&self.q1_end, ns), tf)?;
-        let mut trig = Vec::with_capacity(self.ps.len());
-        let mut trig_c = Vec::with_capacity(self.ps.len());
-        for (i, ((P, Pp), (Pu, Ppu))) in self.ps.iter().zip(&self.pu).enumerate() {
-            let cos = -(&zd.X_s * P + &zd.X_u * Pu);
-            let sin = -(&zd.X_s * Pp + &zd.X_u * Ppu);
-            let ci = DVector::from_column_slice(&[c[2 * i], c[2 * i + 1]]);
-            debug_assert_eq!(cos.nrows(), n2);
-            trig_c.push((
-                (&cos * &ci).as_slice().to_vec(),
-                (&sin * &ci).as_slice().to_vec(),
-            ));
-            trig.push((cos, sin));
-        }
-        Some(ModalInverse {
+        let ModalTerms {
             inside,
             pre,
             post,
             trig,
+        } = self.basis.modal.as_ref()?;
+        let c = self.flat_coeffs();
+        let trig_c = trig
+            .iter()
+            .enumerate()
+            .map(|(i, (cos, sin))| {
+                let ci = DVector::from_column_slice(&[c[2 * i], c[2 * i + 1]]);
+                (
+                    (cos * &ci).as_slice().to_vec(),
+                    (sin * &ci).as_slice().to_vec(),
+                )
+            })
+            .collect();
+        Some(ModalInverse {
+            inside: [ExpSum::new(&inside[0], &c), ExpSum::new(&inside[1], &c)],
+            pre: ExpSum::new(pre, &c),
+            post: ExpSum::new(post, &c),
+            trig: trig.clone(),
             trig_c,
         })
     }
@@ -330,16 +486,12 @@ impl<'a> HarmonicInverse<'a> {
 
     /// (11): harmonic i's share of q~1(s), n_s x 2, given `e^{J_sf s}`.
     fn q1_harmonic(&self, i: usize, s: f64, exp_s: &DMatrix<f64>) -> DMatrix<f64> {
-        let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
-        let (P, Pp) = &self.ps[i];
-        exp_s * P - P * (w * s).cos() - Pp * (w * s).sin()
+        q_harmonic(&self.basis.ps[i], i, s, exp_s)
     }
 
     /// (12): harmonic i's share of q~2(s), n_u x 2, given `e^{J_uf (s - 1)}`.
     fn q2_harmonic(&self, i: usize, s: f64, exp_u: &DMatrix<f64>) -> DMatrix<f64> {
-        let w = 2.0 * std::f64::consts::PI * (i + 1) as f64;
-        let (P, Pp) = &self.pu[i];
-        exp_u * P - P * (w * s).cos() - Pp * (w * s).sin()
+        q_harmonic(&self.basis.pu[i], i, s, exp_u)
     }
 
     /// `(q~1, q~2)` at time t for the trajectory's coefficients (for tests).
@@ -368,12 +520,14 @@ impl<'a> HarmonicInverse<'a> {
         if s <= 0.0 {
             let e = (&zd.J_u * t).exp();
             for i in 0..nh {
-                b.columns_mut(2 * i, 2).copy_from(&(&e * &self.q2_start[i]));
+                b.columns_mut(2 * i, 2)
+                    .copy_from(&(&e * &self.basis.q2_start[i]));
             }
         } else if s >= 1.0 {
             let e = (&zd.J_s * (t - tf)).exp();
             for i in 0..nh {
-                a.columns_mut(2 * i, 2).copy_from(&(&e * &self.q1_end[i]));
+                a.columns_mut(2 * i, 2)
+                    .copy_from(&(&e * &self.basis.q1_end[i]));
             }
         } else {
             let es = (&zd.J_s * t).exp();
