@@ -295,9 +295,10 @@ def plan_many(
             none, or a callable ``(done, total, outcome)``.
         workers: local processes when ``executor`` is None (default: every
             core); 1 plans in this process, one after the other.
-        warm_start: start each scenario from the previous one's plan (see the
-            module doc); the list is then planned as ``chains`` parallel runs
-            (default: as many as the executor has workers).
+        warm_start: start each scenario from another's plan (see the module
+            doc): its predecessor's, the list planned as ``chains`` parallel
+            runs (default: as many as the executor has workers), or its
+            ``parents`` entry's.
         seeds: optional, one per scenario: a plan to warm-start it from when
             its predecessor gives none (a resumed sweep's finished neighbours).
         on_outcome: called here with each outcome as it completes (any
