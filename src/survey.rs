@@ -569,6 +569,9 @@ pub fn exchange_round(
     req: &Request<'_>,
 ) -> Result<(Vec<f64>, Round)> {
     let (m, comps) = (req.grid.len(), req.comps);
+    if !level.is_finite() {
+        return Err(Error::invalid("level", "finite", level));
+    }
     if x_ref.len() != m * comps.len() {
         return Err(Error::shape(
             "x_ref",

@@ -8,11 +8,12 @@ use pyo3::types::PyDict;
 use super::convert::{array, detached_serial, family_member, int_arg, vec1, vec2, InArray, IntoPy};
 use super::robot::PyRobot;
 use super::zero_dynamics::PyZeroDynamics;
+use crate::family::OutputFamily;
 use crate::inversion::TorqueModel;
 use crate::lp::{solve_inequality_lp, solve_minimax_lp};
 use crate::survey::{
-    components, exchange_round, grid_peaks, group_signals, survey_linear, Group, Request, Round,
-    MAX_ROUNDS,
+    components, exchange_round, grid_peaks, group_signals, survey_linear, Component, Group,
+    Request, Round, MAX_ROUNDS,
 };
 
 /// The (rows, cols) `array`, without its per-element walk when `a` is
@@ -29,6 +30,50 @@ fn matrix(
         Ok(v) if a.shape() == [rows, cols] => Ok(v.to_vec()),
         _ => array(py, what, a, &[rows as isize, cols as isize]),
     }
+}
+
+/// The affine maps' Jacobian `jac` (m, k, p) row-major: borrowed when the
+/// array is contiguous and of that shape (hundreds of kB, passed on every
+/// call), else converted (and its shape checked, naming `jac`).
+fn jacobian<'a>(
+    py: Python<'_>,
+    jac: &'a InArray<'_>,
+    m: usize,
+    k: usize,
+    p: usize,
+) -> PyResult<std::borrow::Cow<'a, [f64]>> {
+    match jac.as_slice() {
+        Ok(v) if jac.shape() == [m, k, p] => Ok(std::borrow::Cow::Borrowed(v)),
+        _ => Ok(std::borrow::Cow::Owned(array(
+            py,
+            "jac",
+            jac,
+            &[m as isize, k as isize, p as isize],
+        )?)),
+    }
+}
+
+/// What planner_survey and planner_round both take: the rounds, the family
+/// member at `coeffs`, the torque model, the grid and the components.
+#[allow(clippy::too_many_arguments)]
+fn survey_inputs(
+    py: Python<'_>,
+    rounds: &Bound<'_, PyAny>,
+    family: &str,
+    y0: &Bound<'_, PyAny>,
+    yf: &Bound<'_, PyAny>,
+    tf: f64,
+    coeffs: &InArray<'_>,
+    torque: &str,
+    grid: &InArray<'_>,
+    (groups, index, eps): (&[String], &[i64], &[f64]),
+) -> PyResult<(usize, OutputFamily, TorqueModel, Vec<f64>, Vec<Component>)> {
+    let rounds = int_arg(py, "rounds", rounds, 0, MAX_ROUNDS as i64)? as usize;
+    let family = family_member(py, family, y0, yf, tf, coeffs)?;
+    let torque = TorqueModel::parse(torque).py_err(py)?;
+    let grid = array(py, "grid", grid, &[-1])?;
+    let comps = components(groups, index, eps).py_err(py)?;
+    Ok((rounds, family, torque, grid, comps))
 }
 
 fn indices(py: Python<'_>, v: Vec<usize>) -> Bound<'_, PyArray1<i64>> {
@@ -69,15 +114,7 @@ pub(super) fn affine_values_of<'py>(
         _ => (0, 0),
     };
     let x = matrix(py, "x_ref", &x_ref, m, k)?;
-    let j = match jac.as_slice() {
-        Ok(v) if jac.shape() == [m, k, dc.len()] => std::borrow::Cow::Borrowed(v),
-        _ => std::borrow::Cow::Owned(array(
-            py,
-            "jac",
-            &jac,
-            &[m as isize, k as isize, dc.len() as isize],
-        )?),
-    };
+    let j = jacobian(py, &jac, m, k, dc.len())?;
     let out = detached_serial(py, || crate::survey::affine_values(&x, &j, &dc))?;
     // (m, k) also when k = 0 (an inverse with nothing affine).
     super::convert::arrayd(py, out, &[m, k])
@@ -152,11 +189,18 @@ pub(super) fn planner_survey<'py>(
     rounds: Bound<'py, PyAny>,
     derivatives: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let rounds = int_arg(py, "rounds", &rounds, 0, MAX_ROUNDS as i64)? as usize;
-    let family = family_member(py, family, &y0, &yf, tf, &coeffs)?;
-    let torque = TorqueModel::parse(torque).py_err(py)?;
-    let grid = array(py, "grid", &grid, &[-1])?;
-    let comps = components(&groups, &index, &eps).py_err(py)?;
+    let (rounds, family, torque, grid, comps) = survey_inputs(
+        py,
+        &rounds,
+        family,
+        &y0,
+        &yf,
+        tf,
+        &coeffs,
+        torque,
+        &grid,
+        (&groups, &index, &eps),
+    )?;
     let values = matrix(py, "values", &values, grid.len(), comps.len())?;
     let (r, z) = (&robot.inner, &zd.inner);
     let s = detached_serial(py, || {
@@ -222,29 +266,22 @@ pub(super) fn planner_round<'py>(
     floor: Option<f64>,
     rounds: Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let rounds = int_arg(py, "rounds", &rounds, 0, MAX_ROUNDS as i64)? as usize;
-    let family = family_member(py, family, &y0, &yf, tf, &coeffs)?;
-    let torque = TorqueModel::parse(torque).py_err(py)?;
-    let grid = array(py, "grid", &grid, &[-1])?;
-    let comps = components(&groups, &index, &eps).py_err(py)?;
+    let (rounds, family, torque, grid, comps) = survey_inputs(
+        py,
+        &rounds,
+        family,
+        &y0,
+        &yf,
+        tf,
+        &coeffs,
+        torque,
+        &grid,
+        (&groups, &index, &eps),
+    )?;
     let (m, k) = (grid.len(), comps.len());
     let x_ref = matrix(py, "x_ref", &x_ref, m, k)?;
     let dc = array(py, "dc", &dc, &[-1])?;
-    let jac = match jac.as_slice() {
-        Ok(v) if jac.shape() == [m, k, dc.len()] => std::borrow::Cow::Borrowed(v),
-        _ => std::borrow::Cow::Owned(array(
-            py,
-            "jac",
-            &jac,
-            &[m as isize, k as isize, dc.len() as isize],
-        )?),
-    };
-    if !level.is_finite() {
-        return Err(super::convert::to_py(
-            py,
-            crate::Error::invalid("level", "finite", level),
-        ));
-    }
+    let jac = jacobian(py, &jac, m, k, dc.len())?;
     let (r, z) = (&robot.inner, &zd.inner);
     let (x, round) = detached_serial(py, || {
         let req = Request {
