@@ -193,7 +193,7 @@ def _exchange(prob: FixedTf, rows: Rows, c_lin: np.ndarray, solve, level_of, opt
         level = level_of(sol)
         # The grid samples at the level, or the survey when there are none: one core call on the linear inverse.
         rnd = prob.exchange_round(sol.c, _grid_level(level), floor=0.9 * level)
-        idx, col, sv = _dense_violations(prob, sol.c, level) + (None,) if rnd is None else rnd
+        idx, col, sv = (*_dense_violations(prob, sol.c, level), None) if rnd is None else rnd
         if idx.size and n < opt.max_exchanges and _add_grid_rows(prob, rows, c_lin, idx, col):
             continue
         if sv is None:
