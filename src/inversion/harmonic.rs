@@ -54,72 +54,16 @@ pub struct HarmonicInverse<'a> {
     modal: Option<ModalInverse>,
 }
 
-/// `Re sum_k w_k e^{lambda_k (t - shift)} a_k b_k^T`: the `X e^{J (t - shift)} W`
-/// of one phase of (13) through the eigenvectors, one term per eigenvalue in
-/// the upper half-plane (weight 2 for a complex pair).
-#[derive(Debug, Clone)]
-struct ExpSum {
-    shift: f64,
-    lambda: Vec<Complex<f64>>,
-    /// Real and imaginary parts of `w_k a_k b_k^T` (2 nq x n_c, column-major)
-    /// and of `w_k a_k (b_k . c)` at the trajectory's coefficients (2 nq),
-    /// with `a_k = (X V)[:, k]`, `b_k = (V^-1 W)[k, :]`.
-    ab: Vec<(Vec<f64>, Vec<f64>)>,
-    abc: Vec<(Vec<f64>, Vec<f64>)>,
-}
-
-impl ExpSum {
-    /// The sum at the coefficients c from its coefficient-free terms.
-    fn new(terms: &ExpTerms, c: &DVector<f64>) -> Self {
-        let cc = c.map(|x| Complex::new(x, 0.0));
-        let abc = terms
-            .a
-            .iter()
-            .zip(&terms.b)
-            .map(|(a, b)| {
-                let bc = b.transpose().dot(&cc);
-                split(&mut a.iter().map(|z| z * bc))
-            })
-            .collect();
-        ExpSum {
-            shift: terms.shift,
-            lambda: terms.lambda.clone(),
-            ab: terms.ab.clone(),
-            abc,
-        }
-    }
-
-    /// `out += Re sum_k ...` at the coefficients (2 nq,).
-    #[inline]
-    fn add_values(&self, t: f64, out: &mut [f64]) {
-        for (l, (re, im)) in self.lambda.iter().zip(&self.abc) {
-            let e = (l * (t - self.shift)).exp();
-            for ((o, a), b) in out.iter_mut().zip(re).zip(im) {
-                *o += e.re * a - e.im * b;
-            }
-        }
-    }
-
-    /// `out += Re sum_k ...` as columns (2 nq x n_c).
-    #[inline]
-    fn add_columns(&self, t: f64, out: &mut DMatrix<f64>) {
-        let out = out.as_mut_slice();
-        for (l, (re, im)) in self.lambda.iter().zip(&self.ab) {
-            let e = (l * (t - self.shift)).exp();
-            for ((o, a), b) in out.iter_mut().zip(re).zip(im) {
-                *o += e.re * a - e.im * b;
-            }
-        }
-    }
-}
-
 /// Real and imaginary parts of complex numbers.
 fn split(v: &mut dyn Iterator<Item = Complex<f64>>) -> (Vec<f64>, Vec<f64>) {
     v.map(|z| (z.re, z.im)).unzip()
 }
 
-/// The terms of one [`ExpSum`] that do not depend on the coefficients:
-/// `a_k = w_k (X V)[:, k]`, `b_k = (V^-1 W)[k, :]` and `a_k b_k^T`.
+/// `Re sum_k w_k e^{lambda_k (t - shift)} a_k b_k^T`: the `X e^{J (t - shift)} W`
+/// of one phase of (13) through the eigenvectors, one term per eigenvalue in
+/// the upper half-plane (weight 2 for a complex pair), without the
+/// coefficients: `a_k = w_k (X V)[:, k]`, `b_k = (V^-1 W)[k, :]`, and the real
+/// and imaginary parts of `a_k b_k^T` (2 nq x n_c, column-major).
 #[derive(Debug, Clone)]
 struct ExpTerms {
     shift: f64,
@@ -128,6 +72,10 @@ struct ExpTerms {
     b: Vec<nalgebra::RowDVector<Complex<f64>>>,
     ab: Vec<(Vec<f64>, Vec<f64>)>,
 }
+
+/// Each term's `a_k (b_k . c)` at some coefficients c (real and imaginary
+/// parts, 2 nq): what [`ExpTerms::add_values`] sums.
+type TermsAt = Vec<(Vec<f64>, Vec<f64>)>;
 
 impl ExpTerms {
     fn new_empty(shift: f64) -> Self {
@@ -160,6 +108,42 @@ impl ExpTerms {
         }
         out
     }
+
+    /// Each term's `a_k (b_k . c)` at the coefficients c.
+    fn at(&self, c: &DVector<f64>) -> TermsAt {
+        let cc = c.map(|x| Complex::new(x, 0.0));
+        self.a
+            .iter()
+            .zip(&self.b)
+            .map(|(a, b)| {
+                let bc = b.transpose().dot(&cc);
+                split(&mut a.iter().map(|z| z * bc))
+            })
+            .collect()
+    }
+
+    /// `out += Re sum_k ...` at the coefficients `abc` was made at (2 nq,).
+    #[inline]
+    fn add_values(&self, abc: &TermsAt, t: f64, out: &mut [f64]) {
+        for (l, (re, im)) in self.lambda.iter().zip(abc) {
+            let e = (l * (t - self.shift)).exp();
+            for ((o, a), b) in out.iter_mut().zip(re).zip(im) {
+                *o += e.re * a - e.im * b;
+            }
+        }
+    }
+
+    /// `out += Re sum_k ...` as columns (2 nq x n_c).
+    #[inline]
+    fn add_columns(&self, t: f64, out: &mut DMatrix<f64>) {
+        let out = out.as_mut_slice();
+        for (l, (re, im)) in self.lambda.iter().zip(&self.ab) {
+            let e = (l * (t - self.shift)).exp();
+            for ((o, a), b) in out.iter_mut().zip(re).zip(im) {
+                *o += e.re * a - e.im * b;
+            }
+        }
+    }
 }
 
 /// What the harmonic inverse of one tf, output change `dy` and number of
@@ -174,7 +158,7 @@ struct HarmonicBasis {
     q1_end: Vec<DMatrix<f64>>,
     q2_start: Vec<DMatrix<f64>>,
     /// The modal terms, when J_s and J_u diagonalize.
-    modal: Option<ModalTerms>,
+    modal: Option<std::sync::Arc<ModalTerms>>,
 }
 
 /// The coefficient-free terms of a [`ModalInverse`]: the exponential sums
@@ -285,7 +269,7 @@ impl HarmonicBasis {
             q2_start,
             modal: None,
         };
-        b.modal = b.modal_terms(zd, tf);
+        b.modal = b.modal_terms(zd, tf).map(std::sync::Arc::new);
         Ok(b)
     }
 
@@ -347,18 +331,19 @@ fn q_harmonic(
     exp * P - P * (w * s).cos() - Pp * (w * s).sin()
 }
 
-/// The harmonic inverse of (13) in modal form.
+/// The harmonic inverse of (13) in modal form: the kept terms and what the
+/// trajectory's coefficients make of them.
 #[derive(Debug, Clone)]
 struct ModalInverse {
-    /// 0 < t < tf: `X_s e^{J_s t} [P_i]` and `X_u e^{J_u (t - tf)} [P^u_i]`.
-    inside: [ExpSum; 2],
-    /// t <= 0: `X_u e^{J_u t} [q~2(0)_i]`; t >= tf: `X_s e^{J_s (t - tf)} [q~1(1)_i]`.
-    pre: ExpSum,
-    post: ExpSum,
-    /// Per harmonic, the trigonometric part inside: `-(X_s P_i + X_u P^u_i)`
-    /// (times cos) and `-(X_s P'_i + X_u P'^u_i)` (times sin), 2 nq x 2, and
-    /// the same times the harmonic's two coefficients.
-    trig: Vec<(DMatrix<f64>, DMatrix<f64>)>,
+    /// 0 < t < tf: `X_s e^{J_s t} [P_i]` and `X_u e^{J_u (t - tf)} [P^u_i]`;
+    /// t <= 0: `X_u e^{J_u t} [q~2(0)_i]`; t >= tf: `X_s e^{J_s (t - tf)} [q~1(1)_i]`;
+    /// per harmonic, the trigonometric part inside: `-(X_s P_i + X_u P^u_i)`
+    /// (times cos) and `-(X_s P'_i + X_u P'^u_i)` (times sin), 2 nq x 2.
+    terms: std::sync::Arc<ModalTerms>,
+    /// The four sums' terms at the coefficients (inside stable, inside
+    /// unstable, pre, post) and the trigonometric blocks times each
+    /// harmonic's two coefficients.
+    abc: [TermsAt; 4],
     trig_c: Vec<(Vec<f64>, Vec<f64>)>,
 }
 
@@ -367,15 +352,15 @@ impl ModalInverse {
     /// post-actuation tail, or inside `(0, tf)` both exponential parts and,
     /// per harmonic i, its cos and sin terms at `w = 2 pi (i + 1)`.
     fn add_pieces<O: Pieces + ?Sized>(&self, t: f64, tf: f64, out: &mut O) {
-        let s = t / tf;
+        let (m, s) = (&*self.terms, t / tf);
         if s <= 0.0 {
-            out.add_tail(&self.pre, t);
+            out.add_tail(&m.pre, &self.abc[2], t);
         } else if s >= 1.0 {
-            out.add_tail(&self.post, t);
+            out.add_tail(&m.post, &self.abc[3], t);
         } else {
-            out.add_tail(&self.inside[0], t);
-            out.add_tail(&self.inside[1], t);
-            for (i, (_, sn, cs)) in phases(s, self.trig.len()).enumerate() {
+            out.add_tail(&m.inside[0], &self.abc[0], t);
+            out.add_tail(&m.inside[1], &self.abc[1], t);
+            for (i, (_, sn, cs)) in phases(s, m.trig.len()).enumerate() {
                 out.add_harmonic(self, i, cs, sn);
             }
         }
@@ -385,14 +370,15 @@ impl ModalInverse {
 /// Where [`ModalInverse::add_pieces`] adds: the values for the trajectory's
 /// own coefficients, or the coefficient columns.
 trait Pieces {
-    fn add_tail(&mut self, e: &ExpSum, t: f64);
+    /// One exponential sum (`abc`: its terms at the coefficients).
+    fn add_tail(&mut self, e: &ExpTerms, abc: &TermsAt, t: f64);
     /// Harmonic i's term, `cos` and `sin` its phase's.
     fn add_harmonic(&mut self, m: &ModalInverse, i: usize, cos: f64, sin: f64);
 }
 
 impl Pieces for [f64] {
-    fn add_tail(&mut self, e: &ExpSum, t: f64) {
-        e.add_values(t, self);
+    fn add_tail(&mut self, e: &ExpTerms, abc: &TermsAt, t: f64) {
+        e.add_values(abc, t, self);
     }
 
     fn add_harmonic(&mut self, m: &ModalInverse, i: usize, cos: f64, sin: f64) {
@@ -404,12 +390,12 @@ impl Pieces for [f64] {
 }
 
 impl Pieces for DMatrix<f64> {
-    fn add_tail(&mut self, e: &ExpSum, t: f64) {
+    fn add_tail(&mut self, e: &ExpTerms, _abc: &TermsAt, t: f64) {
         e.add_columns(t, self);
     }
 
     fn add_harmonic(&mut self, m: &ModalInverse, i: usize, cos: f64, sin: f64) {
-        let (cm, sm) = &m.trig[i];
+        let (cm, sm) = &m.terms.trig[i];
         for r in 0..self.nrows() {
             for k in 0..2 {
                 self[(r, 2 * i + k)] += cm[(r, k)] * cos + sm[(r, k)] * sin;
@@ -447,14 +433,10 @@ impl<'a> HarmonicInverse<'a> {
 
     /// The sums of exponentials of (13) at the trajectory's coefficients.
     fn modal_form(&self) -> Option<ModalInverse> {
-        let ModalTerms {
-            inside,
-            pre,
-            post,
-            trig,
-        } = self.basis.modal.as_ref()?;
+        let terms = self.basis.modal.clone()?;
         let c = self.flat_coeffs();
-        let trig_c = trig
+        let trig_c = terms
+            .trig
             .iter()
             .enumerate()
             .map(|(i, (cos, sin))| {
@@ -465,13 +447,8 @@ impl<'a> HarmonicInverse<'a> {
                 )
             })
             .collect();
-        Some(ModalInverse {
-            inside: [ExpSum::new(&inside[0], &c), ExpSum::new(&inside[1], &c)],
-            pre: ExpSum::new(pre, &c),
-            post: ExpSum::new(post, &c),
-            trig: trig.clone(),
-            trig_c,
-        })
+        let abc = [&terms.inside[0], &terms.inside[1], &terms.pre, &terms.post].map(|e| e.at(&c));
+        Some(ModalInverse { terms, abc, trig_c })
     }
 
     pub fn trajectory(&self) -> &Harmonic {
