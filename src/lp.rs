@@ -493,6 +493,7 @@ pub fn solve_minimax_lp(
     let rows = Minimax {
         gn: g * null_basis,
         trust_box,
+        diff: std::cell::RefCell::new(vec![0.0; r + nb]),
     };
     let m = 2 * r + 2 * nb + 1;
     let mut b = DVector::zeros(m);
@@ -511,6 +512,8 @@ pub fn solve_minimax_lp(
 struct Minimax<'a> {
     gn: DMatrix<f64>,
     trust_box: &'a DMatrix<f64>,
+    /// R + nb numbers for A' y's row differences (y1 - y2, y3 - y4).
+    diff: std::cell::RefCell<Vec<f64>>,
 }
 
 impl Minimax<'_> {
@@ -586,12 +589,20 @@ impl Rows for Minimax<'_> {
         let y = y.as_slice();
         let (y1, y2) = (&y[..r], &y[r..2 * r]);
         let (y3, y4) = (&y[2 * r..2 * r + nb], &y[2 * r + nb..2 * r + 2 * nb]);
-        let dz: Vec<f64> = y1.iter().zip(y2).map(|(a, b)| a - b).collect();
-        let db: Vec<f64> = y3.iter().zip(y4).map(|(a, b)| a - b).collect();
+        // (GN, -1)' y1 + (-GN, -1)' y2 + (B, 0)' y3 + (-B, 0)' y4, the
+        // differences formed in the difference buffers (no allocation).
+        let mut diff = self.diff.borrow_mut();
+        let (dz, db) = diff.split_at_mut(r);
+        for ((o, a), b) in dz.iter_mut().zip(y1).zip(y2) {
+            *o = a - b;
+        }
+        for ((o, a), b) in db.iter_mut().zip(y3).zip(y4) {
+            *o = a - b;
+        }
         let out = out.as_mut_slice();
-        mat_tr_vec(&self.gn, &dz, &mut out[..k]);
+        mat_tr_vec(&self.gn, dz, &mut out[..k]);
         for (j, o) in out[..k].iter_mut().enumerate() {
-            *o += dot(self.trust_box.column(j).as_slice(), &db);
+            *o += dot(self.trust_box.column(j).as_slice(), db);
         }
         out[k] = -y1.iter().sum::<f64>() - y2.iter().sum::<f64>() - y[2 * r + 2 * nb];
     }

@@ -32,24 +32,21 @@ fn matrix(
     }
 }
 
-/// The affine maps' Jacobian `jac` (m, k, p) row-major: borrowed when the
-/// array is contiguous and of that shape (hundreds of kB, passed on every
-/// call), else converted (and its shape checked, naming `jac`).
-fn jacobian<'a>(
+/// A float64 array of `shape` as a row-major slice: borrowed when it is
+/// contiguous and of that shape (the affine maps are hundreds of kB, passed
+/// on every call), else converted (its shape checked, naming `what`).
+fn borrowed<'a>(
     py: Python<'_>,
-    jac: &'a InArray<'_>,
-    m: usize,
-    k: usize,
-    p: usize,
+    what: &str,
+    a: &'a InArray<'_>,
+    shape: &[usize],
 ) -> PyResult<std::borrow::Cow<'a, [f64]>> {
-    match jac.as_slice() {
-        Ok(v) if jac.shape() == [m, k, p] => Ok(std::borrow::Cow::Borrowed(v)),
-        _ => Ok(std::borrow::Cow::Owned(array(
-            py,
-            "jac",
-            jac,
-            &[m as isize, k as isize, p as isize],
-        )?)),
+    match a.as_slice() {
+        Ok(v) if a.shape() == shape => Ok(std::borrow::Cow::Borrowed(v)),
+        _ => {
+            let want: Vec<isize> = shape.iter().map(|&n| n as isize).collect();
+            Ok(std::borrow::Cow::Owned(array(py, what, a, &want)?))
+        }
     }
 }
 
@@ -114,7 +111,7 @@ pub(super) fn affine_values_of<'py>(
         _ => (0, 0),
     };
     let x = matrix(py, "x_ref", &x_ref, m, k)?;
-    let j = jacobian(py, &jac, m, k, dc.len())?;
+    let j = borrowed(py, "jac", &jac, &[m, k, dc.len()])?;
     let out = detached_serial(py, || crate::survey::affine_values(&x, &j, &dc))?;
     // (m, k) also when k = 0 (an inverse with nothing affine).
     super::convert::arrayd(py, out, &[m, k])
@@ -279,9 +276,9 @@ pub(super) fn planner_round<'py>(
         (&groups, &index, &eps),
     )?;
     let (m, k) = (grid.len(), comps.len());
-    let x_ref = matrix(py, "x_ref", &x_ref, m, k)?;
+    let x_ref = borrowed(py, "x_ref", &x_ref, &[m, k])?;
     let dc = array(py, "dc", &dc, &[-1])?;
-    let jac = jacobian(py, &jac, m, k, dc.len())?;
+    let jac = borrowed(py, "jac", &jac, &[m, k, dc.len()])?;
     let (r, z) = (&robot.inner, &zd.inner);
     let (x, round) = detached_serial(py, || {
         let req = Request {
