@@ -11,8 +11,8 @@ their ratio; the cold plan of 50 spline coefficients; the 16-scenario sweep of
 examples/sweep_targets.toml by ``plan_many`` on 1 and 2 processes and their
 ratio (``--repeat`` pairs, 1 process then 2, at least 3: the median of their
 ratios, each pair's printed), the same for ``flexspace sweep`` of that file (its
-warm starts, its table written), beside the machine's own ceiling in those minutes
-(a CPU-bound loop alone against two side by side); and a profile of the paper's
+warm starts, its table written), beside how much of a second core the machine gave in those minutes
+(a CPU-bound loop alone against two side by side; an indication, itself noisy); and a profile of the paper's
 plan (where its time goes). With
 ``--clarabel-lps`` also the paper's plan and the 50-coefficient plan with the
 minimax LPs by clarabel against the core's LP (src/lp.rs), in the same run.
@@ -90,8 +90,10 @@ def _spin(n: int = 2_000_000) -> float:
 def machine_ceiling() -> float:
     """This machine's own speed-up of two processes over one on the same
     CPU-bound work (a loop alone, then two copies side by side: 2 x alone /
-    side by side): what no sweep on 2 processes can beat (on this VM the two
-    cores' speeds differ by up to 1.6x from minute to minute)."""
+    side by side): how much of a second core the machine gives in these
+    minutes. An indication, not a bound: one reading takes ~0.3 s, and on
+    this VM the two cores' speeds change within seconds (single readings
+    0.96-2.54x in one hour)."""
     alone = _spin()
     t0 = time.perf_counter()
     pids = []
@@ -160,19 +162,19 @@ def linear(repeat: int, clarabel_lps: bool = False) -> None:
     from flexspace_rs.sweeps import run_sweep
 
     cli_ratios = []
+    spec = load_spec(os.path.join(os.path.dirname(__file__), "..", "examples", "sweep_targets.toml"))
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(max(3, repeat)):
             w = {}
             for workers in (1, 2):
                 t0 = time.perf_counter()
-                run_sweep(load_spec(os.path.join(os.path.dirname(__file__), "..", "examples", "sweep_targets.toml")),
-                          os.path.join(tmp, "out"), workers=workers, force=True, progress=False)
+                run_sweep(spec, os.path.join(tmp, "out"), workers=workers, force=True, progress=False)
                 w[workers] = time.perf_counter() - t0
             cli_ratios.append(w[1] / w[2])
     print(f"{'flexspace sweep (warm starts), 2 processes over 1':<52s} {statistics.median(cli_ratios):9.2f}x  "
           f"median of pairs {' '.join(f'{r:.2f}' for r in cli_ratios)}", flush=True)
     print(f"{'the machine: 2 CPU-bound loops over 1 (median)':<52s} {statistics.median(ceilings):9.2f}x  "
-          f"(its ceiling in these minutes); each {' '.join(f'{r:.2f}' for r in ceilings)}", flush=True)
+          f"(a second core's worth in these minutes, itself noisy); each {' '.join(f'{r:.2f}' for r in ceilings)}", flush=True)
     # The same with a pool started once and kept (fs.local_executor passed to plan_many), against the
     # serial sweep warm too: medians of 3, so that neither side pays its first plan's imports.
     from flexspace_rs.studies import local_executor

@@ -15,7 +15,7 @@ from flexspace_rs.planning.fixed_tf import FixedTf, survey_by_signals
 from flexspace_rs.planning.grid import local_peaks
 from flexspace_rs.planning.plan import initial_guess
 from flexspace_rs.planning.provider import inverse_provider
-from flexspace_rs.planning.scp import _grid_violations
+from flexspace_rs.planning.scp import _grid_level, _grid_violations
 
 DEG = np.pi / 180
 
@@ -140,7 +140,7 @@ def test_exchange_round_is_the_three_calls_it_replaces(family, n, tf, seed, shif
     idx, col = _grid_violations(prob, X, level)
     ref = prob.survey(c, X, prob.affine_cols, floor=0.9 * level, derivatives=True)
     prob._last_affine = None
-    got_idx, got_col, sv = prob.exchange_round(c, level * (1 + 1e-9) + 1e-12, floor=0.9 * level)
+    got_idx, got_col, sv = prob.exchange_round(c, _grid_level(level), floor=0.9 * level)
     np.testing.assert_array_equal(prob.affine_dense(c), X)  # the round's values, kept for the point
     np.testing.assert_array_equal(got_idx, idx)
     np.testing.assert_array_equal(got_col, col)
