@@ -94,18 +94,30 @@ def test_the_default_plan_is_the_fastest_flyable_next_to_the_papers(tmp_path, ca
         assert a == b, name
 
 
-def test_the_budget_estimate_keeps_the_default_jobs_answer_off_the_budgets_edge():
-    """The step times measured at rest (10, 15, 25, 45 splines: 2.45, 4.7,
-    7.9, 28.9 s on 2026-12-23, each warm from the last): under the default
-    40 s budget the 25-spline step is planned with seconds to spare and the
-    45-spline one, which would end at 43.9 s, is not started; and the
-    estimate does not understate that step, so a step it lets start fits
-    (without the reserve it estimated 23 s and the job overran the budget)."""
+def test_the_default_budget_keeps_the_default_jobs_answer_off_its_edge():
+    """The default job plans the same sizes on any minute of this machine: the
+    step times measured at rest (10, 15, 25, 45 splines: 2.45, 4.7, 7.9, 28.9 s
+    on 2026-12-23, each warm from the last), on a fast minute (1.94, 3.48,
+    5.97, 20.05 s, 2026-12-23 22:35) and 1.5x slower than rest all start the
+    45-spline step with 20 s of the budget to spare (the former 40 s budget
+    started it on the fast minute and not at rest: the answer, 9.6122 or
+    9.6864 s, went with the minute); twice as slow as rest stops at 25. The
+    estimate does not understate the step, so a step it lets start fits; the
+    CLI's default is the library's."""
     from types import SimpleNamespace
 
+    from flexspace_rs.cli.plan import _BEST_BUDGET
     from flexspace_rs.planning.continuation import BEST_BUDGET, _next_cost
 
-    elapsed_15, elapsed_25 = 2.45 + 4.7, 2.45 + 4.7 + 7.9
-    assert elapsed_15 + _next_cost(SimpleNamespace(size=15, wall_time=4.7), 25) < BEST_BUDGET - 10.0
-    assert elapsed_25 + _next_cost(SimpleNamespace(size=25, wall_time=7.9), 45) > BEST_BUDGET + 3.0
+    assert _BEST_BUDGET == BEST_BUDGET
+
+    def decision_at_25(times):  # elapsed after 25 splines + the 45-spline step's estimate [s]
+        return sum(times[:3]) + _next_cost(SimpleNamespace(size=25, wall_time=times[2]), 45)
+
+    rest, fast = (2.45, 4.7, 7.9), (1.94, 3.48, 5.97)
+    for times in (rest, fast, tuple(1.5 * t for t in rest)):
+        assert sum(times[:2]) + _next_cost(SimpleNamespace(size=15, wall_time=times[1]), 25) < BEST_BUDGET - 20.0
+        assert decision_at_25(times) < BEST_BUDGET - 20.0, times
+    assert decision_at_25(tuple(2.1 * t for t in rest)) > BEST_BUDGET
     assert 28.9 <= _next_cost(SimpleNamespace(size=25, wall_time=7.9), 45) <= 1.25 * 28.9  # not under, not far over
+    assert 20.05 <= _next_cost(SimpleNamespace(size=25, wall_time=5.97), 45) <= 1.25 * 20.05

@@ -16,7 +16,7 @@ _DEFAULT_SPLINE_SIZE = 10
 #: B-splines on graded knots, nonlinear inverse (README "Causal plans": 10.124 s, every bound held, ~40 s at rest).
 _DEFAULT_CAUSAL = ("spline", 30)
 #: Default --budget [s] (planning.continuation.BEST_BUDGET; not imported here to keep --help fast).
-_BEST_BUDGET = 40.0
+_BEST_BUDGET = 90.0
 
 
 _PLAN_EPILOG = """\

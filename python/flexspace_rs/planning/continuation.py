@@ -227,8 +227,16 @@ def plan_family_sweep(
 BEST_SIZES = (10, 15, 25, 45)
 #: :func:`plan_best` stops when a doubling of the spans improves tf* by less than this fraction.
 BEST_IMPROVEMENT = 1e-3
-#: Default time budget of :func:`plan_best` [s].
-BEST_BUDGET = 40.0
+#: Default time budget of :func:`plan_best` [s]: far from where the default
+#: job's decision flips, so that it plans the same sizes (10, 15, 25, 45) and
+#: gives the same answer on any minute of this 2-core machine. After 25
+#: splines the 45-spline step starts when elapsed + its estimate fits: 15.1 +
+#: 29.0 = 44 s at the 2026-12-23 rest figures below, 11.4 + 21.9 = 33 s on a
+#: fast minute (2026-12-23 22:35), ~66 s on a minute 1.5x slower than rest.
+#: The former 40 s sat inside that range, so the job stopped at 25 splines
+#: (9.6864 s) or went on to 45 (9.6122 s) with the minute. At 90 s it stops
+#: at 25 only on a machine about twice as slow as this one at rest.
+BEST_BUDGET = 90.0
 
 
 @dataclass(frozen=True)
@@ -292,8 +300,10 @@ def plan_best(
     one's, so each plan starts from the previous one exactly and tf* never
     increases), until a size improves tf* by less than ``improvement`` (0.1%)
     or the next size would overrun ``budget`` seconds (estimated from the last
-    size's time and the square of the ratio of free coefficients). The
-    scenario's own family and size are not used.
+    size's time and the ratio of free coefficients, :func:`_next_cost`). The
+    default budget is far from binding on the paper's case here, so the
+    default answer does not depend on the machine's minute
+    (:data:`BEST_BUDGET`). The scenario's own family and size are not used.
 
     Args:
         scenario: the problem, e.g. ``Scenario.paper()``.
