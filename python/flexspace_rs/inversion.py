@@ -12,7 +12,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import _core
-from ._validate import as_array, as_choice, as_float, as_int, as_pair, as_vector, shared_options
+from ._validate import as_array, as_choice, as_float, as_int, as_vector, shared_options
 from .errors import InvalidParameterError
 from .trajectory import Trajectory
 from .zero_dynamics import HYPERBOLIC_TOL, TAIL_DECAY, LinearizeAt, ZeroDynamics, linearization_point, robot_core  # noqa: F401 (re-exported)

@@ -50,7 +50,6 @@ from .flights import FLIGHT_RTOL, fly, fly_one, measured_signals
 from .params import RobotParams
 from .planning import plan as plan_function
 from .planning import plan_module
-from .planning.components import Components
 from .planning.grid import local_peaks
 from .planning.plan import PlannerOptions, station_floor
 from .planning.result import Plan
@@ -394,7 +393,6 @@ class CornerRows:
 def _corner_plan(scenario: Scenario, samples: int, seed: int, safety: float, max_iterations: int,
                  **plan_kwargs: Any) -> RobustPlan:
     """Step (b): plan with the corner models' closed-loop peaks as constraints (module doc)."""
-    from .planning.scp import LoopOptions
 
     if scenario.weighted:
         raise InvalidParameterError("method='corners' plans minimum-time scenarios (W_q = W_u = 0); use "

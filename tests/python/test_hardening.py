@@ -14,7 +14,7 @@ import pytest
 import flexspace_rs as fs
 from flexspace_rs import cli, studies
 from flexspace_rs import sweeps as sweep
-from flexspace_rs.output_folder import MARKER, check_out_dir, mark
+from flexspace_rs.output_folder import check_out_dir, mark
 
 PYTHON_DIR = os.path.dirname(os.path.dirname(fs.__file__))
 HUGE = 2**2000

@@ -18,7 +18,7 @@ The pipeline, one module each:
 """
 
 from .continuation import BestPlan, FamilyStep, FamilySweep, lift_coeffs, plan_best, plan_family_sweep
-from . import plan as plan_module
+from . import plan as plan_module  # noqa: F401 (the module, for robustness.py: its name `plan` is the function here)
 from .plan import PlannerOptions, energy_cost, plan, station_floor
 from .provider import inverse_provider
 from .result import BOUND_TOL, ActiveConstraint, Plan, TfEvaluation, Verification
