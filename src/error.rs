@@ -83,6 +83,7 @@ pub fn check_len(what: &str, x: &[f64], n: usize) -> Result<()> {
 }
 
 /// Check that every entry of a slice is finite.
+#[allow(clippy::eq_op)] // v - v on purpose: 0 for a finite v, NaN otherwise
 pub fn check_finite(what: &str, x: &[f64]) -> Result<()> {
     // v - v is 0 for a finite v and NaN otherwise: one pass over 8 lanes
     // (vectorized; it runs on every sample the inverse returns), and the
