@@ -117,3 +117,24 @@ def test_the_providers_spline_sampling_is_scipys_cubic_spline():
     x = np.sort(np.random.default_rng(3).uniform(0.0, 2.0, 40))
     y = np.stack([np.sin(3 * x), np.exp(x)], axis=1)
     np.testing.assert_allclose(spline_slopes(x, y), CubicSpline(x, y, axis=0)(x, 1), rtol=1e-12, atol=1e-12)
+
+
+def test_the_providers_jacobians_of_all_groups_at_once_are_each_groups_own():
+    """One call for q, u, v, v' with derivatives (the groups' tangents mapped
+    to the coefficients in one product) gives each group exactly the
+    Jacobian a call for that group alone gives: the same numbers, in the
+    right columns, on the dense grid and at a few samples."""
+    from flexspace_rs.planning.nonlinear_provider import NonlinearInverse
+
+    sc = fs.Scenario.paper(family="spline", n_harmonics=8)
+    tf = 12.0
+    prov = NonlinearInverse(sc, tf)
+    c = fs.Trajectory.spline(sc.y0, sc.yf, tf, 8).coeffs
+    for t in (np.linspace(*prov.horizon, 1501), np.array([0.3, 4.0, 11.9])):
+        both = prov.signals(c, t, derivatives=True)
+        assert tuple(both.jacobians) == ("q", "u", "v", "dv")
+        for g in ("q", "u", "v", "dv"):
+            alone = prov.signals(c, t, derivatives=True, groups=(g,))
+            assert both.jacobians[g].shape == (t.size, both.values[g].shape[1], c.size)
+            assert np.array_equal(both.jacobians[g], alone.jacobians[g]), g
+            assert np.array_equal(both.values[g], alone.values[g]), g
