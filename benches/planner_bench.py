@@ -3,6 +3,12 @@ cold nonlinear spline plans of the paper's case and the default `flexspace plan`
 
     python3 benches/planner_bench.py [--repeat 1] [--sizes 20 40] [--no-cli]
     python3 benches/planner_bench.py --linear [--repeat 5] [--clarabel-lps]
+    python3 benches/planner_bench.py --best
+
+``--best`` prints the default job's size continuation alone
+(``plan_best(Scenario.paper())``: 10, 15, 25, 45 nested splines, each from
+the last): each size's wall time, tf*, tf evaluations and SCP iterations,
+then the whole continuation's.
 
 ``--linear`` (issue 17, the linear inverse's planner) instead prints, with the
 load average before each figure: the paper's plan (3 harmonics, verification
@@ -194,6 +200,20 @@ def linear(repeat: int, clarabel_lps: bool = False) -> None:
     print("\n".join([ln for ln in lines[:6] if "function calls" in ln] + lines[6:]))
 
 
+def best() -> None:
+    from flexspace_rs.planning import plan_best
+
+    print(f"{'case':<52s} {'wall [s]':>9s} {'tf* [s]':>18s} {'tf evals':>8s} {'SCP it':>7s}", flush=True)
+
+    def show(step) -> None:  # noqa: ANN001
+        start = "warm from the last" if step.warm else "cold"
+        print(f"{f'plan_best, {step.size} splines ({start})':<52s} {step.wall_time:9.2f} "
+              f"{step.tf!r:>18s} {step.evaluations:8d} {step.iterations:7d}", flush=True)
+
+    found = plan_best(fs.Scenario.paper(), progress=show)
+    print(f"{f'plan_best, the whole continuation (stopped: {found.stopped})':<52s} {found.wall_time:9.2f} {found.plan.tf!r:>18s}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--linear", action="store_true", help="the linear inverse's planner (issue 17)")
@@ -202,7 +222,10 @@ def main() -> None:
                     help="with --linear: also the plans with clarabel's minimax LPs (the core LP's gain)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[20, 40])
     ap.add_argument("--no-cli", action="store_true")
+    ap.add_argument("--best", action="store_true", help="the default job's size continuation alone, size by size")
     args = ap.parse_args()
+    if args.best:
+        return best()
     if args.linear:
         return linear(max(args.repeat, 1), args.clarabel_lps)
     print(f"{'case':<52s} {'wall [s]':>9s} {'tf* [s]':>9s} {'tf evals':>8s} {'SCP it':>7s}")
