@@ -174,6 +174,70 @@ pub fn affine_values(x_ref: &[f64], jac: &[f64], dc: &[f64]) -> Result<Vec<f64>>
         .collect())
 }
 
+/// Cubic Hermite samples of node values between the nodes (the nonlinear
+/// provider's interpolation of a solve's signals and tangents): row j of the
+/// result is `w[0][j] f[i_j] + w[1][j] left[i_j] + w[2][j] f[i_j + 1] +
+/// w[3][j] right[i_j]`, summed in that order (numpy's order for the same
+/// expression, so the same numbers), for rows of `r` values: `f` (n, r) the
+/// node values, `left` and `right` (n - 1, r) each step's slopes times its
+/// length at its left and right node, `idx` (m,) each sample's step and `w`
+/// (4, m) its Hermite weights.
+pub fn hermite_samples(
+    f: &[f64],
+    left: &[f64],
+    right: &[f64],
+    r: usize,
+    idx: &[i64],
+    w: &[f64],
+) -> Result<Vec<f64>> {
+    let n = if r == 0 { 0 } else { f.len() / r };
+    if r == 0 || n < 2 || f.len() != n * r {
+        return Err(Error::shape(
+            "f",
+            "(n, r) node values, n >= 2 nodes of r > 0 values",
+            format!("{} numbers in rows of {r}", f.len()),
+        ));
+    }
+    for (what, s) in [("left", left), ("right", right)] {
+        if s.len() != (n - 1) * r {
+            return Err(Error::shape(
+                what,
+                format!("({}, {r}): one row per step", n - 1),
+                format!("{} numbers", s.len()),
+            ));
+        }
+    }
+    let m = idx.len();
+    if w.len() != 4 * m {
+        return Err(Error::shape(
+            "w",
+            format!("(4, {m}): four weights per sample"),
+            format!("{} numbers", w.len()),
+        ));
+    }
+    if let Some(&bad) = idx.iter().find(|&&i| i < 0 || i as usize > n - 2) {
+        return Err(Error::invalid(
+            "idx",
+            format!("step indices 0 ..= {}", n - 2),
+            bad,
+        ));
+    }
+    let (w0, rest) = w.split_at(m);
+    let (w1, rest) = rest.split_at(m);
+    let (w2, w3) = rest.split_at(m);
+    let mut out = vec![0.0; m * r];
+    for (j, row) in out.chunks_exact_mut(r).enumerate() {
+        let i = idx[j] as usize;
+        let (a, b) = (&f[i * r..(i + 1) * r], &f[(i + 1) * r..(i + 2) * r]);
+        let (l, rt) = (&left[i * r..(i + 1) * r], &right[i * r..(i + 1) * r]);
+        let (c0, c1, c2, c3) = (w0[j], w1[j], w2[j], w3[j]);
+        for (k, o) in row.iter_mut().enumerate() {
+            *o = a[k] * c0 + l[k] * c1 + b[k] * c2 + rt[k] * c3;
+        }
+    }
+    Ok(out)
+}
+
 /// The local peaks of |R[:, k]| (R (m, k) row-major) at or above `floors[k]`,
 /// component by component, samples ascending: (sample indices, components).
 pub fn grid_peaks(r: &[f64], m: usize, floors: &[f64]) -> Result<(Vec<usize>, Vec<usize>)> {

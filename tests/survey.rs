@@ -222,3 +222,73 @@ fn affine_values_are_the_map_at_the_step() {
     assert!(affine_values(&x, &jac[1..], &dc).is_err());
     assert!(affine_values(&x, &jac, &[f64::NAN, 0.0, 0.0]).is_err());
 }
+
+/// Hermite samples between nodes: on a cubic, with the slopes of its
+/// derivative, exact at any time (the Hermite interpolant reproduces cubics);
+/// each row by the four weighted terms in order; bad shapes and steps refused.
+#[test]
+fn hermite_samples_reproduce_a_cubic_and_refuse_bad_input() {
+    use flexspace_rs::survey::hermite_samples;
+    let nodes = [0.0, 0.4, 1.1, 1.5, 2.3];
+    let cubic = |t: f64| 0.7 * t * t * t - 1.3 * t * t + 0.2 * t - 0.9;
+    let slope = |t: f64| 2.1 * t * t - 2.6 * t + 0.2;
+    // Two values per row: the cubic and twice it.
+    let f: Vec<f64> = nodes
+        .iter()
+        .flat_map(|&x| [cubic(x), 2.0 * cubic(x)])
+        .collect();
+    let h: Vec<f64> = nodes.windows(2).map(|s| s[1] - s[0]).collect();
+    let left: Vec<f64> = (0..4)
+        .flat_map(|i| [slope(nodes[i]) * h[i], 2.0 * slope(nodes[i]) * h[i]])
+        .collect();
+    let right: Vec<f64> = (0..4)
+        .flat_map(|i| [slope(nodes[i + 1]) * h[i], 2.0 * slope(nodes[i + 1]) * h[i]])
+        .collect();
+    let times = [0.0, 0.13, 0.4, 0.9, 1.49, 2.0, 2.3];
+    let idx: Vec<i64> = times
+        .iter()
+        .map(|&t| (nodes.iter().rposition(|&x| x <= t).unwrap()).min(3) as i64)
+        .collect();
+    let m = times.len();
+    let mut w = vec![0.0; 4 * m];
+    for (j, &t) in times.iter().enumerate() {
+        let i = idx[j] as usize;
+        let s = (t - nodes[i]) / h[i];
+        let (s2, s3) = (s * s, s * s * s);
+        w[j] = 2.0 * s3 - 3.0 * s2 + 1.0;
+        w[m + j] = s3 - 2.0 * s2 + s;
+        w[2 * m + j] = 3.0 * s2 - 2.0 * s3;
+        w[3 * m + j] = s3 - s2;
+    }
+    let got = hermite_samples(&f, &left, &right, 2, &idx, &w).unwrap();
+    for (j, &t) in times.iter().enumerate() {
+        let i = idx[j] as usize;
+        for k in 0..2 {
+            let want = cubic(t) * (k + 1) as f64;
+            assert!(
+                (got[2 * j + k] - want).abs() < 1e-14,
+                "t = {t}: {} vs {want}",
+                got[2 * j + k]
+            );
+            let terms = f[2 * i + k] * w[j]
+                + left[2 * i + k] * w[m + j]
+                + f[2 * (i + 1) + k] * w[2 * m + j]
+                + right[2 * i + k] * w[3 * m + j];
+            assert_eq!(
+                got[2 * j + k].to_bits(),
+                terms.to_bits(),
+                "the terms in order"
+            );
+        }
+    }
+    assert!(hermite_samples(&f, &left, &right, 2, &[4], &w[..4]).is_err()); // step 4 of 4 steps
+    assert!(hermite_samples(&f, &left, &right, 2, &[-1], &w[..4]).is_err());
+    assert!(hermite_samples(&f, &left[2..], &right, 2, &idx, &w).is_err());
+    assert!(hermite_samples(&f, &left, &right, 2, &idx, &w[1..]).is_err());
+    assert!(hermite_samples(&f[..2], &[], &[], 2, &[], &[]).is_err()); // one node
+    assert!(hermite_samples(&f, &left, &right, 0, &idx, &w).is_err());
+    assert_eq!(
+        hermite_samples(&f, &left, &right, 2, &[], &[]).unwrap(),
+        Vec::<f64>::new()
+    );
+}

@@ -138,6 +138,11 @@ def riccati_sweep(
 
 # The planner's survey (src/survey.rs, bindings src/python/survey.rs).
 
+def hermite_samples(f: Array, left: Array, right: Array, idx: Array, w: Array) -> Array:
+    """(m, r): w[0] f[idx] + w[1] left[idx] + w[2] f[idx + 1] + w[3] right[idx], summed in that
+    order; f (n, r) node values, left and right (n - 1, r) step slopes, idx (m,) int64 steps, w (4, m)."""
+    ...
+
 def grid_peaks_of(values: Array, floors: Array) -> tuple[Array, Array]:
     """(sample indices, components): the local peaks of |values[:, k]| (m, k) at or above floors[k] (k,)."""
     ...

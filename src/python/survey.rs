@@ -117,6 +117,39 @@ pub(super) fn affine_values_of<'py>(
     super::convert::arrayd(py, out, &[m, k])
 }
 
+/// Cubic Hermite samples between nodes (`crate::survey::hermite_samples`):
+/// f (n, r) node values, left and right (n - 1, r) step slopes, idx (m,)
+/// steps, w (4, m) weights; (m, r). Contiguous float64 inputs are read in
+/// place.
+#[pyfunction]
+pub(super) fn hermite_samples<'py>(
+    py: Python<'py>,
+    f: InArray<'py>,
+    left: InArray<'py>,
+    right: InArray<'py>,
+    idx: numpy::PyReadonlyArray1<'py, i64>,
+    w: InArray<'py>,
+) -> PyResult<Bound<'py, numpy::PyArrayDyn<f64>>> {
+    let (n, r) = match f.shape() {
+        [n, r] => (*n, *r),
+        _ => (0, 0),
+    };
+    let f = borrowed(py, "f", &f, &[n, r])?;
+    let steps = n.saturating_sub(1);
+    let left = borrowed(py, "left", &left, &[steps, r])?;
+    let right = borrowed(py, "right", &right, &[steps, r])?;
+    let idx = idx
+        .as_slice()
+        .map(std::borrow::Cow::Borrowed)
+        .unwrap_or_else(|_| std::borrow::Cow::Owned(idx.as_array().iter().copied().collect()));
+    let m = idx.len();
+    let w = borrowed(py, "w", &w, &[4, m])?;
+    let out = detached_serial(py, || {
+        crate::survey::hermite_samples(&f, &left, &right, r, &idx, &w)
+    })?;
+    super::convert::arrayd(py, out, &[m, r])
+}
+
 /// The groups' signals (values (m, k) and, with derivatives, (m, k, n_c))
 /// at times `t` by the closed-form stable inverse of the family member, the
 /// groups side by side in the order given (`crate::survey::group_signals`).
@@ -389,6 +422,7 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(minimax_lp, m)?)?;
     m.add_function(wrap_pyfunction!(grid_peaks_of, m)?)?;
     m.add_function(wrap_pyfunction!(affine_values_of, m)?)?;
+    m.add_function(wrap_pyfunction!(hermite_samples, m)?)?;
     m.add_function(wrap_pyfunction!(planner_survey, m)?)?;
     m.add_function(wrap_pyfunction!(planner_round, m)?)?;
     m.add_function(wrap_pyfunction!(planner_signals, m)?)?;

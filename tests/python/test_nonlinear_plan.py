@@ -138,3 +138,32 @@ def test_the_providers_jacobians_of_all_groups_at_once_are_each_groups_own():
             assert both.jacobians[g].shape == (t.size, both.values[g].shape[1], c.size)
             assert np.array_equal(both.jacobians[g], alone.jacobians[g]), g
             assert np.array_equal(both.values[g], alone.values[g]), g
+
+
+def test_the_cores_hermite_samples_are_numpys_expression_bit_for_bit():
+    """The provider's sampling (the core's hermite_samples) gives exactly the
+    numbers of numpy's w0 f[i] + w1 left[i] + w2 f[i+1] + w3 right[i] for a
+    solve's tangents (n, 10, p) at 2,001 times; a step beyond the grid, or
+    slopes of the wrong shape, are refused with the argument's name."""
+    from flexspace_rs import _core
+    from flexspace_rs.errors import InvalidParameterError
+    from flexspace_rs.planning.nonlinear_provider import NonlinearInverse
+
+    sc = fs.Scenario.paper(family="spline", n_harmonics=8)
+    tf = 12.0
+    prov = NonlinearInverse(sc, tf)
+    c = fs.Trajectory.spline(sc.y0, sc.yf, tf, 8).coeffs
+    tan = prov._tangent(c, prov._solve(c))
+    t = np.linspace(tan.t[0], tan.t[-1], 2001)
+    i, w = tan.weights(t)
+    for name in ("dq_dc", "du_dc", "q"):
+        f = getattr(tan.inv, name)
+        left, right = tan._step_slopes(name)
+        ww = w.reshape((4, -1) + (1,) * (f.ndim - 1))
+        want = ww[0] * f[i] + ww[1] * left[i] + ww[2] * f[i + 1] + ww[3] * right[i]
+        assert np.array_equal(tan(name, t), want), name
+    f = np.ones((5, 3))
+    with pytest.raises(InvalidParameterError, match="idx"):
+        _core.hermite_samples(f, f[1:], f[1:], np.array([4]), np.ones((4, 1)))
+    with pytest.raises(InvalidParameterError, match="left"):
+        _core.hermite_samples(f, f[2:], f[1:], np.array([0]), np.ones((4, 1)))
