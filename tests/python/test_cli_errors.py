@@ -133,6 +133,28 @@ def test_an_interrupted_plan_exits_130_and_writes_nothing(tmp_path, capsys, monk
     assert not out.exists() or os.listdir(out) == []
 
 
+def _import_cut_short(*a, **k):
+    # What an extension module does when a SIGINT cuts its import short (scipy's pybind11 ones, which the
+    # first plan's search imports): the KeyboardInterrupt re-raised as ImportError("initialization failed").
+    try:
+        raise KeyboardInterrupt
+    except KeyboardInterrupt as e:
+        raise ImportError("initialization failed") from e
+
+
+def test_ctrl_c_inside_an_extensions_import_exits_130_not_as_an_internal_error(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(fs.planning, "plan", _import_cut_short)
+    out = tmp_path / "o"
+    assert main(["plan", "--out", str(out), "--no-figures"]) == INTERRUPTED
+    err = capsys.readouterr().err
+    assert "interrupted" in err and "internal error" not in err
+    assert not out.exists() or os.listdir(out) == []
+    # An ImportError of its own is still an internal error.
+    monkeypatch.setattr(fs.planning, "plan", lambda *a, **k: (_ for _ in ()).throw(ImportError("no module named x")))
+    assert main(["plan", "--out", str(out), "--no-figures"]) != INTERRUPTED
+    assert "internal error (ImportError)" in capsys.readouterr().err
+
+
 def test_an_interrupted_plan_leaves_a_previous_run_untouched(tmp_path, capsys, monkeypatch):
     out = tmp_path / "o"
     out.mkdir()

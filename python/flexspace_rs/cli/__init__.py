@@ -39,6 +39,21 @@ _COMMANDS = {"plan": plan.cmd_plan, "scenario": plan.cmd_scenario, "sweep": swee
              "export": show.cmd_export, "fly": fly.cmd_fly}
 
 
+def _hides_an_interrupt(e: BaseException) -> bool:
+    """Whether a Ctrl-C is behind e: an extension module whose import a
+    SIGINT cut short re-raises the KeyboardInterrupt as ImportError
+    ("initialization failed") from it (scipy.optimize's pybind11 modules,
+    imported by the first plan's search, do)."""
+    seen: set[int] = set()
+    cur: BaseException | None = e
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, KeyboardInterrupt):
+            return True
+        seen.add(id(cur))
+        cur = cur.__cause__ or cur.__context__
+    return False
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``flexspace`` (and ``python -m flexspace_rs``).
 
@@ -79,6 +94,9 @@ def main(argv: Sequence[str] | None = None) -> int:
               "this machine has; try a coarser --spacing, fewer basis functions or fewer sweep points", file=sys.stderr)
         return EXIT_BAD
     except Exception as e:  # noqa: BLE001 (never a traceback unless --debug)
+        if _hides_an_interrupt(e):
+            print("flexspace: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
         if debug:
             raise
         print(f"flexspace: internal error ({type(e).__name__}): {e} (run with --debug for the traceback)", file=sys.stderr)

@@ -166,11 +166,12 @@ class _Pieces:
         # w0 f[i] + w1 left[i] + w2 f[i+1] + w3 right[i] by the core, rows of
         # the trailing axes flattened: one pass, the same numbers as numpy's
         # expression (4.3 -> 1.0 ms for tangents of 2,000 samples x 4 x 78).
-        shape = (i.size,) + f.shape[1:]
+        shape = np.shape(i) + f.shape[1:]
         if f[0].size == 0:  # (no directions)
             return np.zeros(shape)
         rows = lambda a: a.reshape(a.shape[0], -1)  # noqa: E731
-        return _core.hermite_samples(rows(f), rows(left), rows(right), i, w).reshape(shape)
+        out = _core.hermite_samples(rows(f), rows(left), rows(right), np.ravel(i), np.reshape(w, (4, -1)))
+        return out.reshape(shape)
 
 
 class NonlinearInverse:
