@@ -33,6 +33,7 @@ import time
 import flexspace_rs as fs
 from flexspace_rs.studies import plan_many
 from flexspace_rs.sweeps.spec import load_spec
+from planner_bench import _spin as spin  # the same CPU-bound loop as its machine row
 
 SWEEP = os.path.join(os.path.dirname(__file__), "..", "examples", "sweep_targets.toml")
 PAGES = 2048
@@ -104,14 +105,6 @@ def fault_costs() -> list[float]:
     shared = mmap.mmap(-1, PAGES * mmap.PAGESIZE)
     touch(shared)  # the parent's pages
     return in_children(lambda: [touch(shared), touch(mmap.mmap(-1, PAGES * mmap.PAGESIZE))])[0]
-
-
-def spin(n: int = 2_000_000) -> float:
-    t0 = time.perf_counter()
-    x = 0
-    for i in range(n):
-        x += i * i
-    return time.perf_counter() - t0
 
 
 def side_by_side(work) -> float:  # noqa: ANN001
