@@ -15,8 +15,9 @@ load average before each figure: the paper's plan (3 harmonics, verification
 included) ours and driven by benches/baseline.py's inverse, interleaved, and
 their ratio; the cold plan of 50 spline coefficients; the 16-scenario sweep of
 examples/sweep_targets.toml by ``plan_many`` on 1 and 2 processes and their
-ratio (``--repeat`` pairs, 1 process then 2, at least 3: the median of their
-ratios, each pair's printed), the same for ``flexspace sweep`` of that file (its
+ratio (``--repeat`` rounds, at least 3, each of 1 process, 2, and 2 on a fresh
+ProcessPoolExecutor, plan_many's processes before; the median of the rounds'
+ratios, each round's printed), the same for ``flexspace sweep`` of that file (its
 warm starts, its table written), beside how much of a second core the machine gave in those minutes
 (a CPU-bound loop alone against two side by side; an indication, itself noisy); and a profile of the paper's
 plan (where its time goes). With
@@ -149,21 +150,35 @@ def linear(repeat: int, clarabel_lps: bool = False) -> None:
 
     scen = [pt.scenario for pt in load_spec(os.path.join(os.path.dirname(__file__), "..", "examples",
                                                          "sweep_targets.toml")).points()]
-    # Pairs in turn (1 process, then 2 with a pool of their own), the median of
-    # their ratios: one pair's ratio moves by 0.2 with this machine's minute.
-    ratios, walls, ceilings = [], {1: [], 2: []}, []
+    # Rounds in turn: 1 process, 2 (plan_many's own: this process and one forked child), and 2 on a
+    # fresh ProcessPoolExecutor (fs.local_executor(2), plan_many's own processes before the forked
+    # team), the median of each one's ratio to the round's serial time: one pair's ratio moves by 0.2
+    # with this machine's minute.
+    from flexspace_rs.studies import local_executor
+
+    def on_a_fresh_pool() -> None:
+        with local_executor(2) as ex:
+            plan_many(scen, executor=ex, progress=False)
+
+    runs = {"1": lambda: plan_many(scen, workers=1, progress=False),
+            "2": lambda: plan_many(scen, workers=2, progress=False), "pool": on_a_fresh_pool}
+    walls, ceilings = {k: [] for k in runs}, []
     for _ in range(max(3, repeat)):
         ceilings.append(machine_ceiling())
-        for workers in (1, 2):
+        for k, run in runs.items():
             t0 = time.perf_counter()
-            plan_many(scen, workers=workers, progress=False)
-            walls[workers].append(time.perf_counter() - t0)
-        ratios.append(walls[1][-1] / walls[2][-1])
-    for workers in (1, 2):
-        print(f"{f'{len(scen)}-scenario sweep, {workers} process(es), median [s]':<52s} "
-              f"{statistics.median(walls[workers]):9.2f}   {_load()}", flush=True)
-    print(f"{'sweep speed-up, 2 processes over 1 (median of pairs)':<52s} {statistics.median(ratios):9.2f}x  "
-          f"(target >= 1.8x); pairs {' '.join(f'{r:.2f}' for r in ratios)}")
+            run()
+            walls[k].append(time.perf_counter() - t0)
+    ratios = {k: [a / b for a, b in zip(walls["1"], walls[k])] for k in ("2", "pool")}
+    for k, what in (("1", "1 process"), ("2", "2 processes"), ("pool", "2 pool processes (before)")):
+        print(f"{f'{len(scen)}-scenario sweep, {what}, median [s]':<52s} "
+              f"{statistics.median(walls[k]):9.3f}   {_load()}", flush=True)
+    print(f"{'sweep speed-up, 2 processes over 1 (median of rounds)':<52s} {statistics.median(ratios['2']):9.2f}x  "
+          f"(target >= 1.8x); rounds {' '.join(f'{r:.2f}' for r in ratios['2'])}")
+    print(f"{'  the same on a fresh process pool (before)':<52s} {statistics.median(ratios['pool']):9.2f}x  "
+          f"rounds {' '.join(f'{r:.2f}' for r in ratios['pool'])}")
+    print(f"{'  pool / plan_many own, wall time (median of rounds)':<52s} "
+          f"{statistics.median(a / b for a, b in zip(walls['pool'], walls['2'])):9.3f}x", flush=True)
     # `flexspace sweep examples/sweep_targets.toml` as the CLI runs it (warm starts, sweep.csv written).
     from flexspace_rs.sweeps import run_sweep
 
@@ -183,8 +198,6 @@ def linear(repeat: int, clarabel_lps: bool = False) -> None:
           f"(a second core's worth in these minutes, itself noisy); each {' '.join(f'{r:.2f}' for r in ceilings)}", flush=True)
     # The same with a pool started once and kept (fs.local_executor passed to plan_many), against the
     # serial sweep warm too: medians of 3, so that neither side pays its first plan's imports.
-    from flexspace_rs.studies import local_executor
-
     serial, _ = median_time(lambda: plan_many(scen, workers=1, progress=False), 3)
     with local_executor(2) as ex:
         list(ex.map(abs, [1, 2]))  # the workers started before the timer

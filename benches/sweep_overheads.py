@@ -6,10 +6,12 @@ local processes from half the serial time, measured on its own.
 
 Prints, medians of ``--repeat``:
 
-- the pool's fixed cost: ``plan_many`` of 16 plans that end at once (the
-  sweep's infeasible point, ~1 ms each) on 2 processes against 1 (fork, the
-  pool's threads and queues, the workers' exit), and this process's fork and
-  a child's exit alone;
+- the fixed cost of 2 processes: ``plan_many`` of 16 plans that end at once
+  (the sweep's infeasible point, ~1 ms each) on 1 process, on its own 2
+  (this process and a forked child, ``flexspace_rs._forked_team``), and on a
+  fresh ProcessPoolExecutor of 2 (``local_executor(2)``, plan_many's own
+  before: forks, the pool's threads and queues, the workers' exit), and this
+  process's fork and a child's exit alone;
 - a fresh worker's first plan: the paper's plan in a child forked from this
   (warm) process, first and second time, with the child's minor page faults
   in the first (copy-on-write of the parent's heap), and what one fault costs
@@ -17,8 +19,8 @@ Prints, medians of ``--repeat``:
 - two plans side by side: the paper's plan in two forked children at once
   against one alone, and the same for a CPU-bound pure-Python loop (how much
   of a second core the machine gives this work in these minutes);
-- the sweep: 1 process, 2 processes (a pool of its own), their ratio, and the
-  sum of its plans' times in the workers against the serial sum.
+- the sweep: 1 process, 2 processes (plan_many's own), their ratio, and the
+  sum of its plans' times in the processes against the serial sum.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ import statistics
 import time
 
 import flexspace_rs as fs
-from flexspace_rs.studies import plan_many
+from flexspace_rs.studies import local_executor, plan_many
 from flexspace_rs.sweeps.spec import load_spec
 from planner_bench import _spin as spin  # the same CPU-bound loop as its machine row
 
@@ -124,19 +126,25 @@ def main() -> None:
     fs.plan(paper)
     plan_many(scen, workers=1, progress=False)  # every scenario's model built here, as a sweep's parent has
     cheap = [scen[-1]] * len(scen)  # the sweep's infeasible point: refused after ~1 ms
-    null = {w: [] for w in (1, 2)}
+    def on_a_fresh_pool() -> None:
+        with local_executor(2) as ex:
+            plan_many(cheap, executor=ex, progress=False)
+
+    runs = {"1": lambda: plan_many(cheap, workers=1, progress=False),
+            "2": lambda: plan_many(cheap, workers=2, progress=False), "pool": on_a_fresh_pool}
+    null = {k: [] for k in runs}
     forks, exits = [], []
     for _ in range(rep):
-        for w in (1, 2):
+        for k, run in runs.items():
             t0 = time.perf_counter()
-            plan_many(cheap, workers=w, progress=False)
-            null[w].append(time.perf_counter() - t0)
+            run()
+            null[k].append(time.perf_counter() - t0)
         f, e = fork_and_exit()
         forks.append(f)
         exits.append(e)
-    print(f"pool's fixed cost: {len(cheap)} ~1 ms plans by plan_many on 1 / 2 processes: "
-          f"{1e3 * med(null[1]):.1f} / {1e3 * med(null[2]):.1f} ms; this process's fork {1e3 * med(forks):.2f} ms, "
-          f"a child's exit {1e3 * med(exits):.2f} ms", flush=True)
+    print(f"fixed cost: {len(cheap)} ~1 ms plans by plan_many on 1 process / its own 2 / a fresh pool of 2: "
+          f"{1e3 * med(null['1']):.1f} / {1e3 * med(null['2']):.1f} / {1e3 * med(null['pool']):.1f} ms; "
+          f"this process's fork {1e3 * med(forks):.2f} ms, a child's exit {1e3 * med(exits):.2f} ms", flush=True)
     firsts = [in_children(lambda: first_plans(paper))[0] for _ in range(rep)]
     costs = [fault_costs() for _ in range(rep)]
     print(f"a fresh worker's paper plan, first / second: {1e3 * med(f[0] for f in firsts):.1f} / "
@@ -158,7 +166,7 @@ def main() -> None:
     ratios = [a / b for a, b in zip(walls[1], walls[2])]
     print(f"the sweep ({len(scen)} plans): 1 / 2 processes {1e3 * med(walls[1]):.0f} / {1e3 * med(walls[2]):.0f} ms, "
           f"ratio {med(ratios):.2f}x ({' '.join(f'{r:.2f}' for r in ratios)}); the plans' own times summed "
-          f"{1e3 * med(sums[1]):.0f} ms serial, {1e3 * med(sums[2]):.0f} ms in the workers "
+          f"{1e3 * med(sums[1]):.0f} ms serial, {1e3 * med(sums[2]):.0f} ms on 2 processes "
           f"(half: {0.5e3 * med(sums[2]):.0f} ms)", flush=True)
 
 

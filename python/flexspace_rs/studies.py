@@ -1,5 +1,6 @@
 """Many plans at once: :func:`plan_many` plans a list of scenarios on local
-processes (all cores by default) or on any :class:`concurrent.futures.Executor`,
+processes (all cores by default: on Linux this process and children forked
+from it, :mod:`flexspace_rs._forked_team`) or on any :class:`concurrent.futures.Executor`,
 Dask distributed's ``Client.get_executor()`` included (the extra
 ``flexspace_rs[distributed]``), and returns one :class:`Outcome` per scenario,
 in order. A scenario that fails is that item's failure; the batch goes on.
@@ -38,6 +39,7 @@ from typing import Any, Callable, Sequence, TextIO, Union
 
 import numpy as np
 
+from ._forked_team import plan_together
 from ._validate import _short, as_choice
 from .errors import InvalidParameterError
 from .planning import ActiveConstraint, Plan, PlannerOptions, plan
@@ -218,7 +220,10 @@ def plan_one(scenario: Scenario, plan_kwargs: dict[str, Any], seed: PlanSummary 
 
 
 def local_executor(workers: int | None = None) -> cf.ProcessPoolExecutor:
-    """A pool of ``workers`` local processes (default: every core).
+    """A pool of ``workers`` local processes (default: every core), to keep
+    across many :func:`plan_many` calls (``executor=``). plan_many's own
+    local processes are this pool only where it cannot fork its team (see
+    its ``workers``).
 
     On Linux, from a caller that runs no other thread, the workers are forked
     from the caller itself: they start in milliseconds with everything it has
@@ -229,12 +234,18 @@ def local_executor(workers: int | None = None) -> cf.ProcessPoolExecutor:
     """
     n = (os.cpu_count() or 1) if workers is None else workers
     methods = multiprocessing.get_all_start_methods()
-    if sys.platform.startswith("linux") and "fork" in methods and threading.active_count() == 1:
+    if _fork_is_safe():
         return cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("fork"))
     ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
     if "forkserver" in methods:
         ctx.set_forkserver_preload(["flexspace_rs.studies", "scipy.optimize"])  # what a first plan imports
     return cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx)
+
+
+def _fork_is_safe() -> bool:
+    """A fork copies the calling thread only: safe on Linux from a caller that runs no other."""
+    return (sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
+            and threading.active_count() == 1)
 
 
 def executor_width(executor: cf.Executor | None, workers: int | None = None) -> int:
@@ -294,7 +305,12 @@ def plan_many(
         progress: True for a bar with the time left on stderr, False for
             none, or a callable ``(done, total, outcome)``.
         workers: local processes when ``executor`` is None (default: every
-            core); 1 plans in this process, one after the other.
+            core); 1 plans in this process, one after the other. On Linux,
+            from a caller that runs no other thread, this process plans too,
+            beside ``workers - 1`` children forked from it
+            (:mod:`flexspace_rs._forked_team`; outcomes the children finish
+            reach ``on_outcome`` and ``progress`` between this process's
+            own plans); elsewhere they are :func:`local_executor`'s pool.
         warm_start: start each scenario from another's plan (see the module
             doc): its predecessor's, the list planned as ``chains`` parallel
             runs (default: as many as the executor has workers), or its
@@ -352,8 +368,9 @@ def plan_many(
     report = _progress_function(progress, n)
     n_local = min(n, workers or os.cpu_count() or 1)
     own = executor is None and n_local > 1
-    ex: Any = local_executor(n_local) if own else (_Serial() if executor is None else executor)
-    width = 1 if isinstance(ex, _Serial) else executor_width(ex, n_local if own else None)
+    together = own and _fork_is_safe()  # this process and n_local - 1 forked children (_forked_team)
+    ex: Any = None if together else (local_executor(n_local) if own else (_Serial() if executor is None else executor))
+    width = n_local if together else (1 if isinstance(ex, _Serial) else executor_width(ex, n_local if own else None))
     if parents is None:
         parents = [None] * n
         if warm_start:  # contiguous chains: each item from its predecessor, but the first of each
@@ -361,8 +378,13 @@ def plan_many(
             starts = set(np.linspace(0, n, k + 1).round().astype(int)[:-1].tolist())
             parents = [None if i in starts else i - 1 for i in range(n)]
     out: list[Outcome | None] = [None] * n
+    deliver = _deliverer(scenarios, out, report, on_outcome)
+    if together:
+        plan_together(n_local, parents, seeds, _seed_width(scenarios, seeds),
+                      lambda i, seed: plan_one(scenarios[i], plan_kwargs, seed), deliver)
+        return [o for o in out if o is not None]
     try:
-        _schedule(ex, scenarios, parents, seeds, plan_kwargs, out, report, on_outcome)
+        _schedule(ex, scenarios, parents, seeds, plan_kwargs, deliver)
     except BaseException:
         if own:
             ex.shutdown(wait=False, cancel_futures=True)
@@ -372,6 +394,12 @@ def plan_many(
         if own:
             ex.shutdown(wait=True)
     return [o for o in out if o is not None]
+
+
+def _seed_width(scenarios: Sequence[Scenario], seeds: Sequence[Any] | None) -> int:
+    """The most coefficients a warm start of this batch can carry (its plans', its seeds')."""
+    given = [np.asarray(x.coeffs).size for x in seeds or () if x is not None]
+    return max([2 * s.family_size for s in scenarios] + given)
 
 
 def _scenario_list(scenarios: Any) -> list[Scenario]:
@@ -429,7 +457,31 @@ def _parent_list(parents: Any, n: int, warm_start: bool, chains: int | None) -> 
     return out
 
 
-def _schedule(ex, scenarios, parents, seeds, plan_kwargs, out, report, on_outcome) -> None:
+def _deliverer(scenarios, out, report, on_outcome) -> Callable[[int, bool, Any], PlanSummary | None]:
+    """``deliver(i, warm, result)``: item i's Outcome recorded, then given to
+    ``on_outcome`` and the progress report. ``result`` is plan_one's tuple, or
+    the exception that stands for it (a lost task); returns its plan's summary."""
+    done = 0
+
+    def deliver(i: int, warm: bool, result: Any) -> PlanSummary | None:
+        nonlocal done
+        if isinstance(result, BaseException):  # the executor lost the task: a failure of this item
+            summary, failure, wall, cpu = None, PlanFailure(type(result).__name__, str(result) or repr(result)), 0.0, 0.0
+        else:
+            summary, failure, wall, cpu = result
+        o = Outcome(i, scenarios[i], summary, failure, warm, wall, cpu)
+        out[i] = o
+        done += 1
+        if on_outcome is not None:
+            on_outcome(o)
+        if report is not None:
+            report(done, len(out), o)
+        return summary
+
+    return deliver
+
+
+def _schedule(ex, scenarios, parents, seeds, plan_kwargs, deliver) -> None:
     """Submit every item whose parent is done (at once: those without one);
     a finished item submits its children, each starting from its plan (a
     failed one passes on the seed it was given)."""
@@ -438,7 +490,6 @@ def _schedule(ex, scenarios, parents, seeds, plan_kwargs, out, report, on_outcom
         if p is not None:
             children.setdefault(p, []).append(i)
     pending: dict[cf.Future, tuple[int, Any]] = {}  # future -> (item, seed used)
-    done = 0
 
     def submit(i: int, seed: PlanSummary | None) -> None:
         if seed is None and seeds is not None:
@@ -458,18 +509,12 @@ def _schedule(ex, scenarios, parents, seeds, plan_kwargs, out, report, on_outcom
         for f in sorted(finished, key=lambda f: pending[f][0]):
             i, seed = pending.pop(f)
             try:
-                summary, failure, wall, cpu = f.result()
+                result = f.result()
             except (KeyboardInterrupt, SystemExit):
                 raise
             except BaseException as e:  # noqa: BLE001 (the executor lost the task: a failure of this item)
-                summary, failure, wall, cpu = None, PlanFailure(type(e).__name__, str(e) or repr(e)), 0.0, 0.0
-            o = Outcome(i, scenarios[i], summary, failure, seed is not None, wall, cpu)
-            out[i] = o
-            done += 1
-            if on_outcome is not None:
-                on_outcome(o)
-            if report is not None:
-                report(done, len(out), o)
+                result = e
+            summary = deliver(i, seed is not None, result)
             for c in children.get(i, ()):
                 submit(c, summary if summary is not None else seed)  # a failure passes its seed on
 

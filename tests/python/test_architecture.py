@@ -160,7 +160,7 @@ def test_trapezoid_weights_integrate_exactly_what_the_rule_should():
 #: "io" (plan files, exports) has its place before the report that may use it.
 ORDER = ["_startup", "_memory", "_core", "errors", "_validate", "params", "uncertainty", "quadrature", "trajectory", "zero_dynamics",
          "control", "robot", "inversion", "scenario", "limits", "planning", "compare", "tracking", "flights", "robustness",
-         "studies", "output_folder", "sweeps", "io", "export", "report", "cli", "__main__", ""]
+         "_forked_team", "studies", "output_folder", "sweeps", "io", "export", "report", "cli", "__main__", ""]
 #: Upward reaches being removed elsewhere: planning/continuation's lazy import of
 #: compare.nonlinear_check (the planner's part of issue 16). Nothing may join.
 KNOWN_UPWARD: set[tuple[str, str]] = set()
