@@ -78,12 +78,14 @@ class _Board:
         for i, p in enumerate(parents):
             if p is not None:
                 self.children.setdefault(p, []).append(i)
-        ints, floats = 4 * n + 1, (3 + width) * n  # state, taker, rows, cols, closing | tf, bracket (2), coefficients
+        # state, taker, rows, cols, then closing and low | tf, bracket (2), coefficients
+        ints, floats = 4 * n + 2, (3 + width) * n
         self._mem = mmap.mmap(-1, 8 * (ints + floats))
         iv = np.frombuffer(self._mem, dtype=np.int64, count=ints)
         fv = np.frombuffer(self._mem, dtype=np.float64, offset=8 * ints, count=floats)
         self.state, self.taker, self.rows, self.cols = iv[:4 * n].reshape(4, n)
-        self.closing = iv[4 * n:]  # 1 once the batch is over: a child that wakes exits
+        self.closing = iv[4 * n:4 * n + 1]  # 1 once the batch is over: a child that wakes exits
+        self.low = iv[4 * n + 1:]  # no item below it is ready (a take scans from there, not from 0)
         self.tf, self.bracket = fv[:n], fv[n:3 * n].reshape(n, 2)
         self.coeffs = fv[3 * n:].reshape(n, width)
         self.rows[:] = -1  # no seed to pass on
@@ -97,12 +99,15 @@ class _Board:
     def take(self, me: int) -> int | None:
         """The first ready item, now ``me``'s; None when none is ready."""
         with self.lock:
-            ready = np.flatnonzero(self.state == READY)
-            if ready.size == 0:
-                return None
-            i = int(ready[0])
-            self.state[i], self.taker[i] = TAKEN, me
-            return i
+            for start in range(int(self.low[0]), self.n, 256):  # by chunks: the first ready is near the front
+                ready = np.flatnonzero(self.state[start:start + 256] == READY)
+                if ready.size:
+                    i = start + int(ready[0])
+                    self.state[i], self.taker[i] = TAKEN, me
+                    self.low[0] = i + 1
+                    return i
+            self.low[0] = self.n
+            return None
 
     def seed_for(self, i: int) -> Any:
         """Item i's warm start: what its parent passed on, else its own entry of ``seeds``."""
@@ -118,7 +123,7 @@ class _Board:
         """Item i done: ``passed_on`` (a plan or seed, or None) written for its
         children, which become ready."""
         with self.lock:
-            if passed_on is not None:
+            if passed_on is not None and i in self.children:  # a leaf passes nothing on
                 c = np.asarray(passed_on.coeffs, dtype=float)
                 c = c.reshape(c.shape[0], -1) if c.ndim == 2 else c.reshape(-1, 1)
                 if c.size > self.width:
@@ -130,6 +135,7 @@ class _Board:
             self.state[i] = DONE
             for k in self.children.get(i, ()):
                 self.state[k] = READY
+                self.low[0] = min(int(self.low[0]), k)
                 self.ready.release()
 
     def top_up(self) -> None:
@@ -227,6 +233,7 @@ def plan_together(n: int, parents: Sequence[int | None], seeds: Sequence[Any] | 
     me = os.getpid()
     kids: dict[Connection, tuple[int, int]] = {}  # the caller's end of each child's pipe -> (pid, slot)
     answered = np.zeros(board.n, dtype=bool)
+    left = [board.n]  # items not yet answered
 
     def read(conn: Connection) -> None:
         """One message of a child: an answer, or its end (what it had taken and not answered: lost)."""
@@ -242,10 +249,12 @@ def plan_together(n: int, parents: Sequence[int | None], seeds: Sequence[Any] | 
                 if board.state[i] == TAKEN:
                     board.finish(i, seed)  # its children start from its seed, as after a failure
                 answered[i] = True
+                left[0] -= 1
                 deliver(i, seed is not None, lost)
             board.top_up()
             return
         answered[i] = True
+        left[0] -= 1
         deliver(i, warm, result)
 
     try:
@@ -271,7 +280,7 @@ def plan_together(n: int, parents: Sequence[int | None], seeds: Sequence[Any] | 
                 _child(board, slot, theirs_w, work, me)
             theirs_w.close()
             kids[theirs_r] = (pid, slot)
-        while not answered.all():
+        while left[0]:
             for conn in wait(list(kids), timeout=0) if kids else ():
                 read(conn)
             if board.ready.acquire(block=False):
@@ -279,9 +288,10 @@ def plan_together(n: int, parents: Sequence[int | None], seeds: Sequence[Any] | 
                 if i is not None:
                     warm, result = _plan_item(board, i, work)
                     answered[i] = True
+                    left[0] -= 1
                     deliver(i, warm, result)
                 continue
-            if answered.all():
+            if not left[0]:
                 break
             if not kids:  # nothing ready and nobody left to make anything ready (a bug)
                 raise RuntimeError("plan_together: items left, none ready, no worker left")

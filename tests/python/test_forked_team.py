@@ -131,6 +131,25 @@ def test_each_item_starts_from_its_parent_or_its_own_seed_and_a_failure_passes_i
     assert _ended(pids)
 
 
+def test_three_processes_plan_a_random_tree_of_2000_items_each_once_from_its_parent():
+    rng = np.random.default_rng(7)
+    parents = [None] + [None if rng.random() < 0.05 else int(rng.integers(0, i)) for i in range(1, 2000)]
+    got = {}
+    pids = team.plan_together(3, parents, None, 4, _fake_work(fail={5, 50, 500}), _collect(got))
+    assert sorted(got) == list(range(2000)) and len(pids) == 2
+
+    def passed_on(i):  # what item i gives its children: its plan's tf, or (failed) its own seed's
+        return float(i) if i not in {5, 50, 500} else seed_tf(i)
+
+    def seed_tf(i):
+        p = parents[i]
+        return None if p is None else passed_on(p)
+
+    for i, (warm, result) in got.items():
+        seed = result[1][1]
+        assert (seed[0] if seed else None) == seed_tf(i) and warm == (seed is not None), i
+
+
 def test_a_child_that_dies_fails_the_item_it_was_planning_alone():
     caller = os.getpid()
 
