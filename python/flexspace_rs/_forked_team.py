@@ -219,8 +219,9 @@ def plan_together(n: int, parents: Sequence[int | None], seeds: Sequence[Any] | 
     returned, or an exception when the item has no answer (:class:`WorkerLost`:
     the child planning it ended). An exception ``deliver`` raises stops the
     batch and propagates; the children are killed. ``width``: the largest
-    number of coefficients a seed holds. Returns the children's pids (fewer
-    than ``n - 1`` if this system refused a fork: the others plan it all).
+    number of coefficients a seed holds. Returns the pids of the children
+    that saw the batch through (fewer than ``n - 1`` if this system refused a
+    fork or a child was lost: the other processes plan it all).
     """
     global _unreaped
     _unreaped = _reap(_unreaped)
