@@ -1,6 +1,7 @@
 """plan_many's own local processes on Linux: the caller and ``n - 1`` children
 forked from it plan one batch together, each taking the next item that is
-ready from a board in shared memory.
+ready from a board in shared memory (:func:`run_together`; the report draws
+its figures on it too).
 
 Why not a :class:`concurrent.futures.ProcessPoolExecutor` (which
 :func:`flexspace_rs.studies.local_executor` still gives, for callers that keep
@@ -27,12 +28,14 @@ fork copies the calling thread only): plan_many checks that before it forks.
 
 from __future__ import annotations
 
+import atexit
 import fcntl
 import mmap
 import multiprocessing
 import os
 import signal
 import sys
+import threading
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, Pipe, wait
 from typing import Any, Callable, Sequence
@@ -43,8 +46,14 @@ import numpy as np
 BLOCKED, READY, TAKEN, DONE = 0, 1, 2, 3
 
 #: Children told to exit whose exit had not been seen when their batch ended:
-#: reaped when the next batch starts (a zombie holds no memory, only its pid).
+#: reaped when the next batch starts (a zombie holds no memory, only its pid),
+#: or waited for when this process exits (so that none outlives it).
 _unreaped: set[int] = set()
+
+
+@atexit.register
+def _reap_at_exit() -> None:
+    _reap(_unreaped, block=True)
 
 _F_SETPIPE_SZ = 1031  # Linux: a pipe's buffer, raised so that a child rarely waits for the caller to read
 
@@ -147,6 +156,12 @@ class _Board:
             self.ready.release()
 
 
+def fork_is_safe() -> bool:
+    """A fork copies the calling thread only: safe on Linux from a caller that runs no other."""
+    return (sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
+            and threading.active_count() == 1)
+
+
 def _reap(pids, block: bool = False) -> set[int]:
     """Those of ``pids`` still running (the others reaped)."""
     running = set()
@@ -208,13 +223,15 @@ def _child(board: _Board, me: int, conn: Connection, work: Callable[[int, Any], 
         os._exit(code)  # never the caller's atexit handlers or buffers
 
 
-def plan_together(n: int, parents: Sequence[int | None], seeds: Sequence[Any] | None, width: int,
+def run_together(n: int, parents: Sequence[int | None], seeds: Sequence[Any] | None, width: int,
                   work: Callable[[int, Any], tuple], deliver: Callable[[int, bool, Any], None]) -> list[int]:
-    """Plan every item on this process and ``n - 1`` children forked from it.
+    """Run every item on this process and ``n - 1`` children forked from it.
 
-    ``work(i, seed)`` plans item i from ``seed`` (None: cold) and returns
-    (summary or None, failure or None, wall [s], cpu [s]), never raising for a
-    failed plan. ``deliver(i, warm, result)`` is called here, in this process,
+    ``work(i, seed)`` runs item i from ``seed`` (for a plan: a warm start, or
+    None: cold) and returns a tuple whose first entry is what the item passes
+    on to its children (a plan's summary, or None: its own seed goes on);
+    plan_many's returns (summary or None, failure or None, wall [s], cpu [s]),
+    never raising for a failed plan. ``deliver(i, warm, result)`` is called here, in this process,
     once per item as its answer arrives: ``result`` is what ``work``
     returned, or an exception when the item has no answer (:class:`WorkerLost`:
     the child planning it ended). An exception ``deliver`` raises stops the
@@ -295,7 +312,7 @@ def plan_together(n: int, parents: Sequence[int | None], seeds: Sequence[Any] | 
             if not left[0]:
                 break
             if not kids:  # nothing ready and nobody left to make anything ready (a bug)
-                raise RuntimeError("plan_together: items left, none ready, no worker left")
+                raise RuntimeError("run_together: items left, none ready, no worker left")
             for conn in wait(list(kids)):  # until a child answers or ends
                 read(conn)
     except BaseException as e:

@@ -32,14 +32,13 @@ import math
 import multiprocessing
 import os
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence, TextIO, Union
 
 import numpy as np
 
-from ._forked_team import plan_together
+from ._forked_team import fork_is_safe, run_together
 from ._validate import _short, as_choice
 from .errors import InvalidParameterError
 from .planning import ActiveConstraint, Plan, PlannerOptions, plan
@@ -234,18 +233,12 @@ def local_executor(workers: int | None = None) -> cf.ProcessPoolExecutor:
     """
     n = (os.cpu_count() or 1) if workers is None else workers
     methods = multiprocessing.get_all_start_methods()
-    if _fork_is_safe():
+    if fork_is_safe():
         return cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("fork"))
     ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
     if "forkserver" in methods:
         ctx.set_forkserver_preload(["flexspace_rs.studies", "scipy.optimize"])  # what a first plan imports
     return cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx)
-
-
-def _fork_is_safe() -> bool:
-    """A fork copies the calling thread only: safe on Linux from a caller that runs no other."""
-    return (sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
-            and threading.active_count() == 1)
 
 
 def executor_width(executor: cf.Executor | None, workers: int | None = None) -> int:
@@ -368,7 +361,7 @@ def plan_many(
     report = _progress_function(progress, n)
     n_local = min(n, workers or os.cpu_count() or 1)
     own = executor is None and n_local > 1
-    together = own and _fork_is_safe()  # this process and n_local - 1 forked children (_forked_team)
+    together = own and fork_is_safe()  # this process and n_local - 1 forked children (_forked_team)
     ex: Any = None if together else (local_executor(n_local) if own else (_Serial() if executor is None else executor))
     width = n_local if together else (1 if isinstance(ex, _Serial) else executor_width(ex, n_local if own else None))
     if parents is None:
@@ -380,7 +373,7 @@ def plan_many(
     out: list[Outcome | None] = [None] * n
     deliver = _deliverer(scenarios, out, report, on_outcome)
     if together:
-        plan_together(n_local, parents, seeds, _seed_width(scenarios, seeds),
+        run_together(n_local, parents, seeds, _seed_width(scenarios, seeds),
                       lambda i, seed: plan_one(scenarios[i], plan_kwargs, seed), deliver)
         return [o for o in out if o is not None]
     try:

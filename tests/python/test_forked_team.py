@@ -65,7 +65,7 @@ class Plan:  # what work() passes on: a plan's tf, bracket and coefficients
 
 
 def _fake_work(fail=()):
-    """work(i, seed) for plan_together: item i's "plan" has tf = i (None for
+    """work(i, seed) for run_together: item i's "plan" has tf = i (None for
     the items of ``fail``); its failure slot carries the seed it was given."""
     def work(i, seed):
         plan = None if i in fail else Plan(float(i), (i - 0.5, i + 0.5), np.full((2, 2), float(i)))
@@ -85,9 +85,9 @@ def test_plan_many_on_the_team_gives_the_serial_results_bit_for_bit(monkeypatch)
     batch = [s.replace(yf=(30 * DEG, 140 * DEG)), s.replace(eps_v=(0.042, 0.015, 0.01)), s,
              s.replace(yf=(35 * DEG, 140 * DEG))]
     serial = fs.plan_many(batch, workers=1, progress=False)
-    monkeypatch.setattr(studies, "_fork_is_safe", lambda: True)  # whatever thread pytest runs
+    monkeypatch.setattr(studies, "fork_is_safe", lambda: True)  # whatever thread pytest runs
     forked = []
-    monkeypatch.setattr(studies, "plan_together", lambda *a: forked.extend(team.plan_together(*a)) or forked)
+    monkeypatch.setattr(studies, "run_together", lambda *a: forked.extend(team.run_together(*a)) or forked)
     seen = []
     out = fs.plan_many(batch, workers=2, progress=False, on_outcome=seen.append)
     assert len(forked) == 1  # 2 processes: this one and one child
@@ -107,7 +107,7 @@ def test_a_tree_of_warm_starts_on_the_team_is_the_serial_tree(monkeypatch):
     grid = [s.replace(yf=((30 + 5 * i) * DEG, 140 * DEG)) for i in range(3)]
     parents = [None, 0, 0]
     serial = fs.plan_many(grid, workers=1, progress=False, warm_start=True, parents=parents)
-    monkeypatch.setattr(studies, "_fork_is_safe", lambda: True)
+    monkeypatch.setattr(studies, "fork_is_safe", lambda: True)
     out = fs.plan_many(grid, workers=2, progress=False, warm_start=True, parents=parents)
     assert [o.warm for o in out] == [False, True, True]
     assert [o.plan.tf for o in out] == [o.plan.tf for o in serial]
@@ -119,7 +119,7 @@ def test_each_item_starts_from_its_parent_or_its_own_seed_and_a_failure_passes_i
     parents = [None, 0, 0, 1, 2, None, None]
     seeds = [None, None, None, None, None, Plan(50.0, None, np.ones((3, 2))), None]
     got = {}
-    pids = team.plan_together(2, parents, seeds, 6, _fake_work(fail={2}), _collect(got))
+    pids = team.run_together(2, parents, seeds, 6, _fake_work(fail={2}), _collect(got))
     seed_of = {i: got[i][1][1][1] for i in range(7)}
     assert seed_of[0] is None and seed_of[6] is None
     assert seed_of[1] == (0.0, (-0.5, 0.5), [[0.0, 0.0], [0.0, 0.0]]) == seed_of[2]
@@ -135,7 +135,7 @@ def test_three_processes_plan_a_random_tree_of_2000_items_each_once_from_its_par
     rng = np.random.default_rng(7)
     parents = [None] + [None if rng.random() < 0.05 else int(rng.integers(0, i)) for i in range(1, 2000)]
     got = {}
-    pids = team.plan_together(3, parents, None, 4, _fake_work(fail={5, 50, 500}), _collect(got))
+    pids = team.run_together(3, parents, None, 4, _fake_work(fail={5, 50, 500}), _collect(got))
     assert sorted(got) == list(range(2000)) and len(pids) == 2
 
     def passed_on(i):  # what item i gives its children: its plan's tf, or (failed) its own seed's
@@ -160,7 +160,7 @@ def test_a_child_that_dies_fails_the_item_it_was_planning_alone():
         return _fake_work()(i, seed)
 
     got = {}
-    team.plan_together(2, [None, 0, None, None, None], None, 4, work, _collect(got))
+    team.run_together(2, [None, 0, None, None, None], None, 4, work, _collect(got))
     lost = [i for i, (_, r) in got.items() if isinstance(r, team.WorkerLost)]
     assert sorted(got) == [0, 1, 2, 3, 4] and len(lost) == 1
     assert "ended abruptly (exit code 7)" in str(got[lost[0]][1])
@@ -170,9 +170,9 @@ def test_a_child_that_dies_fails_the_item_it_was_planning_alone():
 
 
 def test_a_finished_batch_s_children_exit_on_their_own_and_the_next_batch_reaps_them():
-    pids = team.plan_together(3, [None] * 6, None, 4, _fake_work(), _collect({}))
+    pids = team.run_together(3, [None] * 6, None, 4, _fake_work(), _collect({}))
     assert len(pids) == 2 and _ended(pids)
-    team.plan_together(2, [None], None, 4, _fake_work(), _collect({}))
+    team.run_together(2, [None], None, 4, _fake_work(), _collect({}))
     for pid in pids:
         with pytest.raises(ChildProcessError):
             os.waitpid(pid, os.WNOHANG)
@@ -194,7 +194,7 @@ def test_a_batch_stopped_by_its_callback_kills_its_busy_children_at_once():
     before = set(_children())  # a child of an earlier test may still be exiting
     t0 = time.monotonic()
     with pytest.raises(RuntimeError, match="stop here"):
-        team.plan_together(2, [None] * 4, None, 4, work, deliver)
+        team.run_together(2, [None] * 4, None, 4, work, deliver)
     assert len(busy) == 1 and _ended(busy, timeout=10.0) and time.monotonic() - t0 < 10.0
 
 
@@ -215,7 +215,7 @@ def test_ctrl_c_is_the_caller_s_a_child_goes_on():
                 os.kill(pid, signal.SIGINT)
         got[i] = result
 
-    team.plan_together(2, [None] * 4, None, 4, work, deliver)
+    team.run_together(2, [None] * 4, None, 4, work, deliver)
     assert sorted(got) == [0, 1, 2, 3] and all(r[0].tf == i for i, r in got.items())
 
 
@@ -231,7 +231,7 @@ def test_ctrl_c_in_the_caller_s_own_plan_still_delivers_what_the_children_finish
 
     got = {}
     with pytest.raises(KeyboardInterrupt):
-        team.plan_together(2, [None, None], None, 4, work, _collect(got))
+        team.run_together(2, [None, None], None, 4, work, _collect(got))
     assert len(got) == 1 and next(iter(got.values()))[1][0].tf in (0.0, 1.0)
 
 
@@ -248,7 +248,7 @@ def test_the_children_of_a_caller_that_died_exit():
             kids = [d for d in os.listdir("/proc") if d.isdigit() and open(f"/proc/{d}/stat").read().rsplit(")", 1)[1].split()[1] == str(caller)]
             print(" ".join(kids), flush=True)
             os._exit(0)
-        team.plan_together(3, [None] * 20, None, 4, work, deliver)
+        team.run_together(3, [None] * 20, None, 4, work, deliver)
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     pids = [int(p) for p in out.stdout.split()]
@@ -256,9 +256,28 @@ def test_the_children_of_a_caller_that_died_exit():
     assert _ended(pids, timeout=15.0)
 
 
+def test_a_caller_that_exits_waits_for_its_children_so_that_none_outlives_it():
+    code = textwrap.dedent("""
+        import os, time
+        from flexspace_rs import _forked_team as team
+        real_exit = os._exit
+        def slow_exit(code):  # only a child calls it: each takes a second to go
+            time.sleep(1.0)
+            real_exit(code)
+        os._exit = slow_exit
+        pids = team.run_together(3, [None] * 6, None, 4, lambda i, seed: (None, None, 0.0, 0.0), lambda *a: None)
+        print(" ".join(map(str, pids)), flush=True)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    pids = [int(p) for p in proc.stdout.readline().split()]  # not to EOF: the children hold the pipe too
+    assert proc.wait(timeout=60) == 0 and len(pids) == 2
+    assert not any(_running(p) for p in pids)  # gone when the caller was
+    proc.stdout.close()
+
+
 def test_plan_many_forks_only_from_a_single_threaded_caller(monkeypatch):
     calls = []
-    monkeypatch.setattr(studies, "plan_together", lambda *a: calls.append(a))
+    monkeypatch.setattr(studies, "run_together", lambda *a: calls.append(a))
     s = fs.Scenario.paper().replace(eps_v=(0.042, 0.015, 0.01))  # refused at once
     monkeypatch.setattr(threading, "active_count", lambda: 2)  # a fork would copy one thread of two
     out = fs.plan_many([s, s], workers=2, progress=False)

@@ -200,12 +200,11 @@ def _write_outputs(args, stage: str, out: str, st, extra_json=(), figures=(), he
 
     def write() -> None:
         report.write_json(json_path, st, args.spacing, headline, paper_plan)
-        paths.extend(report.write_report(stage, st, figures=not args.no_figures, headline=headline, non_causal=non_causal))
+        paths.extend(report.write_report(stage, st, figures=not args.no_figures, headline=headline, non_causal=non_causal,
+                                         extra=figures))
         for name, other in extra_json:
             report.write_json(os.path.join(stage, name), other, args.spacing)
             paths.append(os.path.join(stage, name))
-        if not args.no_figures:
-            paths.extend(draw(stage) for draw in figures)
 
     publish(write, stage, out, "plan")
     return paths

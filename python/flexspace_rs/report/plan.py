@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any
+from typing import Any, Callable, Sequence
 
 from ..planning.grid import DEFAULT_SPACING
 
@@ -20,7 +20,7 @@ from ..limits import motion_time_limit
 from ..planning.components import Components
 from ..planning.provider import model_of
 from ..scenario import GROUPS, field_unit, write_text_atomic
-from .figures import Figure, write_pngs
+from .figures import Figure, run_jobs, write_pngs
 from .figures import pyplot as _plt
 from .figures import save_png as _save
 
@@ -391,11 +391,10 @@ FIGURES = (
 )
 
 
-def write_figures(out_dir: str, st: Study) -> list[Figure]:
-    """Write every figure (PNG) into out_dir; returns what was written."""
-    plt = _plt()
+def _figure_makers(plt: Any, st: Study) -> dict[str, Any]:
+    """File name -> a function that draws that figure of :data:`FIGURES`."""
     p, cyc = st.plan, st.cycloid
-    makers = {
+    return {
         "fig3_planned_trajectory.png": lambda: _trajectory_figure(plt, p.inverse, p.tf, f"Planned trajectory, tf* = {p.tf:.3f} s (n = {p.scenario.family_size})"),
         "fig4_cycloid_trajectory.png": lambda: _trajectory_figure(plt, cyc.inverse, cyc.tf, f"Heuristic trajectory (cycloid), tf = {cyc.tf:.3f} s"),
         "fig5_vibration_modes.png": lambda: _fig_modes(plt, st),
@@ -405,6 +404,12 @@ def write_figures(out_dir: str, st: Study) -> list[Figure]:
         "table2.png": lambda: _fig_table2(plt, st),
         "nonlinear_check.png": lambda: _fig_check(plt, st),
     }
+
+
+def write_figures(out_dir: str, st: Study) -> list[Figure]:
+    """Write every figure of :data:`FIGURES` (PNG) into out_dir; returns what was written."""
+    plt = _plt()
+    makers = _figure_makers(plt, st)
     return write_pngs(plt, out_dir, [(name, title, makers[name]) for name, title in FIGURES])
 
 
@@ -415,20 +420,43 @@ ROBOT_FIGURES = (
 )
 
 
-def write_robot_figures(out_dir: str, st: Study) -> list[Figure]:
-    """Write the robot's stroboscopic figure and its GIF animation into out_dir."""
+def _write_robot_snapshots(out_dir: str, st: Study) -> Figure:
     from . import drawing
 
     plt = _plt()
+    name, title = ROBOT_FIGURES[0]
     motion = drawing.Motion.of_inverse(st.plan.scenario, st.plan.inverse)
-    (strobe, strobe_title), (gif, gif_title) = ROBOT_FIGURES
     fig = drawing.stroboscope(motion, title=f"The robot, planned ({st.plan.inverse.method} inverse), tf* = {st.plan.tf:.3f} s")
     try:
-        _save(fig, os.path.join(out_dir, strobe))
+        _save(fig, os.path.join(out_dir, name))
     finally:
         plt.close(fig)
-    drawing.animate(motion, os.path.join(out_dir, gif))
-    return [Figure(strobe, strobe_title), Figure(gif, gif_title)]
+    return Figure(name, title)
+
+
+def _write_robot_gif(out_dir: str, st: Study) -> Figure:
+    from . import drawing
+
+    name, title = ROBOT_FIGURES[1]
+    drawing.animate(drawing.Motion.of_inverse(st.plan.scenario, st.plan.inverse), os.path.join(out_dir, name))
+    return Figure(name, title)
+
+
+def write_robot_figures(out_dir: str, st: Study) -> list[Figure]:
+    """Write the robot's stroboscopic figure and its GIF animation into out_dir."""
+    return [_write_robot_snapshots(out_dir, st), _write_robot_gif(out_dir, st)]
+
+
+def figure_jobs(out_dir: str, st: Study, non_causal: Any = None) -> list[Any]:
+    """The report's figures in report.md's order, each a job that writes one
+    into out_dir and returns its :class:`Figure`: :data:`CAUSAL_FIGURE` first
+    with ``non_causal``, then :data:`FIGURES` and :data:`ROBOT_FIGURES`."""
+    plt = _plt()
+    makers = _figure_makers(plt, st)
+    jobs = [lambda: write_causal_comparison(out_dir, st.plan, non_causal)] if non_causal is not None else []
+    jobs += [lambda name=name, title=title: write_pngs(plt, out_dir, [(name, title, makers[name])])[0]
+             for name, title in FIGURES]
+    return jobs + [lambda: _write_robot_snapshots(out_dir, st), lambda: _write_robot_gif(out_dir, st)]
 
 
 #: The causal plan beside its non-causal twin (issue 14, item 4).
@@ -510,17 +538,24 @@ def report_markdown(st: Study, figures: list[Figure], headline: str | None = Non
 
 
 def write_report(out_dir: str, st: Study, figures: bool = True, headline: str | None = None,
-                 non_causal: Any = None) -> list[str]:
+                 non_causal: Any = None, extra: Sequence[Callable[[str], str]] = ()) -> list[str]:
     """Write the figures (unless ``figures`` is False) and report.md (``headline`` first) into out_dir; returns the paths.
-    With ``non_causal`` (the non-causal plan of a causal study's scenario), :data:`CAUSAL_FIGURE` comes first."""
+    With ``non_causal`` (the non-causal plan of a causal study's scenario), :data:`CAUSAL_FIGURE` comes first.
+    ``extra``: more figure writers (out_dir -> the path written), drawn with the report's (not in report.md).
+
+    The figures are drawn on two cores where that is safe (:func:`.figures.run_jobs`),
+    the GIF, the longest, first."""
     os.makedirs(out_dir, exist_ok=True)
-    figs = [write_causal_comparison(out_dir, st.plan, non_causal)] if figures and non_causal is not None else []
-    figs += write_figures(out_dir, st) if figures else []
-    if figures:
-        figs += write_robot_figures(out_dir, st)
+    jobs = figure_jobs(out_dir, st, non_causal) if figures else []
+    jobs += [lambda draw=draw: draw(out_dir) for draw in (extra if figures else ())]
+    order = [len(jobs) - len(extra) - 1] if figures else []  # the GIF, then the rest in order
+    order += [i for i in range(len(jobs)) if i not in order]
+    done = dict(zip(order, run_jobs([jobs[i] for i in order])))
+    figs = [done[i] for i in range(len(jobs) - len(extra))] if figures else []
     md = os.path.join(out_dir, "report.md")
     write_text_atomic(md, report_markdown(st, figs, headline))
-    return [os.path.join(out_dir, f.name) for f in figs] + [md]
+    drawn = [done[i] for i in range(len(jobs) - len(extra), len(jobs))] if figures else []
+    return [os.path.join(out_dir, f.name) for f in figs] + [md] + drawn
 
 
 # ------------------------------------------------- linear vs nonlinear inverse
