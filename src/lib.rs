@@ -26,6 +26,13 @@
 //! - [`error`]: the one error type;
 //! - `python` (feature `python`): the pyo3 boundary; nothing here depends on it.
 
+// Numerical loops index several arrays by the equations' own indices (i, j,
+// k of the paper and MODEL.md); iterator chains would hide which is which.
+#![allow(clippy::needless_range_loop)]
+// `!(x > 0.0)` and the like are written so that NaN fails the check with the
+// value, where `x <= 0.0` would let it through.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod error;
 pub mod family;
 pub mod inversion;

@@ -190,7 +190,7 @@ pub fn hermite_samples(
     idx: &[i64],
     w: &[f64],
 ) -> Result<Vec<f64>> {
-    let n = if r == 0 { 0 } else { f.len() / r };
+    let n = f.len().checked_div(r).unwrap_or(0);
     if r == 0 || n < 2 || f.len() != n * r {
         return Err(Error::shape(
             "f",

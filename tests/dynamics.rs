@@ -171,7 +171,7 @@ fn energy_is_conserved_without_input_and_damping() {
         let t: Vec<f64> = (0..=40).map(|i| i as f64 * 0.5).collect();
         let sim = nonlinear_flight(&robot, &t, &psi0, &dpsi0, &Controller::Zero, (1e-11, 1e-13));
         let e0 = total_energy(&robot, &psi0, &dpsi0);
-        for i in 0..t.len() {
+        for (i, ti) in t.iter().enumerate() {
             let e = total_energy(
                 &robot,
                 &sim.psi[i * nd..(i + 1) * nd],
@@ -180,7 +180,7 @@ fn energy_is_conserved_without_input_and_damping() {
             assert!(
                 ((e - e0) / e0).abs() < 1e-8,
                 "{convention:?} t={}: relative drift {}",
-                t[i],
+                ti,
                 (e - e0) / e0
             );
         }

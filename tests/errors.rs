@@ -376,8 +376,10 @@ fn integration_failures_give_the_time() {
     let rest = [0.0; 9];
     let ff = Controller::feedforward(vec![0.0, 2.0], vec![1.0, 1.0, 1.0, 1.0]).unwrap();
     // The step limit.
-    let mut opt = Rk45Options::default();
-    opt.max_steps = 20;
+    let opt = Rk45Options {
+        max_steps: 20,
+        ..Default::default()
+    };
     let (e, m) = msg(simulate(
         &robot,
         &t,

@@ -74,7 +74,7 @@ fn invariant_bases_are_invariant_and_decouple() {
             .chain(zd.X_u.column_iter())
             .collect::<Vec<_>>(),
     );
-    let back = &X.columns(0, 4) * &zd.B_s + &X.columns(4, 4) * &zd.B_u;
+    let back = X.columns(0, 4) * &zd.B_s + X.columns(4, 4) * &zd.B_u;
     assert!((back - &zd.B_z).amax() < 1e-12 * zd.B_z.amax());
 }
 
@@ -137,7 +137,7 @@ fn inverse_satisfies_8_and_is_continuous_at_both_ends() {
     }
     let s = inv.evaluate(&all, false).unwrap();
     let nq = 4;
-    for k in 0..ts.len() {
+    for (k, tk) in ts.iter().enumerate() {
         let row = |a: &Vec<f64>, i: usize| DVector::from_column_slice(&a[i * nq..(i + 1) * nq]);
         let (i0, i1, i2) = (3 * k, 3 * k + 1, 3 * k + 2);
         let dq_fd = (row(&s.q, i2) - row(&s.q, i0)) / (2.0 * h);
@@ -146,12 +146,12 @@ fn inverse_satisfies_8_and_is_continuous_at_both_ends() {
         assert!(
             (dq_fd - row(&s.dq, i1)).amax() < 1e-7 * (1.0 + row(&s.dq, i1).amax()),
             "dq at {}",
-            ts[k]
+            tk
         );
         assert!(
             (ddq_fd - row(&s.ddq, i1)).amax() < 1e-6 * (1.0 + scale),
             "ddq at {}",
-            ts[k]
+            tk
         );
     }
     // Continuity of q and q' across s = 0 and s = 1.

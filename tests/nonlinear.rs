@@ -40,7 +40,7 @@ fn tangent_error(kind: &str, c: Vec<f64>, tf: f64, D: &DMatrix<f64>) -> f64 {
     let mut worst = 0.0f64;
     for j in 0..p {
         let shifted = |sign: f64| {
-            let cj = common::along_column(&c, &D, j, sign * h);
+            let cj = common::along_column(&c, D, j, sign * h);
             nonlinear_stable_inverse(&robot, &zd, &fam(cj), &opt(), None, None)
                 .unwrap()
                 .samples

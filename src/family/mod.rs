@@ -35,7 +35,7 @@ impl OutputFamily {
         if !(tf.is_finite() && tf > 0.0) {
             return Err(Error::invalid("tf", "finite and > 0", tf));
         }
-        if coeffs.len() % 2 != 0 || coeffs.is_empty() {
+        if !coeffs.len().is_multiple_of(2) || coeffs.is_empty() {
             return Err(Error::shape(
                 "coeffs",
                 "(n, 2) with n >= 1",

@@ -249,11 +249,15 @@ mod tests {
         p.link_EI[1] = -1.0;
         let e = p.validate().unwrap_err().to_string();
         assert!(e.contains("link_EI[1]"), "{e}");
-        let mut p = RobotParams::default();
-        p.n_modes = 7;
+        let p = RobotParams {
+            n_modes: 7,
+            ..Default::default()
+        };
         assert!(p.validate().unwrap_err().to_string().contains("n_modes"));
-        let mut p = RobotParams::default();
-        p.zeta = f64::NAN;
+        let p = RobotParams {
+            zeta: f64::NAN,
+            ..Default::default()
+        };
         assert!(p.validate().unwrap_err().to_string().contains("zeta"));
         assert!(RootConvention::parse("elbow").is_err());
     }

@@ -151,7 +151,7 @@ pub(super) fn vec2<'py>(
     v: Vec<f64>,
     cols: usize,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let (n, rows) = (v.len(), if cols == 0 { 0 } else { v.len() / cols });
+    let (n, rows) = (v.len(), v.len().checked_div(cols).unwrap_or(0));
     Array2::from_shape_vec((rows, cols), v)
         .map(|a| a.into_pyarray(py))
         .map_err(|_| internal(format!("{n} values do not fill rows of {cols}")))

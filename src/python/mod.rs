@@ -11,6 +11,9 @@
 //! - [`controllers`]: torque laws and integration methods of a simulation;
 //! - [`family`]: samples of a desired output.
 
+// The bindings spell out their numpy return tuples as Python sees them.
+#![allow(clippy::type_complexity)]
+
 mod controllers;
 mod convert;
 mod family;

@@ -381,7 +381,7 @@ impl PyRobot {
         let t = array(py, "t", &t, &[-1])?;
         let torque = TorqueModel::parse(torque).py_err(py)?;
         one_or_each(py, "zero dynamics", zds.len(), n, "trajectory")?;
-        let width = if n == 0 { 0 } else { c.len() / n };
+        let width = c.len().checked_div(n).unwrap_or(0);
         let mut items = Vec::with_capacity(n);
         for i in 0..n {
             let zd = &zds[if zds.len() == 1 { 0 } else { i }];

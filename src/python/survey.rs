@@ -183,7 +183,7 @@ pub(super) fn planner_signals<'py>(
         group_signals(r, z, &family, torque, &t, &groups, derivatives)
     })?;
     let (m, p) = (t.len(), family.n_coeffs());
-    let k = if m == 0 { 0 } else { v.len() / m };
+    let k = v.len().checked_div(m).unwrap_or(0);
     let values = super::convert::arrayd(py, v, &[m, k])?.into_any();
     let jac = if derivatives {
         Some(super::convert::arrayd(py, d, &[m, k, p])?.into_any())

@@ -24,7 +24,7 @@ pub fn simulate_many(
     method: &Method,
 ) -> Result<Vec<Flight>> {
     let nd = robot.n_dof();
-    if psi0.len() % nd != 0 || dpsi0.len() != psi0.len() {
+    if !psi0.len().is_multiple_of(nd) || dpsi0.len() != psi0.len() {
         return Err(Error::shape(
             "psi0 and dpsi0",
             format!("(n, {nd}) each"),

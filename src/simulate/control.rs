@@ -119,7 +119,7 @@ impl Table {
             // The piece holding [t_{i-1}, t_i], and a 4-sample stencil inside it.
             let p = pieces
                 .iter()
-                .find(|(lo, hi)| *lo <= i - 1 && i <= *hi)
+                .find(|(lo, hi)| *lo < i && i <= *hi)
                 .copied()
                 .unwrap_or((0, n - 1));
             if p.1 - p.0 >= 3 {

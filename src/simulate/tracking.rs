@@ -189,9 +189,10 @@ pub fn linearize_along(
 }
 
 /// Gains K(t_i) = R^-1 B(t_i)^T P(t_i), row-major (m, 2, nx), of the
-/// finite-horizon LQR on the grid t (m,): `-P' = A^T P + P A - P B R^-1 B^T P
-/// + Q` swept backward from `P(t_m) = Qf` by RK4, with A (m, nx, nx) and
-/// B (m, nx, 2) linear between the nodes and each interval cut into substeps
+/// finite-horizon LQR on the grid t (m,):
+/// `-P' = A^T P + P A - P B R^-1 B^T P + Q` swept backward from
+/// `P(t_m) = Qf` by RK4, with A (m, nx, nx) and B (m, nx, 2) linear
+/// between the nodes and each interval cut into substeps
 /// short against the closed loop A - B K (RK4 needs |h lambda| below 2.8; the
 /// sweep's rates, lambda_i + lambda_j, are up to twice the closed loop's).
 /// Q, Qf (nx, nx) and R (2, 2) are row-major; P is kept symmetric.

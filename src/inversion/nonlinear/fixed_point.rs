@@ -354,6 +354,10 @@ impl Grid {
     }
 }
 
+/// The banded factorization a tangent solve made (kept for later chord
+/// steps) and the state's tangents, one (rho, th0) vector per direction.
+type BandedTangents = (BandedLu, Vec<Vec<f64>>);
+
 /// The fixed point `x = g(x)` of the module doc on its grid, x = (rho (n x
 /// n_q), th0 (n)), for one set of coefficients: everything the iteration and
 /// the tangents share.
@@ -403,7 +407,7 @@ impl<'a> Problem<'a> {
         chord: Option<&BandedLu>,
         directions: Option<(Vec<f64>, usize, TangentSolver)>,
         fallback: Option<(&[f64], &[f64])>,
-    ) -> Result<(NonlinearSolution, Option<(BandedLu, Vec<Vec<f64>>)>)> {
+    ) -> Result<(NonlinearSolution, Option<BandedTangents>)> {
         let x0 = self.warm_state(warm)?;
         let plain = fallback.map(|f| self.warm_state(Some(f))).transpose()?;
         let (x, last, iterations, history) = self.converge(x0, opt, chord, plain)?;
@@ -639,7 +643,7 @@ impl<'a> Problem<'a> {
         solver: TangentSolver,
         opt: &NonlinearOptions,
         s: &mut InverseSamples,
-    ) -> Result<(usize, Option<(BandedLu, Vec<Vec<f64>>)>)> {
+    ) -> Result<(usize, Option<BandedTangents>)> {
         let (n, nq) = (self.t.len(), self.nq);
         let nin = self.node.inputs();
         let nout = nq + 12;
