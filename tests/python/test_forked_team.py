@@ -73,6 +73,17 @@ def _fake_work(fail=()):
     return work
 
 
+def _slow_in_the_children(seconds):
+    """work() that takes ``seconds`` in a child and no time in the caller."""
+    caller = os.getpid()
+
+    def work(i, seed):
+        if os.getpid() != caller:
+            time.sleep(seconds)
+        return _fake_work()(i, seed)
+    return work
+
+
 def _collect(got):
     def deliver(i, warm, result):
         assert i not in got, "delivered twice"
@@ -179,12 +190,7 @@ def test_a_finished_batch_s_children_exit_on_their_own_and_the_next_batch_reaps_
 
 
 def test_a_batch_stopped_by_its_callback_kills_its_busy_children_at_once():
-    caller = os.getpid()
-
-    def work(i, seed):
-        if os.getpid() != caller:
-            time.sleep(60.0)
-        return _fake_work()(i, seed)
+    work = _slow_in_the_children(60.0)
 
     def deliver(i, warm, result):
         busy.extend(set(_children()) - before)
@@ -199,12 +205,7 @@ def test_a_batch_stopped_by_its_callback_kills_its_busy_children_at_once():
 
 
 def test_ctrl_c_is_the_caller_s_a_child_goes_on():
-    caller = os.getpid()
-
-    def work(i, seed):
-        if os.getpid() != caller:
-            time.sleep(0.3)
-        return _fake_work()(i, seed)
+    work = _slow_in_the_children(0.3)
 
     got = {}
     before = set(_children())
