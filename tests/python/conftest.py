@@ -1,4 +1,5 @@
 import os
+import signal
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -20,3 +21,22 @@ def robot():
 @pytest.fixture(scope="session")
 def paper_y():
     return Y0.copy(), YF.copy()
+
+
+@pytest.fixture
+def no_hang():
+    """A test that never ends (a batch of forked processes waiting forever)
+    fails after 120 s instead of hanging the suite; a forked child does not
+    inherit the alarm."""
+    if not hasattr(signal, "SIGALRM"):  # Windows: no alarm
+        yield
+        return
+
+    def expired(signum, frame):
+        raise TimeoutError("the test did not end within 120 s")
+
+    old = signal.signal(signal.SIGALRM, expired)
+    signal.alarm(120)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, old)

@@ -19,7 +19,8 @@ import flexspace_rs as fs
 from flexspace_rs import _forked_team as team
 from flexspace_rs import studies
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the forked team is used on Linux only")
+pytestmark = [pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the forked team is used on Linux only"),
+              pytest.mark.usefixtures("no_hang")]
 
 DEG = np.pi / 180.0
 

@@ -13,6 +13,7 @@ from flexspace_rs import compare, report
 from flexspace_rs.report import figures
 
 on_linux = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="figures are drawn on a forked child on Linux only")
+pytestmark = pytest.mark.usefixtures("no_hang")
 
 
 @pytest.fixture(scope="module")
