@@ -173,10 +173,10 @@ def linear(repeat: int, clarabel_lps: bool = False) -> None:
     for k, what in (("1", "1 process"), ("2", "2 processes"), ("pool", "2 pool processes (before)")):
         print(f"{f'{len(scen)}-scenario sweep, {what}, median [s]':<52s} "
               f"{statistics.median(walls[k]):9.3f}   {_load()}", flush=True)
-    print(f"{'sweep speed-up, 2 processes over 1 (median of rounds)':<52s} {statistics.median(ratios['2']):9.2f}x  "
-          f"(target >= 1.8x); rounds {' '.join(f'{r:.2f}' for r in ratios['2'])}")
-    print(f"{'  the same on a fresh process pool (before)':<52s} {statistics.median(ratios['pool']):9.2f}x  "
-          f"rounds {' '.join(f'{r:.2f}' for r in ratios['pool'])}")
+    print(f"{'sweep speed-up, 2 processes over 1 (median of rounds)':<52s} {statistics.median(ratios['2']):9.3f}x  "
+          f"(target >= 1.8x); rounds {' '.join(f'{r:.3f}' for r in ratios['2'])}")
+    print(f"{'  the same on a fresh process pool (before)':<52s} {statistics.median(ratios['pool']):9.3f}x  "
+          f"rounds {' '.join(f'{r:.3f}' for r in ratios['pool'])}")
     print(f"{'  pool / plan_many own, wall time (median of rounds)':<52s} "
           f"{statistics.median(a / b for a, b in zip(walls['pool'], walls['2'])):9.3f}x", flush=True)
     # `flexspace sweep examples/sweep_targets.toml` as the CLI runs it (warm starts, sweep.csv written).
