@@ -55,6 +55,7 @@ _unreaped: set[int] = set()
 def _reap_at_exit() -> None:
     _reap(_unreaped, block=True)
 
+
 _F_SETPIPE_SZ = 1031  # Linux: a pipe's buffer, raised so that a child rarely waits for the caller to read
 
 
@@ -72,6 +73,15 @@ class Seed:
     coeffs: np.ndarray
 
 
+def children_of(parents: Sequence[int | None]) -> dict[int, list[int]]:
+    """Item -> the items that start from its plan (``parents[i] == item``), in index order."""
+    children: dict[int, list[int]] = {}
+    for i, p in enumerate(parents):
+        if p is not None:
+            children.setdefault(p, []).append(i)
+    return children
+
+
 class _Board:
     """The batch's state in an anonymous shared mapping made before the fork:
     each item's state and the process that took it, and the seed each
@@ -83,10 +93,7 @@ class _Board:
         n = len(parents)
         self.n, self.width = n, width
         self.parents, self.seeds = list(parents), seeds
-        self.children: dict[int, list[int]] = {}
-        for i, p in enumerate(parents):
-            if p is not None:
-                self.children.setdefault(p, []).append(i)
+        self.children = children_of(parents)
         # state, taker, rows, cols, then closing and low | tf, bracket (2), coefficients
         ints, floats = 4 * n + 2, (3 + width) * n
         self._mem = mmap.mmap(-1, 8 * (ints + floats))
@@ -134,7 +141,7 @@ class _Board:
         with self.lock:
             if passed_on is not None and i in self.children:  # a leaf passes nothing on
                 c = np.asarray(passed_on.coeffs, dtype=float)
-                c = c.reshape(c.shape[0], -1) if c.ndim == 2 else c.reshape(-1, 1)
+                c = c if c.ndim == 2 else c.reshape(-1, 1)
                 if c.size > self.width:
                     raise RuntimeError(f"a seed of {c.size} coefficients exceeds the board's {self.width}")  # a bug
                 self.coeffs[i, :c.size] = c.ravel()
@@ -251,7 +258,13 @@ def run_together(n: int, parents: Sequence[int | None], seeds: Sequence[Any] | N
     me = os.getpid()
     kids: dict[Connection, tuple[int, int]] = {}  # the caller's end of each child's pipe -> (pid, slot)
     answered = np.zeros(board.n, dtype=bool)
-    left = [board.n]  # items not yet answered
+    left = board.n  # items not yet answered
+
+    def answer(i: int, warm: bool, result: Any) -> None:
+        nonlocal left
+        answered[i] = True
+        left -= 1
+        deliver(i, warm, result)
 
     def read(conn: Connection) -> None:
         """One message of a child: an answer, or its end (what it had taken and not answered: lost)."""
@@ -266,14 +279,10 @@ def run_together(n: int, parents: Sequence[int | None], seeds: Sequence[Any] | N
                 seed = board.seed_for(i)
                 if board.state[i] == TAKEN:
                     board.finish(i, seed)  # its children start from its seed, as after a failure
-                answered[i] = True
-                left[0] -= 1
-                deliver(i, seed is not None, lost)
+                answer(i, seed is not None, lost)
             board.top_up()
             return
-        answered[i] = True
-        left[0] -= 1
-        deliver(i, warm, result)
+        answer(i, warm, result)
 
     try:
         for slot in range(1, n):
@@ -298,18 +307,15 @@ def run_together(n: int, parents: Sequence[int | None], seeds: Sequence[Any] | N
                 _child(board, slot, theirs_w, work, me)
             theirs_w.close()
             kids[theirs_r] = (pid, slot)
-        while left[0]:
+        while left:
             for conn in wait(list(kids), timeout=0) if kids else ():
                 read(conn)
             if board.ready.acquire(block=False):
                 i = board.take(0)
                 if i is not None:
-                    warm, result = _plan_item(board, i, work)
-                    answered[i] = True
-                    left[0] -= 1
-                    deliver(i, warm, result)
+                    answer(i, *_plan_item(board, i, work))
                 continue
-            if not left[0]:
+            if not left:
                 break
             if not kids:  # nothing ready and nobody left to make anything ready (a bug)
                 raise RuntimeError("run_together: items left, none ready, no worker left")

@@ -38,7 +38,7 @@ from typing import Any, Callable, Sequence, TextIO, Union
 
 import numpy as np
 
-from ._forked_team import fork_is_safe, run_together
+from ._forked_team import children_of, fork_is_safe, run_together
 from ._validate import _short, as_choice
 from .errors import InvalidParameterError
 from .planning import ActiveConstraint, Plan, PlannerOptions, plan
@@ -478,10 +478,7 @@ def _schedule(ex, scenarios, parents, seeds, plan_kwargs, deliver) -> None:
     """Submit every item whose parent is done (at once: those without one);
     a finished item submits its children, each starting from its plan (a
     failed one passes on the seed it was given)."""
-    children: dict[int, list[int]] = {}
-    for i, p in enumerate(parents):
-        if p is not None:
-            children.setdefault(p, []).append(i)
+    children = children_of(parents)
     pending: dict[cf.Future, tuple[int, Any]] = {}  # future -> (item, seed used)
 
     def submit(i: int, seed: PlanSummary | None) -> None:

@@ -211,13 +211,17 @@ def test_ctrl_c_is_the_caller_s_a_child_goes_on():
     got = {}
     before = set(_children())
 
+    signalled = []
+
     def deliver(i, warm, result):
         if not got:
             for pid in set(_children()) - before:
                 os.kill(pid, signal.SIGINT)
+                signalled.append(pid)
         got[i] = result
 
     team.run_together(2, [None] * 4, None, 4, work, deliver)
+    assert len(signalled) == 1  # the child was there, and was sent Ctrl-C
     assert sorted(got) == [0, 1, 2, 3] and all(r[0].tf == i for i, r in got.items())
 
 

@@ -406,13 +406,6 @@ def _figure_makers(plt: Any, st: Study) -> dict[str, Any]:
     }
 
 
-def write_figures(out_dir: str, st: Study) -> list[Figure]:
-    """Write every figure of :data:`FIGURES` (PNG) into out_dir; returns what was written."""
-    plt = _plt()
-    makers = _figure_makers(plt, st)
-    return write_pngs(plt, out_dir, [(name, title, makers[name]) for name, title in FIGURES])
-
-
 #: The robot drawn (drawing.py): a stroboscopic sheet and an animation of the planned motion.
 ROBOT_FIGURES = (
     ("robot_snapshots.png", "The robot drawn: snapshots across pre-actuation, the maneuver and post-actuation"),
@@ -440,11 +433,6 @@ def _write_robot_gif(out_dir: str, st: Study) -> Figure:
     name, title = ROBOT_FIGURES[1]
     drawing.animate(drawing.Motion.of_inverse(st.plan.scenario, st.plan.inverse), os.path.join(out_dir, name))
     return Figure(name, title)
-
-
-def write_robot_figures(out_dir: str, st: Study) -> list[Figure]:
-    """Write the robot's stroboscopic figure and its GIF animation into out_dir."""
-    return [_write_robot_snapshots(out_dir, st), _write_robot_gif(out_dir, st)]
 
 
 def figure_jobs(out_dir: str, st: Study, non_causal: Any = None) -> list[Any]:
@@ -546,15 +534,14 @@ def write_report(out_dir: str, st: Study, figures: bool = True, headline: str | 
     The figures are drawn on two cores where that is safe (:func:`.figures.run_jobs`),
     the GIF, the longest, first."""
     os.makedirs(out_dir, exist_ok=True)
-    jobs = figure_jobs(out_dir, st, non_causal) if figures else []
-    jobs += [lambda draw=draw: draw(out_dir) for draw in (extra if figures else ())]
-    order = [len(jobs) - len(extra) - 1] if figures else []  # the GIF, then the rest in order
-    order += [i for i in range(len(jobs)) if i not in order]
-    done = dict(zip(order, run_jobs([jobs[i] for i in order])))
-    figs = [done[i] for i in range(len(jobs) - len(extra))] if figures else []
+    figs: list[Figure] = []
+    drawn: list[str] = []
+    if figures:
+        ours = figure_jobs(out_dir, st, non_causal)  # report.md's order, the GIF last
+        done = run_jobs([ours[-1]] + ours[:-1] + [lambda draw=draw: draw(out_dir) for draw in extra])
+        figs, drawn = done[1:len(ours)] + done[:1], done[len(ours):]
     md = os.path.join(out_dir, "report.md")
     write_text_atomic(md, report_markdown(st, figs, headline))
-    drawn = [done[i] for i in range(len(jobs) - len(extra), len(jobs))] if figures else []
     return [os.path.join(out_dir, f.name) for f in figs] + [md] + drawn
 
 
